@@ -1,0 +1,164 @@
+"""The plant: the only module that talks to libsumo.
+
+:class:`SumoPlant` owns one libsumo session as a context manager (libsumo allows one simulation per
+process, so parallel sweeps use processes). It reads raw vehicle and signal data, applies speed
+commands and steps the simulation; :mod:`cosim.v2x` turns its data into observations.
+
+Time convention: SUMO labels its outputs (fcd, tripinfo) with the *start* of the step that produced
+them, so after a ``simulationStep()`` that moved the clock to T the state read back is the state at
+``T - step`` — the time we report everywhere (:attr:`time_s`). In those labels, a vehicle whose
+position at label t is past a stop line crossed it under the signal state read at the same label.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import libsumo as ls
+import numpy as np
+
+from sumo_net.build import SumoFiles, sumo_binary
+
+# Speed mode 31 (SUMO's default): safe speed, max accel, max decel, right of way, brake at red. We keep
+# every check as a safety net under our controllers and count each step where it overrides a command.
+SPEED_MODE_SAFETY_NET = 31
+OVERRIDE_TOL_MPS = 0.01
+
+
+@dataclass(frozen=True)
+class SignalProgram:
+    """A static program read back from SUMO: its phases and the absolute start of phase 0 [s]."""
+
+    tls_id: str
+    stop_line_m: float
+    durations_s: tuple[float, ...]
+    states: tuple[str, ...]          # 'r', 'y' or 'g' per phase
+    phase0_start_s: float            # some absolute time at which phase 0 starts
+
+    @property
+    def cycle_s(self) -> float:
+        return float(sum(self.durations_s))
+
+    def state_at(self, t_s: float) -> str:
+        tau = (t_s - self.phase0_start_s) % self.cycle_s
+        acc = 0.0
+        for dur, st in zip(self.durations_s, self.states):
+            acc += dur
+            if tau < acc - 1e-9:
+                return st
+        return self.states[-1]
+
+    def green_windows(self, t_s: float, horizon_s: float) -> list[tuple[float, float]]:
+        """Green intervals [start, end) overlapping [t_s, t_s + horizon_s], ascending [s]."""
+        out = []
+        c = self.cycle_s
+        base = self.phase0_start_s + np.floor((t_s - self.phase0_start_s) / c) * c
+        while base <= t_s + horizon_s:
+            acc = base
+            for dur, st in zip(self.durations_s, self.states):
+                if st == "g" and acc + dur > t_s:
+                    if out and abs(out[-1][1] - acc) < 1e-9:
+                        out[-1] = (out[-1][0], acc + dur)
+                    else:
+                        out.append((acc, acc + dur))
+                acc += dur
+            base += c
+        return out
+
+
+def _simple_state(s: str) -> str:
+    ch = s[0]
+    return "g" if ch in "Gg" else ("y" if ch in "yY" else "r")
+
+
+class SumoPlant:
+    """One SUMO run through libsumo. Use as ``with SumoPlant(files, dt, ...) as plant:``."""
+
+    def __init__(self, files: SumoFiles, step_s: float, out_dir: Path, extra_options: tuple[str, ...] = (),
+                 write_outputs: bool = True, gui: bool = False):
+        self.files, self.step_s, self.out_dir = files, step_s, out_dir
+        self.extra_options, self.write_outputs = extra_options, write_outputs
+        self.collisions: list[tuple[float, str, str]] = []
+        self._open = False
+
+    # ---- session -----------------------------------------------------------------------------
+    def __enter__(self) -> "SumoPlant":
+        cmd = [sumo_binary("sumo"), "-c", str(self.files.config), "--no-warnings", "true",
+               "--no-step-log", "true"]
+        if self.write_outputs:
+            cmd += ["--fcd-output", str(self.out_dir / "fcd.xml"), "--fcd-output.acceleration", "true",
+                    "--tripinfo-output", str(self.out_dir / "tripinfo.xml")]
+        else:
+            cmd += ["--fcd-output", "", "--tripinfo-output", ""]
+        ls.start(cmd + list(self.extra_options))
+        self._open = True
+        self.tls_ids: tuple[str, ...] = tuple(ls.trafficlight.getIDList())
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._open:
+            ls.close()
+            self._open = False
+
+    # ---- clock -------------------------------------------------------------------------------
+    def step(self) -> None:
+        ls.simulationStep()
+        for c in ls.simulation.getCollisions():
+            self.collisions.append((self.time_s, c.collider, c.victim))
+
+    @property
+    def time_s(self) -> float:
+        """Label of the state currently readable (see module docstring) [s]."""
+        return ls.simulation.getTime() - self.step_s
+
+    def expected_vehicles(self) -> int:
+        return ls.simulation.getMinExpectedNumber()
+
+    # ---- signals -----------------------------------------------------------------------------
+    def signal_programs(self) -> dict[str, SignalProgram]:
+        """Read every light's program, current phase and next switch from SUMO (call after step 1)."""
+        progs = {}
+        for tid in self.tls_ids:
+            logic = ls.trafficlight.getAllProgramLogics(tid)[0]
+            durs = tuple(float(p.duration) for p in logic.phases)
+            states = tuple(_simple_state(p.state) for p in logic.phases)
+            phase = ls.trafficlight.getPhase(tid)
+            # The phase readable now ends at getNextSwitch, which is already in our label clock: the
+            # switch at SUMO time T is applied before the vehicles move in the step labelled T.
+            end = ls.trafficlight.getNextSwitch(tid)
+            start0 = end - sum(durs[: phase + 1])
+            lane = ls.trafficlight.getControlledLanes(tid)[0]
+            shape = ls.lane.getShape(lane)
+            progs[tid] = SignalProgram(tid, float(shape[-1][0]), durs, states, float(start0))
+        return progs
+
+    def signal_state(self, tls_id: str) -> tuple[str, float]:
+        """Current simple state ('r', 'y', 'g') and time to the next switch [s]."""
+        st = _simple_state(ls.trafficlight.getRedYellowGreenState(tls_id))
+        return st, ls.trafficlight.getNextSwitch(tls_id) - self.time_s
+
+    # ---- vehicles ----------------------------------------------------------------------------
+    def vehicle_ids(self) -> tuple[str, ...]:
+        return ls.vehicle.getIDList()
+
+    def read(self, ids: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Front-bumper x [m], speed [m/s] and fuel rate [mg/s] of ``ids``."""
+        n = len(ids)
+        x, v, f = np.empty(n), np.empty(n), np.empty(n)
+        gp, gs, gf = ls.vehicle.getPosition, ls.vehicle.getSpeed, ls.vehicle.getFuelConsumption
+        for i, vid in enumerate(ids):
+            x[i] = gp(vid)[0]
+            v[i] = gs(vid)
+            f[i] = gf(vid)
+        return x, v, f
+
+    def take_control(self, vid: str) -> None:
+        ls.vehicle.setSpeedMode(vid, SPEED_MODE_SAFETY_NET)
+
+    def set_speed(self, vid: str, speed_mps: float) -> None:
+        ls.vehicle.setSpeed(vid, speed_mps)
+
+    def release(self, vid: str) -> None:
+        """Hand the vehicle back to SUMO's car-following."""
+        ls.vehicle.setSpeed(vid, -1.0)

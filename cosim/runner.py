@@ -1,0 +1,131 @@
+"""One co-simulation run into a run folder, written atomically (complete or absent).
+
+``run_once`` builds the SUMO inputs, drives the loop, computes the metrics and writes everything into
+a temporary sibling folder that is renamed into place at the end. A complete folder whose
+``input_hash`` matches is reused instead of recomputed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import pandas as pd
+
+from cosim.config import Scenario
+from cosim.loop import add_power_demand, run_loop
+from cosim.metrics import summary, vehicle_metrics
+from cosim.plant import SumoPlant
+from cosim.planner.registry import controller_spec, make_controller
+from sumo_net.build import build
+
+MANIFEST = "manifest.json"
+
+
+@dataclass(frozen=True)
+class RunResult:
+    out_dir: Path
+    vehicles: pd.DataFrame
+    summary: dict
+    wall_s: float
+    reused: bool = False
+
+
+@lru_cache(maxsize=1)
+def code_hash() -> str:
+    """Hash of the package sources: a code change invalidates cached runs."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for base in (root, root.parent / "sumo_net"):
+        for p in sorted(base.rglob("*.py")):
+            h.update(p.relative_to(base.parent).as_posix().encode())
+            h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("cosim", "libsumo", "eclipse-sumo", "casadi", "numpy", "pandas"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "n/a"
+    return out
+
+
+def input_hash(sc: Scenario, controller: str, options: dict) -> str:
+    blob = json.dumps({"scenario": sc.digest(), "controller": controller, "options": options,
+                       "code": code_hash()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def load_run(out_dir: Path) -> RunResult:
+    m = json.loads((out_dir / MANIFEST).read_text())
+    return RunResult(out_dir, pd.read_csv(out_dir / "vehicles.csv"),
+                     json.loads((out_dir / "summary.json").read_text()), m["wall_s"], reused=True)
+
+
+def is_complete(out_dir: Path, ihash: str | None = None) -> bool:
+    try:
+        m = json.loads((Path(out_dir) / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return False
+    return bool(m.get("complete")) and (ihash is None or m.get("input_hash") == ihash)
+
+
+def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float | None = None,
+             reuse: bool = True, keep_sumo_outputs: bool = True) -> RunResult:
+    """Run ``controller`` on ``sc`` into ``out_dir`` and return its metrics."""
+    out_dir = Path(out_dir)
+    spec = controller_spec(controller, sc, glosa_range_m)
+    ihash = input_hash(sc, controller, spec.options)
+    if reuse and is_complete(out_dir, ihash):
+        return load_run(out_dir)
+    t_start = time.perf_counter()
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_dir.parent / f".{out_dir.name}.tmp-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        files, init = build(sc, tmp / "sumo")
+        ids = [f"v{i}" for i in range(sc.platoon.vehicles)]
+        order = {vid: i for i, vid in enumerate(ids)}
+        n_conn = sc.platoon.vehicles if sc.platoon.connected < 0 else sc.platoon.connected
+        connected = set(ids[:n_conn])
+        controllers = {vid: make_controller(controller, sc, i) for i, vid in enumerate(ids)
+                       if spec.commands_speed and vid in connected}
+        t_loop = time.perf_counter()
+        with SumoPlant(files, sc.sim.step_s, tmp, spec.sumo_options, write_outputs=keep_sumo_outputs) as plant:
+            res = run_loop(plant, sc, spec, controllers, order, connected)
+        loop_s = time.perf_counter() - t_loop
+        df = pd.DataFrame(res.columns)
+        add_power_demand(df, sc)
+        df.to_parquet(tmp / "steps.parquet", index=False)
+        veh = vehicle_metrics(df, sc, res.corridor, controller, res.collisions,
+                              dict(zip(ids, init.position_m)), dict(zip(ids, init.speed_mps)))
+        veh.to_csv(tmp / "vehicles.csv", index=False)
+        wall = time.perf_counter() - t_start
+        summ = summary(veh, sc, controller, {"controller_options": spec.options, "steps": res.steps,
+                                             "loop_s": loop_s, "controller_s": res.controller_s,
+                                             "wall_s": wall})
+        (tmp / "summary.json").write_text(json.dumps(summ, indent=2))
+        manifest = {"scenario": sc.to_dict(), "scenario_digest": sc.digest(), "controller": controller,
+                    "controller_options": spec.options, "seed": sc.seed, "versions": versions(),
+                    "code_hash": code_hash(), "input_hash": ihash, "wall_s": wall, "steps": res.steps,
+                    "connected": sorted(connected, key=order.__getitem__), "complete": True,
+                    "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        os.replace(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return RunResult(out_dir, veh, summ, wall)

@@ -1,0 +1,74 @@
+"""V2I (SPaT) and V2V views built from plant data: the inputs of eqs. 3-7.
+
+Pure functions of arrays and :class:`~cosim.plant.SignalProgram` objects read back from SUMO; no
+simulator import, so they are tested with hand-made data.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+
+from cosim.observation import GreenWindow, LeaderView, Observation, SignalView
+from cosim.plant import SignalProgram
+
+WINDOW_HORIZON_S = 400.0   # SPaT look-ahead carried in each observation [s]
+
+
+@dataclass(frozen=True)
+class Corridor:
+    """What the loop knows about the road: stop lines (ascending) and their programs."""
+
+    programs: tuple[SignalProgram, ...]
+    segment_end_m: float
+
+    @property
+    def stop_lines_m(self) -> list[float]:
+        return [p.stop_line_m for p in self.programs]
+
+    @classmethod
+    def from_programs(cls, programs: dict[str, SignalProgram], segment_end_m: float) -> "Corridor":
+        return cls(tuple(sorted(programs.values(), key=lambda p: p.stop_line_m)), segment_end_m)
+
+    def next_light(self, x_m: float) -> SignalProgram | None:
+        """The first light whose stop line the front bumper has not passed (x <= stop line)."""
+        lines = self.stop_lines_m
+        i = bisect.bisect_left(lines, x_m - 1e-9)
+        return self.programs[i] if i < len(lines) else None
+
+
+def signal_view(prog: SignalProgram, x_m: float, t_s: float, state: str, time_to_switch_s: float) -> SignalView:
+    """SPaT of ``prog`` seen from x at time t; ``state`` and switch time as read from SUMO."""
+    wins = tuple(GreenWindow(a, b) for a, b in prog.green_windows(t_s, WINDOW_HORIZON_S) if b > t_s)
+    return SignalView(prog.tls_id, prog.stop_line_m, max(prog.stop_line_m - x_m, 0.0), state,
+                      time_to_switch_s, wins)
+
+
+def leader_view(vid: str, gap_m: float, speed_mps: float, accel_mps2: float, connected: bool,
+                plan: tuple[float, tuple[float, ...], tuple[float, ...]] | None) -> LeaderView:
+    if plan is None or not connected:
+        return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected)
+    t0, pos, spd = plan
+    return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd)
+
+
+def power_demand_w(speed_mps, accel_mps2, mass_kg: float, frontal_area_m2: float, drag_coefficient: float,
+                   rolling_resistance: float, air_density_kgpm3: float, mass_factor: float,
+                   road_grade_rad: float = 0.0, g_mps2: float = 9.81):
+    """Eq. 11 in SI units [W]: v (delta M a + 1/2 rho C_d A v^2 + M g (mu cos(theta) + sin(theta))).
+
+    The paper's ``C_d A v^3 / 21.15`` is the km/h-and-kW textbook form; with v in m/s it would
+    underestimate aerodynamic power 12.96x (../shared/NOTES.md). Works on scalars and arrays."""
+    import numpy as np
+
+    aero = 0.5 * air_density_kgpm3 * drag_coefficient * frontal_area_m2 * speed_mps ** 2
+    grade = mass_kg * g_mps2 * (rolling_resistance * np.cos(road_grade_rad) + np.sin(road_grade_rad))
+    return speed_mps * (mass_factor * mass_kg * accel_mps2 + aero + grade)
+
+
+def make_observation(*, t_s: float, step_s: float, vid: str, index: int, x_m: float, v_mps: float,
+                     a_mps2: float, sc, signal: SignalView | None, leader: LeaderView | None) -> Observation:
+    veh, cor = sc.vehicle, sc.corridor
+    return Observation(t_s, step_s, vid, index, x_m, v_mps, a_mps2, veh.length_m, cor.speed_limit_mps,
+                       cor.min_speed_mps, veh.max_accel_mps2, veh.max_decel_mps2, sc.segment_end_m,
+                       signal, leader)

@@ -1,0 +1,201 @@
+"""Scenario -> SUMO input files: plain node/edge/tlLogic XML, real netconvert, routes, vTypes, sumocfg.
+
+The corridor is one straight lane along +x from ``-corridor.lead_in_m`` to the last stop line plus
+``corridor.runout_m``; light k (k = 1..N) is a traffic-light junction ``J{k}`` at x = k * spacing.
+Each light runs a static program: red ``red_s``, then green ``green_s - yellow_s``, then yellow
+``yellow_s`` (omitted when 0, as in the paper). ``offset`` = the time at which phase 0 (red) starts,
+so the state follows mod(t - offset, cycle); see ../shared/NOTES.md.
+
+All files are standard SUMO inputs and open in ``sumo-gui`` as they are.
+"""
+
+from __future__ import annotations
+
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from cosim.config import Scenario
+
+VTYPE_ID = "hev"
+
+
+class NetBuildError(RuntimeError):
+    """netconvert failed; the message keeps its command line and stderr."""
+
+
+@dataclass(frozen=True)
+class SumoFiles:
+    """Paths of the generated inputs (all inside one folder)."""
+
+    folder: Path
+    net: Path
+    routes: Path
+    vtypes: Path
+    config: Path
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """The platoon at t = 0: front-bumper x [m] and speed [m/s], front vehicle first."""
+
+    position_m: tuple[float, ...]
+    speed_mps: tuple[float, ...]
+
+
+def sumo_home() -> Path:
+    import sumo  # the eclipse-sumo wheel; no SUMO_HOME needed
+
+    return Path(sumo.SUMO_HOME)
+
+
+def sumo_binary(name: str) -> str:
+    return str(sumo_home() / "bin" / name)
+
+
+def initial_state(sc: Scenario) -> InitialState:
+    """Draw gaps ~ U(gap_m) and speeds ~ U(speed_mps) with the scenario's seed; front at x = 0."""
+    rng = np.random.default_rng([sc.seed, 0x5EED])
+    n = sc.platoon.vehicles
+    gaps = rng.uniform(*sc.platoon.gap_m, size=max(n - 1, 0))
+    speeds = rng.uniform(*sc.platoon.speed_mps, size=n)
+    pos = [0.0]
+    for g in gaps:
+        pos.append(pos[-1] - g - sc.vehicle.length_m)
+    return InitialState(tuple(float(p) for p in pos), tuple(float(v) for v in speeds))
+
+
+def phases(sc: Scenario) -> list[tuple[float, str]]:
+    """The (duration_s, state) list of one light: red, green, optional yellow."""
+    s = sc.signals
+    out = [(s.red_s, "r"), (s.green_s - s.yellow_s, "G")]
+    if s.yellow_s > 0:
+        out.append((s.yellow_s, "y"))
+    return out
+
+
+def _write(path: Path, text: str) -> None:
+    path.write_text(text, encoding="utf-8")
+
+
+def write_plain_xml(sc: Scenario, folder: Path) -> tuple[Path, Path, Path]:
+    """Node, edge and tlLogic files for netconvert."""
+    c = sc.corridor
+    xs = [-c.lead_in_m] + sc.light_positions_m() + [sc.segment_end_m + c.runout_m]
+    nodes = ['<nodes>']
+    for i, x in enumerate(xs):
+        if i == 0:
+            nodes.append(f'  <node id="start" x="{x:.2f}" y="0.00" type="priority"/>')
+        elif i == len(xs) - 1:
+            nodes.append(f'  <node id="end" x="{x:.2f}" y="0.00" type="priority"/>')
+        else:
+            nodes.append(f'  <node id="J{i}" x="{x:.2f}" y="0.00" type="traffic_light" tl="J{i}"/>')
+    nodes.append('</nodes>\n')
+    names = ["start"] + [f"J{k}" for k in range(1, c.signal_count + 1)] + ["end"]
+    edges = ['<edges>']
+    for i in range(len(names) - 1):
+        edges.append(f'  <edge id="E{i}" from="{names[i]}" to="{names[i + 1]}" numLanes="1" '
+                     f'speed="{c.speed_limit_mps:.3f}" priority="1"/>')
+    edges.append('</edges>\n')
+    tll = ['<tlLogics>']
+    for k, off in enumerate(sc.light_offsets_s(), start=1):
+        # SUMO's offset shifts the program so that phase 0 starts at t = offset (mod cycle).
+        tll.append(f'  <tlLogic id="J{k}" type="static" programID="cosim" offset="{off:.3f}">')
+        for dur, state in phases(sc):
+            tll.append(f'    <phase duration="{dur:.3f}" state="{state}"/>')
+        tll.append('  </tlLogic>')
+    tll.append('</tlLogics>\n')
+    paths = folder / "corridor.nod.xml", folder / "corridor.edg.xml", folder / "corridor.tll.xml"
+    for p, lines in zip(paths, (nodes, edges, tll)):
+        _write(p, "\n".join(lines))
+    return paths
+
+
+def run_netconvert(nod: Path, edg: Path, tll: Path, out: Path) -> None:
+    cmd = [sumo_binary("netconvert"), "--node-files", str(nod), "--edge-files", str(edg),
+           "--tllogic-files", str(tll), "--no-turnarounds", "true", "--junctions.corner-detail", "0",
+           "--offset.disable-normalization", "true", "--no-warnings", "true", "-o", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0 or not out.is_file():
+        raise NetBuildError(f"netconvert failed (exit {proc.returncode}): {' '.join(cmd)}\n{proc.stderr.strip()}")
+
+
+def write_vtypes(sc: Scenario, path: Path) -> None:
+    v = sc.vehicle
+    _write(path, f"""<additional>
+  <!-- Table II chassis; kinematics shared by every controller. sigma=0: deterministic Krauss. -->
+  <vType id="{VTYPE_ID}" length="{v.length_m:.3f}" minGap="{v.min_gap_m:.3f}" accel="{v.max_accel_mps2:.3f}"
+         decel="{v.max_decel_mps2:.3f}" emergencyDecel="{v.emergency_decel_mps2:.3f}" sigma="0" tau="{v.tau_s:.3f}"
+         maxSpeed="{sc.corridor.speed_limit_mps:.3f}" speedFactor="1" speedDev="0" mass="{v.mass_kg:.1f}"/>
+</additional>
+""")
+
+
+def write_routes(sc: Scenario, path: Path) -> InitialState:
+    init = initial_state(sc)
+    lead_in = sc.corridor.lead_in_m
+    route = " ".join(f"E{i}" for i in range(sc.corridor.signal_count + 1))
+    lines = ['<routes>', f'  <route id="corridor" edges="{route}"/>']
+    for i, (x, v) in enumerate(zip(init.position_m, init.speed_mps)):
+        lines.append(f'  <vehicle id="v{i}" type="{VTYPE_ID}" route="corridor" depart="0.00" '
+                     f'departPos="{x + lead_in:.3f}" departSpeed="{v:.3f}" departLane="0" '
+                     f'insertionChecks="none"/>')
+    lines.append('</routes>\n')
+    _write(path, "\n".join(lines))
+    return init
+
+
+def write_sumocfg(sc: Scenario, files: SumoFiles, fcd: str | None = "../fcd.xml",
+                  tripinfo: str | None = "../tripinfo.xml") -> None:
+    """A plain sumocfg that `sumo`/`sumo-gui -c` runs as it is (outputs relative to the config)."""
+    out = ""
+    if fcd:
+        out += f'    <fcd-output value={quoteattr(fcd)}/>\n    <fcd-output.acceleration value="true"/>\n'
+    if tripinfo:
+        out += f'    <tripinfo-output value={quoteattr(tripinfo)}/>\n'
+    _write(files.config, f"""<configuration>
+  <input>
+    <net-file value="{files.net.name}"/>
+    <route-files value="{files.routes.name}"/>
+    <additional-files value="{files.vtypes.name}"/>
+  </input>
+  <time>
+    <begin value="0"/>
+    <end value="{sc.sim.duration_s:g}"/>
+    <step-length value="{sc.sim.step_s:g}"/>
+  </time>
+  <output>
+{out}  </output>
+  <processing>
+    <time-to-teleport value="-1"/>
+    <collision.action value="warn"/>
+    <collision.check-junctions value="true"/>
+  </processing>
+  <random_number>
+    <seed value="{sc.seed}"/>
+  </random_number>
+  <emissions>
+    <device.emissions.probability value="1"/>
+  </emissions>
+  <report>
+    <no-step-log value="true"/>
+    <duration-log.disable value="true"/>
+  </report>
+</configuration>
+""")
+
+
+def build(sc: Scenario, folder: Path) -> tuple[SumoFiles, InitialState]:
+    """Write every SUMO input for ``sc`` into ``folder`` (created) and run netconvert."""
+    folder.mkdir(parents=True, exist_ok=True)
+    files = SumoFiles(folder, folder / "net.net.xml", folder / "routes.rou.xml", folder / "vtypes.add.xml",
+                      folder / "run.sumocfg")
+    nod, edg, tll = write_plain_xml(sc, folder)
+    run_netconvert(nod, edg, tll, files.net)
+    write_vtypes(sc, files.vtypes)
+    init = write_routes(sc, files.routes)
+    write_sumocfg(sc, files)
+    return files, init

@@ -198,8 +198,10 @@ def _allowed(meta: dict, ftype: Any) -> str:
 
 
 def _check_scalar(value: Any, ftype: Any, meta: dict, where: str) -> Any:
+    raw = value
+
     def bad(why: str = "") -> ScenarioError:
-        return ScenarioError(f"{where} = {value!r}{why}: allowed {_allowed(meta, ftype)}")
+        return ScenarioError(f"{where} = {raw!r}{why}: allowed {_allowed(meta, ftype)}")
 
     if ftype is bool:
         if not isinstance(value, bool):

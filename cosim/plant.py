@@ -12,6 +12,8 @@ position at label t is past a stop line crossed it under the signal state read a
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,11 +55,11 @@ class SignalProgram:
         """Green intervals [start, end) overlapping [t_s, t_s + horizon_s], ascending [s]."""
         out = []
         c = self.cycle_s
-        base = self.phase0_start_s + np.floor((t_s - self.phase0_start_s) / c) * c
+        base = self.phase0_start_s + math.floor((t_s - self.phase0_start_s) / c) * c
         while base <= t_s + horizon_s:
             acc = base
             for dur, st in zip(self.durations_s, self.states):
-                if st == "g" and acc + dur > t_s:
+                if st == "g" and acc + dur > t_s and acc <= t_s + horizon_s:
                     if out and abs(out[-1][1] - acc) < 1e-9:
                         out[-1] = (out[-1][0], acc + dur)
                     else:
@@ -90,7 +92,8 @@ class SumoPlant:
             cmd += ["--fcd-output", str(self.out_dir / "fcd.xml"), "--fcd-output.acceleration", "true",
                     "--tripinfo-output", str(self.out_dir / "tripinfo.xml")]
         else:
-            cmd += ["--fcd-output", "", "--tripinfo-output", ""]
+            # Replace the config's outputs by nothing: a throwaway tripinfo and no fcd.
+            cmd += ["--fcd-output", os.devnull, "--tripinfo-output", os.devnull]
         ls.start(cmd + list(self.extra_options))
         self._open = True
         self.tls_ids: tuple[str, ...] = tuple(ls.trafficlight.getIDList())

@@ -15,7 +15,7 @@ import numpy as np
 from cosim.config import Scenario
 from cosim.observation import Command, ControllerSpec
 from cosim.plant import OVERRIDE_TOL_MPS, SumoPlant
-from cosim.v2x import Corridor, leader_view, make_observation, power_demand_w, signal_view
+from cosim.v2x import Corridor, green_windows, leader_view, make_observation, power_demand_w, signal_view
 
 LOG_COLUMNS = ("time_s", "vehicle_id", "index", "x_m", "speed_mps", "accel_mps2", "command_mps", "gap_m",
                "leader_id", "tls_id", "signal_state", "signal_distance_m", "fuel_sumo_mg",
@@ -67,8 +67,8 @@ def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, controllers: 
             prog = corridor.next_light(float(x[j]))
             if prog is not None:
                 if prog.tls_id not in sig_cache:
-                    sig_cache[prog.tls_id] = plant.signal_state(prog.tls_id)
-                state, tts = sig_cache[prog.tls_id]
+                    sig_cache[prog.tls_id] = plant.signal_state(prog.tls_id) + (None,)
+                state, tts, wins = sig_cache[prog.tls_id]
             if j > 0:
                 lid = ids[j - 1]
                 gap = float(x[j - 1] - length - x[j])
@@ -80,7 +80,12 @@ def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, controllers: 
                 if vid not in taken:
                     plant.take_control(vid)
                     taken.add(vid)
-                sview = signal_view(prog, float(x[j]), t, state, tts) if prog is not None else None
+                sview = None
+                if prog is not None:
+                    if wins is None:
+                        wins = green_windows(prog, t)
+                        sig_cache[prog.tls_id] = (state, tts, wins)
+                    sview = signal_view(prog, float(x[j]), state, tts, wins)
                 lview = None
                 if j > 0:
                     lv = float(v[j - 1])

@@ -37,11 +37,16 @@ class Corridor:
         return self.programs[i] if i < len(lines) else None
 
 
-def signal_view(prog: SignalProgram, x_m: float, t_s: float, state: str, time_to_switch_s: float) -> SignalView:
-    """SPaT of ``prog`` seen from x at time t; ``state`` and switch time as read from SUMO."""
-    wins = tuple(GreenWindow(a, b) for a, b in prog.green_windows(t_s, WINDOW_HORIZON_S) if b > t_s)
+def green_windows(prog: SignalProgram, t_s: float) -> tuple[GreenWindow, ...]:
+    """The current (if green) and coming green windows of ``prog`` within the SPaT look-ahead."""
+    return tuple(GreenWindow(a, b) for a, b in prog.green_windows(t_s, WINDOW_HORIZON_S) if b > t_s)
+
+
+def signal_view(prog: SignalProgram, x_m: float, state: str, time_to_switch_s: float,
+                windows: tuple[GreenWindow, ...]) -> SignalView:
+    """SPaT of ``prog`` seen from x; ``state`` and switch time as read from SUMO this step."""
     return SignalView(prog.tls_id, prog.stop_line_m, max(prog.stop_line_m - x_m, 0.0), state,
-                      time_to_switch_s, wins)
+                      time_to_switch_s, windows)
 
 
 def leader_view(vid: str, gap_m: float, speed_mps: float, accel_mps2: float, connected: bool,

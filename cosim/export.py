@@ -1,0 +1,263 @@
+"""`cosim export RUN_DIR DEST` and `cosim replay RUN_DIR`: a run as a self-contained SUMO folder.
+
+The export holds what SUMO ran (``net.net.xml``, ``routes.rou.xml``, ``vtypes.add.xml``), SUMO's own
+trajectory record of the run (``fcd.xml``), and two configurations:
+
+``run.sumocfg``
+    plain SUMO with the run's routes. For the ``sumo`` and ``glosa`` controllers this *is* the run
+    (glosa's device options are included); for ``ccc``/``mpc`` the speeds came from cosim, so plain
+    SUMO drives its own Krauss model instead. Use ``replay.sumocfg`` to see what cosim did.
+``replay.sumocfg``
+    the recorded trajectories through SUMO's fcd-replay device (``device.fcd-replay.files``), the
+    vTypes as an additional file, ``insertion-checks none``, and no routes. ``route-steps`` covers the
+    whole run so that the device builds each vehicle's route from the whole file at once (with the
+    default 200 s it extends routes late and SUMO warns "no connection to the next edge").
+
+Time labels: the device moves each vehicle to its recorded fcd position at the start of a step, so
+after a ``simulationStep()`` that moved SUMO's clock to T the positions are the recorded ones at fcd
+label T - step — exactly the label convention of :mod:`cosim.plant` (steps.parquet ``time_s``).
+Expected noise: SUMO warns about emergency braking in the departure step (the device resets the
+speed), and the fcd file carries positions to 0.01 m.
+
+Only this module (besides cosim.plant) talks to SUMO: through ``traci`` and the ``sumo``/``sumo-gui``
+binaries, since libsumo cannot drive a GUI. The CLI handlers are the only code here that prints.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+REPLAY_CFG = "replay.sumocfg"
+PLAIN_CFG = "run.sumocfg"
+GUI_SETTINGS = "gui-settings.xml"
+COPIED = {"net.net.xml": "sumo/net.net.xml", "routes.rou.xml": "sumo/routes.rou.xml",
+          "vtypes.add.xml": "sumo/vtypes.add.xml", "fcd.xml": "fcd.xml"}
+
+
+class ExportError(ValueError):
+    """A run folder that cannot be exported; the message says what is missing."""
+
+
+# ---- export -------------------------------------------------------------------------------------
+def _manifest(run_dir: Path) -> dict:
+    try:
+        m = json.loads((run_dir / "manifest.json").read_text())
+    except (OSError, ValueError):
+        raise ExportError(f"{run_dir}: not a complete run folder (no readable manifest.json)") from None
+    if not m.get("complete"):
+        raise ExportError(f"{run_dir}: run folder is not complete")
+    for src in COPIED.values():
+        if not (run_dir / src).is_file():
+            raise ExportError(f"{run_dir}: missing {src} (was the run made with keep_sumo_outputs=False?)")
+    return m
+
+
+def write_replay_cfg(dest: Path, step_s: float, end_s: float) -> Path:
+    """The fcd-replay configuration (see module docstring) [step_s, end_s in s]."""
+    route_steps = max(200.0, float(int(end_s) + 1))
+    path = dest / REPLAY_CFG
+    path.write_text(f"""<configuration>
+  <!-- Replays the recorded trajectories of fcd.xml (SUMO fcd-replay device); no routes needed. -->
+  <input>
+    <net-file value="net.net.xml"/>
+    <additional-files value="vtypes.add.xml"/>
+    <device.fcd-replay.files value="fcd.xml"/>
+  </input>
+  <time>
+    <begin value="0"/>
+    <end value="{end_s:g}"/>
+    <step-length value="{step_s:g}"/>
+  </time>
+  <processing>
+    <insertion-checks value="none"/>
+    <time-to-teleport value="-1"/>
+    <route-steps value="{route_steps:g}"/>
+  </processing>
+  <report>
+    <no-step-log value="true"/>
+    <duration-log.disable value="true"/>
+  </report>
+</configuration>
+""")
+    return path
+
+
+def _write_gui_settings(dest: Path) -> Path:
+    path = dest / GUI_SETTINGS
+    path.write_text("""<viewsettings>
+  <!-- sumo-gui: 50 ms per step, vehicles labelled by id, real-world scheme. -->
+  <delay value="50"/>
+  <scheme name="real world"/>
+  <viewport zoom="400" x="0" y="0"/>
+</viewsettings>
+""")
+    return path
+
+
+def _add_options(cfg: Path, options: dict[str, str]) -> None:
+    if not options:
+        return
+    lines = "".join(f"    <{k} value={quoteattr(v)}/>\n" for k, v in options.items())
+    text = cfg.read_text().replace("</configuration>", f"  <controller>\n{lines}  </controller>\n</configuration>")
+    cfg.write_text(text)
+
+
+def export_run(run_dir: Path, dest: Path) -> Path:
+    """Write the self-contained SUMO folder of ``run_dir`` into ``dest`` (created); return ``dest``."""
+    from cosim.config import from_dict
+    from sumo_net.build import SumoFiles, write_sumocfg
+
+    run_dir, dest = Path(run_dir), Path(dest)
+    m = _manifest(run_dir)
+    sc = from_dict(m["scenario"], f"{run_dir}/manifest.json")
+    dest.mkdir(parents=True, exist_ok=True)
+    for name, src in COPIED.items():
+        shutil.copyfile(run_dir / src, dest / name)
+    files = SumoFiles(dest, dest / "net.net.xml", dest / "routes.rou.xml", dest / "vtypes.add.xml", dest / PLAIN_CFG)
+    write_sumocfg(sc, files, fcd=None, tripinfo=None)
+    if m["controller"] == "glosa":
+        opts = {"device.glosa.probability": "1", "device.glosa.range": f"{m['controller_options']['range_m']:g}"}
+        if sc.glosa.ignore_cfmodel:
+            opts["device.glosa.ignore-cfmodel"] = "true"
+        _add_options(files.config, opts)
+    write_replay_cfg(dest, sc.sim.step_s, sc.sim.duration_s)
+    _write_gui_settings(dest)
+    (dest / "README.txt").write_text(
+        f"Run {run_dir.name}: scenario {sc.name}, controller {m['controller']}, seed {m['seed']}.\n"
+        f"  sumo-gui -c {REPLAY_CFG} --gui-settings-file {GUI_SETTINGS}   replay what cosim recorded\n"
+        f"  sumo-gui -c {PLAIN_CFG}                                        plain SUMO on the same inputs"
+        + (" (= this run)\n" if m["controller"] in ("sumo", "glosa") else
+           " (SUMO's Krauss driver, not the cosim controller)\n"))
+    return dest
+
+
+# ---- running it ---------------------------------------------------------------------------------
+def _connect(cmd: list[str], label: str):
+    """Start ``cmd`` (a sumo or sumo-gui command line) on a free port and return its traci connection.
+
+    traci.start would wait a fixed 1 s before its first retry; polling every 20 ms saves that. traci
+    prints every failed attempt, so its chatter is swallowed here."""
+    import contextlib
+    import io
+    import subprocess
+
+    import traci
+    from sumolib.miscutils import getFreeSocketPort
+
+    port = getFreeSocketPort()
+    proc = subprocess.Popen([*cmd, "--remote-port", str(port)], stdout=subprocess.DEVNULL)
+    with contextlib.redirect_stdout(io.StringIO()):
+        return traci.connect(port, numRetries=500, proc=proc, waitBetweenRetries=0.02, label=label)
+
+
+def replay_positions(export_dir: Path, binary: str = "sumo", extra: tuple[str, ...] = ()):
+    """Run ``replay.sumocfg`` headless through traci and return a DataFrame of every vehicle's
+    front-bumper position per step: time_s (label, as steps.parquet), vehicle_id, x_m, y_m [m]."""
+    import pandas as pd
+    import traci
+
+    from sumo_net.build import sumo_binary
+
+    cmd = [sumo_binary(binary), "-c", str(Path(export_dir) / REPLAY_CFG), "--no-warnings", "true", *extra]
+    conn = _connect(cmd, f"replay-{os.getpid()}-{id(cmd)}")
+    rows: list[tuple[float, str, float, float]] = []
+    try:
+        dt = conn.simulation.getDeltaT()
+        while conn.simulation.getMinExpectedNumber() > 0:
+            conn.simulationStep()
+            t = conn.simulation.getTime() - dt
+            for vid in conn.vehicle.getIDList():
+                x, y = conn.vehicle.getPosition(vid)
+                rows.append((t, vid, x, y))
+    finally:
+        conn.close()
+    return pd.DataFrame(rows, columns=["time_s", "vehicle_id", "x_m", "y_m"])
+
+
+def replay_deviation(run_dir: Path, export_dir: Path) -> dict:
+    """Compare a headless replay with the run's steps.parquet: max |dx| [m] and how many recorded
+    (time, vehicle) rows the replay reproduced."""
+    import pandas as pd
+
+    rec = pd.read_parquet(Path(run_dir) / "steps.parquet", columns=["time_s", "vehicle_id", "x_m"])
+    rep = replay_positions(export_dir)
+    rec["t"] = (rec.time_s * 1000).round().astype("int64")
+    rep["t"] = (rep.time_s * 1000).round().astype("int64")
+    merged = rec.merge(rep, on=["t", "vehicle_id"], how="left", suffixes=("_rec", "_rep"))
+    err = (merged.x_m_rep - merged.x_m_rec).abs()
+    return {"recorded_rows": int(len(rec)), "replayed_rows": int(merged.x_m_rep.notna().sum()),
+            "max_abs_dx_m": float(err.max()) if err.notna().any() else float("nan")}
+
+
+def open_gui(export_dir: Path) -> None:
+    """Open the replay in sumo-gui through traci and step it to the end (or until the window closes)."""
+    import traci
+
+    from sumo_net.build import sumo_binary
+
+    cmd = [sumo_binary("sumo-gui"), "-c", str(export_dir / REPLAY_CFG), "--gui-settings-file",
+           str(export_dir / GUI_SETTINGS), "--start"]
+    conn = _connect(cmd, f"gui-{os.getpid()}")
+    try:
+        while conn.simulation.getMinExpectedNumber() > 0:
+            conn.simulationStep()
+    except traci.exceptions.FatalTraCIError:
+        return                       # the user closed the window
+    finally:
+        try:
+            conn.close()
+        except Exception:            # already gone with the window
+            pass
+
+
+# ---- CLI ----------------------------------------------------------------------------------------
+def _cmd_export(args) -> int:
+    try:
+        dest = export_run(Path(args.run_dir), Path(args.dest))
+    except ExportError as exc:
+        print(f"cosim export: error: {exc}")
+        return 2
+    print(f"wrote {dest}: sumo-gui -c {dest / REPLAY_CFG}  (replay)  |  sumo-gui -c {dest / PLAIN_CFG}  (plain)")
+    return 0
+
+
+def _cmd_replay(args) -> int:
+    run_dir = Path(args.run_dir)
+    dest = Path(args.dest) if args.dest else run_dir / "export"
+    try:
+        export_run(run_dir, dest)
+    except ExportError as exc:
+        print(f"cosim replay: error: {exc}")
+        return 2
+    if args.headless:
+        dev = replay_deviation(run_dir, dest)
+        ok = dev["replayed_rows"] == dev["recorded_rows"] and dev["max_abs_dx_m"] <= 0.05
+        print(f"headless replay of {run_dir}: {dev['replayed_rows']}/{dev['recorded_rows']} recorded positions "
+              f"reproduced, max |dx| = {dev['max_abs_dx_m']:.4f} m -> {'OK' if ok else 'MISMATCH'}")
+        return 0 if ok else 1
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        print(f"cosim replay: no display (DISPLAY is not set), so sumo-gui cannot open here.\n"
+              f"  The replay folder is ready: {dest}\n"
+              f"  On a machine with a display: sumo-gui -c {dest / REPLAY_CFG}\n"
+              f"  To check the replay headless: cosim replay {run_dir} --headless")
+        return 2
+    open_gui(dest)
+    return 0
+
+
+def register(subparsers) -> None:
+    e = subparsers.add_parser("export", help="write a run as a self-contained SUMO folder (net, routes, "
+                                             "vTypes, run.sumocfg, replay.sumocfg)")
+    e.add_argument("run_dir", help="a run folder (runs/<scenario>/<controller>-seed<k>)")
+    e.add_argument("dest", help="folder to write (created)")
+    e.set_defaults(func=_cmd_export)
+    r = subparsers.add_parser("replay", help="replay a run in sumo-gui (via traci and SUMO's fcd-replay device)")
+    r.add_argument("run_dir", help="a run folder")
+    r.add_argument("--dest", help="where to export first (default RUN_DIR/export)")
+    r.add_argument("--headless", action="store_true",
+                   help="replay with `sumo` instead and check every recorded position (within 0.05 m)")
+    r.set_defaults(func=_cmd_replay)

@@ -1,0 +1,159 @@
+"""``cosim sweep FILE`` and ``cosim sweep-report FILE``: the CLI layer (progress bar, summary table).
+
+Light at import time: argparse only; the sweep machinery is imported inside the handlers.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    s = subparsers.add_parser("sweep", help="run a parameter sweep (every core, or a Dask cluster)",
+                              description="Run every point of a sweep file; finished points are skipped on a "
+                                          "restart. See cosim/sweep/spec.py for the file format.")
+    s.add_argument("file", help="sweep TOML file (scenarios/sweeps/*.toml)")
+    where = s.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                       help="run on this Dask scheduler; 'local' starts a LocalCluster on 127.0.0.1")
+    where.add_argument("--scheduler-file", metavar="F", help="run on the Dask scheduler described by this file")
+    s.add_argument("--workers", type=int, help="local worker processes (default: one per core); with "
+                                               "--scheduler local, the cluster's worker processes")
+    s.add_argument("--keep", choices=("runs", "metrics"), default="runs",
+                   help="keep each point's run folder (runs, default) or only its metrics row (metrics)")
+    s.add_argument("--out", help="output folder (default: the sweep's out, else runs/sweeps/<name>)")
+    s.add_argument("--dry-run", action="store_true", help="validate and list the points, run nothing")
+    s.set_defaults(func=_cmd_sweep)
+    r = subparsers.add_parser("sweep-report", help="plot a sweep's metrics against its swept key")
+    r.add_argument("file", help="sweep TOML file")
+    r.add_argument("--out", help="the sweep's output folder (default as for `cosim sweep`)")
+    r.add_argument("--x", help="swept key on the x axis (default: the sweep's report.x)")
+    r.add_argument("--metric", action="append", help="metric to plot (repeatable; default: report.metrics)")
+    r.set_defaults(func=_cmd_report)
+
+
+def _error(cmd: str, exc: Exception) -> int:
+    import sys
+
+    print(f"cosim {cmd}: error: {exc}", file=sys.stderr)
+    return 2
+
+
+def _console():
+    """A rich console; wide when the output is a file or pipe (logs of `make sweep`)."""
+    from rich.console import Console
+
+    con = Console()
+    return con if con.is_terminal else Console(width=160)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
+
+    from cosim.config import ScenarioError
+    from cosim.sweep.execute import run_sweep
+    from cosim.sweep.spec import load_sweep
+
+    con = _console()
+    try:
+        spec = load_sweep(args.file)
+    except ScenarioError as exc:
+        return _error("sweep", exc)
+    out_dir = Path(args.out) if args.out else spec.out_dir
+    con.print(f"[bold]{spec.name}[/]: {len(spec.points)} points = "
+              f"{len(spec.points) // (len(spec.seeds) * len(spec.controllers))} settings x "
+              f"{len(spec.controllers)} controllers ({', '.join(c.label for c in spec.controllers)}) x "
+              f"{len(spec.seeds)} seeds -> {out_dir}")
+    if args.dry_run:
+        for p in spec.points:
+            con.print(f"  {p.point_id}  {p.controller.label:>10}  seed {p.seed:<4} "
+                      + ", ".join(f"{k}={v}" for k, v in p.values), markup=False, highlight=False)
+        return 0
+
+    progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                        TextColumn("[red]{task.fields[failed]} failed"), TimeElapsedColumn(),
+                        TextColumn("ETA"), TimeRemainingColumn(), console=con, transient=False)
+    state: dict = {}
+
+    def on_event(kind: str, info: dict) -> None:
+        if kind == "plan":
+            con.print(f"{info['skipped']} finished earlier (skipped), {info['pending']} to run on "
+                      f"{info['workers']} worker(s) [{info['engine']}]")
+            state["task"] = progress.add_task("points", total=info["pending"], failed=0,
+                                              visible=info["pending"] > 0)
+        elif kind == "point":
+            state["failed"] = state.get("failed", 0) + (info["status"] != "done")
+            progress.update(state["task"], advance=1, failed=state["failed"])
+
+    try:
+        with progress:
+            outcome = run_sweep(spec, out_dir, workers=args.workers, keep=args.keep, scheduler=args.scheduler,
+                                scheduler_file=args.scheduler_file, on_event=on_event)
+    except ScenarioError as exc:
+        return _error("sweep", exc)
+    _print_summary(con, spec, outcome)
+    return 0 if outcome.failed == 0 else 1
+
+
+def _print_summary(con, spec, outcome) -> None:
+    import pandas as pd
+    from rich import box
+    from rich.markup import escape
+    from rich.table import Table
+
+    for w in outcome.warnings:
+        con.print(f"[yellow]warning:[/] {w}")
+    df = pd.read_parquet(outcome.table)
+    ok = df[df["status"] == "done"]
+    keys = list(spec.swept_keys)
+    tab = Table(title=f"{spec.name}: means over {len(spec.seeds)} seed(s)", box=box.SIMPLE_HEAD, pad_edge=False)
+    cols = (("mean_travel_time_s", "travel[s]", "{:.1f}"), ("lb_travel_time_s", "bound[s]", "{:.1f}"),
+            ("mean_fuel_sumo_g", "fuel[g]", "{:.1f}"), ("mean_stops", "stops", "{:.2f}"),
+            ("min_gap_m", "gap[m]", "{:.2f}"), ("total_solver_failures", "solv.fail", "{:.0f}"),
+            ("wall_s", "wall[s]", "{:.2f}"))
+    tab.add_column("controller", no_wrap=True, min_width=10)
+    for k in keys:
+        tab.add_column(k.split(".")[-1], justify="right", min_width=len(k.split(".")[-1]))
+    for _, head, _ in cols:
+        tab.add_column(escape(head), justify="right", no_wrap=True, min_width=len(head))
+    if len(ok):
+        order = {c.label: i for i, c in enumerate(spec.controllers)}
+        frame = ok.assign(**{k: ok[k].map(repr) for k in keys}) if keys else ok
+        agg = frame.groupby(["controller", *keys], sort=False)[[c for c, _, _ in cols]].mean()
+        rows = sorted(agg.iterrows(), key=lambda kv: (order.get(kv[0][0], 99), kv[0][1:]))
+        for idx, r in rows:
+            tab.add_row(*map(str, idx), *["-" if pd.isna(r[c]) else f.format(r[c]) for c, _, f in cols])
+        con.print(tab)
+    failed_total = int((df["status"] == "failed").sum())
+    ran = outcome.done + outcome.failed
+    timing = (f" in {outcome.elapsed_s:.1f} s on {outcome.workers} worker(s); time outside runs "
+              f"{100 * outcome.overhead_share:.1f} %") if ran else ""
+    colour = "red" if outcome.failed else "green"
+    con.print(f"[bold]done {outcome.done}[/], skipped {outcome.skipped} (finished earlier), "
+              f"[{colour}]failed {outcome.failed}[/] of {outcome.total} points{timing}")
+    for pid, label, err in outcome.failures[:10]:
+        con.print(f"  [red]failed[/] {pid} {label}: {err[:300]}", highlight=False)
+    if len(outcome.failures) > 10:
+        con.print(f"  ... and {len(outcome.failures) - 10} more (see the error column of the table)")
+    if failed_total and not outcome.failures:
+        con.print(f"{failed_total} points are recorded as failed")
+    con.print(f"table: {outcome.table} (+ .csv)")
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from cosim.config import ScenarioError
+    from cosim.sweep.plots import sweep_report
+    from cosim.sweep.spec import load_sweep
+
+    con = _console()
+    try:
+        spec = load_sweep(args.file)
+        out_dir = Path(args.out) if args.out else spec.out_dir
+        files = sweep_report(spec, out_dir, x=args.x, metrics=args.metric)
+    except ScenarioError as exc:
+        return _error("sweep-report", exc)
+    for f in files:
+        con.print(f"wrote {f}")
+    return 0

@@ -1,0 +1,120 @@
+"""``cosim sweep-report``: each metric against the swept key, one line per controller, with seed spread.
+
+Lines are means over seeds; the shaded band spans the seeds' min..max. Swept keys that do not follow
+from the x key (e.g. an independent second grid axis) split the figures into facets, one file set per
+combination. Figures are sized for one paper column (3.4 in wide, 8 pt text) and written as PNG
+(300 dpi) and PDF into ``OUT/report/``. Uses matplotlib's object API (no pyplot, no global state).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+from cosim.sweep.results import METRIC_COLUMNS, build_table, write_table
+from cosim.sweep.spec import SweepError, SweepSpec
+
+COLUMN_WIDTH_IN = 3.4
+LABELS = {"mean_travel_time_s": "mean travel time [s]", "mean_exit_time_s": "mean exit time [s]",
+          "mean_fuel_sumo_g": "mean fuel, HBEFA4 [g]", "mean_fuel_trip_g": "mean trip fuel, HBEFA4 [g]",
+          "mean_stops": "stops per vehicle", "total_stops": "stops (platoon)", "min_gap_m": "min gap [m]",
+          "min_time_gap_s": "min time gap [s]", "mean_excess_travel_time_s": "travel time above bound [s]",
+          "mean_stopped_time_s": "stopped time per vehicle [s]", "total_solver_failures": "solver failures",
+          "wall_s": "wall time per run [s]", "mean_max_decel_mps2": "max deceleration [m/s$^2$]"}
+UNITS = (("_mps2", "m/s$^2$"), ("_mps", "m/s"), ("_kw", "kW"), ("_w", "W"), ("_kg", "kg"), ("_m", "m"),
+         ("_s", "s"), ("_g", "g"))
+MARKERS = "osD^vP*X"
+
+
+def axis_label(key: str) -> str:
+    """``signals.green_s`` -> ``signals.green [s]`` (unit from the name's suffix)."""
+    for suffix, unit in UNITS:
+        if key.endswith(suffix):
+            return f"{key[: -len(suffix)]} [{unit}]"
+    return key
+
+
+def _facets(df, x: str, keys: tuple[str, ...]) -> list[str]:
+    """Swept keys other than ``x`` that are not a function of ``x`` (they split the plots)."""
+    out = []
+    for k in keys:
+        if k == x:
+            continue
+        col = df[k].map(repr)
+        if col.groupby(df[x].map(repr)).nunique().max() > 1:
+            out.append(k)
+    return out
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", text).strip("_")
+
+
+def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
+                 metrics: list[str] | None = None) -> list[Path]:
+    """Draw the report of ``spec`` from the point files in ``out_dir``; return the files written."""
+    out_dir = Path(out_dir)
+    x = x or spec.report_x
+    if x not in spec.swept_keys:
+        raise SweepError(f"{spec.path}: --x {x!r}: allowed one of the swept keys {', '.join(spec.swept_keys)}")
+    metrics = list(metrics or spec.report_metrics)
+    for m in metrics:
+        if m not in METRIC_COLUMNS:
+            raise SweepError(f"--metric {m!r}: allowed {', '.join(METRIC_COLUMNS)}")
+    df = build_table(spec, out_dir)
+    write_table(df, out_dir)
+    ok = df[df["status"] == "done"].copy()
+    if ok.empty:
+        raise SweepError(f"{out_dir}: no finished points of {spec.path}: run `cosim sweep {spec.path}` first")
+    if not all(isinstance(v, (int, float)) for v in ok[x]):
+        raise SweepError(f"{spec.path}: swept key {x!r} is not numeric: allowed a numeric key on the x axis")
+    facet_keys = _facets(ok, x, spec.swept_keys)
+    groups = ok.groupby([ok[k].map(repr) for k in facet_keys], sort=True) if facet_keys else [((), ok)]
+    report = out_dir / "report"
+    report.mkdir(parents=True, exist_ok=True)
+    order = [c.label for c in spec.controllers]
+    files = []
+    for key, sub in groups:
+        key = key if isinstance(key, tuple) else (key,)
+        tag = "_".join(f"{k.split('.')[-1]}={v}" for k, v in zip(facet_keys, key))
+        for m in metrics:
+            stem = _slug(f"{m}_vs_{x.split('.')[-1]}" + (f"_{tag}" if tag else ""))
+            fig = _figure(sub, x, m, order, title=", ".join(f"{k}={v}" for k, v in zip(facet_keys, key)))
+            for ext in ("png", "pdf"):
+                path = report / f"{stem}.{ext}"
+                fig.savefig(path, dpi=300)
+                files.append(path)
+    return files
+
+
+def _figure(df, x: str, metric: str, order: list[str], title: str = ""):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(COLUMN_WIDTH_IN, 2.5), layout="constrained")
+    ax = fig.add_subplot()
+    n_seeds = int(df["seed"].nunique())
+    for i, ctrl in enumerate(c for c in order if c in set(df["controller"])):
+        g = df[df["controller"] == ctrl].groupby(x)[metric]
+        stats = g.agg(["mean", "min", "max"]).sort_index()
+        if stats["mean"].isna().all():
+            continue
+        xs = stats.index.to_numpy(dtype=float)
+        line, = ax.plot(xs, stats["mean"], marker=MARKERS[i % len(MARKERS)], ms=3.5, lw=1.2, label=ctrl)
+        if n_seeds > 1:
+            ax.fill_between(xs, stats["min"], stats["max"], color=line.get_color(), alpha=0.18, lw=0)
+    if metric == "mean_travel_time_s" and "mean_travel_time_lb_s" in df:
+        lb = df.groupby(x)["mean_travel_time_lb_s"].mean().sort_index()
+        if lb.notna().any():
+            ax.plot(lb.index.to_numpy(dtype=float), lb, "k--", lw=1.0, label="lower bound")
+    ax.set_xlabel(axis_label(x), fontsize=8)
+    ax.set_ylabel(LABELS.get(metric, axis_label(metric)), fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(True, lw=0.4, alpha=0.5)
+    if title:
+        ax.set_title(title, fontsize=8)
+    spread = f"band: min-max over {n_seeds} seeds" if n_seeds > 1 else "1 seed"
+    ax.legend(fontsize=6.5, frameon=False, ncol=2, title=spread, title_fontsize=6.5)
+    if not math.isfinite(float(df[metric].max() if len(df) else math.nan)):
+        ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", fontsize=8)
+    return fig

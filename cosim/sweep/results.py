@@ -1,0 +1,119 @@
+"""Per-point metrics rows and the sweep's tidy table (one row per point).
+
+A point's row (``OUT/points/<id>.json``) holds its identity (point id, controller, seed, every swept
+key), its status and error text, and the run's metrics. The metrics are platoon means over vehicles
+(from the run's ``vehicles.csv`` / ``summary.json``) unless named ``total_`` (sums), ``min_``/``max_``
+(extremes over the platoon) or ``lb_`` (the front vehicle's lower bound, cosim.bound):
+
+- ``mean_travel_time_s`` / ``mean_exit_time_s`` / ``max_exit_time_s`` [s]; ``lb_travel_time_s``,
+  ``lb_exit_time_s`` [s] (front vehicle) and ``mean_travel_time_lb_s`` (mean of every vehicle's bound);
+  ``mean_excess_travel_time_s`` = mean travel time - mean bound [s];
+- ``mean_fuel_sumo_g`` (HBEFA4 fuel inside the measured segment), ``mean_fuel_trip_g`` (whole trip) [g];
+- ``mean_stops``, ``total_stops``, ``mean_stopped_time_s`` [s];
+- ``min_gap_m`` [m], ``min_time_gap_s`` [s], ``mean_max_decel_mps2`` [m/s^2];
+- ``total_red_light_violations``, ``total_collisions``, ``total_overrides``, ``completed_vehicles``;
+- ``total_solver_failures``, ``solve_ms_p50``, ``solve_ms_p95`` [ms] (NaN for controllers without a solver);
+- ``steps``, ``wall_s`` (the run, [s]) and ``worker_s`` (the run plus the worker's bookkeeping, [s]).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+SUMMARY_KEYS = ("mean_travel_time_s", "mean_exit_time_s", "max_exit_time_s", "mean_fuel_sumo_g", "mean_stops",
+                "total_stops", "mean_stopped_time_s", "mean_max_decel_mps2", "min_gap_m", "min_time_gap_s",
+                "total_red_light_violations", "total_collisions", "total_overrides", "completed_vehicles",
+                "total_solver_failures", "solve_ms_p50", "solve_ms_p95", "steps")
+METRIC_COLUMNS = SUMMARY_KEYS + ("lb_travel_time_s", "lb_exit_time_s", "mean_travel_time_lb_s",
+                                 "mean_excess_travel_time_s", "mean_fuel_trip_g", "vehicles", "wall_s", "worker_s")
+ID_COLUMNS = ("point_id", "index", "status", "controller", "controller_name", "glosa_range_m", "seed")
+TAIL_COLUMNS = ("error", "scenario_digest", "code_hash", "host", "pid", "started", "finished", "reused_run")
+
+
+def _num(x: Any) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def metrics_from_run(summ: dict, veh) -> dict[str, float]:
+    """The metrics of one run from its summary dict and vehicles DataFrame (see the module doc)."""
+    out = {k: _num(summ.get(k)) for k in SUMMARY_KEYS}
+    lb = summ.get("lower_bound", {})
+    out["lb_travel_time_s"] = _num(lb.get("travel_time_s"))
+    out["lb_exit_time_s"] = _num(lb.get("exit_time_s"))
+    if "travel_time_lb_s" in veh:
+        per_lb = veh["travel_time_lb_s"]
+    elif {"exit_time_lb_s", "entry_time_lb_s"} <= set(veh.columns):
+        per_lb = veh["exit_time_lb_s"] - veh["entry_time_lb_s"]
+    else:
+        per_lb = None
+    out["mean_travel_time_lb_s"] = float(per_lb.mean()) if per_lb is not None else math.nan
+    out["mean_excess_travel_time_s"] = out["mean_travel_time_s"] - out["mean_travel_time_lb_s"]
+    out["mean_fuel_trip_g"] = float(veh["fuel_trip_g"].mean()) if "fuel_trip_g" in veh else math.nan
+    out["vehicles"] = float(len(veh))
+    return out
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write ``data`` as JSON to ``path`` via a temporary sibling and ``os.replace`` (complete or absent)."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "w") as fh:
+        json.dump(data, fh, indent=1, default=str)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def read_point(path: Path) -> dict | None:
+    """A point file's row, or None if it is missing or unreadable."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def build_table(spec, out_dir: Path):
+    """The tidy table of ``spec``'s points as found in ``out_dir/points`` (missing points: status 'missing')."""
+    import pandas as pd
+
+    rows = []
+    for p in spec.points:
+        row = read_point(out_dir / "points" / f"{p.point_id}.json")
+        if row is None:
+            row = {"point_id": p.point_id, "status": "missing", "values": dict(p.values)}
+        flat = {c: row.get(c) for c in ID_COLUMNS}
+        flat.update(point_id=p.point_id, index=p.index, controller=p.controller.label,
+                    controller_name=p.controller.name, seed=p.seed,
+                    glosa_range_m=p.controller.options(p.scenario).get("range_m", math.nan),
+                    status=row.get("status", "missing"))
+        flat.update(dict(p.values))
+        flat.update({c: _num(row.get(c)) for c in METRIC_COLUMNS})
+        flat.update({c: row.get(c, "") for c in TAIL_COLUMNS})
+        flat["scenario_digest"] = p.scenario.digest()
+        rows.append(flat)
+    cols = list(ID_COLUMNS) + list(spec.swept_keys) + list(METRIC_COLUMNS) + list(TAIL_COLUMNS)
+    df = pd.DataFrame(rows, columns=cols)
+    df["error"] = df["error"].fillna("").astype(str)
+    for c in ("code_hash", "host"):
+        df[c] = df[c].fillna("").astype(str)
+    for c in ("pid", "started", "finished"):
+        df[c] = pd.to_numeric(df[c], errors="coerce")
+    df["reused_run"] = df["reused_run"].map(lambda v: bool(v) if isinstance(v, bool) else False)
+    return df
+
+
+def write_table(df, out_dir: Path) -> tuple[Path, Path]:
+    """``out_dir/results.parquet`` and ``results.csv``, each written atomically."""
+    out_dir = Path(out_dir)
+    pq, csv = out_dir / "results.parquet", out_dir / "results.csv"
+    for path, writer in ((pq, lambda p: df.to_parquet(p, index=False)), (csv, lambda p: df.to_csv(p, index=False))):
+        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+        writer(tmp)
+        os.replace(tmp, path)
+    return pq, csv

@@ -126,6 +126,10 @@ def _print_summary(con, spec, outcome) -> None:
         for idx, r in rows:
             tab.add_row(*map(str, idx), *["-" if pd.isna(r[c]) else f.format(r[c]) for c, _, f in cols])
         con.print(tab)
+    versions = ok["code_hash"].replace("", pd.NA).dropna().nunique()
+    if versions > 1:
+        con.print(f"[yellow]note:[/] the finished points come from {versions} versions of the code (column "
+                  f"code_hash); delete their files in {Path(outcome.table).parent / 'points'} to rerun them")
     failed_total = int((df["status"] == "failed").sum())
     ran = outcome.done + outcome.failed
     timing = (f" in {outcome.elapsed_s:.1f} s on {outcome.workers} worker(s); time outside runs "

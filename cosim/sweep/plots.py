@@ -63,10 +63,10 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
         if m not in METRIC_COLUMNS:
             raise SweepError(f"--metric {m!r}: allowed {', '.join(METRIC_COLUMNS)}")
     df = build_table(spec, out_dir)
-    write_table(df, out_dir)
     ok = df[df["status"] == "done"].copy()
     if ok.empty:
         raise SweepError(f"{out_dir}: no finished points of {spec.path}: run `cosim sweep {spec.path}` first")
+    write_table(df, out_dir)
     if not all(isinstance(v, (int, float)) for v in ok[x]):
         raise SweepError(f"{spec.path}: swept key {x!r} is not numeric: allowed a numeric key on the x axis")
     facet_keys = _facets(ok, x, spec.swept_keys)

@@ -160,6 +160,9 @@ def _check_key(key: str, where: str, known: set[str]) -> None:
                          f"controllers = [...] instead")
     if key in known:
         return
+    if key in TOP_KEYS:
+        raise SweepError(f"{where}: unknown key '{key}': '{key}' is a top-level key; write it before the "
+                         f"first [table] of the file (TOML puts later keys into that table)")
     section = key.rsplit(".", 1)[0] if "." in key else ""
     siblings = sorted(k for k in known if section and k.startswith(section + "."))
     close = difflib.get_close_matches(key, sorted(known), n=1)

@@ -19,7 +19,7 @@ from tests.conftest import small
 def runs(corridor8, tmp_path_factory):
     sc = small(corridor8)
     root = tmp_path_factory.mktemp("export")
-    return {c: run_once(sc, c, root / c).out_dir for c in ("sumo", "glosa")}
+    return {c: run_once(sc, c, root / c).out_dir for c in ("sumo", "ccc")}
 
 
 def _cli(argv):
@@ -34,7 +34,7 @@ def _sumo(cfg, *extra):
                           capture_output=True, text=True, timeout=60)
 
 
-@pytest.mark.parametrize("controller", ["sumo", "glosa"])
+@pytest.mark.parametrize("controller", ["sumo", "ccc"])
 def test_replay_reproduces_every_recorded_position(runs, controller, tmp_path):
     dest = export_run(runs[controller], tmp_path / "exp")
     for name in ("net.net.xml", "routes.rou.xml", "vtypes.add.xml", "fcd.xml", PLAIN_CFG, REPLAY_CFG):
@@ -67,7 +67,7 @@ def test_exported_configs_load_without_errors_and_plain_sumo_is_the_sumo_run(run
 def test_replay_without_display_says_so_and_fails(runs, tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    code = _cli(["replay", str(runs["glosa"]), "--dest", str(tmp_path / "r")])
+    code = _cli(["replay", str(runs["ccc"]), "--dest", str(tmp_path / "r")])
     out = capsys.readouterr().out
     assert code != 0
     assert "no display" in out and "DISPLAY" in out

@@ -1,0 +1,62 @@
+"""One look for every figure: IEEE column width (3.5 in), 8 pt text, PNG (300 dpi) and PDF, Agg only."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+
+COLUMN_W_IN = 3.5        # one IEEE column [in]
+DPI = 300
+
+RC = {
+    "font.size": 8, "axes.titlesize": 8.5, "axes.labelsize": 8, "xtick.labelsize": 7, "ytick.labelsize": 7,
+    "legend.fontsize": 7, "legend.frameon": False, "legend.handlelength": 1.6, "legend.borderaxespad": 0.3,
+    "lines.linewidth": 0.9, "axes.linewidth": 0.6, "xtick.major.width": 0.6, "ytick.major.width": 0.6,
+    "xtick.major.size": 2.5, "ytick.major.size": 2.5, "axes.grid": True, "grid.linewidth": 0.3,
+    "grid.alpha": 0.5, "figure.dpi": 100, "savefig.dpi": DPI, "savefig.bbox": "tight",
+    "savefig.pad_inches": 0.02, "pdf.fonttype": 42, "font.family": "DejaVu Sans",
+    "axes.spines.top": False, "axes.spines.right": False,
+}
+
+# Okabe-Ito palette: distinguishable in colour-blind vision and in greyscale print.
+CONTROLLER_COLORS = {"sumo": "#7f7f7f", "glosa": "#E69F00", "ccc": "#0072B2", "mpc": "#D55E00"}
+STRATEGY_COLORS = {"rl": "#D55E00", "mpc_ems": "#0072B2", "dp": "#009E73", "rule": "#7f7f7f"}
+STRATEGY_LABELS = {"rl": "RL (Q-learning)", "mpc_ems": "MPC-EMS", "dp": "DP (optimal)", "rule": "rule-based"}
+CONTROLLER_LABELS = {"sumo": "SUMO Krauss", "glosa": "SUMO GLOSA", "ccc": "CCC baseline", "mpc": "MPC (proposed)"}
+RED, GREEN, YELLOW = "#d62728", "#2ca02c", "#f2c80f"
+
+
+def apply() -> None:
+    plt.rcParams.update(RC)
+
+
+def color(name: str) -> str:
+    """Colour of a controller label ('glosa@300m' -> glosa) or an energy strategy."""
+    base = name.split("@")[0]
+    return CONTROLLER_COLORS.get(base) or STRATEGY_COLORS.get(base, "#333333")
+
+
+def label(name: str) -> str:
+    base, _, rest = name.partition("@")
+    text = CONTROLLER_LABELS.get(base) or STRATEGY_LABELS.get(base, base)
+    return f"{text} ({rest})" if rest else text
+
+
+def figure(height_in: float, nrows: int = 1, ncols: int = 1, **kw):
+    apply()
+    return plt.subplots(nrows, ncols, figsize=(COLUMN_W_IN, height_in), **kw)
+
+
+def save(fig, out_dir: Path, stem: str) -> list[Path]:
+    """Write ``stem``.png and ``stem``.pdf into ``out_dir`` and close the figure."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / f"{stem}.png", out_dir / f"{stem}.pdf"]
+    for p in paths:
+        fig.savefig(p)
+    plt.close(fig)
+    return paths

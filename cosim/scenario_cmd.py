@@ -1,0 +1,398 @@
+"""`cosim scenario FILE`: one command from a scenario to the paper's evaluation (Section IV).
+
+Runs every controller of ``run.controllers`` on every seed of ``run.seeds`` (``sumo``; ``glosa`` at
+each of ``glosa.ranges_m``; ``ccc``; ``mpc``) in a process pool (one SUMO per process; workers import
+cosim.runner themselves, this module never imports libsumo), then the offline energy stage on the
+``mpc`` and ``ccc`` runs (in the same pool), Tables III/IV, the figures and ``runs/<name>/report.md``.
+
+Best GLOSA range: the range with the lowest fuel (HBEFA4, SUMO's own emission model, mean per vehicle
+and over the seeds); ties go to the shorter mean travel time. Fuel, not travel time, because GLOSA is
+an eco-driving advisory and on this corridor signal timing fixes most of the travel time.
+
+Reuse: a run folder that is complete and whose input hash (scenario, controller options, code) is
+unchanged is reused by :func:`cosim.runner.run_once`; ``--force`` recomputes. The energy stage is
+reused when ``energy/energy.csv`` is newer than the run's manifest (its own inputs are the run's logs).
+A stage that is not available in this checkout (no ``mpc`` planner, no energy stage) is skipped with
+a line saying so, and the command then exits 1 instead of 0.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from cosim.config import ScenarioError
+
+EXIT_INCOMPLETE = 1
+
+
+@dataclass(frozen=True)
+class Job:
+    label: str                    # 'sumo', 'glosa@300m', 'ccc', 'mpc'
+    controller: str
+    seed: int
+    out_dir: Path
+    glosa_range_m: float | None = None
+
+
+def process_age_s() -> float | None:
+    """Seconds since this process started (Linux /proc), for the start-up share of the time split."""
+    try:
+        ticks = os.sysconf("SC_CLK_TCK")
+        start = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19]) / ticks
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        return max(uptime - start, 0.0)
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def list_scenarios(folder: Path) -> list[str]:
+    return sorted(p.stem for p in folder.glob("*.toml"))
+
+
+def resolve_file(arg: str) -> Path:
+    """FILE as given, or a bare name looked up in scenarios/ (``cosim scenario corridor8``)."""
+    p = Path(arg)
+    if p.is_file():
+        return p
+    for cand in (Path("scenarios") / f"{arg}.toml", Path("scenarios") / arg):
+        if cand.is_file():
+            return cand
+    folder = p.parent if p.parent.is_dir() and p.parent != Path(".") else Path("scenarios")
+    names = list_scenarios(folder)
+    listing = ", ".join(names) if names else "(none)"
+    raise ScenarioError(f"no scenario '{arg}'. Scenarios in {folder}/: {listing} "
+                        f"(run e.g. `make scenario NAME={names[0] if names else 'corridor8'}`)")
+
+
+def make_jobs(sc, out: Path, seeds: list[int], available: set[str]) -> list[Job]:
+    """Every (controller, seed) run, slowest controllers first so the pool ends evenly."""
+    order = {"mpc": 0, "ccc": 1, "glosa": 2, "sumo": 3}
+    jobs = []
+    for ctrl in sorted(sc.run.controllers, key=order.get):
+        if ctrl not in available:
+            continue
+        for seed in seeds:
+            if ctrl == "glosa":
+                for r in sc.glosa.ranges_m:
+                    jobs.append(Job(f"glosa@{r:g}m", ctrl, seed, out / f"glosa-{r:g}m-seed{seed}", r))
+            else:
+                jobs.append(Job(ctrl, ctrl, seed, out / f"{ctrl}-seed{seed}"))
+    return jobs
+
+
+# ---- work done in the pool's processes --------------------------------------------------------------
+def run_job(sc, job: Job, force: bool) -> dict:
+    """One co-simulation run (in a worker process): returns its timing and reuse flag."""
+    from cosim.runner import run_once
+
+    t0 = time.perf_counter()
+    res = run_once(sc.with_overrides({"seed": job.seed}), job.controller, job.out_dir,
+                   glosa_range_m=job.glosa_range_m, reuse=not force)
+    return {"kind": "run", "label": job.label, "seed": job.seed, "out_dir": str(res.out_dir), "reused": res.reused,
+            "run_wall_s": res.wall_s, "job_s": time.perf_counter() - t0}
+
+
+def find_function(package: str, func: str, preferred: tuple[str, ...] = ()):
+    """``package.<module>.func`` for the first module of ``package`` that defines it (the preferred
+    module names first), or None when no module does: how optional stages are found."""
+    import importlib
+    import importlib.util
+
+    spec = importlib.util.find_spec(package)
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    files = [p for folder in spec.submodule_search_locations for p in sorted(Path(folder).glob("*.py"))]
+    files.sort(key=lambda p: (p.stem not in preferred, preferred.index(p.stem) if p.stem in preferred else 0))
+    for p in files:
+        if f"def {func}(" in p.read_text():
+            return getattr(importlib.import_module(f"{package}.{p.stem}"), func)
+    return None
+
+
+def run_energy_fn():
+    return find_function("cosim.energy", "run_energy", ("stage", "run", "pipeline"))
+
+
+def write_tables_fn():
+    return find_function("cosim.energy", "write_tables", ("tables", "report", "stage"))
+
+
+def energy_job(run_dir: str, force: bool) -> dict:
+    """The offline energy stage on one run folder (in a worker process)."""
+    t0 = time.perf_counter()
+    out = Path(run_dir) / "energy" / "energy.csv"
+    manifest = Path(run_dir) / "manifest.json"
+    reused = (not force and out.is_file() and (Path(run_dir) / "energy" / "steps.parquet").is_file()
+              and out.stat().st_mtime >= manifest.stat().st_mtime)
+    if not reused:
+        run_energy_fn()(Path(run_dir))
+    return {"kind": "energy", "out_dir": run_dir, "reused": reused, "job_s": time.perf_counter() - t0}
+
+
+# ---- the pipeline ------------------------------------------------------------------------------------
+def run_all(sc, jobs: list[Job], workers: int, force: bool, energy_labels: set[str], display) -> dict:
+    """Run ``jobs`` and then the energy stage of the runs labelled ``energy_labels`` in one process
+    pool. ``display(total)`` is a context manager yielding ``progress(done, total, text)``, called
+    after each finished job; it is entered only after the workers are forked (no thread is running
+    when they fork). A failed job is reported and the others go on."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    results, failures = [], []
+    total = len(jobs) + sum(1 for j in jobs if j.label in energy_labels)
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs) or 1)), mp_context=ctx) as pool:
+        pending = {pool.submit(run_job, sc, j, force): j for j in jobs}     # forks the workers
+        with display(total) as progress:
+            _collect(pool, pending, force, energy_labels, total, progress, results, failures, t0)
+    return {"results": results, "failures": failures, "pool_wall_s": time.perf_counter() - t0}
+
+
+def _collect(pool, pending: dict, force: bool, energy_labels: set[str], total: int, progress,
+             results: list, failures: list, t0: float) -> None:
+    """Harvest finished jobs, queue each energy job as its run finishes, record failures."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    done = 0
+    while pending:
+        finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+        for fut in finished:
+            item = pending.pop(fut)
+            done += 1
+            try:
+                res = fut.result()
+            except Exception as exc:  # noqa: BLE001 - report and go on with the other runs
+                name = item.label if isinstance(item, Job) else f"energy {Path(item).name}"
+                failures.append({"what": name, "seed": getattr(item, "seed", None),
+                                 "error": f"{type(exc).__name__}: {exc}"})
+                if isinstance(item, Job) and item.label in energy_labels:
+                    done += 1          # its energy job will never come
+                progress(done, total, f"FAILED {name}: {type(exc).__name__}")
+                continue
+            res["finished_s"] = time.perf_counter() - t0
+            results.append(res)
+            if res["kind"] == "run":
+                how = "reused" if res["reused"] else f"{res['run_wall_s']:.1f} s"
+                progress(done, total, f"{res['label']} seed {res['seed']} ({how})")
+                if res["label"] in energy_labels:
+                    pending[pool.submit(energy_job, res["out_dir"], force)] = res["out_dir"]
+            else:
+                progress(done, total, f"energy {Path(res['out_dir']).name}{' (reused)' if res['reused'] else ''}")
+
+
+def pick_glosa(per_run) -> tuple[str | None, object]:
+    """The best GLOSA range (module doc) and the per-range table (mean over seeds)."""
+    g = per_run[per_run.controller.str.startswith("glosa@")]
+    if g.empty:
+        return None, g
+    tab = (g.groupby("controller")[["fuel_sumo_g", "travel_time_s", "stops"]].mean()
+           .sort_values(["fuel_sumo_g", "travel_time_s"]))
+    return str(tab.index[0]), tab.reset_index()
+
+
+def controller_availability(controllers: tuple[str, ...]) -> dict[str, str]:
+    """Controllers that cannot run in this checkout, with the reason (the import error)."""
+    import importlib
+
+    modules = {"ccc": "cosim.planner.ccc", "mpc": "cosim.planner.mpc"}
+    missing = {}
+    for ctrl in controllers:
+        if ctrl in modules:
+            try:
+                importlib.import_module(modules[ctrl])
+            except ImportError as exc:
+                missing[ctrl] = f"{type(exc).__name__}: {exc}"
+    return missing
+
+
+def finish(sc, out: Path, seeds: list[int], results: list[dict], notes: list[str], timing: dict) -> dict:
+    """After the pool: per-run and per-controller tables, the GLOSA choice, Tables III/IV, figures and
+    report.md. Returns what the CLI prints."""
+    from cosim import report_md
+    from cosim.figures import make_all
+
+    runs = {(r["label"], r["seed"]): Path(r["out_dir"]) for r in results if r["kind"] == "run"}
+    energy_done = {Path(r["out_dir"]) for r in results if r["kind"] == "energy"}
+    per_run = report_md.per_run_table(runs) if runs else None
+    best_glosa, glosa_tab = pick_glosa(per_run) if per_run is not None else (None, None)
+    labels = [lb for lb in ("sumo", best_glosa, "ccc", "mpc") if lb and any(k[0] == lb for k in runs)]
+    summary = report_md.controller_table(per_run, labels) if per_run is not None else None
+    if per_run is not None:
+        per_run.to_csv(out / "runs.csv", index=False)
+        summary.to_csv(out / "summary.csv", index=False)
+    # representative seed: the first one with a run of every shown controller
+    rep_seed = next((s for s in seeds if all((lb, s) in runs for lb in labels)), seeds[0] if seeds else None)
+    rep_runs = {lb: runs[(lb, rep_seed)] for lb in labels if (lb, rep_seed) in runs}
+    t0 = time.perf_counter()
+    tables_md = _tables(runs, seeds, energy_done, out, notes, sc.run.controllers)
+    t1 = time.perf_counter()
+    shown = per_run[per_run.controller.isin(labels) | per_run.controller.str.startswith("glosa@")] \
+        if per_run is not None else None
+    figures, fig_notes = make_all(sc, rep_runs, shown, out / "figures", best_glosa)
+    for n in fig_notes:
+        notes.append(n)
+    t2 = time.perf_counter()
+    timing.update({"tables_s": t1 - t0, "figures_s": t2 - t1})
+    report_md.write_report(out, sc, summary=summary, glosa=glosa_tab, best_glosa=best_glosa, figures=figures,
+                           tables_md=tables_md, notes=notes, timing=timing, rep_seed=rep_seed,
+                           rep_run=rep_runs.get("mpc") or next(iter(rep_runs.values()), None))
+    timing["report_s"] = time.perf_counter() - t2
+    (out / "timing.json").write_text(json.dumps(timing, indent=2))
+    heads, rows = (report_md.format_rows(summary, report_md.TERMINAL_COLUMNS) if summary is not None
+                   else ([], []))
+    glosa_note = None
+    if best_glosa:
+        g = glosa_tab.set_index("controller")
+        glosa_note = ("GLOSA range chosen by lowest mean HBEFA4 fuel: " + ", ".join(
+            f"{('[bold]' + k + '[/]') if k == best_glosa else k} {g.loc[k, 'fuel_sumo_g']:.1f} g"
+            for k in g.index))
+    return {"scenario": sc.name, "seeds": seeds, "summary_columns": heads, "summary_rows": rows,
+            "glosa_note": glosa_note, "timing": timing, "figures": figures, "energy_lines": []}
+
+
+def _tables(runs: dict, seeds: list[int], energy_done: set[Path], out: Path, notes: list[str],
+            want: tuple[str, ...]) -> list:
+    """Tables III/IV of the energy stage for every seed with an mpc and a ccc run that both have energy
+    output; returns (title, markdown) pairs for the report (the first seed's tables)."""
+    write_tables = write_tables_fn()
+    pairs = [(s, runs[("mpc", s)], runs[("ccc", s)]) for s in seeds
+             if ("mpc", s) in runs and ("ccc", s) in runs
+             and runs[("mpc", s)] in energy_done and runs[("ccc", s)] in energy_done]
+    if not {"mpc", "ccc"} <= {k[0] for k in runs} and not {"mpc", "ccc"} <= set(want):
+        return []                  # the scenario does not ask for both: nothing to compare
+    if write_tables is None:
+        notes.append("Tables III/IV: no cosim.energy module defines write_tables(mpc_run, ccc_run, out_dir)")
+        return []
+    if not pairs:
+        notes.append("Tables III/IV: need an mpc and a ccc run of the same seed with energy-stage output")
+        return []
+    md = []
+    for seed, mpc_run, ccc_run in pairs:
+        folder = out / "tables" / f"seed{seed}"
+        folder.mkdir(parents=True, exist_ok=True)
+        write_tables(mpc_run, ccc_run, folder)
+        if not md:
+            for f in sorted(folder.glob("*.md")):
+                md.append((f"{f.stem} (seed {seed}; every seed in tables/)", f.read_text().strip()))
+            if not md:
+                import pandas as pd
+
+                from cosim.report_md import df_markdown
+
+                for f in sorted(folder.glob("*.csv")):
+                    md.append((f"{f.stem} (seed {seed})", df_markdown(pd.read_csv(f))))
+    return md
+
+
+# ---- CLI ---------------------------------------------------------------------------------------------
+def _cmd_scenario(args) -> int:
+    from rich.console import Console
+
+    from cosim.cli import parse_sets
+    from cosim.config import load_scenario
+
+    t_enter = time.perf_counter()
+    startup_s = process_age_s()
+    con = Console()
+    sc = load_scenario(resolve_file(args.file), parse_sets(args.set))
+    seeds = list(args.seeds or sc.run.seeds)
+    out = Path(args.out) if args.out else Path("runs") / sc.name
+    out.mkdir(parents=True, exist_ok=True)
+    notes: list[str] = []          # stages that are unavailable or failed: loud, in the terminal and the report
+
+    def loud(text: str) -> None:
+        notes.append(text)
+        con.print(f"[bold red]\\[stage unavailable][/] {text}")
+
+    missing = controller_availability(sc.run.controllers)
+    for ctrl, why in missing.items():
+        loud(f"controller '{ctrl}' cannot run in this checkout ({why}); its runs, and everything built on "
+             f"them, are skipped")
+    have_energy = run_energy_fn() is not None
+    if not have_energy:
+        loud("energy stage: no cosim.energy module defines run_energy(run_dir); Figs. 9-12 and Tables III/IV "
+             "are skipped")
+    energy_labels = {c for c in ("mpc", "ccc") if c in sc.run.controllers and c not in missing} if have_energy else set()
+    jobs = make_jobs(sc, out, seeds, set(sc.run.controllers) - set(missing))
+    con.print(f"[bold]{sc.name}[/]: {len(jobs)} runs ({', '.join(sorted({j.label for j in jobs}))}) x seeds "
+              f"{seeds}, energy stage on {', '.join(sorted(energy_labels)) or 'nothing'}, {args.workers} workers "
+              f"-> {out}/")
+    pool = _run_with_progress(con, sc, jobs, args.workers, args.force, energy_labels)
+    for f in pool["failures"]:
+        notes.append(f"FAILED {f['what']} seed {f['seed']}: {f['error']}")
+        con.print(f"[bold red]FAILED[/] {f['what']} seed {f['seed']}: {f['error']}")
+    timing = {"startup_s": startup_s, "pool_wall_s": pool["pool_wall_s"],
+              "run_jobs_s": sum(r["job_s"] for r in pool["results"] if r["kind"] == "run"),
+              "energy_jobs_s": sum(r["job_s"] for r in pool["results"] if r["kind"] == "energy"),
+              "sumo_runs_wall_s": sum(r["run_wall_s"] for r in pool["results"]
+                                      if r["kind"] == "run" and r["label"] == "sumo"),
+              "runs_reused": sum(1 for r in pool["results"] if r["kind"] == "run" and r["reused"]),
+              "runs_total": len(jobs), "workers": args.workers, "seeds": seeds,
+              "before_pool_s": None}
+    timing["before_pool_s"] = pool["started_s"] - t_enter
+    rep = finish(sc, out, seeds, pool["results"], notes, timing)
+    _print_summary(con, rep)
+    timing_total = (startup_s or 0.0) + time.perf_counter() - t_enter
+    con.print(f"[dim]total {timing_total:.1f} s: start-up {startup_s or 0:.1f} s, runs+energy pool "
+              f"{pool['pool_wall_s']:.1f} s (run jobs {timing['run_jobs_s']:.1f} s, energy jobs "
+              f"{timing['energy_jobs_s']:.1f} s over {args.workers} workers), tables {rep['timing']['tables_s']:.1f} s, "
+              f"figures {rep['timing']['figures_s']:.1f} s, report {rep['timing']['report_s']:.1f} s[/]")
+    con.print(f"report: [bold]{out / 'report.md'}[/]")
+    return EXIT_INCOMPLETE if notes else 0
+
+
+def _run_with_progress(con, sc, jobs, workers: int, force: bool, energy_labels: set[str]) -> dict:
+    from contextlib import contextmanager
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    cols = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            TextColumn("{task.fields[last]}"))
+
+    @contextmanager
+    def display(total: int):
+        with Progress(*cols, console=con, transient=False) as bar:
+            task = bar.add_task("runs + energy", total=total, last="")
+            yield lambda done, n, text: bar.update(task, completed=done, total=n, last=text)
+
+    started = time.perf_counter()
+    pool = run_all(sc, jobs, workers, force, energy_labels, display)
+    pool["started_s"] = started
+    return pool
+
+
+def _print_summary(con, rep: dict) -> None:
+    from rich.table import Table
+
+    tab = Table(title=f"{rep['scenario']}: means per vehicle over seeds {rep['seeds']}", box=None, header_style="bold",
+                padding=(0, 1), pad_edge=False, show_edge=False,
+                caption="travel, bound (travel-time lower bound) in s; ratio = travel/bound; fuel in g: HBEFA = "
+                        "SUMO's HBEFA4, HEV = energy stage (RL, SOC-corrected); red/coll/ovr = red-light "
+                        "violations, collisions, SUMO overrides (sums)", caption_justify="left")
+    for head in rep["summary_columns"]:
+        tab.add_column(head, justify="left" if head == "controller" else "right", no_wrap=True)
+    for row in rep["summary_rows"]:
+        tab.add_row(*row)
+    con.print(tab)
+    if rep.get("glosa_note"):
+        con.print(rep["glosa_note"])
+    for line in rep.get("energy_lines", []):
+        con.print(line)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("scenario", help="every controller x every seed, energy stage, tables, figures and "
+                                               "report.md into runs/<name>/")
+    p.add_argument("file", help="scenario TOML file (or a name in scenarios/)")
+    p.add_argument("--seeds", type=int, nargs="+", help="seeds to run (default: the scenario's run.seeds)")
+    p.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1),
+                   help="processes (one SUMO each; default: every core)")
+    p.add_argument("--force", action="store_true", help="recompute runs and energy even if they are up to date")
+    p.add_argument("--out", help="output folder (default runs/<name>)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (repeatable)")
+    p.set_defaults(func=_cmd_scenario)

@@ -80,7 +80,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     def on_event(kind: str, info: dict) -> None:
         if kind == "plan":
             con.print(f"{info['skipped']} finished earlier (skipped), {info['pending']} to run on "
-                      f"{info['workers']} worker(s) [{info['engine']}]")
+                      f"{info['workers']} worker(s) ({info['engine']})")
             state["task"] = progress.add_task("points", total=info["pending"], failed=0,
                                               visible=info["pending"] > 0)
         elif kind == "point":

@@ -247,11 +247,16 @@ def run_local(tasks: list[dict], workers: int, finish: Callable[[str, dict], Non
         feed(parent)
 
     def feed(conn) -> None:
-        if queue:
-            live[conn][1] = queue.popleft()
-            conn.send(live[conn][1])
-        else:
+        if not queue:
             retire(conn)
+            return
+        task = queue.popleft()
+        try:
+            conn.send(task)
+            live[conn][1] = task
+        except OSError:                 # the worker just died: its sentinel will tell; the task waits
+            queue.appendleft(task)
+            live[conn][1] = None
 
     def retire(conn) -> None:
         proc, _ = live.pop(conn)
@@ -279,21 +284,20 @@ def run_local(tasks: list[dict], workers: int, finish: Callable[[str, dict], Non
                     try:
                         point_id, row = conn.recv()
                     except (EOFError, OSError):
-                        point_id, row = None, None
+                        row = None                  # end of file: the worker is gone
                     if row is not None:
                         live[conn][1] = None
                         feed(conn)          # hand out the next task before writing this one
                         finish(point_id, row)
                         continue
-                if not proc.is_alive() or obj is not conn:
-                    proc.join(timeout=5)
-                    live.pop(conn)
-                    conn.close()
-                    if task is not None:
-                        finish(task["point_id"], _crash_row(f"worker process died (exit code {proc.exitcode}) "
-                                                            f"while running this point"))
-                    if queue:
-                        spawn()
+                proc.join(timeout=5)
+                live.pop(conn)
+                conn.close()
+                if task is not None:
+                    finish(task["point_id"], _crash_row(f"worker process died (exit code {proc.exitcode}) "
+                                                        f"while running this point"))
+                if queue:
+                    spawn()
     finally:
         for conn in list(live):
             proc, _ = live.pop(conn)

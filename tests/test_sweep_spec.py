@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.sweep.spec import SweepError, load_sweep, point_id
+from cosim.config import Scenario
+from cosim.sweep.spec import SweepError, canonical, load_sweep, point_id
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = ROOT / "scenarios" / "corridor8.toml"
@@ -75,6 +76,16 @@ def test_point_ids_are_stable_and_distinguish(tmp_path):
     assert point_id(p.scenario, "ccc", {}, 1) != p.point_id
     assert point_id(p.scenario, "glosa", {"range_m": 100.0}, 1) != point_id(p.scenario, "glosa",
                                                                             {"range_m": 300.0}, 1)
+
+
+def test_point_id_ignores_what_does_not_change_a_run():
+    sc = Scenario().with_overrides({"signals.green_s": 10.0})
+    # pinned: an accidental change of the id recipe would orphan every finished point of every sweep
+    assert point_id(sc, "sumo", {}, 1) == "66f2aa73289383fe"
+    assert canonical(sc) == {"signals.green_s": 10.0}
+    cosmetic = sc.with_overrides({"name": "other", "description": "x", "run.seeds": [7], "run.controllers": ["ccc"]})
+    assert point_id(cosmetic, "sumo", {}, 1) == point_id(sc, "sumo", {}, 1)
+    assert point_id(sc.with_overrides({"energy.soc_initial": 0.5}), "sumo", {}, 1) != point_id(sc, "sumo", {}, 1)
 
 
 @pytest.mark.parametrize("body, needles", [

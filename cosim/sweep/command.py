@@ -121,9 +121,11 @@ def _print_summary(con, spec, outcome) -> None:
     if len(ok):
         order = {c.label: i for i, c in enumerate(spec.controllers)}
         frame = ok.assign(**{k: ok[k].map(repr) for k in keys}) if keys else ok
-        agg = frame.groupby(["controller", *keys], sort=False)[[c for c, _, _ in cols]].mean()
-        rows = sorted(agg.iterrows(), key=lambda kv: (order.get(kv[0][0], 99), kv[0][1:]))
+        agg = frame.groupby(["controller", *keys], sort=False)[[c for c, _, _ in cols] + ["index"]]
+        agg = agg.agg({**{c: "mean" for c, _, _ in cols}, "index": "min"})
+        rows = sorted(agg.iterrows(), key=lambda kv: (order.get(kv[0][0] if keys else kv[0], 99), kv[1]["index"]))
         for idx, r in rows:
+            idx = idx if isinstance(idx, tuple) else (idx,)
             tab.add_row(*map(str, idx), *["-" if pd.isna(r[c]) else f.format(r[c]) for c, _, f in cols])
         con.print(tab)
     versions = ok["code_hash"].replace("", pd.NA).dropna().nunique()
@@ -131,16 +133,19 @@ def _print_summary(con, spec, outcome) -> None:
         con.print(f"[yellow]note:[/] the finished points come from {versions} versions of the code (column "
                   f"code_hash); delete their files in {Path(outcome.table).parent / 'points'} to rerun them")
     failed_total = int((df["status"] == "failed").sum())
-    ran = outcome.done + outcome.failed
-    timing = (f" in {outcome.elapsed_s:.1f} s on {outcome.workers} worker(s); time outside runs "
-              f"{100 * outcome.overhead_share:.1f} %") if ran else ""
+    timing = f" in {outcome.elapsed_s:.1f} s on {outcome.workers} worker(s)" if outcome.done + outcome.failed else ""
+    if outcome.done:
+        timing += f"; time outside runs {100 * outcome.overhead_share:.1f} %"
     colour = "red" if outcome.failed else "green"
     con.print(f"[bold]done {outcome.done}[/], skipped {outcome.skipped} (finished earlier), "
               f"[{colour}]failed {outcome.failed}[/] of {outcome.total} points{timing}")
-    for pid, label, err in outcome.failures[:10]:
-        con.print(f"  [red]failed[/] {pid} {label}: {err[:300]}", highlight=False)
-    if len(outcome.failures) > 10:
-        con.print(f"  ... and {len(outcome.failures) - 10} more (see the error column of the table)")
+    groups: dict[tuple[str, str], list[str]] = {}
+    for pid, label, err in outcome.failures:
+        groups.setdefault((label, err), []).append(pid)
+    for (label, err), pids in list(groups.items())[:10]:
+        con.print(f"  [red]failed[/] {label} x{len(pids)} (e.g. {pids[0]}): {escape(err[:300])}", highlight=False)
+    if len(groups) > 10:
+        con.print(f"  ... and {len(groups) - 10} more kinds of failure (see the error column of the table)")
     if failed_total and not outcome.failures:
         con.print(f"{failed_total} points are recorded as failed")
     con.print(f"table: {outcome.table} (+ .csv)")

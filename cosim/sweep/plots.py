@@ -25,6 +25,7 @@ LABELS = {"mean_travel_time_s": "mean travel time [s]", "mean_exit_time_s": "mea
 UNITS = (("_mps2", "m/s$^2$"), ("_mps", "m/s"), ("_kw", "kW"), ("_w", "W"), ("_kg", "kg"), ("_m", "m"),
          ("_s", "s"), ("_g", "g"))
 MARKERS = "osD^vP*X"
+LINESTYLES = ("-", "--", "-.", ":")
 
 
 def axis_label(key: str) -> str:
@@ -91,7 +92,7 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
 def _figure(df, x: str, metric: str, order: list[str], title: str = ""):
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(COLUMN_WIDTH_IN, 2.5), layout="constrained")
+    fig = Figure(figsize=(COLUMN_WIDTH_IN, 2.8), layout="constrained")
     ax = fig.add_subplot()
     n_seeds = int(df["seed"].nunique())
     for i, ctrl in enumerate(c for c in order if c in set(df["controller"])):
@@ -100,21 +101,26 @@ def _figure(df, x: str, metric: str, order: list[str], title: str = ""):
         if stats["mean"].isna().all():
             continue
         xs = stats.index.to_numpy(dtype=float)
-        line, = ax.plot(xs, stats["mean"], marker=MARKERS[i % len(MARKERS)], ms=3.5, lw=1.2, label=ctrl)
+        line, = ax.plot(xs, stats["mean"], marker=MARKERS[i % len(MARKERS)], ms=4, mfc="none", mew=0.9,
+                        lw=1.1, ls=LINESTYLES[i % len(LINESTYLES)], label=ctrl)
         if n_seeds > 1:
             ax.fill_between(xs, stats["min"], stats["max"], color=line.get_color(), alpha=0.18, lw=0)
     if metric == "mean_travel_time_s" and "mean_travel_time_lb_s" in df:
         lb = df.groupby(x)["mean_travel_time_lb_s"].mean().sort_index()
         if lb.notna().any():
-            ax.plot(lb.index.to_numpy(dtype=float), lb, "k--", lw=1.0, label="lower bound")
+            ax.plot(lb.index.to_numpy(dtype=float), lb, color="0.3", ls=(0, (1, 1)), lw=1.6, label="lower bound")
+    ticks = sorted(set(float(v) for v in df[x]))
+    if len(ticks) <= 10:
+        ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
     ax.set_xlabel(axis_label(x), fontsize=8)
     ax.set_ylabel(LABELS.get(metric, axis_label(metric)), fontsize=8)
     ax.tick_params(labelsize=7)
     ax.grid(True, lw=0.4, alpha=0.5)
     if title:
         ax.set_title(title, fontsize=8)
-    spread = f"band: min-max over {n_seeds} seeds" if n_seeds > 1 else "1 seed"
-    ax.legend(fontsize=6.5, frameon=False, ncol=2, title=spread, title_fontsize=6.5)
+    spread = f"lines: mean, bands: min-max over {n_seeds} seeds" if n_seeds > 1 else "1 seed"
+    fig.legend(loc="outside upper center", fontsize=6.5, frameon=False, ncol=4, title=spread,
+               title_fontsize=6.5, handlelength=2.6, columnspacing=1.0)
     if not math.isfinite(float(df[metric].max() if len(df) else math.nan)):
         ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", fontsize=8)
     return fig

@@ -31,8 +31,9 @@ written as nested tables (``[grid.signals]`` / ``green_s = [...]``). With both `
 Controllers are the names of :data:`cosim.config.CONTROLLER_NAMES`; ``glosa@R`` runs SUMO's GLOSA
 device with ``device.glosa.range = R`` metres (plain ``glosa`` uses the scenario's ``glosa.range_m``).
 
-Every point gets a stable id: the hash of its resolved scenario (seed included), its controller with
-its options, and its seed (:func:`point_id`). Everything is validated here, before any run starts.
+Every point gets a stable id: the hash of its resolved scenario (as its keys that differ from the
+schema defaults, :func:`canonical`), its controller with its options, and its seed (:func:`point_id`).
+Everything is validated here, before any run starts.
 """
 
 from __future__ import annotations
@@ -107,9 +108,25 @@ class SweepSpec:
         return [p.point_id for p in self.points]
 
 
+def canonical(sc: Scenario) -> dict[str, Any]:
+    """The scenario as the dotted keys that differ from the schema defaults (sorted).
+
+    This sparse form determines the resolved scenario, and it does not change when a new key with a
+    default is added to the schema, so point ids survive unrelated schema growth. ``name``,
+    ``description`` and ``run.*`` (what `cosim scenario` runs) do not change a run and are left out.
+    """
+    default = _flatten(Scenario().to_dict())
+    return {k: v for k, v in sorted(_flatten(sc.to_dict()).items())
+            if k not in ("name", "description") and not k.startswith("run.") and default.get(k, _MISSING) != v}
+
+
+_MISSING = object()
+
+
 def point_id(sc: Scenario, controller: str, options: dict[str, Any], seed: int) -> str:
-    """Stable id of a point: sha256 of its resolved scenario digest, controller, options and seed (hex, 16)."""
-    blob = json.dumps({"scenario": sc.digest(), "controller": controller, "options": options, "seed": seed},
+    """Stable id of a point: sha256 of its resolved scenario (:func:`canonical`), controller, options and
+    seed (hex, 16 chars)."""
+    blob = json.dumps({"scenario": canonical(sc), "controller": controller, "options": options, "seed": seed},
                       sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

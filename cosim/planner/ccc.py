@@ -12,7 +12,7 @@ vehicle aims to arrive at a green; the front vehicle tracks v_tar alone (a = alp
 
 Safety at the stop line: when the next light will not be green on arrival, the command is capped so
 that the vehicle can still stop before the line at a comfortable deceleration,
-v <= sqrt(2 b (d - 0.5 m)). A baseline may stop at a red; it never crosses one.
+v <= sqrt(2 b (d - 1.5 m)). A baseline may stop at a red; it never crosses one.
 """
 
 from __future__ import annotations
@@ -24,7 +24,8 @@ from cosim.observation import Command, Observation
 from cosim.planner.window import target_speed_window
 
 COMFORT_DECEL_FRACTION = 0.6   # share of max_decel used by the stop-line cap [-]
-STOP_MARGIN_M = 0.5            # the cap stops the front bumper this far before the line [m]
+STOP_MARGIN_M = 1.5            # the cap stops the front bumper this far before the line [m]; inside it
+                               # SUMO's own red-light stop takes over, so the cap must not creep there
 
 
 def range_policy(h_m: float, vmax_mps: float, h_stop_m: float, h_go_m: float) -> float:

@@ -8,6 +8,7 @@ applied during the step from t to t + dt.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,23 +24,34 @@ LOG_COLUMNS = ("time_s", "vehicle_id", "index", "x_m", "speed_mps", "accel_mps2"
                "solve_iterations", "fallback", "overridden")
 
 
+_NO_CMD = (math.nan, math.nan, math.nan, math.nan, math.nan, "", 0, "")
+
+
 @dataclass
 class LoopResult:
-    columns: dict[str, list] = field(default_factory=lambda: {c: [] for c in LOG_COLUMNS})
+    rows: list[tuple] = field(default_factory=list)      # one tuple per vehicle and step, LOG_COLUMNS order
     corridor: Corridor | None = None
     collisions: list[tuple[float, str, str]] = field(default_factory=list)
     steps: int = 0
     controller_s: float = 0.0       # wall time inside make_step [s]
 
 
+def _command_fields(cmd: Command) -> tuple:
+    """command_mps, target, window lo/hi, solve_ms, status, iterations, fallback of a command."""
+    nan = math.nan
+    lo, hi = cmd.window_mps if cmd.window_mps else (nan, nan)
+    s = cmd.solve
+    return (nan if cmd.speed_mps is None else cmd.speed_mps,
+            nan if cmd.target_speed_mps is None else cmd.target_speed_mps, lo, hi,
+            s.solve_ms if s else nan, s.status if s else "", s.iterations if s else 0, s.fallback if s else "")
+
+
 def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, controllers: dict, order: dict[str, int],
              connected: set[str]) -> LoopResult:
     """Drive ``plant`` until every vehicle has left or ``sim.duration_s``; return the step log."""
-    import time
-
     dt = sc.sim.step_s
     res = LoopResult()
-    cols = res.columns
+    rows = res.rows
     plant.step()                                   # inserts the platoon: its state at label t = 0
     corridor = Corridor.from_programs(plant.signal_programs(), sc.segment_end_m)
     res.corridor = corridor
@@ -48,53 +60,61 @@ def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, controllers: 
     last_cmd: dict[str, float] = {}
     plans: dict[str, tuple[float, tuple, tuple]] = {}
     taken: set[str] = set()
+    win_cache: dict[str, tuple] = {}
     nan = math.nan
+    clock = time.perf_counter
+    drive = spec.commands_speed
     while plant.expected_vehicles() > 0 and plant.time_s <= sc.sim.duration_s + 1e-9:
         t = plant.time_s
-        ids = tuple(sorted(plant.vehicle_ids(), key=order.__getitem__))
+        ids = sorted(plant.vehicle_ids(), key=order.__getitem__)
         if not ids:
             plant.step()
             continue
-        x, v, fuel = plant.read(ids)
-        sig_cache: dict[str, tuple[str, float]] = {}
+        xs, vs, fuels = plant.read(ids)
+        sig_cache: dict[str, list] = {}
         new_plans = {}
         accel_now: dict[str, float] = {}
         for j, vid in enumerate(ids):
-            vj = float(v[j])
-            a = (vj - prev_speed[vid]) / dt if vid in prev_speed else 0.0
-            prev_speed[vid] = vj
+            x, v = xs[j], vs[j]
+            a = (v - prev_speed[vid]) / dt if vid in prev_speed else 0.0
+            prev_speed[vid] = v
             accel_now[vid] = a
-            prog = corridor.next_light(float(x[j]))
+            prog = corridor.next_light(x)
             if prog is not None:
-                if prog.tls_id not in sig_cache:
-                    sig_cache[prog.tls_id] = plant.signal_state(prog.tls_id) + (None,)
-                state, tts, wins = sig_cache[prog.tls_id]
+                sig = sig_cache.get(prog.tls_id)
+                if sig is None:
+                    sig = sig_cache[prog.tls_id] = [*plant.signal_state(prog.tls_id), None]
+                tls, state, dist = prog.tls_id, sig[0], prog.stop_line_m - x
+            else:
+                tls, state, dist = "", "", nan
             if j > 0:
                 lid = ids[j - 1]
-                gap = float(x[j - 1] - length - x[j])
+                gap = xs[j - 1] - length - x
             else:
                 lid, gap = "", nan
-            overridden = vid in last_cmd and abs(vj - last_cmd[vid]) > OVERRIDE_TOL_MPS
-            cmd: Command | None = None
-            if spec.commands_speed and vid in connected:
+            overridden = vid in last_cmd and abs(v - last_cmd[vid]) > OVERRIDE_TOL_MPS
+            fields = _NO_CMD
+            if drive and vid in connected:
                 if vid not in taken:
                     plant.take_control(vid)
                     taken.add(vid)
                 sview = None
                 if prog is not None:
-                    if wins is None:
-                        wins = green_windows(prog, t)
-                        sig_cache[prog.tls_id] = (state, tts, wins)
-                    sview = signal_view(prog, float(x[j]), state, tts, wins)
+                    if sig[2] is None:
+                        # Static programs: a window list stays valid until its first window has ended.
+                        wins = win_cache.get(prog.tls_id)
+                        if wins is None or not wins or wins[0].end_s <= t:
+                            wins = win_cache[prog.tls_id] = green_windows(prog, t)
+                        sig[2] = wins
+                    sview = signal_view(prog, x, sig[0], sig[1], sig[2])
                 lview = None
                 if j > 0:
-                    lv = float(v[j - 1])
-                    lview = leader_view(lid, gap, lv, accel_now[lid], lid in connected, plans.get(lid))
-                obs = make_observation(t_s=t, step_s=dt, vid=vid, index=order[vid], x_m=float(x[j]), v_mps=vj,
+                    lview = leader_view(lid, gap, vs[j - 1], accel_now[lid], lid in connected, plans.get(lid))
+                obs = make_observation(t_s=t, step_s=dt, vid=vid, index=order[vid], x_m=x, v_mps=v,
                                        a_mps2=a, sc=sc, signal=sview, leader=lview)
-                t0 = time.perf_counter()
+                t0 = clock()
                 cmd = controllers[vid].make_step(obs)
-                res.controller_s += time.perf_counter() - t0
+                res.controller_s += clock() - t0
                 if cmd.speed_mps is None:
                     plant.release(vid)
                     last_cmd.pop(vid, None)
@@ -103,49 +123,14 @@ def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, controllers: 
                     last_cmd[vid] = cmd.speed_mps
                 if cmd.plan_position_m:
                     new_plans[vid] = (t, cmd.plan_position_m, cmd.plan_speed_mps)
-            _append(cols, t, vid, order[vid], float(x[j]), vj, a, cmd, gap, lid,
-                    prog.tls_id if prog else "", state if prog else "",
-                    (prog.stop_line_m - float(x[j])) if prog else nan, float(fuel[j]) * dt, overridden)
+                fields = _command_fields(cmd)
+            rows.append((t, vid, order[vid], x, v, a, fields[0], gap, lid, tls, state, dist, fuels[j] * dt,
+                         *fields[1:], overridden))
         plans = new_plans
         plant.step()
         res.steps += 1
     res.collisions = list(plant.collisions)
     return res
-
-
-def _append(cols: dict, t, vid, index, x, v, a, cmd: Command | None, gap, lid, tls, state, dist, fuel_mg,
-            overridden) -> None:
-    nan = math.nan
-    cols["time_s"].append(t)
-    cols["vehicle_id"].append(vid)
-    cols["index"].append(index)
-    cols["x_m"].append(x)
-    cols["speed_mps"].append(v)
-    cols["accel_mps2"].append(a)
-    cols["gap_m"].append(gap)
-    cols["leader_id"].append(lid)
-    cols["tls_id"].append(tls)
-    cols["signal_state"].append(state)
-    cols["signal_distance_m"].append(dist)
-    cols["fuel_sumo_mg"].append(fuel_mg)
-    cols["overridden"].append(overridden)
-    if cmd is None:
-        for c in ("command_mps", "target_speed_mps", "window_lo_mps", "window_hi_mps", "solve_ms"):
-            cols[c].append(nan)
-        cols["solve_status"].append("")
-        cols["solve_iterations"].append(0)
-        cols["fallback"].append("")
-        return
-    cols["command_mps"].append(nan if cmd.speed_mps is None else cmd.speed_mps)
-    cols["target_speed_mps"].append(nan if cmd.target_speed_mps is None else cmd.target_speed_mps)
-    lo, hi = cmd.window_mps if cmd.window_mps else (nan, nan)
-    cols["window_lo_mps"].append(lo)
-    cols["window_hi_mps"].append(hi)
-    s = cmd.solve
-    cols["solve_ms"].append(s.solve_ms if s else nan)
-    cols["solve_status"].append(s.status if s else "")
-    cols["solve_iterations"].append(s.iterations if s else 0)
-    cols["fallback"].append(s.fallback if s else "")
 
 
 def add_power_demand(df, sc: Scenario) -> None:

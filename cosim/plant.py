@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import libsumo as ls
-import numpy as np
 
 from sumo_net.build import SumoFiles, sumo_binary
 
@@ -145,16 +144,10 @@ class SumoPlant:
     def vehicle_ids(self) -> tuple[str, ...]:
         return ls.vehicle.getIDList()
 
-    def read(self, ids: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def read(self, ids) -> tuple[list[float], list[float], list[float]]:
         """Front-bumper x [m], speed [m/s] and fuel rate [mg/s] of ``ids``."""
-        n = len(ids)
-        x, v, f = np.empty(n), np.empty(n), np.empty(n)
         gp, gs, gf = ls.vehicle.getPosition, ls.vehicle.getSpeed, ls.vehicle.getFuelConsumption
-        for i, vid in enumerate(ids):
-            x[i] = gp(vid)[0]
-            v[i] = gs(vid)
-            f[i] = gf(vid)
-        return x, v, f
+        return [gp(v)[0] for v in ids], [gs(v) for v in ids], [gf(v) for v in ids]
 
     def take_control(self, vid: str) -> None:
         ls.vehicle.setSpeedMode(vid, SPEED_MODE_SAFETY_NET)

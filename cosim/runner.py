@@ -19,7 +19,7 @@ from pathlib import Path
 import pandas as pd
 
 from cosim.config import Scenario
-from cosim.loop import add_power_demand, run_loop
+from cosim.loop import LOG_COLUMNS, add_power_demand, run_loop
 from cosim.metrics import summary, vehicle_metrics
 from cosim.plant import SumoPlant
 from cosim.planner.registry import controller_spec, make_controller
@@ -105,7 +105,7 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
         with SumoPlant(files, sc.sim.step_s, tmp, spec.sumo_options, write_outputs=keep_sumo_outputs) as plant:
             res = run_loop(plant, sc, spec, controllers, order, connected)
         loop_s = time.perf_counter() - t_loop
-        df = pd.DataFrame(res.columns)
+        df = pd.DataFrame(res.rows, columns=list(LOG_COLUMNS))
         add_power_demand(df, sc)
         df.to_parquet(tmp / "steps.parquet", index=False)
         veh = vehicle_metrics(df, sc, res.corridor, controller, res.collisions,

@@ -21,10 +21,10 @@ class Corridor:
 
     programs: tuple[SignalProgram, ...]
     segment_end_m: float
+    stop_lines_m: tuple[float, ...] = ()
 
-    @property
-    def stop_lines_m(self) -> list[float]:
-        return [p.stop_line_m for p in self.programs]
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "stop_lines_m", tuple(p.stop_line_m for p in self.programs))
 
     @classmethod
     def from_programs(cls, programs: dict[str, SignalProgram], segment_end_m: float) -> "Corridor":
@@ -32,14 +32,15 @@ class Corridor:
 
     def next_light(self, x_m: float) -> SignalProgram | None:
         """The first light whose stop line the front bumper has not passed (x <= stop line)."""
-        lines = self.stop_lines_m
-        i = bisect.bisect_left(lines, x_m - 1e-9)
-        return self.programs[i] if i < len(lines) else None
+        i = bisect.bisect_left(self.stop_lines_m, x_m - 1e-9)
+        return self.programs[i] if i < len(self.programs) else None
 
 
 def green_windows(prog: SignalProgram, t_s: float) -> tuple[GreenWindow, ...]:
-    """The current (if green) and coming green windows of ``prog`` within the SPaT look-ahead."""
-    return tuple(GreenWindow(a, b) for a, b in prog.green_windows(t_s, WINDOW_HORIZON_S) if b > t_s)
+    """The current (if green) and coming green windows of ``prog``: at least WINDOW_HORIZON_S of
+    look-ahead for as long as the first window has not ended."""
+    horizon = WINDOW_HORIZON_S + 2.0 * prog.cycle_s
+    return tuple(GreenWindow(a, b) for a, b in prog.green_windows(t_s, horizon) if b > t_s)
 
 
 def signal_view(prog: SignalProgram, x_m: float, state: str, time_to_switch_s: float,

@@ -4,7 +4,6 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 NAME   ?= corridor8
-SWEEP  ?= green_split
 
 .PHONY: install scenario test bench sweep clean help
 
@@ -12,7 +11,7 @@ help:
 	@echo "make scenario NAME=corridor8   run every controller + energy stage + figures into runs/NAME/"
 	@echo "make test                      run the test suite (real SUMO, real CasADi)"
 	@echo "make bench                     write benchmark figures to bench/results/*.json"
-	@echo "make sweep SWEEP=green_split   run scenarios/sweeps/SWEEP.toml on every core"
+	@echo "make sweep NAME=green_split    run scenarios/sweeps/NAME.toml on every core"
 
 # The environment is (re)built whenever the pinned requirements or the package metadata change.
 $(STAMP): requirements.lock pyproject.toml
@@ -34,7 +33,7 @@ bench: $(STAMP)
 	$(BIN)/python -m bench.run
 
 sweep: $(STAMP)
-	$(BIN)/cosim sweep scenarios/sweeps/$(SWEEP).toml
+	$(BIN)/cosim sweep scenarios/sweeps/$(NAME).toml
 
 clean:
 	rm -rf runs bench/results .cache

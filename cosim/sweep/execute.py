@@ -298,11 +298,15 @@ def run_local(tasks: list[dict], workers: int, finish: Callable[[str, dict], Non
                                                         f"while running this point"))
                 if queue:
                     spawn()
-    finally:
+    finally:                            # interrupted: a worker hit by the same Ctrl-C cleans up and exits
+        deadline = time.monotonic() + 2.0
         for conn in list(live):
             proc, _ = live.pop(conn)
-            proc.terminate()
-            proc.join(timeout=5)
+            proc.join(timeout=max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(timeout=5)
+            conn.close()
 
 
 # ---- Dask distributed -----------------------------------------------------------------------------
@@ -330,19 +334,21 @@ def run_dask(tasks: list[dict], finish: Callable[[str, dict], None], out: Outcom
     cluster = None
     try:
         if scheduler_file:
-            client = Client(scheduler_file=scheduler_file, timeout="30s")
+            client = Client(scheduler_file=scheduler_file, timeout="10s")
         elif scheduler == "local":
             cluster = local_cluster(workers or os.cpu_count() or 1)
             client = Client(cluster)
         else:
-            client = Client(scheduler, timeout="30s")
+            client = Client(scheduler, timeout="10s")
     except (OSError, TimeoutError, ValueError) as exc:
         if cluster is not None:
             cluster.close()
         raise SweepError(f"cannot reach the Dask scheduler {scheduler_file or scheduler}: {exc}") from None
     try:
         info = client.scheduler_info()["workers"]
-        out.workers = sum(int(w.get("nthreads", 1)) for w in info.values()) or len(info)
+        out.workers = len(info)             # worker processes: one simulation at a time each
+        if not info:
+            out.warnings.append("the Dask cluster had no workers when the sweep started; points wait for workers")
         for addr, w in info.items():
             if int(w.get("nthreads", 1)) > 1:
                 out.warnings.append(f"Dask worker {addr} has {w['nthreads']} threads: its points run one at a time "

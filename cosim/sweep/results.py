@@ -13,7 +13,7 @@ key), its status and error text, and the run's metrics. The metrics are platoon 
 - ``min_gap_m`` [m], ``min_time_gap_s`` [s], ``mean_max_decel_mps2`` [m/s^2];
 - ``total_red_light_violations``, ``total_collisions``, ``total_overrides``, ``completed_vehicles``;
 - ``total_solver_failures``, ``solve_ms_p50``, ``solve_ms_p95`` [ms] (NaN for controllers without a solver);
-- ``steps``, ``wall_s`` (the run, [s]) and ``worker_s`` (the run plus the worker's bookkeeping, [s]).
+- ``steps``, ``wall_s`` (the run, or a failed run up to its failure, [s]) and ``worker_s`` (the run plus the worker's bookkeeping, [s]).
 """
 
 from __future__ import annotations

@@ -10,7 +10,6 @@ on a Dask worker with several threads, :data:`_ONE_SIM` serialises the points of
 
 from __future__ import annotations
 
-import math
 import os
 import shutil
 import socket
@@ -32,7 +31,8 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
 
     ``task``: point_id, scenario (``Scenario.to_dict()``), controller, glosa_range_m (or None),
     run_dir (its run folder), keep_runs (False: the folder is deleted after its metrics are read).
-    Returns the point's worker fields: status, error, traceback, the metrics, wall_s (the run, [s]),
+    Returns the point's worker fields: status, error, traceback, the metrics, wall_s (the run, or the
+    failed run up to its failure, [s]),
     worker_s (everything this function did, [s]), host, pid, started/finished (epoch [s]).
     """
     with _ONE_SIM:
@@ -40,8 +40,10 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
         started = time.time()
         row: dict[str, Any] = {"status": "done", "error": "", "traceback": ""}
         run_dir = Path(task["run_dir"])
+        t_run = t0
         try:
             sc = from_dict(task["scenario"], f"point {task['point_id']}")
+            t_run = time.perf_counter()
             res = run_once(sc, task["controller"], run_dir, glosa_range_m=task["glosa_range_m"],
                            reuse=True, keep_sumo_outputs=task["keep_runs"])
             row.update(metrics_from_run(res.summary, res.vehicles))
@@ -49,7 +51,7 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
             row["reused_run"] = bool(res.reused)
         except Exception as exc:  # a failing point is data, not the end of the sweep
             row.update(status="failed", error=_one_line(exc), traceback=traceback.format_exc(limit=20),
-                       wall_s=math.nan, reused_run=False)
+                       wall_s=time.perf_counter() - t_run, reused_run=False)
         finally:
             if not task["keep_runs"]:
                 shutil.rmtree(run_dir, ignore_errors=True)

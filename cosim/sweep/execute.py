@@ -119,7 +119,7 @@ def _describe(spec: SweepSpec) -> dict:
 
 def _task(p: Point, out_dir: Path, keep: str) -> dict[str, Any]:
     run_dir = out_dir / ("runs" if keep == "runs" else ".scratch") / p.point_id
-    return {"point_id": p.point_id, "scenario": p.scenario.to_dict(), "controller": p.controller.name,
+    return {"point_id": p.point_id, "scenario": p.scenario, "controller": p.controller.name,
             "glosa_range_m": p.controller.glosa_range_m, "run_dir": str(run_dir.resolve()),
             "keep_runs": keep == "runs"}
 

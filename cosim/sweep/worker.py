@@ -19,7 +19,6 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from cosim.config import from_dict
 from cosim.runner import code_hash, run_once
 from cosim.sweep.results import metrics_from_run
 
@@ -29,25 +28,24 @@ _ONE_SIM = threading.Lock()
 def run_point(task: dict[str, Any]) -> dict[str, Any]:
     """Run one point; never raises for a failing run (the row then has status 'failed' and the error).
 
-    ``task``: point_id, scenario (``Scenario.to_dict()``), controller, glosa_range_m (or None),
-    run_dir (its run folder), keep_runs (False: the folder is deleted after its metrics are read).
-    Returns the point's worker fields: status, error, traceback, the metrics, wall_s (the run, or the
-    failed run up to its failure, [s]),
-    worker_s (everything this function did, [s]), host, pid, started/finished (epoch [s]).
+    ``task``: point_id, scenario (the validated :class:`~cosim.config.Scenario`), controller,
+    glosa_range_m (or None), run_dir (its run folder), keep_runs (False: the folder is deleted after its
+    metrics are read). Returns the point's worker fields: status, error, traceback, the metrics, wall_s
+    (the run, or a failed run up to its failure, [s]), worker_s (everything this function did, [s]),
+    host, pid, started/finished (epoch [s]).
     """
     with _ONE_SIM:
         t0 = time.perf_counter()
         started = time.time()
         row: dict[str, Any] = {"status": "done", "error": "", "traceback": ""}
         run_dir = Path(task["run_dir"])
-        t_run = t0
+        t_run = time.perf_counter()
         try:
-            sc = from_dict(task["scenario"], f"point {task['point_id']}")
-            t_run = time.perf_counter()
-            res = run_once(sc, task["controller"], run_dir, glosa_range_m=task["glosa_range_m"],
+            res = run_once(task["scenario"], task["controller"], run_dir, glosa_range_m=task["glosa_range_m"],
                            reuse=True, keep_sumo_outputs=task["keep_runs"])
             row.update(metrics_from_run(res.summary, res.vehicles))
-            row["wall_s"] = float(res.wall_s)
+            # a reused run folder (finished before a kill, its point not yet recorded) costs only its reading
+            row["wall_s"] = time.perf_counter() - t_run if res.reused else float(res.wall_s)
             row["reused_run"] = bool(res.reused)
         except Exception as exc:  # a failing point is data, not the end of the sweep
             row.update(status="failed", error=_one_line(exc), traceback=traceback.format_exc(limit=20),

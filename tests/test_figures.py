@@ -14,7 +14,7 @@ from cosim.report_md import per_run_table
 from cosim.runner import run_once
 from tests.conftest import small
 
-CONTROLLERS = ("sumo", "ccc")
+CONTROLLERS = ("sumo", "ccc", "mpc")
 
 
 @pytest.fixture(scope="module")
@@ -63,13 +63,12 @@ def test_figures_are_written_non_trivial_and_column_width(scenario, runs, tmp_pa
     per_run = per_run_table({(c, scenario.seed): d for c, d in runs.items()})
     figs, notes = make_all(scenario, runs, per_run, tmp_path, best_glosa=None)
     stems = {f.stem for f in figs}
-    assert {"fig07_sumo", "fig07_ccc", "fig08_speed_profiles", "fig13_fuel_travel_vs_bound"} <= stems
+    assert {"fig06_mpc", "fig07_sumo", "fig07_ccc", "fig08_speed_profiles", "fig13_fuel_travel_vs_bound"} <= stems
     for f in figs:
         png, pdf = f.paths
         assert png.stat().st_size > 20_000 and pdf.stat().st_size > 5_000, f.stem
         width_in = Image.open(png).size[0] / 300.0
         assert 3.0 <= width_in <= 4.0, (f.stem, width_in)       # one paper column at 300 dpi
         assert f.caption
-    # the scenario asks for mpc and the energy stage: what could not be drawn is said, not skipped silently
-    if "mpc" not in runs:
-        assert any("Fig. 6" in n for n in notes)
+    # what could not be drawn is said, not skipped silently (here: no energy stage was run)
+    assert "fig10_soc" not in stems and any("Figs. 9-12" in n for n in notes)

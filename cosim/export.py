@@ -86,13 +86,14 @@ def write_replay_cfg(dest: Path, step_s: float, end_s: float) -> Path:
     return path
 
 
-def _write_gui_settings(dest: Path) -> Path:
+def _write_gui_settings(dest: Path, sc) -> Path:
+    """sumo-gui view: 50 ms per step, about 400 m of road around the first light."""
+    c = sc.corridor
+    road_m = c.lead_in_m + c.signal_spacing_m * c.signal_count + c.runout_m
     path = dest / GUI_SETTINGS
-    path.write_text("""<viewsettings>
-  <!-- sumo-gui: 50 ms per step, vehicles labelled by id, real-world scheme. -->
+    path.write_text(f"""<viewsettings>
   <delay value="50"/>
-  <scheme name="real world"/>
-  <viewport zoom="400" x="0" y="0"/>
+  <viewport zoom="{100.0 * road_m / 400.0:.0f}" x="{c.signal_spacing_m:g}" y="0"/>
 </viewsettings>
 """)
     return path
@@ -106,14 +107,21 @@ def _add_options(cfg: Path, options: dict[str, str]) -> None:
     cfg.write_text(text)
 
 
+def _namespace(d):
+    """The manifest's scenario as attributes (sc.sim.step_s, ...). Deliberately not re-validated: a run
+    made under an older schema must still export."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(**{k: _namespace(v) if isinstance(v, dict) else v for k, v in d.items()})
+
+
 def export_run(run_dir: Path, dest: Path) -> Path:
     """Write the self-contained SUMO folder of ``run_dir`` into ``dest`` (created); return ``dest``."""
-    from cosim.config import from_dict
     from sumo_net.build import SumoFiles, write_sumocfg
 
     run_dir, dest = Path(run_dir), Path(dest)
     m = _manifest(run_dir)
-    sc = from_dict(m["scenario"], f"{run_dir}/manifest.json")
+    sc = _namespace(m["scenario"])
     dest.mkdir(parents=True, exist_ok=True)
     for name, src in COPIED.items():
         shutil.copyfile(run_dir / src, dest / name)
@@ -121,11 +129,11 @@ def export_run(run_dir: Path, dest: Path) -> Path:
     write_sumocfg(sc, files, fcd=None, tripinfo=None)
     if m["controller"] == "glosa":
         opts = {"device.glosa.probability": "1", "device.glosa.range": f"{m['controller_options']['range_m']:g}"}
-        if sc.glosa.ignore_cfmodel:
+        if getattr(getattr(sc, "glosa", None), "ignore_cfmodel", False):
             opts["device.glosa.ignore-cfmodel"] = "true"
         _add_options(files.config, opts)
     write_replay_cfg(dest, sc.sim.step_s, sc.sim.duration_s)
-    _write_gui_settings(dest)
+    _write_gui_settings(dest, sc)
     (dest / "README.txt").write_text(
         f"Run {run_dir.name}: scenario {sc.name}, controller {m['controller']}, seed {m['seed']}.\n"
         f"  sumo-gui -c {REPLAY_CFG} --gui-settings-file {GUI_SETTINGS}   replay what cosim recorded\n"
@@ -193,14 +201,17 @@ def replay_deviation(run_dir: Path, export_dir: Path) -> dict:
             "max_abs_dx_m": float(err.max()) if err.notna().any() else float("nan")}
 
 
-def open_gui(export_dir: Path) -> None:
-    """Open the replay in sumo-gui through traci and step it to the end (or until the window closes)."""
+def open_gui(export_dir: Path, delay_ms: float = 50.0, quit_on_end: bool = False) -> None:
+    """Open the replay in sumo-gui through traci and step it to the end; returns when the user closes
+    the window (or at the end with ``quit_on_end``)."""
     import traci
 
     from sumo_net.build import sumo_binary
 
     cmd = [sumo_binary("sumo-gui"), "-c", str(export_dir / REPLAY_CFG), "--gui-settings-file",
-           str(export_dir / GUI_SETTINGS), "--start"]
+           str(export_dir / GUI_SETTINGS), "--start", "--delay", f"{delay_ms:g}"]
+    if quit_on_end:
+        cmd.append("--quit-on-end")
     conn = _connect(cmd, f"gui-{os.getpid()}")
     try:
         while conn.simulation.getMinExpectedNumber() > 0:
@@ -245,7 +256,8 @@ def _cmd_replay(args) -> int:
               f"  On a machine with a display: sumo-gui -c {dest / REPLAY_CFG}\n"
               f"  To check the replay headless: cosim replay {run_dir} --headless")
         return 2
-    open_gui(dest)
+    print(f"opening sumo-gui on {dest / REPLAY_CFG} (close its window to return)")
+    open_gui(dest, args.delay, args.quit_on_end)
     return 0
 
 
@@ -260,4 +272,6 @@ def register(subparsers) -> None:
     r.add_argument("--dest", help="where to export first (default RUN_DIR/export)")
     r.add_argument("--headless", action="store_true",
                    help="replay with `sumo` instead and check every recorded position (within 0.05 m)")
+    r.add_argument("--delay", type=float, default=50.0, help="sumo-gui delay per step [ms] (default 50)")
+    r.add_argument("--quit-on-end", action="store_true", help="close sumo-gui when the replay ends")
     r.set_defaults(func=_cmd_replay)

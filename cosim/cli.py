@@ -28,9 +28,16 @@ def parse_sets(items: list[str] | None) -> dict:
 
 
 def console():
+    """A rich console; when output is not a terminal (make, CI, pipes) it is 160 columns wide, so that
+    tables are never truncated."""
+    import shutil
+
     from rich.console import Console
 
-    return Console()
+    con = Console()
+    if not con.is_terminal:
+        con = Console(width=max(160, shutil.get_terminal_size((160, 24)).columns))
+    return con
 
 
 def _cmd_run(args) -> int:

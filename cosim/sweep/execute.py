@@ -8,7 +8,8 @@ Layout of a sweep's output folder ``OUT``::
     OUT/results.parquet/.csv the tidy table (cosim.sweep.results), rebuilt at the end of every sweep
 
 A point counts as finished when its point file says ``status = "done"``; a restart skips those and
-runs the rest (points recorded as failed are tried again). ``OUT/.lock`` keeps a second sweep from
+runs the rest (points recorded as failed are tried again). Pending points are dispatched largest first
+(vehicles x segment length), so that the longest runs do not end up alone at the tail of the sweep. ``OUT/.lock`` keeps a second sweep from
 writing into the same folder at the same time.
 
 Engines:
@@ -165,6 +166,8 @@ def run_sweep(spec: SweepSpec, out_dir: Path | None = None, workers: int | None 
         engine = "local" if scheduler is None and scheduler_file is None else "dask"
         n_local = min(workers or os.cpu_count() or 1, max(1, len(pending)))
         out.engine, out.workers = engine, n_local
+        # largest first (vehicles x segment length): long runs do not end up alone at the tail
+        pending.sort(key=lambda p: -p.scenario.platoon.vehicles * p.scenario.segment_end_m)
         tasks = [_task(p, out_dir, keep) for p in pending]
 
         def finish(point_id: str, result: dict) -> None:

@@ -1,4 +1,8 @@
-"""Settings of the MPC speed planner (eq. 7). Owned by the planner; validated by cosim.config."""
+"""Settings of the MPC speed planner (eqs. 3-7). Owned by the planner; validated by cosim.config.
+
+Scenario section ``[mpc]``. Every field carries its allowed range; see :mod:`cosim.planner.mpc` for
+the formulation the weights enter.
+"""
 
 from __future__ import annotations
 
@@ -9,5 +13,44 @@ from cosim.schema import spec
 
 @dataclass(frozen=True)
 class MPCConfig:
+    # ---- horizon and solver -----------------------------------------------------------------
     horizon_steps: int = spec(20, 3, 200, "prediction horizon T of eq. 7 [steps]")
-    time_headway_s: float = spec(1.0, 0.1, 5.0, "t_hw of eq. 7: safe gap = S0 + t_hw * v [s]")
+    solver: str = spec("fatrop", doc="NLP solver: fatrop (structure-exploiting IP, default) or ipopt",
+                       choices=("fatrop", "ipopt"))
+    jit: bool = spec(True, doc="compile the NLP functions to C once and cache them (see cache_dir)")
+    cache_dir: str = spec("", doc="folder for compiled NLP code; '' = $COSIM_CACHE_DIR or ~/.cache/cosim")
+    tol: float = spec(1e-4, 1e-9, 1e-1, "solver convergence tolerance (scaled NLP error) [-]")
+    max_iter: int = spec(100, 5, 3000, "solver iteration limit per step [-]")
+    # ---- safety (hard) ------------------------------------------------------------------------
+    time_headway_s: float = spec(1.0, 0.1, 5.0, "t_hw of eq. 7: hard safe gap = S0 + t_hw * v [s]")
+    sumo_follow_check: bool = spec(True, doc="also keep SUMO's Krauss safe-follow condition hard "
+                                             "(the follower can stop even if the leader brakes fully)")
+    stop_margin_m: float = spec(1.1, 0.0, 10.0, "front bumper stays this far behind a red stop line; SUMO brakes for red as if the line were 1.0 m before the lane end [m]")
+    end_margin_s: float = spec(1.0, 0.0, 10.0, "arrivals within this time of a green's end count as missed [s]")
+    # ---- platoon schedule (extension of eqs. 3-4 over all lights ahead) ------------------------
+    lookahead: bool = spec(True, doc="aim at the time-optimal window of every light ahead (taut string); "
+                                     "false = the paper's next-light eq. 3 target")
+    onset_delay_s: float = spec(0.25, 0.0, 10.0, "least planned crossing time after a green onset; SUMO's "
+                                                 "red-light check usually asks for more [s]")
+    reference_accel_mps2: float = spec(1.0, 0.05, 5.0, "rate limit of the target speed above the current "
+                                                       "speed [m/s^2]")
+    reference_decel_mps2: float = spec(0.3, 0.05, 5.0, "rate limit of the target speed below the current "
+                                                       "speed: gentle slow-downs keep the platoon tight [m/s^2]")
+    gate_flex_s: float = spec(0.1, 0.0, 60.0, "width of each vehicle's crossing gate after its earliest slot [s]")
+    spacing_buffer_m: float = spec(1.0, 0.0, 50.0, "desired gap above the hard one, S0 + t_hw v + buffer [m]")
+    # ---- cost weights (eq. 7) -----------------------------------------------------------------
+    fuel_weight: float = spec(1.0, 0.0, 1e4, "phi1 at a wide window: fuel per distance [1/(g/km)]")
+    spacing_weight: float = spec(2.0, 0.0, 1e4, "phi2 base: squared 'too close' spacing error [1/m^2]")
+    tracking_weight: float = spec(2.0, 0.0, 1e4, "phi3 at a narrow window: (v - v_tar)^2 [s^2/m^2]")
+    tracking_floor: float = spec(0.2, 0.0, 1.0, "phi3 at a wide window, as a share of tracking_weight [-]")
+    effort_weight: float = spec(1.0, 0.0, 1e4, "phi4 (constant): squared net acceleration [s^4/m^2]")
+    window_ref_mps: float = spec(2.0, 0.05, 50.0, "w0 of phi1(w) = phi1 w/(w+w0), phi3(w) ~ w0/(w+w0) [m/s]")
+    slack_linear: float = spec(10.0, 0.0, 1e6, "exact-penalty weight on the window slack [s/m]")
+    slack_quadratic: float = spec(10.0, 0.0, 1e6, "quadratic weight on the window slack [s^2/m^2]")
+    # ---- fuel model (eq. 2) --------------------------------------------------------------------
+    recuperation_efficiency: float = spec(0.5, 0.0, 1.0, "eta_rec: share of braking power credited [-]")
+    transmission_efficiency: float = spec(0.9, 0.1, 1.0, "eta_tr of eq. 2, Table II [-]")
+    fuel_lhv_mj_per_kg: float = spec(42.5, 10.0, 100.0, "H_LHV of eq. 2 [MJ/kg]")
+    # ---- V2V ---------------------------------------------------------------------------------
+    use_leader_plan: bool = spec(True, doc="use the leader's broadcast plan (V2V); false = predict the "
+                                           "leader from its state")

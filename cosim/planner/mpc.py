@@ -1,0 +1,277 @@
+"""The paper's higher level (Section II): an MPC speed planner per connected vehicle (eqs. 1-7).
+
+Each step, :meth:`MPCController.make_step`:
+
+1. builds the reference from SPaT (:mod:`cosim.planner.mpc_reference`: platoon slot, gates at every
+   light ahead, taut-string target speed, eq. 4 window, stop-line bounds);
+2. predicts the leader (:mod:`cosim.planner.mpc_predict`: its V2V plan, else a conservative model);
+3. fills the parameter vector of the NLP built once per horizon (:mod:`cosim.planner.mpc_problem`)
+   and solves it from the previous solution shifted by one step (warm start);
+4. returns the speed planned for the end of the step (SUMO's Euler update makes it the speed of the
+   whole step) and the planned trajectory for the follower.
+
+Weights (eq. 7 leaves them open; w = v_u - v_l is the width of the current eq. 4 window [m/s]):
+
+- phi1(w) = fuel_weight * w / (w + w0): a wide window leaves room to save fuel;
+- phi3(w) = tracking_weight * (f + (1 - f) * w0 / (w + w0)), f = tracking_floor: a narrow window
+  must be tracked tightly, and tracking never fades below f of its full weight (the target is what
+  carries the schedule across lights);
+- phi2(gap) = spacing_weight * clip((d_des / gap)^2, 1, 10), d_des = S0 + t_hw v + buffer: grows as
+  the gap shrinks, as the paper describes, on a one-sided "too close" error;
+- phi4 = effort_weight (constant).
+
+Failure handling: every solve reports status, iterations and wall time in :class:`SolveInfo`. If the
+solver fails, or its first move would break SUMO's safe-follow or red-light check, the controller
+uses the previous plan shifted by one step if that move is still safe ('shifted'), else a safe
+brake: the largest speed within max_decel of the current one that keeps both checks ('brake').
+Nothing inside ``make_step`` is allowed to raise.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from cosim.config import Scenario
+from cosim.observation import Command, Observation, SolveInfo
+from cosim.planner import mpc_cache
+from cosim.planner.mpc_predict import brake_gap_lower_m, leader_front_m, predict_leader
+from cosim.planner.mpc_problem import NU, NX, brake_distance
+from cosim.planner.mpc_reference import Planner, Reference
+
+FAR_M = 1.0e4            # "no constraint" distance in the relative frame [m]
+CHECK_TOL_M = 0.05       # slack of the first-move safety check [m]
+CLOSE_S = 5.0            # a follower may close a surplus gap over this time [s]
+G_MPS2 = 9.81
+
+
+class MPCController:
+    """One vehicle's eq. 7 MPC. ``index`` is the platoon position (0 = front)."""
+
+    def __init__(self, scenario: Scenario, index: int):
+        self.sc, self.cfg, self.index = scenario, scenario.mpc, index
+        veh, cor = scenario.vehicle, scenario.corridor
+        self.n = self.cfg.horizon_steps
+        self.dt = scenario.sim.step_s
+        self.vmax, self.vmin = cor.speed_limit_mps, cor.min_speed_mps
+        self.decel, self.accel = veh.max_decel_mps2, veh.max_accel_mps2
+        self.engine = mpc_cache.engine(self.n, self.cfg.solver, self.cfg.jit, self.cfg.tol, self.cfg.max_iter,
+                                       self.cfg.cache_dir, self.vmin, self.vmax, self.decel, self.accel)
+        self.layout = self.engine.layout
+        self.planner = Planner(scenario, index)
+        self.p = np.zeros(self.layout.n_p)
+        ix = self.layout.index
+        self.ix = ix
+        const = {"dt": self.dt, "decel": self.decel, "min_gap": veh.min_gap_m, "t_hw": self.cfg.time_headway_s,
+                 "length": veh.length_m, "tau": veh.tau_s if self.cfg.sumo_follow_check else 0.0,
+                 "c_drag": 0.5 * veh.air_density_kgpm3 * veh.drag_coefficient * veh.frontal_area_m2 / veh.mass_kg,
+                 "c_roll": G_MPS2 * (veh.rolling_resistance * math.cos(veh.road_grade_rad)
+                                     + math.sin(veh.road_grade_rad)),
+                 "brake_loss": 1.0 - self.cfg.recuperation_efficiency, "w_effort": self.cfg.effort_weight,
+                 "w_slack1": self.cfg.slack_linear, "w_slack2": self.cfg.slack_quadratic,
+                 "buffer": self.cfg.spacing_buffer_m, "w_reg": 1e-6}
+        for k, val in const.items():
+            self.p[ix[k]] = val
+        # fuel of eq. 2 in g per km: M / (eta_tr H_LHV) [kg per (m^2/s^2)] * 1e3 g/kg * 1e3 m/km
+        self.fuel_g_km = veh.mass_kg * 1e6 / (self.cfg.transmission_efficiency * self.cfg.fuel_lhv_mj_per_kg * 1e6)
+        if not self.cfg.sumo_follow_check:
+            self.p[ix["leader_brake"]] = FAR_M
+        self.relief_shape = np.maximum(1.0 - np.arange(1, self.n + 1) / max(self.n / 2.0, 1.0), 0.0)
+        self.w_prev: np.ndarray | None = None
+        self.lam_x, self.lam_g = mpc_cache.zeros_like_duals(self.engine)
+        self.plan_t0: float | None = None          # time of the stored plan's origin
+        self.plan_x: np.ndarray | None = None      # absolute positions at plan_t0 + (k+1) dt
+        self.plan_v: np.ndarray | None = None
+        self.solves = 0
+        self.failures = 0
+        self.leader_source = ""
+
+    # ---- public ------------------------------------------------------------------------------
+    def make_step(self, obs: Observation) -> Command:
+        t0 = time.perf_counter()
+        status, iters, ok, ref = "not solved", 0, False, None
+        try:
+            ref = self.planner.reference(obs, self.n)
+            lead = self._fill(obs, ref)
+            w0 = self._warm_start(obs)
+            t_solve = time.perf_counter()
+            if self.engine.duals:
+                w, lam_x, lam_g = self.engine.step(w0, self.p, self.lam_x, self.lam_g)
+            else:
+                w, lam_x, lam_g = self.engine.step(w0, self.p), self.lam_x, self.lam_g
+            solve_ms = (time.perf_counter() - t_solve) * 1e3
+            st = self.engine.step.stats()
+            status, iters = str(st.get("return_status", "")), int(st.get("iter_count", 0))
+            w = np.asarray(w, dtype=float).ravel()
+            s, v, u = self.layout.split(w)
+            ok = bool(st.get("success", False)) and bool(np.isfinite(w).all())
+            if ok and not self._first_move_safe(obs, ref, lead, float(v[0])):
+                ok, status = False, f"{status}|unsafe first move"
+        except Exception as exc:                      # never crash the loop; report instead
+            solve_ms = (time.perf_counter() - t0) * 1e3
+            status = f"error: {type(exc).__name__}: {exc}"[:200]
+        self.solves += 1
+        if ok:
+            self.w_prev = w
+            self.lam_x, self.lam_g = np.asarray(lam_x).ravel(), np.asarray(lam_g).ravel()
+            self._store_plan(obs, obs.position_m + s, v)
+            info = SolveInfo(status, True, iters, solve_ms)
+            return self._command(float(v[0]), info, ref)
+        self.failures += 1
+        return self._fallback(obs, ref, SolveInfo(status, False, iters, solve_ms))
+
+    # ---- parameters --------------------------------------------------------------------------
+    def _fill(self, obs: Observation, ref: Reference) -> tuple[float, float] | None:
+        """Write this step's parameters; return the leader's (gap, brake gap) now, or None."""
+        p, ix, n, x, v = self.p, self.ix, self.n, obs.position_m, obs.speed_mps
+        p[ix["v0"]] = v
+        lead = None
+        if obs.leader is not None:
+            xs, vs, self.leader_source = predict_leader(obs, n, self.cfg.use_leader_plan, self.vmax)
+            p[ix["leader_s"]] = xs - x
+            if self.cfg.sumo_follow_check:
+                p[ix["leader_brake"]] = brake_gap_lower_m(vs[:n], self.decel, self.dt)
+            lead = (obs.leader.gap_m, float(p[ix["leader_brake"]][0]))
+            # recovery tube: a start inside the safe gap is allowed to close it within N/2 stages
+            viol = self.sc.vehicle.min_gap_m + self.cfg.time_headway_s * v - obs.leader.gap_m
+            p[ix["gap_relief"]] = max(viol, 0.0) * self.relief_shape
+        else:
+            p[ix["leader_s"]] = FAR_M
+            p[ix["gap_relief"]] = 0.0
+            self.leader_source = ""
+        ub = np.where(np.isfinite(ref.stop_ub), ref.stop_ub - x, FAR_M)
+        p[ix["stop_ub"]] = ub
+        p[ix["stop_env"]] = ref.stop_env
+        v_lo, v_hi, v_ref = ref.v_lo, ref.v_hi, ref.v_ref
+        if obs.leader is not None:
+            # a follower cannot hold a window or a target faster than its leader allows: cap both at
+            # the leader's predicted speed plus the speed that closes any surplus gap in CLOSE_S
+            d_des = self.sc.vehicle.min_gap_m + self.cfg.time_headway_s * v + self.cfg.spacing_buffer_m
+            cap = vs[1:] + max(obs.leader.gap_m - d_des, 0.0) / CLOSE_S
+            v_lo, v_ref = np.minimum(v_lo, cap), np.minimum(v_ref, np.maximum(cap, v_lo))
+            v_hi = np.maximum(v_hi, v_lo)
+        p[ix["v_lo"]] = v_lo
+        p[ix["v_hi"]] = v_hi
+        p[ix["v_ref"]] = v_ref
+        v_bar = self._shifted_speeds(obs)
+        if v_bar is None:
+            v_bar = ref.v_ref
+        p[ix["v_bar"]] = v_bar
+        cfg = self.cfg
+        width = max(ref.window_mps[1] - ref.window_mps[0], 0.0)
+        w0 = cfg.window_ref_mps
+        dist = max(float(np.sum(v_bar)) * self.dt, n * self.dt * 1.0)
+        p[ix["w_fuel"]] = cfg.fuel_weight * width / (width + w0) * self.fuel_g_km / dist
+        w_track = cfg.tracking_weight * (cfg.tracking_floor + (1.0 - cfg.tracking_floor) * w0 / (width + w0))
+        p[ix["w_track"]] = w_track
+        p[ix["w_track_end"]] = 2.0 * w_track
+        w_space = cfg.spacing_weight
+        if obs.leader is not None:
+            d_des = self.sc.vehicle.min_gap_m + cfg.time_headway_s * v + cfg.spacing_buffer_m
+            w_space *= min(max((d_des / max(obs.leader.gap_m, 0.1)) ** 2, 1.0), 10.0)
+        p[ix["w_space"]] = w_space
+        return lead
+
+    def _shifted_speeds(self, obs: Observation) -> np.ndarray | None:
+        """The stored plan's speeds at this step's stage labels, or None."""
+        if self.plan_v is None or self.plan_t0 is None:
+            return None
+        shift = int(round((obs.time_s - self.plan_t0) / self.dt))
+        if shift < 1 or shift >= self.n:
+            return None
+        out = np.empty(self.n)
+        out[: self.n - shift] = self.plan_v[shift:]
+        out[self.n - shift:] = self.plan_v[-1]
+        return out
+
+    def _warm_start(self, obs: Observation) -> np.ndarray:
+        """Previous decision vector shifted by one stage, re-based on the current position."""
+        n, lay = self.n, self.layout
+        if self.w_prev is not None and self.plan_t0 is not None and \
+                abs(obs.time_s - self.plan_t0 - self.dt) < 1e-6 and self.plan_x is not None:
+            s, v, u = lay.split(self.w_prev)
+            s_abs = self.plan_x
+            s_new = np.empty(n)
+            v_new = np.empty(n)
+            u_new = np.empty((n, NU))
+            s_new[:-1] = s_abs[1:] - obs.position_m
+            v_new[:-1] = v[1:]
+            v_new[-1] = v[-1]
+            s_new[-1] = s_new[-2] + v_new[-1] * self.dt
+            u_new[:-1] = u[1:]
+            u_new[-1] = u[-1]
+            u_new[-1, 0] = 0.0
+            return lay.pack(s_new, v_new, u_new)
+        v0 = min(max(obs.speed_mps, self.vmin), self.vmax)
+        s_new = v0 * self.dt * np.arange(1, n + 1)
+        u_new = np.zeros((n, NU))
+        return lay.pack(s_new, np.full(n, v0), u_new)
+
+    # ---- safety ------------------------------------------------------------------------------
+    def _first_move_safe(self, obs: Observation, ref: Reference, lead, v1: float) -> bool:
+        """SUMO's checks for the move into the next label: Krauss safe follow and red-light stop."""
+        return v1 <= self._safe_speed(obs, ref, lead) + 1e-3
+
+    def _safe_speed(self, obs: Observation, ref: Reference | None, lead) -> float:
+        """The largest next speed that passes SUMO's safe-follow and red-light checks [m/s]."""
+        b, dt = self.decel, self.dt
+        c = 0.5 * b * dt
+        cap = self.vmax
+
+        def solve(headway: float, room: float) -> float:
+            # headway * v + (v - c)^2 / (2 b) <= room  ->  largest v
+            q = (b * headway - c) ** 2 - c * c + 2.0 * b * room
+            return max(-(b * headway - c) + math.sqrt(q), 0.0) if q >= 0 else 0.0
+
+        if lead is not None and self.cfg.sumo_follow_check:
+            gap, brake_l = lead
+            room = gap - self.sc.vehicle.min_gap_m + brake_l + CHECK_TOL_M
+            cap = min(cap, solve(self.sc.vehicle.tau_s, room))
+        if ref is not None and ref.stop_env[0] > 0 and math.isfinite(ref.stop_ub[0]):
+            room = ref.stop_ub[0] - obs.position_m + CHECK_TOL_M
+            cap = min(cap, solve(dt, room))
+        return cap
+
+    # ---- outputs -----------------------------------------------------------------------------
+    def _store_plan(self, obs: Observation, xs: np.ndarray, vs: np.ndarray) -> None:
+        self.plan_t0, self.plan_x, self.plan_v = obs.time_s, np.asarray(xs, float), np.asarray(vs, float)
+
+    def _command(self, v1: float, info: SolveInfo, ref: Reference | None) -> Command:
+        lo = max(self.vmin, 0.0)
+        v1 = min(max(v1, lo), self.vmax)
+        target = ref.target_mps if ref is not None else None
+        window = ref.window_mps if ref is not None else None
+        return Command(speed_mps=v1, plan_position_m=tuple(float(x) for x in self.plan_x),
+                       plan_speed_mps=tuple(float(v) for v in self.plan_v), solve=info,
+                       target_speed_mps=target, window_mps=window)
+
+    def _fallback(self, obs: Observation, ref: Reference | None, info: SolveInfo) -> Command:
+        """Previous plan shifted by one step if still safe, else the safe brake."""
+        lead = None
+        if obs.leader is not None:
+            brake_l = float(brake_gap_lower_m(np.array([obs.leader.speed_mps]), self.decel, self.dt)[0])
+            lead = (obs.leader.gap_m, brake_l)
+        v_safe = self._safe_speed(obs, ref, lead)
+        shifted = self._shifted_speeds(obs)
+        v_floor = max(obs.speed_mps - self.decel * self.dt, 0.0)
+        if shifted is not None and shifted[0] <= v_safe + 1e-3 and shifted[0] >= v_floor - 1e-6:
+            v1, kind = float(shifted[0]), "shifted"
+            vs = shifted
+        else:
+            v1, kind = max(min(obs.speed_mps, v_safe), v_floor), "brake"
+            rate = (obs.speed_mps - v1) / self.dt
+            vs = np.maximum(v1 - rate * self.dt * np.arange(self.n), 0.0)
+        xs = obs.position_m + np.cumsum(vs) * self.dt
+        self._store_plan(obs, xs, vs)
+        s_rel = xs - obs.position_m
+        u = np.zeros((self.n, NU))
+        u[:, 0] = np.diff(np.concatenate(([obs.speed_mps], vs))) / self.dt
+        self.w_prev = self.layout.pack(s_rel, vs, u)
+        self.lam_x, self.lam_g = mpc_cache.zeros_like_duals(self.engine)
+        info = SolveInfo(info.status, False, info.iterations, info.solve_ms, kind)
+        return self._command(v1, info, ref)
+
+
+__all__ = ["MPCController", "NX"]

@@ -1,0 +1,203 @@
+"""Per-stage inputs of the MPC from SPaT: target speed, soft speed window and hard stop-line bounds.
+
+For the stage that ends at label tau_k = t + (k+1) dt:
+
+- ``v_ref[k]``: the taut-string speed at tau_k (:mod:`cosim.planner.mpc_schedule`), or with
+  ``mpc.lookahead = false`` the paper's next-light eq. 3 target;
+- ``v_lo[k], v_hi[k]``: eq. 4 evaluated along the reference: at the reference position x_ref(tau_k),
+  the band of average speeds that reaches the next light inside its chosen green (after the onset,
+  before the effective end), widened to contain v_ref[k];
+- ``stop_ub[k]``: the stop line of the nearest light whose chosen window opens after tau_k, minus
+  ``mpc.stop_margin_m`` (+inf if none), with ``stop_env[k] = 1``: the front bumper stays behind it
+  and can still stop before it (SUMO's red-light check for the move into label tau_k).
+
+Downstream lights come from the scenario's own programs (each with its offset); the next light is
+re-anchored on the green windows that the observation carries, i.e. on what SUMO reports.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosim.config import Scenario
+from cosim.observation import Observation
+from cosim.planner.mpc_predict import leader_front_m
+from cosim.planner.mpc_problem import brake_distance
+from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, chain_gates, crossing_headway_s,
+                                        leg_speeds, slot, taut_string)
+from cosim.planner.window import speed_window
+
+_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class Reference:
+    v_ref: np.ndarray          # [N] target speed per stage [m/s]
+    v_lo: np.ndarray           # [N] soft window [m/s]
+    v_hi: np.ndarray
+    stop_ub: np.ndarray        # [N] absolute position bound (inf = none) [m]
+    stop_env: np.ndarray       # [N] 1 where SUMO's red-light check applies to the move into the label
+    target_mps: float          # for the log: v_tar now
+    window_mps: tuple[float, float]   # for the log: [v_l, v_u] now
+    gates: tuple[Gate, ...]
+
+
+class Planner:
+    """Schedule and reference of one vehicle (index 0 = front) of a scenario's platoon."""
+
+    def __init__(self, sc: Scenario, index: int):
+        self.sc, self.cfg, self.index = sc, sc.mpc, index
+        s, c, v = sc.signals, sc.corridor, sc.vehicle
+        usable = s.green_s - s.yellow_s
+        self.programs = [LightProgram(p, off, s.red_s, usable, s.red_s + s.green_s)
+                         for p, off in zip(sc.light_positions_m(), sc.light_offsets_s())]
+        self.vmax, self.vmin, self.amax, self.decel = c.speed_limit_mps, c.min_speed_mps, v.max_accel_mps2, \
+            v.max_decel_mps2
+        self.v_cross = min(self.vmax, max(5.0, c.signal_spacing_m / (s.red_s + s.green_s)))
+        self.headway_s = crossing_headway_s(self.cfg.time_headway_s, v.length_m, v.min_gap_m,
+                                            self.cfg.spacing_buffer_m, self.v_cross)
+        self.slots = [slot(i, sc.platoon.vehicles, usable, self.headway_s, self.cfg.onset_delay_s,
+                           self.cfg.end_margin_s) for i in range(sc.platoon.vehicles)]
+        self.slot = self.slots[index]
+        self.kept: dict[float, int] = {}    # window number chosen for the next light last step
+        self.kin = Kinematics(self.vmax, self.amax, self.decel, sc.sim.step_s, self.cfg.stop_margin_m,
+                              self.cfg.onset_delay_s, self.cfg.end_margin_s, self.cfg.gate_flex_s)
+
+    # ---- SPaT --------------------------------------------------------------------------------
+    def lights_ahead(self, x_m: float, obs: Observation | None = None) -> list[LightProgram]:
+        """Programs of the lights whose stop line is not yet passed, the next one anchored on SUMO's."""
+        ahead = [lp for lp in self.programs if lp.stop_line_m >= x_m - 1e-9]
+        if obs is not None and obs.signal is not None and obs.signal.green_windows and ahead:
+            sig = obs.signal
+            for j, lp in enumerate(ahead):
+                if abs(lp.stop_line_m - sig.stop_line_m) < 0.5:
+                    ahead[j] = lp.anchored(sig.green_windows[0].start_s)
+                    break
+        return ahead
+
+    def _aligned(self, obs: Observation, lights: list[LightProgram]) -> list | None:
+        """(window number, earliest crossing) at each of our lights, from the leader's crossings.
+
+        A follower crosses one headway after its leader, in the leader's window. The leader's
+        crossing: measured if it has passed the line (back-extrapolated at its speed), from its V2V
+        plan if the plan reaches the line, else from the leader's own earliest chain."""
+        ld = obs.leader
+        if ld is None:
+            return None
+        x_l, v_l, t = leader_front_m(obs), ld.speed_mps, obs.time_s
+        ahead = [lp for lp in lights if lp.stop_line_m >= x_l - 1e-9]
+        lead_slot = self.slots[self.index - 1] if self.index > 0 else self.slot
+        own = {g.stop_line_m: (g.number, g.lo_s)
+               for g in chain_gates(t, x_l, v_l, ahead, self.kin, lead_slot.after_s,
+                                    before_s=lead_slot.before_s)}
+        plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
+        out = []
+        veh = self.sc.vehicle
+        for lp in lights:
+            p = lp.stop_line_m
+            v_c = v_l                              # the leader's speed at its crossing
+            if p in own:
+                n_l, lo_l = own[p]
+                tc = _plan_crossing(ld.plan_t0_s, plan_x, ld.plan_speed_mps, obs.step_s, p)
+                if tc is not None:
+                    lo_l, v_c = tc
+                    n_l = math.floor((lo_l - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
+                else:
+                    v_c = self.v_cross
+            else:                                  # the leader has passed it
+                lo_l = t - (x_l - p) / max(v_l, 1.0)
+                n_l = math.floor((lo_l - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
+            h = crossing_headway_s(self.cfg.time_headway_s, veh.length_m, veh.min_gap_m,
+                                   self.cfg.spacing_buffer_m, max(v_c, 1.0))
+            out.append((n_l, lo_l + min(h, self.headway_s)))
+        return out
+
+    def _committed(self, obs: Observation, lights: list[LightProgram]) -> bool:
+        """True if the next light is green now and the vehicle can no longer stop before it."""
+        sig = obs.signal
+        if sig is None or not lights or sig.state != "g":
+            return False
+        room = sig.distance_m - self.cfg.stop_margin_m
+        return brake_distance(obs.speed_mps, self.decel, obs.step_s) + obs.speed_mps * obs.step_s > room
+
+    # ---- reference ---------------------------------------------------------------------------
+    def reference(self, obs: Observation, n: int) -> Reference:
+        t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
+        taus = t + dt * np.arange(1, n + 1)
+        lights = self.lights_ahead(x, obs)
+        inf = math.inf
+        if not lights:
+            v_hold = min(max(v, 0.0), self.vmax)
+            ones = np.ones(n)
+            return Reference(v_hold * ones, self.vmin * ones, self.vmax * ones, np.full(n, inf), np.zeros(n),
+                             v_hold, (self.vmin, self.vmax), ())
+        if self.cfg.lookahead:
+            kept = self.kept.get(lights[0].stop_line_m)
+            gates = chain_gates(t, x, v, lights, self.kin, self.slot.after_s, self._aligned(obs, lights),
+                                self._committed(obs, lights), keep=kept, keep_margin_s=dt + 0.1)
+            self.kept = {lights[0].stop_line_m: gates[0].number}
+            pts = taut_string(t, x, gates, self.vmax)
+            last = (pts[-1][1] - pts[-2][1]) / max(pts[-1][0] - pts[-2][0], _EPS) if len(pts) > 1 else v
+            v_ref = np.asarray(leg_speeds(pts, taus, self.vmax, min(last, self.vmax)))
+        else:
+            lp = lights[0]
+            n0 = lp.first_open_after(t)
+            wins = [lp.window(k) for k in range(n0, n0 + 4)]
+            sw = speed_window(t, lp.stop_line_m - x, v, wins, self.vmax, self.vmin, self.amax,
+                              self.cfg.end_margin_s)
+            gates = [Gate(lp.stop_line_m, max(sw.start_s, t), sw.end_s, sw.start_s, sw.end_s,
+                          lp.number_of(sw.start_s))]
+            v_ref = np.full(n, sw.target_mps)
+        # rate-limited from the current speed: the string's bends become gentle ramps that start at
+        # the bend (so the crossing times hold) and keep consecutive vehicles' speeds close
+        v_ref = np.clip(v_ref, v - self.cfg.reference_decel_mps2 * (taus - t),
+                        v + self.cfg.reference_accel_mps2 * (taus - t))
+        x_ref = x + np.cumsum(v_ref) * dt
+        # eq. 4 along the reference, widened to contain it: the window bounds speeds, while the
+        # schedule is about average speeds; a band that excluded the (ramped) reference would fight it
+        v_lo, v_hi = self._bands(gates, taus, x_ref)
+        v_lo, v_hi = np.minimum(v_lo, v_ref), np.maximum(v_hi, v_ref)
+        onsets = np.array([g.onset_s for g in gates])
+        lines = np.array([g.stop_line_m for g in gates])
+        closed = onsets[None, :] > taus[:, None] + _EPS          # light j still red-for-us at tau_k
+        first = np.argmax(closed, axis=1)
+        any_closed = closed[np.arange(n), first]
+        stop_ub = np.where(any_closed, lines[first] - self.cfg.stop_margin_m, inf)
+        stop_env = any_closed.astype(float)
+        lo0, hi0 = self._bands(gates, np.array([t]), np.array([x]))
+        lo0, hi0 = float(lo0[0]), float(hi0[0])
+        return Reference(v_ref, v_lo, v_hi, stop_ub, stop_env, float(v_ref[0]), (lo0, hi0), tuple(gates))
+
+    def _bands(self, gates, taus: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Eq. 4 at each (tau, x) for the next light: arrive after the chosen green's onset and
+        before its effective end [m/s]. Past the last light: [v_min, v_max]."""
+        lines = np.array([g.stop_line_m for g in gates])
+        onsets = np.array([g.onset_s for g in gates])
+        ends = np.array([g.end_s for g in gates])
+        j = np.searchsorted(lines, xs + _EPS, side="right")
+        past = j >= len(gates)
+        j = np.minimum(j, len(gates) - 1)
+        d = lines[j] - xs
+        left_on, left_end = onsets[j] - taus, ends[j] - taus
+        with np.errstate(divide="ignore", invalid="ignore"):
+            hi = np.where(left_on > _EPS, d / left_on, self.vmax)
+            hi = np.clip(hi, self.vmin, self.vmax)
+            lo = np.where(left_end > _EPS, d / left_end, hi)
+        lo = np.minimum(np.maximum(lo, self.vmin), hi)
+        return np.where(past, self.vmin, lo), np.where(past, self.vmax, hi)
+
+
+def _plan_crossing(t0_s: float, plan_x, plan_v, step_s: float, line_m: float) -> tuple[float, float] | None:
+    """(time, speed) at which a broadcast plan (entries at t0 + (j+1) dt) reaches ``line_m`` within its
+    first half, or None."""
+    if len(plan_x) < 2:
+        return None
+    xs = np.asarray(plan_x, dtype=float)
+    k = int(np.argmax(xs > line_m))
+    if xs[k] <= line_m or k == 0 or k > len(xs) // 2:
+        return None                   # the far end of a plan is its least reliable part
+    frac = (line_m - xs[k - 1]) / (xs[k] - xs[k - 1])
+    return t0_s + (k + frac) * step_s, float(plan_v[k])

@@ -1,0 +1,255 @@
+"""Where and when each vehicle should cross every light ahead: the reference the MPC tracks.
+
+The paper's eq. 3 looks at the next light only. On a corridor whose lights share a clock, that makes
+the front vehicle race to v_max whenever it is green and brake at the next red. This module extends
+eqs. 3-4 over all lights ahead, each with its own program and offset:
+
+1. **Platoon slots** (:func:`slot`). A whole platoon must cross inside one green. The front crosses
+   ``onset_delay_s`` after the onset (SUMO's red-light check brakes a vehicle that would reach the
+   line exactly at the onset), each follower one crossing headway
+   h = t_hw + (L + S0 + buffer) / v_cross later, and every vehicle leaves room for those behind it
+   before the window's effective end. A platoon that does not fit is split into balanced groups that
+   use consecutive windows.
+2. **Gates** (:func:`chain_gates`). The earliest feasible window of each light is chained light by
+   light as in :mod:`cosim.bound` (free flow at a_max up to v_max, then wait for the slot), with the
+   window number aligned on the platoon front's, so that a whole group aims at the same green. Each
+   light gives a gate [lo, hi]: the vehicle's slot in that window.
+3. **Taut string** (:func:`taut_string`). The reference trajectory is the shortest path t(x) through
+   the gates (funnel algorithm): constant speeds that change only at a gate edge, never above v_max.
+   Its last gate is pinned at the earliest slot at the segment end, so it is time-optimal, and among
+   time-optimal paths it has the least speed variation, hence the least traction work.
+
+Windows are numbered absolutely per light (window n opens at offset + red + n * cycle), so vehicles
+that see different parts of the SPaT still agree on "the same green". Times absolute [s], positions
+front-bumper x [m].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+from cosim.bound import free_flow
+
+_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class LightProgram:
+    """A red-first static program: red, then a usable green (green minus yellow), then yellow."""
+
+    stop_line_m: float
+    offset_s: float       # phase 0 (red) starts at offset + n * cycle [s]
+    red_s: float
+    green_s: float        # usable green: the window closes at yellow onset [s]
+    cycle_s: float
+
+    def window(self, n: int) -> tuple[float, float]:
+        a = self.offset_s + self.red_s + n * self.cycle_s
+        return a, a + self.green_s
+
+    def first_open_after(self, t_s: float) -> int:
+        """Number of the first window whose end is after ``t_s``."""
+        return math.floor((t_s - self.offset_s - self.red_s - self.green_s) / self.cycle_s) + 1
+
+    def number_of(self, start_s: float) -> int:
+        return round((start_s - self.offset_s - self.red_s) / self.cycle_s)
+
+    def containing_or_next(self, t_s: float) -> int:
+        """Number of the window that contains ``t_s``, else of the next one."""
+        return self.first_open_after(t_s)
+
+    def anchored(self, start_s: float) -> "LightProgram":
+        """The same program re-anchored so that a window opens at ``start_s`` (SPaT read from SUMO)."""
+        return LightProgram(self.stop_line_m, start_s - self.red_s, self.red_s, self.green_s, self.cycle_s)
+
+
+@dataclass(frozen=True)
+class Gate:
+    """The vehicle's planned crossing interval at one light."""
+
+    stop_line_m: float
+    lo_s: float          # earliest planned crossing [s]
+    hi_s: float          # latest planned crossing [s]
+    onset_s: float       # green onset of the chosen window (the line is closed before it) [s]
+    end_s: float         # effective end of that window (green end - margin) [s]
+    number: int          # absolute window number at this light
+
+
+@dataclass(frozen=True)
+class Slot:
+    """Vehicle's place in its group: crossing offsets after the onset and before the end [s]."""
+
+    group: int
+    rank: int
+    before_s: float
+    after_s: float
+
+
+def crossing_headway_s(time_headway_s: float, length_m: float, min_gap_m: float, buffer_m: float,
+                       speed_mps: float) -> float:
+    """Time between two consecutive front bumpers crossing a line at the desired spacing [s]."""
+    return time_headway_s + (length_m + min_gap_m + buffer_m) / max(speed_mps, 1.0)
+
+
+def slot(index: int, vehicles: int, green_s: float, headway_s: float, onset_delay_s: float,
+         end_margin_s: float) -> Slot:
+    """Group and offsets of vehicle ``index`` (0 = front) in a platoon of ``vehicles``.
+
+    ``before_s`` counts from the group front's crossing; ``onset_delay_s`` is only used to size
+    the groups (a conservative estimate of the front's delay after the onset)."""
+    usable = green_s - end_margin_s - onset_delay_s
+    cap = max(1, int(math.floor(max(usable, 0.0) / headway_s + _EPS)) + 1)
+    groups = -(-vehicles // cap)
+    base, extra = divmod(vehicles, groups)
+    start = 0
+    for g in range(groups):
+        size = base + (1 if g < extra else 0)
+        if index < start + size:
+            rank = index - start
+            return Slot(g, rank, rank * headway_s, (size - 1 - rank) * headway_s)
+        start += size
+    return Slot(groups - 1, 0, 0.0, 0.0)
+
+
+def onset_delay_s(speed_mps: float, decel_mps2: float, step_s: float, stop_margin_m: float,
+                  floor_s: float) -> float:
+    """Earliest crossing after a green onset for a vehicle arriving at ``speed_mps`` [s].
+
+    SUMO checks, for the last move under red, that the vehicle could still stop before the line:
+    x(a - dt) + D(v) <= line - margin, with D the Euler braking distance. At constant speed the
+    crossing then comes (D(v) + margin) / v after a - dt."""
+    v = max(speed_mps, 1.0)
+    brake = (v - 0.5 * decel_mps2 * step_s) ** 2 / (2.0 * decel_mps2)
+    return max(floor_s, (brake + stop_margin_m) / v - step_s)
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """What :func:`chain_gates` needs of the vehicle and the margins [m/s, m/s^2, s, m]."""
+
+    vmax_mps: float
+    amax_mps2: float
+    decel_mps2: float
+    step_s: float
+    stop_margin_m: float
+    onset_floor_s: float
+    end_margin_s: float
+    flex_s: float
+
+
+def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProgram], kin: Kinematics,
+                after_s: float, aligned: Sequence[tuple[int, float] | None] | None = None,
+                committed: bool = False, before_s: float = 0.0, keep: int | None = None,
+                keep_margin_s: float = 0.0) -> list[Gate]:
+    """Earliest feasible gate at each light ahead (``lights`` ascending, all ahead of x).
+
+    Window choice: the first window reachable (free flow) before its effective end, and not before
+    ``aligned[j] = (number, lo)`` if given: the window the leader uses at light j, and the leader's
+    crossing there plus one crossing headway. In that window the gate opens at ``lo``; in any later
+    one (the leader's green is full, or out of reach) the vehicle heads its group and the gate opens
+    at the onset + :func:`onset_delay_s` (+ ``before_s``, its offset in the group, when the chain
+    estimates another vehicle without knowing its leader). The gate is ``flex_s`` wide, never past the effective end
+    minus ``after_s``, the room kept for the vehicles behind. ``committed``: the vehicle can no
+    longer stop before the first line, so the current green is used up to its real end. Like
+    :func:`cosim.bound.exit_time_lb`, after waiting the vehicle is credited with v_max."""
+    gates = []
+    tc, xc, vc = t_s, x_m, v_mps
+    for j, lp in enumerate(lights):
+        dt, v_arr = free_flow(max(lp.stop_line_m - xc, 0.0), vc, kin.vmax_mps, kin.amax_mps2)
+        arrive = tc + dt
+        n = lp.first_open_after(arrive)
+        al = aligned[j] if aligned is not None and j < len(aligned) else None
+        if al is not None:
+            n = max(n, al[0])
+        margin, after = (0.0, 0.0) if committed and j == 0 else (kin.end_margin_s, after_s)
+        for _ in range(1000):
+            a, b = lp.window(n)
+            if al is not None and n == al[0]:
+                lo = max(arrive, al[1])
+            else:
+                # approach speed = the leg's own speed d / (a + delay - t): a fixed point, since the
+                # delay depends on the speed; aiming at the bare onset instead would overestimate
+                # the speed near the line and let the plan drift late step after step
+                delay = kin.onset_floor_s
+                for _ in range(4):
+                    left = a + delay - tc
+                    v_est = min(kin.vmax_mps, (lp.stop_line_m - xc) / left) if left > _EPS else vc
+                    delay = onset_delay_s(v_est, kin.decel_mps2, kin.step_s, kin.stop_margin_m,
+                                          kin.onset_floor_s)
+                lo = max(arrive, a + delay + before_s)
+            # the window is taken while it can be reached before its effective end; the room kept
+            # for the vehicles behind only shapes the gate, it never forces a whole cycle of delay
+            if b - margin >= lo - _EPS:
+                break
+            if j == 0 and keep == n and b - keep_margin_s >= lo - _EPS:
+                margin = keep_margin_s
+                break
+            n += 1
+        hi = max(lo, min(b - margin - after, lo + kin.flex_s))
+        gates.append(Gate(lp.stop_line_m, lo, hi, a, b - margin, n))
+        tc, xc, vc = lo, lp.stop_line_m, (v_arr if lo <= arrive + _EPS else kin.vmax_mps)
+    return gates
+
+
+def taut_string(t_s: float, x_m: float, gates: Sequence[Gate], vmax_mps: float) -> list[tuple[float, float]]:
+    """Breakpoints (t, x) of the shortest path from (t, x) through the gates, start point first.
+
+    The last gate is pinned at its ``lo`` (earliest exit); a backward pass first trims every gate so
+    that the next one stays reachable at v_max from any point of it."""
+    pts = [(t_s, x_m)]
+    if not gates:
+        return pts
+    p = [g.stop_line_m for g in gates]
+    lo = [g.lo_s for g in gates]
+    hi = [g.hi_s for g in gates]
+    hi[-1] = lo[-1]
+    for j in range(len(gates) - 2, -1, -1):
+        hi[j] = max(lo[j], min(hi[j], hi[j + 1] - (p[j + 1] - p[j]) / vmax_mps))
+    t0, x0, k0 = t_s, x_m, 0
+    pace_min = 1.0 / vmax_mps
+    while k0 < len(gates):
+        if p[k0] - x0 <= _EPS:                       # standing at this line: wait for its gate
+            if t0 < lo[k0]:
+                t0 = lo[k0]
+                pts.append((t0, x0))
+            k0 += 1
+            continue
+        smin, smax, jmin, jmax = pace_min, math.inf, -1, -1
+        nxt = None
+        for j in range(k0, len(gates)):
+            d = p[j] - x0
+            l_j, u_j = (lo[j] - t0) / d, (hi[j] - t0) / d
+            if l_j > smax + 1e-12:                   # bend at the hi edge of the gate that set smax
+                nxt = (jmax, smax)
+                break
+            if u_j < smin - 1e-12:                   # bend at the lo edge of the gate that set smin
+                nxt = (jmin, smin) if jmin >= 0 else (j, smin)
+                break
+            if l_j > smin:
+                smin, jmin = l_j, j
+            if u_j < smax:
+                smax, jmax = u_j, j
+        j, pace = nxt if nxt is not None else (len(gates) - 1, smin)
+        t1 = t0 + pace * (p[j] - x0)
+        pts.append((t1, p[j]))
+        t0, x0, k0 = t1, p[j], j + 1
+    return pts
+
+
+def leg_speeds(points: Sequence[tuple[float, float]], times_s: Sequence[float], vmax_mps: float,
+               after_mps: float) -> list[float]:
+    """Speed of the taut-string leg that contains each time; ``after_mps`` beyond the last point."""
+    out = []
+    j = 0
+    n = len(points)
+    for t in times_s:
+        while j + 1 < n and t > points[j + 1][0]:
+            j += 1
+        if j + 1 >= n:
+            out.append(after_mps)
+            continue
+        (ta, xa), (tb, xb) = points[j], points[j + 1]
+        out.append(min((xb - xa) / (tb - ta), vmax_mps) if tb - ta > _EPS else 0.0)
+    return out

@@ -166,14 +166,16 @@ class Powertrain:
             p_b[limited] = p_m[limited] * c.motor_eta(w, t_abs)
         charging = p_b < 0
         r = np.where(charging, r_chg, r_dis)
-        disc = voc * voc - 4.0 * r * p_b
-        i = 2.0 * p_b / (voc + np.sqrt(np.maximum(disc, 0.0)))     # = (Voc - sqrt(disc)) / (2R), stable
-        soc_next = soc - np.where(charging, eta_c * i, i) * (dt / q)
-        relaxed = (d.ok & (disc >= 0) & (i <= c.bat_i_dis_max_a * (1 + 1e-12))
-                   & (i >= -c.bat_i_chg_max_a * (1 + 1e-12)))
+        disc = voc * voc - (4.0 * p_b) * r
+        i = (2.0 * p_b) / (voc + np.sqrt(np.maximum(disc, 0.0)))     # = (Voc - sqrt(disc)) / (2R), stable
+        soc_next = soc - i * (np.where(charging, eta_c, 1.0) * (dt / q))
+        # current limits and eq. 10's real root as power bounds: P(i) = Voc i - R i^2 is increasing up to
+        # i = Voc / (2R), so  i <= I_dis  <=>  P_b <= P(min(I_dis, Voc/2R))  and  i >= -I_chg  <=>  P_b >= P(-I_chg)
+        i_hi = np.minimum(c.bat_i_dis_max_a, voc / (2.0 * r_dis))
+        p_hi = (voc * i_hi - r_dis * i_hi * i_hi) * (1 + 1e-12)
+        p_lo = (-voc * c.bat_i_chg_max_a - r_chg * c.bat_i_chg_max_a ** 2) * (1 + 1e-12)
+        relaxed = d.ok & (p_b <= p_hi) & (p_b >= p_lo)
         feasible = relaxed & (soc_next >= self.soc_min - _TOL_SOC) & (soc_next <= self.soc_max + _TOL_SOC)
-        # rounding only: a feasible step never leaves the window by more than _TOL_SOC
-        soc_next = np.where(feasible, np.clip(soc_next, self.soc_min, self.soc_max), soc_next)
         brake = np.where(d.p_dem_w < 0, (d.p_en_w + p_m) / c.eta_tr - d.p_dem_w, 0.0)
         b = lambda a: a if np.shape(a) == shape else np.broadcast_to(a, shape)  # noqa: E731
         return Step(b(soc), b(d.p_dem_w), b(d.omega_radps), b(d.throttle), b(d.t_en_nm), b(d.p_en_w), b(d.fuel_gps),

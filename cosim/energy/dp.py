@@ -1,0 +1,167 @@
+"""Deterministic dynamic programming over SOC for a known trace: the optimum (lower bound).
+
+Same powertrain, same throttle grid and the same masks as every other strategy. The DP minimises the
+raw fuel sum_k fuel_rate_k dt [g] subject to every eq. 8 limit at every step and the final-SOC
+(charge-sustaining) constraint SOC_N >= SOC_target. Fuel only buys SOC, so the optimum ends at
+SOC_N = SOC0 unless regeneration forces it higher; its corrected fuel is then its raw fuel, and every
+strategy's corrected fuel is >= the DP's up to the grid error -- a violation is a bug.
+
+Two passes:
+  1. coarse: ``dp_soc_points`` points on [soc_min, soc_max], three targets at once (SOC0 and
+     SOC0 +- d, sharing the expensive powertrain evaluation); the outer two price SOC for the correction
+     rule (:mod:`cosim.energy.correction`), the central one gives a first optimal path;
+  2. refined: ``dp_refine_points`` points on a band of +- ``dp_refine_half_width`` around that path
+     (a per-step grid that moves with the path), central target only; leaving the band costs the exact
+     penalty below. Linear interpolation over-estimates a convex cost-to-go by O(ds), which costs the
+     coarse pass ~0.5 % of fuel at 401 points on smooth cruising traces; the band pass at ds = 2e-4 is
+     within ~0.03 % of a 6401-point DP. The band follows the coarse pass's path, traced cheaply on its
+grid (the SOC change of the best action at the nearest grid point).
+
+The final-SOC constraint is an exact penalty ramp of 1e5 g per unit SOC below the target (250x what a
+unit of SOC is worth here, so it binds whenever the target is reachable). The ramp is linear, so the
+grid interpolates it exactly; a hard window would collapse on the grid during forced regeneration,
+where every step shifts SOC by a non-grid amount. Actions that break a component limit cost BIG_G;
+actions that only leave the SOC window (or band) cost the same penalty per unit SOC (next SOC clamped
+for the interpolation), so that the cost-to-go stays finite and smooth at the edges instead of letting
+BIG leak through the interpolation. The forward pass (:func:`dp_score` in a rollout) starts from SOC0
+at the exact continuous SOC and only ever takes strictly feasible actions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosim.energy.grid import grid_position
+from cosim.energy.powertrain import Powertrain
+from cosim.energy.rollout import Drives, Rollout, rollout
+
+BIG_G = 1.0e7
+WINDOW_PENALTY_G_PER_SOC = 1.0e5
+CHUNK = 16
+
+
+@dataclass(frozen=True, eq=False)
+class ValueTable:
+    """Cost-to-go V_k on the per-step uniform grids lo_k + i ds, i < n [g]."""
+
+    lo: np.ndarray        # (N + 1,)
+    ds: float
+    value_g: np.ndarray   # (N + 1, n)
+
+    @property
+    def n(self) -> int:
+        return self.value_g.shape[1]
+
+    def at(self, k: int, soc) -> np.ndarray:
+        """V_k at ``soc`` by linear interpolation, plus the exact penalty for lying outside the grid."""
+        lo = self.lo[k]
+        hi = lo + (self.n - 1) * self.ds
+        j, w = grid_position(soc, lo, self.ds, self.n)
+        v = self.value_g[k]
+        out = np.maximum(lo - soc, 0.0) + np.maximum(soc - hi, 0.0)
+        return v[j] * (1.0 - w) + v[j + 1] * w + WINDOW_PENALTY_G_PER_SOC * out
+
+
+@dataclass(frozen=True, eq=False)
+class DPSolution:
+    table: ValueTable                       # the table the forward pass uses
+    optimum_g: tuple[float, float, float]   # coarse J* at SOC0 for targets SOC0 - d, SOC0, SOC0 + d [g]
+    delta_soc: float
+
+    @property
+    def lambda_g_per_soc(self) -> float:
+        """Optimal marginal fuel cost of final SOC (central difference) [g per unit SOC]."""
+        return (self.optimum_g[2] - self.optimum_g[0]) / (2.0 * self.delta_soc)
+
+
+def _backward(pt: Powertrain, drives: Drives, lo: np.ndarray, ds: float, n: int,
+              terminal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Backward recursion on per-step grids lo_k + i ds for T terminal costs (T, n) at once.
+    Returns (history (N + 1, n) of the middle target, V_0 (T, n), SOC change (N, n) of the middle
+    target's best action at each grid point)."""
+    n_steps = drives.n_steps
+    offs = np.arange(n) * ds
+    mid = terminal.shape[0] // 2
+    hist = np.empty((n_steps + 1, n))
+    dsoc = np.empty((n_steps, n))
+    v = terminal.copy()
+    hist[n_steps] = v[mid]
+    fuel = drives.drive.fuel_gps * pt.dt_s                                  # (N, n_a)
+    for end in range(n_steps, 0, -CHUNK):
+        start = max(0, end - CHUNK)
+        soc = (lo[start:end, None] + offs[None, :])[:, :, None]             # (C, n, 1)
+        st = pt.battery(soc, drives.slice(start, end, expand=True))       # (C, n, n_a)
+        lo_next = lo[start + 1:end + 1, None, None]
+        j, w = grid_position(st.soc_next, lo_next, ds, n)
+        over = np.maximum(lo_next - st.soc_next, 0.0) + np.maximum(st.soc_next - (lo_next + offs[-1]), 0.0)
+        add = np.where(st.relaxed, WINDOW_PENALTY_G_PER_SOC * over, BIG_G) + fuel[start:end, None, :]
+        w0 = 1.0 - w
+        for k in range(end - 1, start - 1, -1):
+            i = k - start
+            q = np.take(v, j[i], axis=1)                                       # (T, n, n_a)
+            q *= w0[i]
+            q2 = np.take(v, j[i] + 1, axis=1)
+            q2 *= w[i]
+            q += q2
+            q += add[i]
+            best = q[mid].argmin(-1)
+            v = np.minimum(q.min(-1), BIG_G)
+            hist[k] = v[mid]
+            dsoc[k] = np.take_along_axis(st.soc_next[i], best[:, None], -1)[:, 0] - soc[i, :, 0]
+    return hist, v, dsoc
+
+
+def solve_dp(pt: Powertrain, drives: Drives, soc0: float, n_soc: int, delta_soc: float = 0.01,
+             refine_points: int = 201, refine_half_width: float = 0.02) -> DPSolution:
+    """Both passes (module doc) over ``drives`` (the trace's SOC-independent step data); ``refine_points = 0``
+    keeps the coarse pass only."""
+    n_steps = drives.n_steps
+    ds = (pt.soc_max - pt.soc_min) / (n_soc - 1)
+    grid = pt.soc_min + np.arange(n_soc) * ds
+    targets = np.array([soc0 - delta_soc, soc0, soc0 + delta_soc])
+    terminal = WINDOW_PENALTY_G_PER_SOC * np.maximum(targets[:, None] - grid[None, :], 0.0)
+    lo = np.full(n_steps + 1, pt.soc_min)
+    hist, v0, dsoc = _backward(pt, drives, lo, ds, n_soc, terminal)
+    opt = tuple(float(np.interp(soc0, grid, v0[t])) for t in range(3))
+    coarse = DPSolution(ValueTable(lo, ds, hist), opt, float(delta_soc))
+    if refine_points <= 0:
+        return coarse
+    centre = _grid_path(grid, dsoc, soc0)
+    hw = min(refine_half_width, 0.5 * (pt.soc_max - pt.soc_min))
+    lo_b = np.clip(centre - hw, pt.soc_min, pt.soc_max - 2.0 * hw)
+    ds_b = 2.0 * hw / (refine_points - 1)
+    offs = np.arange(refine_points) * ds_b
+    term_b = WINDOW_PENALTY_G_PER_SOC * np.maximum(soc0 - (lo_b[-1] + offs), 0.0)[None, :]
+    hist_b, _, _ = _backward(pt, drives, lo_b, ds_b, refine_points, term_b)
+    return DPSolution(ValueTable(lo_b, ds_b, hist_b), opt, float(delta_soc))
+
+
+def _grid_path(grid: np.ndarray, dsoc: np.ndarray, soc0: float) -> np.ndarray:
+    """Approximate optimal SOC path of the coarse pass: at each step the SOC change of the best action
+    at the nearest grid point (the band of the second pass only needs to contain the optimum)."""
+    lo, ds, top = float(grid[0]), float(grid[1] - grid[0]), grid.size - 1
+    rows = dsoc.tolist()
+    path = [soc0]
+    s = soc0
+    for row in rows:
+        s = min(max(s + row[min(max(int(round((s - lo) / ds)), 0), top)], lo), float(grid[-1]))
+        path.append(s)
+    return np.asarray(path)
+
+
+def dp_score(pt: Powertrain, drives: Drives, sol: DPSolution):
+    """Score of the DP's forward pass: fuel dt + V_{k+1}(SOC_next)."""
+    fuel = drives.drive.fuel_gps * pt.dt_s
+    table = sol.table
+
+    def score(k: int, soc_now: float, soc_next: np.ndarray) -> np.ndarray:
+        return fuel[k] + table.at(k + 1, soc_next)
+
+    return score
+
+
+def dp_rollout(pt: Powertrain, drives: Drives, sol: DPSolution, soc0: float) -> Rollout:
+    """Forward pass at the exact SOC with the DP's cost-to-go."""
+    return rollout(pt, drives, soc0, dp_score(pt, drives, sol))

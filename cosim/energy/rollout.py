@@ -1,0 +1,127 @@
+"""Run a strategy along a trace at the exact (continuous) SOC, step by step.
+
+A strategy is a ``score(k, soc, soc_next) -> (n_a,)`` function: at step k it sees the current SOC
+and the next SOC of every throttle of the grid (eq. 10 at the exact SOC) and returns a score per
+action; the rollout applies the lowest-scoring *feasible* action. If no action is feasible, it takes
+the best action that only violates the SOC window (or th = 0) and counts the step in
+``infeasible_steps`` -- reported, never hidden. The SOC then follows eq. 10.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from cosim.energy.demand import Trace
+from cosim.energy.powertrain import Drive, Gearing, Powertrain
+
+STEP_COLUMNS = ("soc", "p_dem_w", "p_en_w", "p_b_w", "throttle", "engine_speed_radps", "engine_torque_nm",
+                "motor_speed_radps", "motor_torque_nm", "fuel_rate_gps", "brake_w", "battery_current_a", "gear")
+
+
+@dataclass(frozen=True, eq=False)
+class Drives:
+    """SOC-independent step data of a whole trace: ``drive`` arrays are (N, n_a)."""
+
+    gearing: Gearing
+    drive: Drive
+
+    @classmethod
+    def of(cls, pt: Powertrain, p_dem_w: np.ndarray, speed_mps: np.ndarray) -> "Drives":
+        p = np.asarray(p_dem_w, dtype=float)
+        g = pt.gearing(p, speed_mps)
+        col = Gearing(g.omega_radps[:, None], g.gear, g.engine_ok[:, None])
+        return cls(g, pt.drive(p[:, None], col, pt.throttle[None, :]))
+
+    @classmethod
+    def of_trace(cls, pt: Powertrain, trace: Trace) -> "Drives":
+        return cls.of(pt, trace.p_dem_w, trace.speed_mps)
+
+    @property
+    def n_steps(self) -> int:
+        return self.drive.fuel_gps.shape[0]
+
+    def slice(self, start: int, end: int, expand: bool = False) -> Drive:
+        """Steps [start, end); ``expand`` inserts a SOC axis: (C, 1, n_a)."""
+        def cut(a):
+            a = np.asarray(a)
+            a = np.broadcast_to(a, self.drive.fuel_gps.shape)[start:end]
+            return a[:, None, :] if expand else a
+        return Drive(**{f.name: cut(getattr(self.drive, f.name)) for f in dataclasses.fields(Drive)})
+
+    def rows(self) -> list[Drive]:
+        """One (n_a,) Drive per step (views)."""
+        full = {f.name: np.broadcast_to(np.asarray(getattr(self.drive, f.name)), self.drive.fuel_gps.shape)
+                for f in dataclasses.fields(Drive)}
+        return [Drive(**{k: v[i] for k, v in full.items()}) for i in range(self.n_steps)]
+
+
+Score = Callable[[int, float, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
+class Rollout:
+    steps: dict[str, np.ndarray]   # STEP_COLUMNS, one value per step (SOC at the start of the step)
+    soc_final: float
+    infeasible_steps: int
+    dt_s: float
+    compute_s: float = 0.0         # this strategy's share of the rollout time [s]
+
+    @property
+    def fuel_g(self) -> float:
+        return float(self.steps["fuel_rate_gps"].sum() * self.dt_s)
+
+
+def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, Score]) -> dict[str, Rollout]:
+    """Run several strategies in lockstep on one trace (one battery evaluation per step for all).
+
+    ``scores[name](k, soc, soc_next)`` gets the step index, the strategy's current SOC and the next SOC of
+    every throttle (NaN-free where feasible); it returns one score per action (lower is better). Other
+    step data (fuel, engine power, ...) is in ``drives.drive`` at row k."""
+    names = list(scores)
+    fns = [scores[n] for n in names]
+    m, n = len(names), drives.n_steps
+    rec = np.zeros((m, len(STEP_COLUMNS), n))
+    soc = np.full(m, float(soc0))
+    bad = np.zeros(m, dtype=int)
+    gear = drives.gearing.gear
+    rows = np.arange(m)
+    first = np.zeros(drives.drive.fuel_gps.shape[1], dtype=bool)
+    first[0] = True
+    spent = np.zeros(m)
+    t_all = time.perf_counter()
+    for k, dk in enumerate(drives.rows()):
+        st = pt.battery(soc[:, None], dk)
+        act = np.empty(m, dtype=int)
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            s = np.asarray(fn(k, float(soc[i]), st.soc_next[i]), dtype=float)
+            spent[i] += time.perf_counter() - t0
+            ok = st.feasible[i]
+            if not ok.any():
+                bad[i] += 1
+                ok = st.relaxed[i] if st.relaxed[i].any() else first
+            s = np.where(ok, s, np.inf)
+            a = int(np.argmin(s))
+            act[i] = a if np.isfinite(s[a]) else int(np.argmax(ok))
+        th = st.throttle[rows, act]
+        w = st.omega_radps[rows, act]
+        rec[:, :, k] = np.stack([soc, st.p_dem_w[rows, act], st.p_en_w[rows, act], st.p_b_w[rows, act], th,
+                                 np.where(th > 0, w, 0.0), st.t_en_nm[rows, act], w, st.t_m_nm[rows, act],
+                                 st.fuel_gps[rows, act], st.brake_w[rows, act], st.i_a[rows, act],
+                                 np.full(m, gear[k] + 1.0)], axis=1)
+        nxt = st.soc_next[rows, act].astype(float)
+        # a feasible step may leave the window by rounding only (<= 1e-12): clip it; a counted infeasible one not
+        soc = np.where(st.feasible[rows, act], np.clip(nxt, pt.soc_min, pt.soc_max), nxt)
+    shared = (time.perf_counter() - t_all - spent.sum()) / m      # model evaluation, shared evenly
+    return {name: Rollout(dict(zip(STEP_COLUMNS, rec[i])), float(soc[i]), int(bad[i]), pt.dt_s,
+                          float(spent[i] + shared)) for i, name in enumerate(names)}
+
+
+def rollout(pt: Powertrain, drives: Drives, soc0: float, score: Score) -> Rollout:
+    """One strategy (see :func:`rollout_many`)."""
+    return rollout_many(pt, drives, soc0, {"_": score})["_"]

@@ -1,0 +1,93 @@
+"""Score functions of the causal strategies for :func:`cosim.energy.rollout.rollout_many`.
+
+* :func:`q_policy_score` -- a learned Q table applied to a vehicle's real trace: at step k the demand
+  cell of (P_dem[k], v[k]) and the Q values interpolated linearly between the two SOC grid points
+  around the exact SOC; the rollout takes the best feasible throttle (Table I, step 5).
+* :func:`lookahead_score` -- the same learned table used through its value V(s) = min_a Q(s, a): the
+  step cost and next SOC of each throttle are evaluated exactly at the real demand and SOC, and the
+  next state's value is the TPM expectation of V (interpolated at the exact next SOC):
+      score(a) = r(SOC, a; P_dem[k], v[k]) + tau sum_c' T[c, c'] V(SOC'(a), c').
+  This is Table I's greedy step with the table generalised from the cell's representative demand to
+  the demand actually logged (``rl_policy = 'lookahead'``).
+* :func:`rule_score` -- the rule-based thermostat (charge-depleting / charge-sustaining):
+    - braking (P_dem < 0): engine off, regenerate (th = 0);
+    - SOC above ``rule_soc_high``: charge-depleting, electric whenever feasible (else the smallest
+      feasible throttle);
+    - a charge flag switches on below ``rule_soc_low`` and off above ``rule_soc_high``;
+    - flag off and transmission-input power <= ``rule_ev_max_kw``: electric only (th = 0);
+    - otherwise the engine follows the demand: the smallest throttle whose engine power covers the
+      transmission-input power (plus ``rule_charge_kw`` while the flag is on); if none covers it, the
+      largest feasible one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.energy.demand import Trace
+from cosim.energy.grid import grid_position
+from cosim.energy.mdp import MDP, Design, stage_cost_g
+from cosim.energy.powertrain import Powertrain
+from cosim.energy.rollout import Drives
+from cosim.energy.settings import EnergyConfig
+
+_BIG = 1.0e9
+
+
+def q_policy_score(mdp: MDP, q: np.ndarray, trace: Trace):
+    """Greedy policy of ``q`` (n_s, n_c, n_a) along ``trace`` (module doc)."""
+    cells = mdp.cell_of(trace.p_dem_w, trace.speed_mps).tolist()
+    soc = mdp.soc_grid
+    lo, ds, top = float(soc[0]), float(soc[1] - soc[0]), soc.size - 1
+    qf = np.where(np.isfinite(q), q, _BIG)
+
+    def score(k: int, soc_now: float, soc_next: np.ndarray) -> np.ndarray:
+        x = min(max((soc_now - lo) / ds, 0.0), float(top))
+        j = min(int(x), top - 1)
+        w = x - j
+        c = cells[k]
+        return qf[j, c] * (1.0 - w) + qf[j + 1, c] * w
+
+    return score
+
+
+def lookahead_score(pt: Powertrain, cfg: EnergyConfig, design: Design, mdp: MDP, q: np.ndarray,
+                    trace: Trace, drives: Drives):
+    """One-step lookahead on the learned value (module doc)."""
+    cells = mdp.cell_of(trace.p_dem_w, trace.speed_mps).tolist()
+    soc = mdp.soc_grid
+    v = np.where(np.isfinite(q), q, _BIG).min(-1)                       # (n_s, n_c)
+    w_next = (mdp.transition @ v.T).T                                   # E_{c'|c} V(j, c'): (n_s, n_c)
+    lo, ds = float(soc[0]), float(soc[1] - soc[0])
+    fuel = np.asarray(drives.drive.fuel_gps)
+    tau = mdp.discount
+
+    def score(k: int, soc_now: float, soc_next: np.ndarray) -> np.ndarray:
+        j, w = grid_position(soc_next, lo, ds, soc.size)
+        col = w_next[:, cells[k]]
+        return stage_cost_g(pt, cfg, design, soc_now, soc_next, fuel[k]) + tau * (col[j] * (1.0 - w) + col[j + 1] * w)
+
+    return score
+
+
+def rule_score(pt: Powertrain, cfg: EnergyConfig, drives: Drives):
+    """The thermostat (module doc); it keeps its charge flag between calls, so use one per rollout."""
+    p_en = drives.drive.p_en_w
+    p_dem = np.asarray(drives.drive.p_dem_w)[:, 0]
+    p_in = np.maximum(p_dem, 0.0) / pt.comp.eta_tr
+    state = {"charging": False}
+    ev_w, chg_w = 1000.0 * cfg.rule_ev_max_kw, 1000.0 * cfg.rule_charge_kw
+    prefer_off = np.asarray(pt.throttle, dtype=float)     # lowest throttle first: th = 0 if feasible
+
+    def score(k: int, soc_now: float, soc_next: np.ndarray) -> np.ndarray:
+        if soc_now < cfg.rule_soc_low:
+            state["charging"] = True
+        elif soc_now > cfg.rule_soc_high:
+            state["charging"] = False
+        if p_dem[k] < 0 or soc_now > cfg.rule_soc_high or (not state["charging"] and p_in[k] <= ev_w):
+            return prefer_off
+        target = p_in[k] + (chg_w if state["charging"] else 0.0)
+        pe = p_en[k]
+        return np.where(pe >= target, pe - target, _BIG - pe)
+
+    return score

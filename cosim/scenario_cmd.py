@@ -11,7 +11,8 @@ an eco-driving advisory and on this corridor signal timing fixes most of the tra
 
 Reuse: a run folder that is complete and whose input hash (scenario, controller options, code) is
 unchanged is reused by :func:`cosim.runner.run_once`; ``--force`` recomputes. The energy stage is
-reused when ``energy/energy.csv`` is newer than the run's manifest (its own inputs are the run's logs).
+reused when the stamp it leaves in RUN_DIR/energy/ (run input hash, [energy] settings, energy code and
+data) is unchanged.
 A stage that is not available in this checkout (no ``mpc`` planner, no energy stage) is skipped with
 a line saying so, and the command then exits 1 instead of 0.
 """
@@ -121,15 +122,36 @@ def write_tables_fn():
     return find_function("cosim.energy", "write_tables", ("tables", "report", "stage"))
 
 
+ENERGY_STAMP = "cosim-scenario.stamp"
+
+
+def energy_stamp(run_dir: Path) -> str:
+    """What the energy output of ``run_dir`` depends on: the run (its input hash), its [energy]
+    settings, and the energy package's code and data files."""
+    import hashlib
+    import importlib.util
+
+    m = json.loads((Path(run_dir) / "manifest.json").read_text())
+    h = hashlib.sha256(m.get("input_hash", "").encode())
+    h.update(json.dumps(m["scenario"].get("energy"), sort_keys=True).encode())
+    pkg = Path(next(iter(importlib.util.find_spec("cosim.energy").submodule_search_locations)))
+    for p in sorted(pkg.glob("*.py")) + sorted((pkg.parent / "data").glob("*.json")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def energy_job(run_dir: str, force: bool) -> dict:
-    """The offline energy stage on one run folder (in a worker process)."""
+    """The offline energy stage on one run folder (in a worker process); reused when its stamp (see
+    :func:`energy_stamp`) matches."""
     t0 = time.perf_counter()
-    out = Path(run_dir) / "energy" / "energy.csv"
-    manifest = Path(run_dir) / "manifest.json"
-    reused = (not force and out.is_file() and (Path(run_dir) / "energy" / "steps.parquet").is_file()
-              and out.stat().st_mtime >= manifest.stat().st_mtime)
+    folder = Path(run_dir) / "energy"
+    stamp = energy_stamp(Path(run_dir))
+    reused = (not force and (folder / "energy.csv").is_file() and (folder / "steps.parquet").is_file()
+              and (folder / ENERGY_STAMP).is_file() and (folder / ENERGY_STAMP).read_text() == stamp)
     if not reused:
         run_energy_fn()(Path(run_dir))
+        (folder / ENERGY_STAMP).write_text(stamp)
     return {"kind": "energy", "out_dir": run_dir, "reused": reused, "job_s": time.perf_counter() - t0}
 
 
@@ -278,7 +300,11 @@ def _tables(runs: dict, seeds: list[int], energy_done: set[Path], out: Path, not
         write_tables(mpc_run, ccc_run, folder)
         if not md:
             for f in sorted(folder.glob("*.md")):
-                md.append((f"{f.stem} (seed {seed}; every seed in tables/)", f.read_text().strip()))
+                lines = f.read_text().strip().splitlines()
+                title = f.stem
+                if lines and lines[0].startswith("#"):         # the table's own title becomes the section's
+                    title, lines = lines[0].lstrip("# ").strip(), lines[1:]
+                md.append((f"{title} (seed {seed}; [every seed](tables/))", "\n".join(lines).strip()))
             if not md:
                 import pandas as pd
 

@@ -24,8 +24,12 @@ def scenario(corridor8):
 
 @pytest.fixture(scope="module")
 def runs(scenario, tmp_path_factory):
+    from cosim.energy.stage import run_energy
+
     root = tmp_path_factory.mktemp("fig")
-    return {c: run_once(scenario, c, root / f"{c}-seed{scenario.seed}").out_dir for c in CONTROLLERS}
+    out = {c: run_once(scenario, c, root / f"{c}-seed{scenario.seed}").out_dir for c in CONTROLLERS}
+    run_energy(out["mpc"])                     # Figs. 9-12 read RUN_DIR/energy/steps.parquet
+    return out
 
 
 def test_lights_read_from_the_net_are_the_scenario_plan(scenario, runs):
@@ -63,12 +67,18 @@ def test_figures_are_written_non_trivial_and_column_width(scenario, runs, tmp_pa
     per_run = per_run_table({(c, scenario.seed): d for c, d in runs.items()})
     figs, notes = make_all(scenario, runs, per_run, tmp_path, best_glosa=None)
     stems = {f.stem for f in figs}
-    assert {"fig06_mpc", "fig07_sumo", "fig07_ccc", "fig08_speed_profiles", "fig13_fuel_travel_vs_bound"} <= stems
+    assert stems == {"fig06_mpc", "fig07_sumo", "fig07_ccc", "fig08_speed_profiles", "fig09_speed_tracking",
+                     "fig10_soc", "fig11_power_split", "fig12_engine_points", "fig13_fuel_travel_vs_bound"}
+    assert notes == []
     for f in figs:
         png, pdf = f.paths
         assert png.stat().st_size > 20_000 and pdf.stat().st_size > 5_000, f.stem
         width_in = Image.open(png).size[0] / 300.0
         assert 3.0 <= width_in <= 4.0, (f.stem, width_in)       # one paper column at 300 dpi
         assert f.caption
-    # what could not be drawn is said, not skipped silently (here: no energy stage was run)
-    assert "fig10_soc" not in stems and any("Figs. 9-12" in n for n in notes)
+
+
+def test_a_figure_that_cannot_be_drawn_is_said(scenario, runs, tmp_path):
+    figs, notes = make_all(scenario, {"sumo": runs["sumo"]}, None, tmp_path, best_glosa=None)
+    assert {f.stem for f in figs} == {"fig07_sumo", "fig08_speed_profiles"}
+    assert any("Fig. 6" in n for n in notes) and any("Figs. 9-12" in n for n in notes)

@@ -18,6 +18,18 @@ HAVE_ENERGY = scenario_cmd.run_energy_fn() is not None
 CONTROLLERS = ["sumo", "glosa", "ccc"] + (["mpc"] if HAVE_MPC else [])
 
 
+@pytest.fixture(scope="module", autouse=True)
+def frozen_code_hash():
+    """Runs are keyed by a hash of the package sources; in a tree that others edit while the tests run,
+    freeze it so "unchanged inputs" means unchanged here (the pool's forked workers inherit the patch)."""
+    import cosim.runner
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(cosim.runner, "code_hash", lambda: "frozen-for-test")
+    yield
+    mp.undo()
+
+
 @pytest.fixture(scope="module")
 def done(tmp_path_factory):
     d = tmp_path_factory.mktemp("scn")
@@ -41,6 +53,13 @@ controllers = {json.dumps(CONTROLLERS)}
     return {"toml": toml, "out": out, "code": code}
 
 
+def test_second_call_reuses_every_run(done, capsys):
+    main(["scenario", str(done["toml"]), "--out", str(done["out"]), "--workers", "2"])
+    timing = json.loads((done["out"] / "timing.json").read_text())
+    assert timing["runs_reused"] == timing["runs_total"] > 0
+    assert "reused" in capsys.readouterr().out
+
+
 def test_every_controller_and_seed_ran_and_the_report_is_complete(done):
     out = done["out"]
     runs = pd.read_csv(out / "runs.csv")
@@ -60,9 +79,15 @@ def test_every_controller_and_seed_ran_and_the_report_is_complete(done):
         assert needle in report, needle
     for png in report.split("](")[1:]:
         target = png.split(")")[0]
-        assert (out / target).is_file(), target                 # every figure/PDF the report links exists
+        assert (out / target).exists(), target                  # every figure, PDF, table the report links
     timing = json.loads((out / "timing.json").read_text())
     assert timing["runs_total"] == len(runs) and timing["figures_s"] > 0
+    if HAVE_ENERGY and HAVE_MPC:                                  # Tables III/IV and Figs. 9-12
+        assert (out / "ccc-seed3" / "energy" / "energy.csv").is_file()
+        assert (out / "mpc-seed3" / "energy" / "energy.csv").is_file()
+        assert list((out / "tables" / "seed3").glob("*")) and "Tables III and IV" in report
+        assert (out / "figures" / "fig12_engine_points.png").is_file()
+        assert summary.set_index("controller").loc["mpc", "fuel_hev_g"] > 0
 
 
 def test_exit_code_says_whether_every_stage_ran(done):
@@ -76,18 +101,12 @@ def test_exit_code_says_whether_every_stage_ran(done):
 def test_a_missing_stage_is_said_not_skipped(done, monkeypatch, capsys):
     monkeypatch.setattr(scenario_cmd, "run_energy_fn", lambda: None)
     monkeypatch.setattr(scenario_cmd, "controller_availability", lambda ctrls: {"ccc": "ImportError: test"})
-    assert main(["scenario", str(done["toml"]), "--out", str(done["out"] / "again")]) == 1
+    assert main(["scenario", str(done["toml"]), "--out", str(done["out"] / "again"),
+                 "--set", 'run.controllers=["sumo", "ccc"]']) == 1
     out = capsys.readouterr().out
     assert "[stage unavailable]" in out and "energy stage" in out and "controller 'ccc' cannot run" in out
     report = (done["out"] / "again" / "report.md").read_text()
     assert "## Incomplete" in report and "controller 'ccc' cannot run" in report
-
-
-def test_second_call_reuses_every_run(done, capsys):
-    main(["scenario", str(done["toml"]), "--out", str(done["out"]), "--workers", "2"])
-    timing = json.loads((done["out"] / "timing.json").read_text())
-    assert timing["runs_reused"] == timing["runs_total"] > 0
-    assert "reused" in capsys.readouterr().out
 
 
 def test_unknown_scenario_lists_the_existing_ones(monkeypatch, capsys):

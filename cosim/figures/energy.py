@@ -18,8 +18,9 @@ from cosim.figures import style
 from cosim.figures.trajectories import pick_vehicles
 
 PAPER_ENERGY_VEHICLES = (2, 7)            # 1-based, Figs. 9-12 and Table III
-STRATEGY_ORDER = ("rl", "mpc_ems", "dp", "rule")
+STRATEGY_ORDER = ("rl", "rl_paper", "mpc_ems", "dp", "rule")
 SPLIT_STRATEGIES = ("rl", "mpc_ems")      # the paper's "two methods"
+MEAN_WINDOW_S = 10.0                      # Fig. 11: bold lines are centred means over this window [s]
 
 
 def has_energy(run_dir: Path) -> bool:
@@ -45,23 +46,30 @@ def speed_tracking(run_dir: Path, vids: list[str], out_dir: Path, stem: str = "f
     """Fig. 9: the higher level's speed reference (the planner's command for the next step) and the
     speed the vehicle drove, for the selected vehicles."""
     steps = pd.read_parquet(Path(run_dir) / "steps.parquet",
-                            columns=["time_s", "vehicle_id", "speed_mps", "command_mps", "in_segment"])
+                            columns=["time_s", "vehicle_id", "speed_mps", "command_mps", "target_speed_mps",
+                                     "in_segment"])
+    table = pd.read_csv(Path(run_dir) / "energy" / "energy.csv")
+    rl = table[table.strategy == "rl"].set_index("vehicle_id")
     fig, axes = style.figure(2.6, len(vids), 1, sharex=True, squeeze=False)
     for ax, vid in zip(axes[:, 0], vids):
         g = steps[(steps.vehicle_id == vid) & steps.in_segment]
         t = g.time_s.to_numpy()
         # the command issued at t is the speed due at t + dt: draw it there
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.5
+        ax.plot(t, g.target_speed_mps.to_numpy(), color="0.3", lw=0.6, ls=":", label="V2I target (eq. 3)")
         ax.plot(t + dt, g.command_mps.to_numpy(), color="k", lw=1.4, alpha=0.35, label="reference (MPC command)")
         ax.plot(t, g.speed_mps.to_numpy(), color=style.STRATEGY_COLORS["rl"], lw=0.7, label="driven speed")
         err = np.abs(g.speed_mps.to_numpy()[1:] - g.command_mps.to_numpy()[:-1])
         err = err[np.isfinite(err)]
         rms = float(np.sqrt(np.mean(err ** 2))) if err.size else float("nan")
-        ax.text(0.99, 0.06, f"RMS error {rms:.3f} m/s", transform=ax.transAxes, ha="right", fontsize=6.5)
+        infeas = (f"; RL infeasible steps {int(rl.loc[vid, 'infeasible_steps'])}/{int(rl.loc[vid, 'steps'])}"
+                  if vid in rl.index and "infeasible_steps" in rl.columns else "")
+        ax.text(0.99, 0.97, f"RMS(driven - reference) {rms:.3f} m/s{infeas}", transform=ax.transAxes, ha="right",
+                va="top", fontsize=6)
         ax.set_ylabel(f"vehicle {_num(vid)}\nv [m/s]")
-        ax.set_ylim(-0.5, 21.5)
+        ax.set_ylim(-0.5, 23.5)
     axes[-1, 0].set_xlabel("time [s]")
-    axes[0, 0].legend(loc="lower left", bbox_to_anchor=(0, 1.0), ncol=2)
+    axes[0, 0].legend(loc="lower left", bbox_to_anchor=(0, 1.0), ncol=2, columnspacing=0.8)
     return style.save(fig, out_dir, stem)
 
 
@@ -74,7 +82,7 @@ def soc_trajectories(en: pd.DataFrame, vids: list[str], out_dir: Path, stem: str
             ax.plot(g.time_s.to_numpy(), g.soc.to_numpy(), color=style.color(s), lw=0.8, label=style.label(s))
         ax.set_ylabel(f"vehicle {_num(vid)}\nSOC [-]")
     axes[-1, 0].set_xlabel("time [s]")
-    axes[0, 0].legend(loc="lower left", bbox_to_anchor=(0, 1.0), ncol=2)
+    axes[0, 0].legend(loc="lower left", bbox_to_anchor=(0, 1.0), ncol=3, columnspacing=0.8)
     return style.save(fig, out_dir, stem)
 
 
@@ -86,12 +94,16 @@ def power_split(en: pd.DataFrame, vids: list[str], out_dir: Path, stem: str = "f
     for ax, (vid, s) in zip(axes[:, 0], rows):
         g = en[(en.vehicle_id == vid) & (en.strategy == s)]
         t = g.time_s.to_numpy()
-        ax.plot(t, g.p_dem_w.to_numpy() / 1e3, color="0.6", lw=0.6, label="demand $P_{dem}$")
-        ax.plot(t, g.p_en_w.to_numpy() / 1e3, color="#E69F00", lw=0.8, label="engine $P_{en}$")
-        ax.plot(t, g.p_b_w.to_numpy() / 1e3, color="#0072B2", lw=0.8, label="battery $P_b$")
+        n = max(1, int(round(MEAN_WINDOW_S / max(float(np.median(np.diff(t))) if len(t) > 1 else 0.5, 1e-3))))
+        ax.plot(t, g.p_dem_w.to_numpy() / 1e3, color="0.55", lw=0.6, label="demand $P_{dem}$")
+        for col, c, lab in (("p_en_w", "#E69F00", "engine $P_{en}$"), ("p_b_w", "#0072B2", "battery $P_b$")):
+            y = g[col].to_numpy() / 1e3
+            ax.plot(t, y, color=c, lw=0.35, alpha=0.35)
+            ax.plot(t, pd.Series(y).rolling(n, center=True, min_periods=1).mean().to_numpy(), color=c, lw=1.0,
+                    label=lab)
         ax.axhline(0, color="k", lw=0.4)
-        ax.set_ylabel(f"veh. {_num(vid)}, {style.label(s).split(' ')[0]}\n[kW]")
-    axes[-1, 0].set_xlabel("time [s]")
+        ax.set_ylabel(f"veh. {_num(vid)}\n{style.label(s)}\n[kW]", fontsize=7)
+    axes[-1, 0].set_xlabel(f"time [s]   (faint: per step; bold: {MEAN_WINDOW_S:g} s mean)")
     axes[0, 0].legend(loc="lower left", bbox_to_anchor=(0, 1.0), ncol=3)
     return style.save(fig, out_dir, stem)
 
@@ -134,13 +146,15 @@ def operating_points(en: pd.DataFrame, vids: list[str], comp, out_dir: Path,
             ax.set_ylabel("torque [Nm]")
         if k >= len(strat) - ncols:
             ax.set_xlabel("engine speed [rad/s]")
+            ax.tick_params(labelbottom=True)
     for ax in axes.flat[len(strat):]:
         ax.set_visible(False)
     handles = [style.plt.Line2D([], [], ls="", marker=marks[v], color="0.3", ms=3, label=f"vehicle {_num(v)}")
                for v in vids]
     handles.append(style.plt.Line2D([], [], color="0.55", lw=0.6, label="BSFC [g/kWh]"))
     handles.append(style.plt.Line2D([], [], color="k", lw=0.8, label="full load"))
-    axes[0, 0].legend(handles=handles, loc="lower left", bbox_to_anchor=(0, 1.12), ncol=4)
+    axes[0, 0].legend(handles=handles, loc="lower left", bbox_to_anchor=(0, 1.12), ncol=4, columnspacing=0.8,
+                      handletextpad=0.3, fontsize=6.5)
     return style.save(fig, out_dir, stem)
 
 

@@ -25,8 +25,10 @@ RC = {
 
 # Okabe-Ito palette: distinguishable in colour-blind vision and in greyscale print.
 CONTROLLER_COLORS = {"sumo": "#7f7f7f", "glosa": "#E69F00", "ccc": "#0072B2", "mpc": "#D55E00"}
-STRATEGY_COLORS = {"rl": "#D55E00", "mpc_ems": "#0072B2", "dp": "#009E73", "rule": "#7f7f7f"}
-STRATEGY_LABELS = {"rl": "RL (Q-learning)", "mpc_ems": "MPC-EMS", "dp": "DP (optimal)", "rule": "rule-based"}
+STRATEGY_COLORS = {"rl": "#D55E00", "rl_paper": "#CC79A7", "mpc_ems": "#0072B2", "dp": "#009E73",
+                   "rule": "#7f7f7f"}
+STRATEGY_LABELS = {"rl": "RL", "rl_paper": "RL, paper's state", "mpc_ems": "MPC-EMS", "dp": "DP (optimum)",
+                   "rule": "rule-based"}
 CONTROLLER_LABELS = {"sumo": "SUMO Krauss", "glosa": "SUMO GLOSA", "ccc": "CCC baseline", "mpc": "MPC (proposed)"}
 RED, GREEN, YELLOW = "#d62728", "#2ca02c", "#f2c80f"
 

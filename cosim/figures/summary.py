@@ -31,14 +31,16 @@ def fuel_travel_vs_bound(per_run: pd.DataFrame, out_dir: Path, best_glosa: str |
                 continue
             faded = name.startswith("glosa@") and name != best_glosa
             c = style.color(name)
-            ax.scatter(g.travel_time_s, g[col], s=6, color=c, alpha=0.35 if faded else 0.6, lw=0, zorder=3)
-            ax.scatter([g.travel_time_s.mean()], [g[col].mean()], s=28, color="white" if faded else c,
-                       edgecolor=c, lw=1.0, zorder=4, marker="o" if not faded else "D",
+            ax.scatter(g.travel_time_s, g[col], s=6, color=c, alpha=0.35 if faded else 0.6, lw=0, zorder=5)
+            # hollow diamonds (ranges not selected) under the filled markers: a controller that coincides
+            # with one (sumo and glosa@100m here) stays visible inside it
+            ax.scatter([g.travel_time_s.mean()], [g[col].mean()], s=40 if faded else 26, color="none" if faded else c,
+                       edgecolor=c, lw=1.0, zorder=3 if faded else 4, marker="D" if faded else "o",
                        label=style.label(name) + (" *" if name == best_glosa else ""))
         ax.axvline(lb, color="k", ls="--", lw=0.8, zorder=2)
         ax.set_ylabel(ylab)
     ax0 = axes[0, 0]
-    ax0.text(lb, 0.98, " lower bound", transform=ax0.get_xaxis_transform(), ha="left", va="top", fontsize=6.5)
+    ax0.text(lb, 0.02, " lower bound", transform=ax0.get_xaxis_transform(), ha="left", va="bottom", fontsize=6.5)
     xmax = float(np.nanmax(per_run.travel_time_s))
     axes[-1, 0].set_xlim(lb - 0.08 * (xmax - lb + 1.0), xmax + 0.08 * (xmax - lb + 1.0))
     axes[-1, 0].set_xlabel("mean travel time over the segment [s/veh]")

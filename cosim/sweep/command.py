@@ -12,7 +12,9 @@ from pathlib import Path
 def register(subparsers) -> None:
     s = subparsers.add_parser("sweep", help="run a parameter sweep (every core, or a Dask cluster)",
                               description="Run every point of a sweep file; finished points are skipped on a "
-                                          "restart. See cosim/sweep/spec.py for the file format.")
+                                          "restart. See cosim/sweep/spec.py for the file format. Exit code 0: "
+                                          "every point done; 1: some points failed (recorded with their "
+                                          "error); 2: bad sweep file or options (nothing ran).")
     s.add_argument("file", help="sweep TOML file (scenarios/sweeps/*.toml)")
     where = s.add_mutually_exclusive_group()
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT",

@@ -21,6 +21,8 @@ corridor8 mpc traces, 0.26-0.29 on ccc traces and ~0.30 on stop-and-go traces. T
 
 from __future__ import annotations
 
+import numpy as np
+
 from cosim.energy.components import Components
 
 
@@ -33,6 +35,14 @@ def equivalent_fuel_g(comp: Components, soc_from, soc_to, efficiency: float):
     """Fuel equivalent of the open-circuit energy drawn from SOC ``soc_from`` to ``soc_to`` [g] (vectorised;
     negative when the battery gained energy)."""
     return 1000.0 * battery_energy_j(comp, soc_from, soc_to) / (efficiency * comp.lhv_j_per_kg)
+
+
+def step_equivalent_fuel_g(comp: Components, soc_from, soc_to, efficiency: float):
+    """:func:`equivalent_fuel_g` for one step by the midpoint rule, Q_b (SOC - SOC') Voc((SOC + SOC') / 2):
+    exact while both ends lie in one linear segment of the Voc table (a step moves SOC by < 0.003) and
+    one interpolation call instead of two antiderivatives (it runs inside every rollout step)."""
+    mid = np.interp(0.5 * (np.asarray(soc_from) + soc_to), comp.bat_soc, comp.bat_voc_v)
+    return (1000.0 * comp.capacity_c / (efficiency * comp.lhv_j_per_kg)) * (soc_from - soc_to) * mid
 
 
 def corrected_fuel_g(fuel_g: float, soc0: float, soc_final: float, lambda_g_per_soc: float) -> float:

@@ -29,12 +29,13 @@ at the exact continuous SOC and only ever takes strictly feasible actions.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from cosim.energy.grid import grid_position
-from cosim.energy.powertrain import Powertrain
+from cosim.energy.powertrain import Drive, Powertrain
 from cosim.energy.rollout import Drives, Rollout, rollout
 
 BIG_G = 1.0e7
@@ -49,6 +50,10 @@ class ValueTable:
     lo: np.ndarray        # (N + 1,)
     ds: float
     value_g: np.ndarray   # (N + 1, n)
+    index: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "index", np.arange(self.value_g.shape[1], dtype=float))
 
     @property
     def n(self) -> int:
@@ -56,12 +61,10 @@ class ValueTable:
 
     def at(self, k: int, soc) -> np.ndarray:
         """V_k at ``soc`` by linear interpolation, plus the exact penalty for lying outside the grid."""
-        lo = self.lo[k]
-        hi = lo + (self.n - 1) * self.ds
-        j, w = grid_position(soc, lo, self.ds, self.n)
-        v = self.value_g[k]
-        out = np.maximum(lo - soc, 0.0) + np.maximum(soc - hi, 0.0)
-        return v[j] * (1.0 - w) + v[j + 1] * w + WINDOW_PENALTY_G_PER_SOC * out
+        x = (soc - self.lo[k]) / self.ds
+        top = self.n - 1.0
+        return np.interp(x, self.index, self.value_g[k]) + (WINDOW_PENALTY_G_PER_SOC * self.ds) * (
+            np.maximum(-x, 0.0) + np.maximum(x - top, 0.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,11 +95,16 @@ def _backward(pt: Powertrain, drives: Drives, lo: np.ndarray, ds: float, n: int,
     for end in range(n_steps, 0, -CHUNK):
         start = max(0, end - CHUNK)
         soc = (lo[start:end, None] + offs[None, :])[:, :, None]             # (C, n, 1)
-        st = pt.battery(soc, drives.slice(start, end, expand=True))       # (C, n, n_a)
+        part = drives.slice(start, end, expand=True)
+        cols = np.flatnonzero(np.asarray(part.ok).any(axis=(0, 1)))         # actions some step of the chunk allows
+        if cols.size == 0:
+            cols = np.array([0])
+        part = Drive(**{f.name: np.asarray(getattr(part, f.name))[..., cols] for f in dataclasses.fields(Drive)})
+        st = pt.battery(soc, part)                                          # (C, n, n_a')
         lo_next = lo[start + 1:end + 1, None, None]
         j, w = grid_position(st.soc_next, lo_next, ds, n)
         over = np.maximum(lo_next - st.soc_next, 0.0) + np.maximum(st.soc_next - (lo_next + offs[-1]), 0.0)
-        add = np.where(st.relaxed, WINDOW_PENALTY_G_PER_SOC * over, BIG_G) + fuel[start:end, None, :]
+        add = np.where(st.relaxed, WINDOW_PENALTY_G_PER_SOC * over, BIG_G) + fuel[start:end, None, cols]
         w0 = 1.0 - w
         for k in range(end - 1, start - 1, -1):
             i = k - start

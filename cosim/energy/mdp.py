@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
-from cosim.energy.correction import equivalent_fuel_g
+from cosim.energy.correction import step_equivalent_fuel_g
 from cosim.energy.grid import grid_position
 from cosim.energy.powertrain import Powertrain
 from cosim.energy.settings import EnergyConfig
@@ -58,8 +58,7 @@ def stage_cost_g(pt: Powertrain, cfg: EnergyConfig, design: Design, soc, soc_nex
     """Cost of one step [g] (module doc); vectorised. Also used by the MPC-EMS."""
     cost = (fuel_gps + design.charge_weight * (soc - cfg.soc_initial) ** 2) * pt.dt_s
     if design.equivalent_fuel:
-        cost = cost + equivalent_fuel_g(pt.comp, soc, np.nan_to_num(soc_next, nan=cfg.soc_min),
-                                        cfg.equivalence_efficiency)
+        cost = cost + step_equivalent_fuel_g(pt.comp, soc, soc_next, cfg.equivalence_efficiency)
     return cost
 
 

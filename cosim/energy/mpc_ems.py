@@ -91,9 +91,7 @@ def mpc_ems_score(pt: Powertrain, cfg: EnergyConfig, design: Design, drives: Dri
             if g[-1] - g[0] < 1e-9:
                 g = np.linspace(pt.soc_min, pt.soc_max, LOCAL_POINTS)
             v1 = _tail_values(pt, cfg, design, _expand(_stack(fut)) if fut else _empty(rows[k]), g)
-        cost0 = stage_cost_g(pt, cfg, design, soc_now, soc_next, fuel[k])
-        j, w = grid_position(np.clip(soc_next, g[0], g[-1]), float(g[0]), float(g[1] - g[0]), g.size)
-        return cost0 + v1[j] * (1 - w) + v1[j + 1] * w
+        return stage_cost_g(pt, cfg, design, soc_now, soc_next, fuel[k]) + np.interp(soc_next, g, v1)
 
     return score
 

@@ -142,8 +142,9 @@ class Powertrain:
         return Drive(p, w, th, t_en, p_en, fuel, p_m, t_m, p_b, regen_split, ok)
 
     # ---- battery (eq. 10) ----------------------------------------------------------------------------
-    def battery(self, soc, d: Drive) -> Step:
-        """Battery current and SOC update of eq. 10 for ``d`` at ``soc`` (broadcast together)."""
+    def battery(self, soc, d: Drive, broadcast: bool = True) -> Step:
+        """Battery current and SOC update of eq. 10 for ``d`` at ``soc`` (broadcast together). With
+        ``broadcast=False`` the fields keep their natural shapes (each broadcasts to the full one)."""
         c = self.comp
         soc = np.asarray(soc, dtype=float)
         shape = np.broadcast_shapes(soc.shape, d.p_b_w.shape)
@@ -177,7 +178,7 @@ class Powertrain:
         relaxed = d.ok & (p_b <= p_hi) & (p_b >= p_lo)
         feasible = relaxed & (soc_next >= self.soc_min - _TOL_SOC) & (soc_next <= self.soc_max + _TOL_SOC)
         brake = np.where(d.p_dem_w < 0, (d.p_en_w + p_m) / c.eta_tr - d.p_dem_w, 0.0)
-        b = lambda a: a if np.shape(a) == shape else np.broadcast_to(a, shape)  # noqa: E731
+        b = (lambda a: a if np.shape(a) == shape else np.broadcast_to(a, shape)) if broadcast else (lambda a: a)  # noqa: E731
         return Step(b(soc), b(d.p_dem_w), b(d.omega_radps), b(d.throttle), b(d.t_en_nm), b(d.p_en_w), b(d.fuel_gps),
                     b(t_m), b(p_m), b(p_b), b(brake), b(i), b(soc_next), b(feasible), b(relaxed))
 

@@ -95,7 +95,7 @@ def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, 
     spent = np.zeros(m)
     t_all = time.perf_counter()
     for k, dk in enumerate(drives.rows()):
-        st = pt.battery(soc[:, None], dk)
+        st = pt.battery(soc[:, None], dk, broadcast=False)
         act = np.empty(m, dtype=int)
         for i, fn in enumerate(fns):
             t0 = time.perf_counter()
@@ -108,15 +108,17 @@ def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, 
             s = np.where(ok, s, np.inf)
             a = int(np.argmin(s))
             act[i] = a if np.isfinite(s[a]) else int(np.argmax(ok))
-        th = st.throttle[rows, act]
-        w = st.omega_radps[rows, act]
-        rec[:, :, k] = np.stack([soc, st.p_dem_w[rows, act], st.p_en_w[rows, act], st.p_b_w[rows, act], th,
-                                 np.where(th > 0, w, 0.0), st.t_en_nm[rows, act], w, st.t_m_nm[rows, act],
-                                 st.fuel_gps[rows, act], st.brake_w[rows, act], st.i_a[rows, act],
-                                 np.full(m, gear[k] + 1.0)], axis=1)
-        nxt = st.soc_next[rows, act].astype(float)
+        def pick(a, act=act):
+            return a[act] if a.ndim == 1 else a[rows, act]
+
+        th = pick(st.throttle)
+        w = pick(st.omega_radps)
+        rec[:, :, k] = np.stack([soc, pick(st.p_dem_w), pick(st.p_en_w), pick(st.p_b_w), th, np.where(th > 0, w, 0.0),
+                                 pick(st.t_en_nm), w, pick(st.t_m_nm), pick(st.fuel_gps), pick(st.brake_w),
+                                 pick(st.i_a), np.full(m, gear[k] + 1.0)], axis=1)
+        nxt = pick(st.soc_next).astype(float)
         # a feasible step may leave the window by rounding only (<= 1e-12): clip it; a counted infeasible one not
-        soc = np.where(st.feasible[rows, act], np.clip(nxt, pt.soc_min, pt.soc_max), nxt)
+        soc = np.where(pick(st.feasible), np.clip(nxt, pt.soc_min, pt.soc_max), nxt)
     shared = (time.perf_counter() - t_all - spent.sum()) / m      # model evaluation, shared evenly
     return {name: Rollout(dict(zip(STEP_COLUMNS, rec[i])), float(soc[i]), int(bad[i]), pt.dt_s,
                           float(spent[i] + shared)) for i, name in enumerate(names)}

@@ -25,7 +25,6 @@ from __future__ import annotations
 import numpy as np
 
 from cosim.energy.demand import Trace
-from cosim.energy.grid import grid_position
 from cosim.energy.mdp import MDP, Design, stage_cost_g
 from cosim.energy.powertrain import Powertrain
 from cosim.energy.rollout import Drives
@@ -58,14 +57,13 @@ def lookahead_score(pt: Powertrain, cfg: EnergyConfig, design: Design, mdp: MDP,
     soc = mdp.soc_grid
     v = np.where(np.isfinite(q), q, _BIG).min(-1)                       # (n_s, n_c)
     w_next = (mdp.transition @ v.T).T                                   # E_{c'|c} V(j, c'): (n_s, n_c)
-    lo, ds = float(soc[0]), float(soc[1] - soc[0])
+    cols = np.ascontiguousarray(w_next.T)                               # (n_c, n_s)
     fuel = np.asarray(drives.drive.fuel_gps)
     tau = mdp.discount
 
     def score(k: int, soc_now: float, soc_next: np.ndarray) -> np.ndarray:
-        j, w = grid_position(soc_next, lo, ds, soc.size)
-        col = w_next[:, cells[k]]
-        return stage_cost_g(pt, cfg, design, soc_now, soc_next, fuel[k]) + tau * (col[j] * (1.0 - w) + col[j + 1] * w)
+        return (stage_cost_g(pt, cfg, design, soc_now, soc_next, fuel[k])
+                + tau * np.interp(soc_next, soc, cols[cells[k]]))
 
     return score
 

@@ -64,7 +64,9 @@ class Planner:
         self.slot = self.slots[index]
         self.kept: dict[float, int] = {}    # window number chosen for the next light last step
         self.kin = Kinematics(self.vmax, self.amax, self.decel, sc.sim.step_s, self.cfg.stop_margin_m,
-                              self.cfg.onset_delay_s, self.cfg.end_margin_s, self.cfg.gate_flex_s)
+                              self.cfg.onset_delay_s, self.cfg.end_margin_s, self.cfg.gate_flex_s,
+                              self.cfg.time_headway_s, v.length_m + v.min_gap_m + self.cfg.spacing_buffer_m,
+                              self.headway_s)
 
     # ---- SPaT --------------------------------------------------------------------------------
     def lights_ahead(self, x_m: float, obs: Observation | None = None) -> list[LightProgram]:
@@ -91,8 +93,9 @@ class Planner:
         ahead = [lp for lp in lights if lp.stop_line_m >= x_l - 1e-9]
         lead_slot = self.slots[self.index - 1] if self.index > 0 else self.slot
         own = {g.stop_line_m: (g.number, g.lo_s)
-               for g in chain_gates(t, x_l, v_l, ahead, self.kin, lead_slot.after_s,
-                                    before_s=lead_slot.before_s)}
+               for g in chain_gates(t, x_l, v_l, ahead, self.kin, lead_slot.behind,
+                                    before_s=lead_slot.before_s, strict=lead_slot.rank == 0)}
+        heads_group = self.slot.rank == 0 and self.slot.group > 0
         plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
         out = []
         veh = self.sc.vehicle
@@ -112,7 +115,8 @@ class Planner:
                 n_l = math.floor((lo_l - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
             h = crossing_headway_s(self.cfg.time_headway_s, veh.length_m, veh.min_gap_m,
                                    self.cfg.spacing_buffer_m, max(v_c, 1.0))
-            out.append((n_l, lo_l + min(h, self.headway_s)))
+            # a group front takes the window after its leader's group; others follow the leader
+            out.append((n_l + 1, None) if heads_group else (n_l, lo_l + min(h, self.headway_s)))
         return out
 
     def _committed(self, obs: Observation, lights: list[LightProgram]) -> bool:
@@ -136,8 +140,9 @@ class Planner:
                              v_hold, (self.vmin, self.vmax), ())
         if self.cfg.lookahead:
             kept = self.kept.get(lights[0].stop_line_m)
-            gates = chain_gates(t, x, v, lights, self.kin, self.slot.after_s, self._aligned(obs, lights),
-                                self._committed(obs, lights), keep=kept, keep_margin_s=dt + 0.1)
+            gates = chain_gates(t, x, v, lights, self.kin, self.slot.behind, self._aligned(obs, lights),
+                                self._committed(obs, lights), keep=kept, keep_margin_s=dt + 0.1,
+                                strict=self.slot.rank == 0)
             self.kept = {lights[0].stop_line_m: gates[0].number}
             pts = taut_string(t, x, gates, self.vmax)
             last = (pts[-1][1] - pts[-2][1]) / max(pts[-1][0] - pts[-2][0], _EPS) if len(pts) > 1 else v
@@ -167,9 +172,19 @@ class Planner:
         any_closed = closed[np.arange(n), first]
         stop_ub = np.where(any_closed, lines[first] - self.cfg.stop_margin_m, inf)
         stop_env = any_closed.astype(float)
-        lo0, hi0 = self._bands(gates, np.array([t]), np.array([x]))
-        lo0, hi0 = float(lo0[0]), float(hi0[0])
+        lo0, hi0 = self._band_now(gates, t, x)
         return Reference(v_ref, v_lo, v_hi, stop_ub, stop_env, float(v_ref[0]), (lo0, hi0), tuple(gates))
+
+    def _band_now(self, gates, t: float, x: float) -> tuple[float, float]:
+        """Scalar :meth:`_bands` at the current state (for the log)."""
+        for g in gates:
+            d = g.stop_line_m - x
+            if d <= _EPS:
+                continue
+            hi = min(max(d / (g.onset_s - t), self.vmin), self.vmax) if g.onset_s > t + _EPS else self.vmax
+            lo = d / (g.end_s - t) if g.end_s > t + _EPS else hi
+            return min(max(lo, self.vmin), hi), hi
+        return self.vmin, self.vmax
 
     def _bands(self, gates, taus: np.ndarray, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Eq. 4 at each (tau, x) for the next light: arrive after the chosen green's onset and
@@ -193,7 +208,7 @@ class Planner:
 def _plan_crossing(t0_s: float, plan_x, plan_v, step_s: float, line_m: float) -> tuple[float, float] | None:
     """(time, speed) at which a broadcast plan (entries at t0 + (j+1) dt) reaches ``line_m`` within its
     first half, or None."""
-    if len(plan_x) < 2:
+    if len(plan_x) < 2 or plan_x[len(plan_x) // 2] <= line_m or plan_x[0] > line_m:
         return None
     xs = np.asarray(plan_x, dtype=float)
     k = int(np.argmax(xs > line_m))

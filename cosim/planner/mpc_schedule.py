@@ -84,7 +84,8 @@ class Slot:
     group: int
     rank: int
     before_s: float
-    after_s: float
+    after_s: float       # at the nominal crossing speed
+    behind: int          # vehicles behind in the same group
 
 
 def crossing_headway_s(time_headway_s: float, length_m: float, min_gap_m: float, buffer_m: float,
@@ -108,9 +109,9 @@ def slot(index: int, vehicles: int, green_s: float, headway_s: float, onset_dela
         size = base + (1 if g < extra else 0)
         if index < start + size:
             rank = index - start
-            return Slot(g, rank, rank * headway_s, (size - 1 - rank) * headway_s)
+            return Slot(g, rank, rank * headway_s, (size - 1 - rank) * headway_s, size - 1 - rank)
         start += size
-    return Slot(groups - 1, 0, 0.0, 0.0)
+    return Slot(groups - 1, 0, 0.0, 0.0, 0)
 
 
 def onset_delay_s(speed_mps: float, decel_mps2: float, step_s: float, stop_margin_m: float,
@@ -137,12 +138,18 @@ class Kinematics:
     onset_floor_s: float
     end_margin_s: float
     flex_s: float
+    time_headway_s: float = 1.0
+    spacing_m: float = 8.0    # length + stand-still gap + buffer: h(v) = t_hw + spacing / v
+    nominal_headway_s: float = 2.0   # h at the nominal crossing speed (group sizing)
+
+    def headway_s(self, speed_mps: float) -> float:
+        return self.time_headway_s + self.spacing_m / max(speed_mps, 1.0)
 
 
 def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProgram], kin: Kinematics,
-                after_s: float, aligned: Sequence[tuple[int, float] | None] | None = None,
+                behind: int, aligned: Sequence[tuple[int, float | None] | None] | None = None,
                 committed: bool = False, before_s: float = 0.0, keep: int | None = None,
-                keep_margin_s: float = 0.0) -> list[Gate]:
+                keep_margin_s: float = 0.0, strict: bool = False) -> list[Gate]:
     """Earliest feasible gate at each light ahead (``lights`` ascending, all ahead of x).
 
     Window choice: the first window reachable (free flow) before its effective end, and not before
@@ -150,8 +157,9 @@ def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProg
     crossing there plus one crossing headway. In that window the gate opens at ``lo``; in any later
     one (the leader's green is full, or out of reach) the vehicle heads its group and the gate opens
     at the onset + :func:`onset_delay_s` (+ ``before_s``, its offset in the group, when the chain
-    estimates another vehicle without knowing its leader). The gate is ``flex_s`` wide, never past the effective end
-    minus ``after_s``, the room kept for the vehicles behind. ``committed``: the vehicle can no
+    estimates another vehicle without knowing its leader). The gate is ``flex_s`` wide, never past
+    the effective end minus the room kept for the ``behind`` vehicles of the group, one crossing
+    headway each at the speed of the approach leg. ``committed``: the vehicle can no
     longer stop before the first line, so the current green is used up to its real end. Like
     :func:`cosim.bound.exit_time_lb`, after waiting the vehicle is credited with v_max."""
     gates = []
@@ -163,25 +171,32 @@ def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProg
         al = aligned[j] if aligned is not None and j < len(aligned) else None
         if al is not None:
             n = max(n, al[0])
-        margin, after = (0.0, 0.0) if committed and j == 0 else (kin.end_margin_s, after_s)
+        margin, room = (0.0, 0) if committed and j == 0 else (kin.end_margin_s, behind)
         for _ in range(1000):
             a, b = lp.window(n)
-            if al is not None and n == al[0]:
+            if al is not None and n == al[0] and al[1] is not None:
                 lo = max(arrive, al[1])
             else:
                 # approach speed = the leg's own speed d / (a + delay - t): a fixed point, since the
                 # delay depends on the speed; aiming at the bare onset instead would overestimate
                 # the speed near the line and let the plan drift late step after step
                 delay = kin.onset_floor_s
-                for _ in range(4):
+                for _ in range(3 if j == 0 else 2):
                     left = a + delay - tc
                     v_est = min(kin.vmax_mps, (lp.stop_line_m - xc) / left) if left > _EPS else vc
                     delay = onset_delay_s(v_est, kin.decel_mps2, kin.step_s, kin.stop_margin_m,
                                           kin.onset_floor_s)
                 lo = max(arrive, a + delay + before_s)
+            # room for the group behind: one headway each at the approach speed, never more than at
+            # the nominal crossing speed the groups were sized with (a slow or waiting approach
+            # accelerates at the onset; sizing it at its crawl speed would never fit)
+            leg = lo - tc
+            v_leg = min(kin.vmax_mps, (lp.stop_line_m - xc) / leg) if leg > _EPS else vc
+            after = room * min(kin.headway_s(v_leg), kin.nominal_headway_s)
             # the window is taken while it can be reached before its effective end; the room kept
             # for the vehicles behind only shapes the gate, it never forces a whole cycle of delay
-            if b - margin >= lo - _EPS:
+            need = after if strict else 0.0
+            if b - margin >= lo + need - _EPS:
                 break
             if j == 0 and keep == n and b - keep_margin_s >= lo - _EPS:
                 margin = keep_margin_s

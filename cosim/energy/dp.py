@@ -79,16 +79,17 @@ class DPSolution:
         return (self.optimum_g[2] - self.optimum_g[0]) / (2.0 * self.delta_soc)
 
 
-def _backward(pt: Powertrain, drives: Drives, lo: np.ndarray, ds: float, n: int,
-              terminal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _backward(pt: Powertrain, drives: Drives, lo: np.ndarray, ds: float, n: int, terminal: np.ndarray,
+              track: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Backward recursion on per-step grids lo_k + i ds for T terminal costs (T, n) at once.
-    Returns (history (N + 1, n) of the middle target, V_0 (T, n), SOC change (N, n) of the middle
-    target's best action at each grid point)."""
+    Returns (history (N + 1, n) of the middle target, V_0 (T, n), and with ``track`` the SOC change
+    (N, n) of the middle target's best action at each grid point)."""
     n_steps = drives.n_steps
     offs = np.arange(n) * ds
-    mid = terminal.shape[0] // 2
+    n_t = terminal.shape[0]
+    mid = n_t // 2
     hist = np.empty((n_steps + 1, n))
-    dsoc = np.empty((n_steps, n))
+    dsoc = np.empty((n_steps, n)) if track else None
     v = terminal.copy()
     hist[n_steps] = v[mid]
     fuel = drives.drive.fuel_gps * pt.dt_s                                  # (N, n_a)
@@ -100,24 +101,37 @@ def _backward(pt: Powertrain, drives: Drives, lo: np.ndarray, ds: float, n: int,
         if cols.size == 0:
             cols = np.array([0])
         part = Drive(**{f.name: np.asarray(getattr(part, f.name))[..., cols] for f in dataclasses.fields(Drive)})
-        st = pt.battery(soc, part)                                          # (C, n, n_a')
+        soc_next, relaxed = pt.battery_next(soc, part)                      # (C, n, n_a')
         lo_next = lo[start + 1:end + 1, None, None]
-        j, w = grid_position(st.soc_next, lo_next, ds, n)
-        over = np.maximum(lo_next - st.soc_next, 0.0) + np.maximum(st.soc_next - (lo_next + offs[-1]), 0.0)
-        add = np.where(st.relaxed, WINDOW_PENALTY_G_PER_SOC * over, BIG_G) + fuel[start:end, None, cols]
+        j, w = grid_position(soc_next, lo_next, ds, n)
+        over = np.maximum(lo_next - soc_next, 0.0) + np.maximum(soc_next - (lo_next + offs[-1]), 0.0)
+        add = np.where(relaxed, WINDOW_PENALTY_G_PER_SOC * over, BIG_G) + fuel[start:end, None, cols]
         w0 = 1.0 - w
+        best = np.empty((end - start, n), dtype=np.int64) if track else None
         for k in range(end - 1, start - 1, -1):
             i = k - start
-            q = np.take(v, j[i], axis=1)                                       # (T, n, n_a)
-            q *= w0[i]
-            q2 = np.take(v, j[i] + 1, axis=1)
-            q2 *= w[i]
-            q += q2
-            q += add[i]
-            best = q[mid].argmin(-1)
-            v = np.minimum(q.min(-1), BIG_G)
+            if n_t == 1:
+                vk = v[0]
+                q = vk[j[i]]
+                q *= w0[i]
+                q2 = vk[j[i] + 1]
+                q2 *= w[i]
+                q += q2
+                q += add[i]
+                v = np.minimum(q.min(-1), BIG_G)[None, :]
+            else:
+                q = np.take(v, j[i], axis=1)                                   # (T, n, n_a)
+                q *= w0[i]
+                q2 = np.take(v, j[i] + 1, axis=1)
+                q2 *= w[i]
+                q += q2
+                q += add[i]
+                if track:
+                    best[i] = q[mid].argmin(-1)
+                v = np.minimum(q.min(-1), BIG_G)
             hist[k] = v[mid]
-            dsoc[k] = np.take_along_axis(st.soc_next[i], best[:, None], -1)[:, 0] - soc[i, :, 0]
+        if track:
+            dsoc[start:end] = np.take_along_axis(soc_next, best[..., None], -1)[..., 0] - soc[..., 0]
     return hist, v, dsoc
 
 
@@ -131,7 +145,7 @@ def solve_dp(pt: Powertrain, drives: Drives, soc0: float, n_soc: int, delta_soc:
     targets = np.array([soc0 - delta_soc, soc0, soc0 + delta_soc])
     terminal = WINDOW_PENALTY_G_PER_SOC * np.maximum(targets[:, None] - grid[None, :], 0.0)
     lo = np.full(n_steps + 1, pt.soc_min)
-    hist, v0, dsoc = _backward(pt, drives, lo, ds, n_soc, terminal)
+    hist, v0, dsoc = _backward(pt, drives, lo, ds, n_soc, terminal, track=refine_points > 0)
     opt = tuple(float(np.interp(soc0, grid, v0[t])) for t in range(3))
     coarse = DPSolution(ValueTable(lo, ds, hist), opt, float(delta_soc))
     if refine_points <= 0:

@@ -147,6 +147,20 @@ class Powertrain:
         ``broadcast=False`` the fields keep their natural shapes (each broadcasts to the full one)."""
         c = self.comp
         soc = np.asarray(soc, dtype=float)
+        shape, p_b, p_m, t_m, i, soc_next, relaxed = self._battery_core(soc, d)
+        feasible = relaxed & (soc_next >= self.soc_min - _TOL_SOC) & (soc_next <= self.soc_max + _TOL_SOC)
+        brake = np.where(d.p_dem_w < 0, (d.p_en_w + p_m) / c.eta_tr - d.p_dem_w, 0.0)
+        b = (lambda a: a if np.shape(a) == shape else np.broadcast_to(a, shape)) if broadcast else (lambda a: a)  # noqa: E731
+        return Step(b(soc), b(d.p_dem_w), b(d.omega_radps), b(d.throttle), b(d.t_en_nm), b(d.p_en_w), b(d.fuel_gps),
+                    b(t_m), b(p_m), b(p_b), b(brake), b(i), b(soc_next), b(feasible), b(relaxed))
+
+    def battery_next(self, soc, d: Drive) -> tuple[np.ndarray, np.ndarray]:
+        """Only (next SOC, ``relaxed`` mask) of :meth:`battery`: what the DP's backward pass needs."""
+        _, _, _, _, _, soc_next, relaxed = self._battery_core(np.asarray(soc, dtype=float), d)
+        return soc_next, relaxed
+
+    def _battery_core(self, soc: np.ndarray, d: Drive):
+        c = self.comp
         shape = np.broadcast_shapes(soc.shape, d.p_b_w.shape)
         voc = c.battery_voc_v(soc)
         r_dis = np.interp(soc, c.bat_soc, c.bat_r_dis_ohm)
@@ -156,15 +170,16 @@ class Powertrain:
         # most negative terminal current the battery accepts: charge limit and SOC headroom
         i_min = np.maximum(-c.bat_i_chg_max_a, -(self.soc_max - soc) * q / (dt * eta_c))
         p_min = voc * i_min - r_chg * i_min ** 2
-        limited = d.regen_split & (p_b < p_min)
-        if limited.any():
-            limited = np.broadcast_to(limited, shape)
-            p_b, p_m, t_m = (np.broadcast_to(a, shape).copy() for a in (p_b, p_m, t_m))
-            w = np.broadcast_to(d.omega_radps, shape)[limited]
-            t_abs = self._generator_torque_nm(w, -np.minimum(np.broadcast_to(p_min, shape)[limited], 0.0))
-            t_m[limited] = -t_abs
-            p_m[limited] = -t_abs * w
-            p_b[limited] = p_m[limited] * c.motor_eta(w, t_abs)
+        split = np.asarray(d.regen_split)
+        if split.any() and np.min(np.where(split, p_b, np.inf)) < np.max(p_min):
+            limited = np.broadcast_to(split & (p_b < p_min), shape)
+            if limited.any():
+                p_b, p_m, t_m = (np.broadcast_to(a, shape).copy() for a in (p_b, p_m, t_m))
+                w = np.broadcast_to(d.omega_radps, shape)[limited]
+                t_abs = self._generator_torque_nm(w, -np.minimum(np.broadcast_to(p_min, shape)[limited], 0.0))
+                t_m[limited] = -t_abs
+                p_m[limited] = -t_abs * w
+                p_b[limited] = p_m[limited] * c.motor_eta(w, t_abs)
         charging = p_b < 0
         r = np.where(charging, r_chg, r_dis)
         disc = voc * voc - (4.0 * p_b) * r
@@ -176,11 +191,7 @@ class Powertrain:
         p_hi = (voc * i_hi - r_dis * i_hi * i_hi) * (1 + 1e-12)
         p_lo = (-voc * c.bat_i_chg_max_a - r_chg * c.bat_i_chg_max_a ** 2) * (1 + 1e-12)
         relaxed = d.ok & (p_b <= p_hi) & (p_b >= p_lo)
-        feasible = relaxed & (soc_next >= self.soc_min - _TOL_SOC) & (soc_next <= self.soc_max + _TOL_SOC)
-        brake = np.where(d.p_dem_w < 0, (d.p_en_w + p_m) / c.eta_tr - d.p_dem_w, 0.0)
-        b = (lambda a: a if np.shape(a) == shape else np.broadcast_to(a, shape)) if broadcast else (lambda a: a)  # noqa: E731
-        return Step(b(soc), b(d.p_dem_w), b(d.omega_radps), b(d.throttle), b(d.t_en_nm), b(d.p_en_w), b(d.fuel_gps),
-                    b(t_m), b(p_m), b(p_b), b(brake), b(i), b(soc_next), b(feasible), b(relaxed))
+        return shape, p_b, p_m, t_m, i, soc_next, relaxed
 
     def _generator_torque_nm(self, w: np.ndarray, p_elec_w: np.ndarray) -> np.ndarray:
         """Generator torque magnitude T >= 0 with T w eta(w, T) = p_elec_w, exact on the bilinear map

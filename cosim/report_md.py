@@ -34,6 +34,16 @@ PAPER_MAP = (
 )
 
 
+TIMING_LABELS = {
+    "startup_s": "start-up: process start to the command [s]", "before_pool_s": "load and checks [s]",
+    "pool_wall_s": "runs + energy stage, pool wall time [s]", "run_jobs_s": "run jobs, summed over workers [s]",
+    "energy_jobs_s": "energy jobs, summed over workers [s]", "tables_s": "Tables III/IV [s]",
+    "figures_s": "figures [s]", "sumo_runs_wall_s": "reference: the bare `sumo` runs, summed [s]",
+    "runs_reused": "runs reused", "runs_total": "runs", "workers": "worker processes", "seeds": "seeds",
+    "report_s": "report.md [s]",
+}
+
+
 def energy_fuel_g(run_dir: Path, strategy: str = "rl") -> float | None:
     """Mean SOC-corrected HEV fuel per vehicle [g] of ``strategy`` from RUN_DIR/energy/energy.csv."""
     path = Path(run_dir) / "energy" / "energy.csv"
@@ -173,8 +183,8 @@ def write_report(out: Path, sc, *, summary: pd.DataFrame, glosa: pd.DataFrame | 
     md += ["## Where the paper's results are", "", md_table(["paper", "here", "what"], [list(r) for r in PAPER_MAP]),
            "", "## Replay", "", f"`cosim replay {rep_run}` opens a run in sumo-gui; `cosim export RUN_DIR DEST` writes "
            "a self-contained SUMO folder (net, routes, vTypes, run.sumocfg, replay.sumocfg).", "",
-           "## Time", "", md_table(["phase", "seconds"], [[k, f"{v:.2f}" if isinstance(v, float) else str(v)]
-                                                         for k, v in timing.items()]), "",
+           "## Time", "", md_table(["phase", "value"], [[TIMING_LABELS.get(k, k), f"{v:.2f}" if isinstance(v, float)
+                                                        else str(v)] for k, v in timing.items()]), "",
            "## Software", "", md_table(["package", "version"], [[k, v] for k, v in versions(rep_run).items()]), ""]
     path = out / "report.md"
     path.write_text("\n".join(md))

@@ -14,8 +14,9 @@ Action a = throttle grid index. Cost (the paper's reward, minimised) per step of
 open-circuit battery energy at ``equivalence_efficiency`` (the correction's pricing, per step), with
 a lighter chi (``rl_charge_weight``). Why: with discounting, the paper's reward values stored energy
 at zero near SOC0, so the stationary policy settles where the penalty slope equals what SOC is worth,
-d* = lambda (1 - tau) / (2 chi dt) ~ 0.017 below SOC0 (measured 0.018-0.021, ~7 % of the fuel after
-correction); and chi = 1000 forbids the SOC swings of the optimum (pulse-and-glide, +-0.03).
+d* = lambda (1 - tau) / (2 chi dt) ~ 0.02 below SOC0 (measured 0.017-0.021), and chi = 1000 [g/s]
+forbids the SOC swings of the optimum (pulse-and-glide, +-0.03). Solved exactly (value iteration),
+the paper's MDP is still 3.5-6 % above the DP on corridor8 mpc traces; the rl design is ~1.4 %.
 Next state: the SOC update of eq. 10 lands between grid points j_lo and j_lo + 1 with weight w on the
 upper one; as a finite MDP this is P(j_lo) = 1 - w, P(j_lo + 1) = w (so value iteration interpolates
 linearly); the next cell is drawn from the TPM row of c.

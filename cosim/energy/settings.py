@@ -56,7 +56,8 @@ class EnergyConfig:
     mpc_ems_horizon_steps: int = spec(10, 1, 200, "receding horizon of the MPC-EMS [steps]")
     mpc_ems_prediction: str = spec("tpm", doc="demand forecast: TPM conditional mean, perfect preview of the log, "
                                    "or the current demand held constant", choices=("tpm", "preview", "constant"))
-    mpc_ems_soc_points: int = spec(31, 5, 401, "SOC points of the horizon DP, spanning the reachable band [-]")
+    mpc_ems_soc_points: int = spec(101, 5, 2001, "tpm forecast: SOC points on [soc_min, soc_max] of the tabulated "
+                                   "cost-to-go of horizon steps 1..H (preview/constant use 41 on a local band) [-]")
     # ---- deterministic DP (the optimum) --------------------------------------------------------------
     dp_soc_points: int = spec(201, 201, 20001, "SOC grid of the DP's first pass on [soc_min, soc_max] [-]")
     dp_refine_points: int = spec(201, 0, 20001, "SOC points of the DP's second pass on a band around the first "

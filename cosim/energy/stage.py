@@ -5,7 +5,10 @@ scenario, hence ``[energy]`` settings and the seed), runs every strategy on ever
 RUN_DIR/energy/ atomically:
   energy.csv     one row per vehicle and strategy (``STRATEGIES``)
   steps.parquet  one row per vehicle, strategy and step (``rollout.STEP_COLUMNS`` + time_s, ...)
-  summary.json   settings, Q-learning convergence checks against value iteration, timings.
+  summary.json   settings, Q-learning convergence checks against value iteration (policy agreement,
+                 value error, greedy loss) and, per vehicle, the corrected fuel of the exact
+                 (value-iteration) policy of each design: how far the paper's design could get if
+                 its 10 000 transitions had converged.
 Strategies: ``rl`` (the design that reaches the DP: :mod:`cosim.energy.mdp`), ``rl_paper`` (the
 paper's state, reward and schedule), ``mpc_ems`` (:mod:`cosim.energy.mpc_ems`), ``dp`` (the optimum)
 and ``rule`` (the thermostat). ``compute_s`` is each strategy's own time on this machine: learning or
@@ -55,6 +58,7 @@ class _Learned:
 
     mdps: dict
     q: dict
+    q_star: dict          # value iteration's exact Q of the same MDPs (the convergence check)
     tails: np.ndarray
     check: dict
     prep_s: dict          # strategy -> seconds of learning/tabulation
@@ -62,7 +66,7 @@ class _Learned:
 
 def _learn(pt: Powertrain, cfg: EnergyConfig, traces: list[Trace], seed_key: list[int]) -> _Learned:
     tpm = estimate_tpm(traces, DemandGrid.from_config(cfg))
-    mdps, q, chk, prep = {}, {}, {}, {}
+    mdps, q, q_exact, chk, prep = {}, {}, {}, {}, {}
     for name, design in designs(cfg).items():
         t0 = time.perf_counter()
         mdp = build_mdp(pt, tpm, cfg, design)
@@ -80,11 +84,11 @@ def _learn(pt: Powertrain, cfg: EnergyConfig, traces: list[Trace], seed_key: lis
                      "states": mdp.n_states, "actions": int(mdp.shape[2]), "learn_s": t2 - t1,
                      "vi_iterations": iters, "vi_s": time.perf_counter() - t2,
                      **compare_with_vi(res.q, q_star, occ)}
-        mdps[name], q[name] = mdp, res.q
+        mdps[name], q[name], q_exact[name] = mdp, res.q, q_star
     t0 = time.perf_counter()
     tails = tpm_tails(pt, cfg, designs(cfg)["rl"], mdps["rl"]) if cfg.mpc_ems_prediction == "tpm" else None
     prep["mpc_ems"] = time.perf_counter() - t0
-    return _Learned(mdps, q, tails, chk, prep)
+    return _Learned(mdps, q, q_exact, tails, chk, prep)
 
 
 def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> EnergyResult:
@@ -100,7 +104,7 @@ def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> 
     else:
         learned = {i: _learn(pt, cfg, [tr], [seed, i + 1]) for i, tr in enumerate(traces)}
         share = 1.0
-    rows, step_frames = [], []
+    rows, step_frames, diag = [], [], {}
     for i, tr in enumerate(traces):
         lr = learned[i]
         drives = Drives.of_trace(pt, tr)
@@ -116,13 +120,23 @@ def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> 
                   "mpc_ems": mpc_ems_score(pt, cfg, rl_design, drives,
                                            lr.mdps["rl"].cell_of(tr.p_dem_w, tr.speed_mps), lr.mdps["rl"], lr.tails),
                   "dp": dp_score(pt, drives, sol),
-                  "rule": rule_score(pt, cfg, drives)}
+                  "rule": rule_score(pt, cfg, drives),
+                  # diagnostics: the exact optimum (value iteration) of each design's MDP, applied the same way
+                  "rl_vi": (lookahead_score(pt, cfg, rl_design, lr.mdps["rl"], lr.q_star["rl"], tr, drives)
+                            if cfg.rl_policy == "lookahead" else q_policy_score(lr.mdps["rl"], lr.q_star["rl"], tr)),
+                  "rl_paper_vi": q_policy_score(lr.mdps["rl_paper"], lr.q_star["rl_paper"], tr)}
         outs = rollout_many(pt, drives, soc0, scores)
         prep = {**{k: v * share for k, v in lr.prep_s.items()}, "dp": dp_s, "rule": 0.0}
         lam = sol.lambda_g_per_soc
         for name in STRATEGIES:
             rows.append(_row(pt, cfg, tr, name, outs[name], lam, prep[name] + outs[name].compute_s))
             step_frames.append(_steps_frame(tr, name, outs[name]))
+        dp_corr = corrected_fuel_g(outs["dp"].fuel_g, soc0, outs["dp"].soc_final, lam)
+        diag[tr.vehicle_id] = {
+            name: {"fuel_corrected_g": corrected_fuel_g(outs[name].fuel_g, soc0, outs[name].soc_final, lam),
+                   "soc_final": outs[name].soc_final,
+                   "gap_to_dp_pct": 100.0 * (corrected_fuel_g(outs[name].fuel_g, soc0, outs[name].soc_final, lam)
+                                             / dp_corr - 1.0)} for name in ("rl_vi", "rl_paper_vi")}
     table = pd.DataFrame(rows)
     dp_corr = table.loc[table.strategy == "dp"].set_index("vehicle_id")["fuel_corrected_g"]
     table["gap_to_dp_pct"] = 100.0 * (table["fuel_corrected_g"] / table["vehicle_id"].map(dp_corr) - 1.0)
@@ -130,7 +144,8 @@ def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> 
     summary = {"settings": asdict(cfg), "dt_s": dt_s, "seed": seed, "strategies": list(STRATEGIES),
                "powertrain_file": pt.comp.source,
                "learning": {str(k): v.check for k, v in ({0: learned[0]} if cfg.tpm_scope == "run" else learned).items()}
-               if learned else {}}
+               if learned else {},
+               "converged_policies": diag}
     steps = pd.concat(step_frames, ignore_index=True) if step_frames else pd.DataFrame()
     return EnergyResult(table, steps, summary)
 

@@ -82,6 +82,51 @@ def per_run_table(run_dirs: dict[tuple[str, int], Path]) -> pd.DataFrame:
     return df
 
 
+def pick_glosa(per_run: pd.DataFrame) -> tuple[str | None, pd.DataFrame]:
+    """The best GLOSA range: lowest HBEFA4 fuel (mean per vehicle and over seeds), ties to the shorter
+    mean travel time; and the per-range table (means over seeds)."""
+    g = per_run[per_run.controller.str.startswith("glosa@")]
+    if g.empty:
+        return None, g
+    tab = (g.groupby("controller")[["fuel_sumo_g", "travel_time_s", "stops"]].mean()
+           .sort_values(["fuel_sumo_g", "travel_time_s"]))
+    return str(tab.index[0]), tab.reset_index()
+
+
+def energy_tables(runs: dict, seeds: list[int], energy_done: set[Path], out: Path, notes: list[str],
+                  want: tuple[str, ...], write_tables) -> list:
+    """Tables III/IV (``write_tables`` of cosim.energy) for every seed whose mpc and ccc runs both have
+    energy output, into out/tables/seed<k>/; returns (title, markdown) pairs of the first seed's tables
+    for the report, and adds a note when the scenario asks for them but they cannot be made."""
+    pairs = [(s, runs[("mpc", s)], runs[("ccc", s)]) for s in seeds
+             if ("mpc", s) in runs and ("ccc", s) in runs
+             and runs[("mpc", s)] in energy_done and runs[("ccc", s)] in energy_done]
+    if not {"mpc", "ccc"} <= {k[0] for k in runs} and not {"mpc", "ccc"} <= set(want):
+        return []                  # the scenario does not ask for both: nothing to compare
+    if write_tables is None:
+        notes.append("Tables III/IV: no cosim.energy module defines write_tables(mpc_run, ccc_run, out_dir)")
+        return []
+    if not pairs:
+        notes.append("Tables III/IV: need an mpc and a ccc run of the same seed with energy-stage output")
+        return []
+    md = []
+    for seed, mpc_run, ccc_run in pairs:
+        folder = out / "tables" / f"seed{seed}"
+        folder.mkdir(parents=True, exist_ok=True)
+        write_tables(mpc_run, ccc_run, folder)
+        if not md:
+            for f in sorted(folder.glob("*.md")):
+                lines = f.read_text().strip().splitlines()
+                title = f.stem
+                if lines and lines[0].startswith("#"):         # the table's own title becomes the section's
+                    title, lines = lines[0].lstrip("# ").strip(), lines[1:]
+                md.append((f"{title} (seed {seed}; [every seed](tables/))", "\n".join(lines).strip()))
+            if not md:
+                for f in sorted(folder.glob("*.csv")):
+                    md.append((f"{f.stem} (seed {seed})", df_markdown(pd.read_csv(f))))
+    return md
+
+
 def controller_table(per_run: pd.DataFrame, labels: list[str]) -> pd.DataFrame:
     """Means over seeds of ``per_run`` for ``labels`` (in that order), with the number of seeds."""
     cols = [c for c, _, _ in SUMMARY_COLUMNS if c in per_run.columns]

@@ -207,16 +207,6 @@ def _collect(pool, pending: dict, force: bool, energy_labels: set[str], total: i
                 progress(done, total, f"energy {Path(res['out_dir']).name}{' (reused)' if res['reused'] else ''}")
 
 
-def pick_glosa(per_run) -> tuple[str | None, object]:
-    """The best GLOSA range (module doc) and the per-range table (mean over seeds)."""
-    g = per_run[per_run.controller.str.startswith("glosa@")]
-    if g.empty:
-        return None, g
-    tab = (g.groupby("controller")[["fuel_sumo_g", "travel_time_s", "stops"]].mean()
-           .sort_values(["fuel_sumo_g", "travel_time_s"]))
-    return str(tab.index[0]), tab.reset_index()
-
-
 def controller_availability(controllers: tuple[str, ...]) -> dict[str, str]:
     """Controllers that cannot run in this checkout, with the reason (the import error)."""
     import importlib
@@ -241,7 +231,7 @@ def finish(sc, out: Path, seeds: list[int], results: list[dict], notes: list[str
     runs = {(r["label"], r["seed"]): Path(r["out_dir"]) for r in results if r["kind"] == "run"}
     energy_done = {Path(r["out_dir"]) for r in results if r["kind"] == "energy"}
     per_run = report_md.per_run_table(runs) if runs else None
-    best_glosa, glosa_tab = pick_glosa(per_run) if per_run is not None else (None, None)
+    best_glosa, glosa_tab = report_md.pick_glosa(per_run) if per_run is not None else (None, None)
     labels = [lb for lb in ("sumo", best_glosa, "ccc", "mpc") if lb and any(k[0] == lb for k in runs)]
     summary = report_md.controller_table(per_run, labels) if per_run is not None else None
     if per_run is not None:
@@ -251,7 +241,8 @@ def finish(sc, out: Path, seeds: list[int], results: list[dict], notes: list[str
     rep_seed = next((s for s in seeds if all((lb, s) in runs for lb in labels)), seeds[0] if seeds else None)
     rep_runs = {lb: runs[(lb, rep_seed)] for lb in labels if (lb, rep_seed) in runs}
     t0 = time.perf_counter()
-    tables_md = _tables(runs, seeds, energy_done, out, notes, sc.run.controllers)
+    tables_md = report_md.energy_tables(runs, seeds, energy_done, out, notes, sc.run.controllers,
+                                        write_tables_fn())
     t1 = time.perf_counter()
     shown = per_run[per_run.controller.isin(labels) | per_run.controller.str.startswith("glosa@")] \
         if per_run is not None else None
@@ -275,44 +266,6 @@ def finish(sc, out: Path, seeds: list[int], results: list[dict], notes: list[str
             for k in g.index))
     return {"scenario": sc.name, "seeds": seeds, "summary_columns": heads, "summary_rows": rows,
             "glosa_note": glosa_note, "timing": timing, "figures": figures, "energy_lines": []}
-
-
-def _tables(runs: dict, seeds: list[int], energy_done: set[Path], out: Path, notes: list[str],
-            want: tuple[str, ...]) -> list:
-    """Tables III/IV of the energy stage for every seed with an mpc and a ccc run that both have energy
-    output; returns (title, markdown) pairs for the report (the first seed's tables)."""
-    write_tables = write_tables_fn()
-    pairs = [(s, runs[("mpc", s)], runs[("ccc", s)]) for s in seeds
-             if ("mpc", s) in runs and ("ccc", s) in runs
-             and runs[("mpc", s)] in energy_done and runs[("ccc", s)] in energy_done]
-    if not {"mpc", "ccc"} <= {k[0] for k in runs} and not {"mpc", "ccc"} <= set(want):
-        return []                  # the scenario does not ask for both: nothing to compare
-    if write_tables is None:
-        notes.append("Tables III/IV: no cosim.energy module defines write_tables(mpc_run, ccc_run, out_dir)")
-        return []
-    if not pairs:
-        notes.append("Tables III/IV: need an mpc and a ccc run of the same seed with energy-stage output")
-        return []
-    md = []
-    for seed, mpc_run, ccc_run in pairs:
-        folder = out / "tables" / f"seed{seed}"
-        folder.mkdir(parents=True, exist_ok=True)
-        write_tables(mpc_run, ccc_run, folder)
-        if not md:
-            for f in sorted(folder.glob("*.md")):
-                lines = f.read_text().strip().splitlines()
-                title = f.stem
-                if lines and lines[0].startswith("#"):         # the table's own title becomes the section's
-                    title, lines = lines[0].lstrip("# ").strip(), lines[1:]
-                md.append((f"{title} (seed {seed}; [every seed](tables/))", "\n".join(lines).strip()))
-            if not md:
-                import pandas as pd
-
-                from cosim.report_md import df_markdown
-
-                for f in sorted(folder.glob("*.csv")):
-                    md.append((f"{f.stem} (seed {seed})", df_markdown(pd.read_csv(f))))
-    return md
 
 
 # ---- CLI ---------------------------------------------------------------------------------------------

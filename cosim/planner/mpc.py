@@ -87,6 +87,7 @@ class MPCController:
         self.solves = 0
         self.failures = 0
         self.leader_source = ""
+        self.weights: dict[str, float] = {}
 
     # ---- public ------------------------------------------------------------------------------
     def make_step(self, obs: Observation) -> Command:
@@ -163,7 +164,8 @@ class MPCController:
         width = max(ref.window_mps[1] - ref.window_mps[0], 0.0)
         w0 = cfg.window_ref_mps
         dist = max(float(np.sum(v_bar)) * self.dt, n * self.dt * 1.0)
-        p[ix["w_fuel"]] = cfg.fuel_weight * width / (width + w0) * self.fuel_g_km / dist
+        phi1 = cfg.fuel_weight * width / (width + w0)
+        p[ix["w_fuel"]] = phi1 * self.fuel_g_km / dist
         w_track = cfg.tracking_weight * (cfg.tracking_floor + (1.0 - cfg.tracking_floor) * w0 / (width + w0))
         p[ix["w_track"]] = w_track
         p[ix["w_track_end"]] = 2.0 * w_track
@@ -172,6 +174,8 @@ class MPCController:
             d_des = self.sc.vehicle.min_gap_m + cfg.time_headway_s * v + cfg.spacing_buffer_m
             w_space *= min(max((d_des / max(obs.leader.gap_m, 0.1)) ** 2, 1.0), 10.0)
         p[ix["w_space"]] = w_space
+        self.weights = {"window_mps": width, "phi1": phi1, "phi2": w_space, "phi3": w_track,
+                        "phi4": cfg.effort_weight}
         return lead
 
     def _shifted_speeds(self, obs: Observation) -> np.ndarray | None:

@@ -105,53 +105,68 @@ def brake_distance(v, decel, dt):
     return (v - 0.5 * decel * dt) ** 2 / (2.0 * decel)
 
 
+def unpack(P, lay: Layout) -> tuple[dict, dict]:
+    """Named views of a parameter vector (SX, MX or numpy)."""
+    return ({name: P[lay.index[name]] for name in SCALARS},
+            {name: P[lay.index[name]] for name, _ in STAGE_ARRAYS})
+
+
+def stage(q: dict, arr: dict, k: int, n: int, s, v, u) -> tuple[object, object, list, object]:
+    """Stage k of eq. 7 from state (s_k, v_k) and control u_k: next state, rows (expr, lo, hi), cost.
+
+    Shared by the fatrop/IPOPT NLP below and the plain ``Opti`` reference (bench, tests), so both
+    solve literally the same problem."""
+    inf = ca.inf
+    dt, bdec = q["dt"], q["decel"]
+    a, brk, sig, eps = u[0], u[1], u[2], u[3]
+    vn = v + a * dt
+    sn = s + vn * dt
+    vb = arr["v_bar"][k]
+    p_lin = q["c_roll"] + q["c_drag"] * vb * (2.0 * vn - vb)   # tangent of p(v) at v_bar (<= p)
+    gap_k = arr["leader_s"][k] - q["length"] - s
+    gap_k1 = arr["leader_s"][k + 1] - q["length"] - sn
+    rows = [
+        (brk + a + p_lin, 0.0, inf),                                            # b >= -u
+        (vn - sig - arr["v_hi"][k], -inf, 0.0),                                 # soft window
+        (vn + sig - arr["v_lo"][k], 0.0, inf),
+        (q["tau"] * vn + brake_distance(vn, bdec, dt) - gap_k + q["min_gap"]
+         - arr["leader_brake"][k], -inf, 0.0),                                  # SUMO safe follow
+        (q["min_gap"] + q["t_hw"] * vn - gap_k1 - arr["gap_relief"][k], -inf, 0.0),  # hard safe gap
+        (q["min_gap"] + q["t_hw"] * vn + q["buffer"] - eps - gap_k1, -inf, 0.0),     # too close
+        (sn + arr["stop_env"][k] * brake_distance(vn, bdec, dt) - arr["stop_ub"][k], -inf, 0.0),
+    ]
+    p_true = q["c_roll"] + q["c_drag"] * vn ** 2
+    w_tr = q["w_track_end"] if k == n - 1 else q["w_track"]
+    cost = (q["w_fuel"] * vb * (a + p_true + q["brake_loss"] * brk) * dt
+            + q["w_space"] * eps ** 2 + w_tr * (vn - arr["v_ref"][k]) ** 2 + q["w_effort"] * a ** 2
+            + q["w_slack1"] * sig + q["w_slack2"] * sig ** 2 + q["w_reg"] * brk ** 2)
+    return sn, vn, rows, cost
+
+
 def build_symbolic(n: int) -> Symbolic:
     """Assemble the NLP of the module docstring for horizon ``n``."""
     lay = Layout(n)
     P = ca.SX.sym("p", lay.n_p)
-    q = {name: P[lay.index[name]] for name in SCALARS}
-    arr = {name: P[lay.index[name]] for name, _ in STAGE_ARRAYS}
-    dt, bdec = q["dt"], q["decel"]
+    q, arr = unpack(P, lay)
     w, g, lbg, ubg, eq = [], [], [], [], []
     f = 0
     s, v = ca.SX(0), q["v0"]
-    inf = ca.inf
     for k in range(n):
         u = ca.SX.sym(f"u{k}", NU)
         x1 = ca.SX.sym(f"x{k + 1}", NX)
-        a, brk, sig, eps = u[0], u[1], u[2], u[3]
-        vn = v + a * dt
-        sn = s + vn * dt
+        sn, vn, rows, cost = stage(q, arr, k, n, s, v, u)
         w += [u, x1]
         # gap-closing constraint first (fatrop's structure detection)
         g.append(x1 - ca.vertcat(sn, vn))
         lbg += [0.0, 0.0]
         ubg += [0.0, 0.0]
         eq += [True, True]
-        vb = arr["v_bar"][k]
-        p_lin = q["c_roll"] + q["c_drag"] * vb * (2.0 * vn - vb)   # tangent of p(v) at v_bar (<= p)
-        gap_k = arr["leader_s"][k] - q["length"] - s
-        gap_k1 = arr["leader_s"][k + 1] - q["length"] - sn
-        rows = [
-            (brk + a + p_lin, 0.0, inf),                                        # b >= -u
-            (vn - sig - arr["v_hi"][k], -inf, 0.0),                             # soft window
-            (vn + sig - arr["v_lo"][k], 0.0, inf),
-            (q["tau"] * vn + brake_distance(vn, bdec, dt) - gap_k + q["min_gap"]
-             - arr["leader_brake"][k], -inf, 0.0),                              # SUMO safe follow
-            (q["min_gap"] + q["t_hw"] * vn - gap_k1 - arr["gap_relief"][k], -inf, 0.0),  # hard safe gap
-            (q["min_gap"] + q["t_hw"] * vn + q["buffer"] - eps - gap_k1, -inf, 0.0),  # too close
-            (sn + arr["stop_env"][k] * brake_distance(vn, bdec, dt) - arr["stop_ub"][k], -inf, 0.0),
-        ]
         for expr, lo, hi in rows:
             g.append(expr)
             lbg.append(lo)
             ubg.append(hi)
             eq.append(False)
-        p_true = q["c_roll"] + q["c_drag"] * vn ** 2
-        w_tr = q["w_track_end"] if k == n - 1 else q["w_track"]
-        f += (q["w_fuel"] * vb * (a + p_true + q["brake_loss"] * brk) * dt
-              + q["w_space"] * eps ** 2 + w_tr * (vn - arr["v_ref"][k]) ** 2 + q["w_effort"] * a ** 2
-              + q["w_slack1"] * sig + q["w_slack2"] * sig ** 2 + q["w_reg"] * brk ** 2)
+        f += cost
         s, v = x1[0], x1[1]
     return Symbolic(ca.vertcat(*w), P, f, ca.vertcat(*g), np.array(lbg), np.array(ubg), tuple(eq), lay)
 

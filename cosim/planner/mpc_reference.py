@@ -173,6 +173,7 @@ class Planner:
         stop_ub = np.where(any_closed, lines[first] - self.cfg.stop_margin_m, inf)
         stop_env = any_closed.astype(float)
         lo0, hi0 = self._band_now(gates, t, x)
+        lo0, hi0 = min(lo0, float(v_ref[0])), max(hi0, float(v_ref[0]))   # as used at stage 0
         return Reference(v_ref, v_lo, v_hi, stop_ub, stop_env, float(v_ref[0]), (lo0, hi0), tuple(gates))
 
     def _band_now(self, gates, t: float, x: float) -> tuple[float, float]:

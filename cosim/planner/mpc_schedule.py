@@ -61,8 +61,11 @@ class LightProgram:
         return self.first_open_after(t_s)
 
     def anchored(self, start_s: float) -> "LightProgram":
-        """The same program re-anchored so that a window opens at ``start_s`` (SPaT read from SUMO)."""
-        return LightProgram(self.stop_line_m, start_s - self.red_s, self.red_s, self.green_s, self.cycle_s)
+        """The same program re-anchored so that a window opens at ``start_s`` (SPaT read from SUMO),
+        keeping the window numbers (the nearest window of the old anchor keeps its number)."""
+        k = round((start_s - self.red_s - self.offset_s) / self.cycle_s)
+        return LightProgram(self.stop_line_m, start_s - self.red_s - k * self.cycle_s, self.red_s, self.green_s,
+                            self.cycle_s)
 
 
 @dataclass(frozen=True)

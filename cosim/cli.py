@@ -150,16 +150,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _registrars():
     """Feature modules' ``register(subparsers)`` functions (light imports only)."""
-    import importlib
+    from cosim import export, scenario_cmd
+    from cosim.energy import command as energy_command
+    from cosim.sweep import command as sweep_command
 
-    out = []
-    for mod in ("cosim.scenario_cmd", "cosim.energy.command", "cosim.sweep.command", "cosim.export"):
-        try:
-            out.append(importlib.import_module(mod).register)
-        except ModuleNotFoundError as exc:
-            if exc.name != mod:
-                raise
-    return out
+    return [scenario_cmd.register, energy_command.register, sweep_command.register, export.register]
 
 
 def main(argv: list[str] | None = None) -> int:

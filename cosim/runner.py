@@ -37,14 +37,24 @@ class RunResult:
     reused: bool = False
 
 
+# The sources a co-simulation run depends on; editing figures, reports, sweeps or the energy stage
+# must not throw away finished SUMO runs.
+RUN_SOURCES = ("cosim/config.py", "cosim/schema.py", "cosim/observation.py", "cosim/plant.py", "cosim/v2x.py",
+               "cosim/loop.py", "cosim/bound.py", "cosim/metrics.py", "cosim/runner.py", "cosim/planner",
+               "sumo_net")
+# Scenario sections that do not change a run: what to run, the offline energy stage, free text.
+NON_RUN_KEYS = ("run", "energy", "description", "name")
+
+
 @lru_cache(maxsize=1)
 def code_hash() -> str:
-    """Hash of the package sources: a code change invalidates cached runs."""
+    """Hash of the sources a run depends on (:data:`RUN_SOURCES`): a change there invalidates cached runs."""
     h = hashlib.sha256()
-    root = Path(__file__).resolve().parent
-    for base in (root, root.parent / "sumo_net"):
-        for p in sorted(base.rglob("*.py")):
-            h.update(p.relative_to(base.parent).as_posix().encode())
+    root = Path(__file__).resolve().parents[1]
+    for rel in RUN_SOURCES:
+        path = root / rel
+        for p in sorted(path.rglob("*.py")) if path.is_dir() else [path]:
+            h.update(p.relative_to(root).as_posix().encode())
             h.update(p.read_bytes())
     return h.hexdigest()[:16]
 
@@ -62,7 +72,9 @@ def versions() -> dict[str, str]:
 
 
 def input_hash(sc: Scenario, controller: str, options: dict) -> str:
-    blob = json.dumps({"scenario": sc.digest(), "controller": controller, "options": options,
+    """What a run's results depend on: the scenario's run-relevant keys, controller, options, code."""
+    scen = {k: v for k, v in sc.to_dict().items() if k not in NON_RUN_KEYS}
+    blob = json.dumps({"scenario": scen, "controller": controller, "options": options,
                        "code": code_hash()}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

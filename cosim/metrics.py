@@ -12,7 +12,10 @@ output time (see :mod:`cosim.plant`). Definitions:
   program read back from SUMO;
 - ``collisions``: SUMO collision events involving the vehicle, plus rows with a negative gap;
 - ``min_time_gap_s``: min of gap / speed over rows with speed > 1 m/s;
-- ``fuel_sumo_g``: SUMO HBEFA4 fuel of the rows inside the measured segment [g].
+- ``fuel_sumo_g``: SUMO HBEFA4 fuel of the rows inside the measured segment [g];
+- ``exit_time_lb_s``: the vehicle's own earliest exit from its start state (:mod:`cosim.bound`);
+  ``travel_time_lb_s``: the scenario's travel-time bound, that of the front vehicle, which is at
+  x = 0 at t = 0 (so its exit bound is its travel-time bound), repeated on every row.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from cosim.bound import Light, entry_time_lb, exit_time_lb
+from cosim.bound import Light, exit_time_lb
 from cosim.config import Scenario
 from cosim.v2x import Corridor
 
@@ -78,7 +81,7 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
         row = {
             "vehicle_id": vid, "controller": controller, "index": int(g["index"].iloc[0]),
             "travel_time_s": t1 - t0, "entry_time_s": t0, "exit_time_s": t1,
-            "exit_time_lb_s": exit_lb, "entry_time_lb_s": entry_time_lb(init_x[vid], init_v[vid], vmax, amax),
+            "exit_time_lb_s": exit_lb,
             "stops": count_stops(v), "stopped_time_s": float((v < HALTING_SPEED_MPS).sum() * dt),
             "red_light_violations": red, "collisions": coll,
             "min_gap_m": float(np.nanmin(gap)) if np.isfinite(gap).any() else math.nan,
@@ -98,14 +101,17 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
             row["solve_ms_p50"] = float(np.percentile(ms, 50))
             row["solve_ms_p95"] = float(np.percentile(ms, 95))
         rows.append(row)
-    return pd.DataFrame(rows).sort_values("index").reset_index(drop=True)
+    veh = pd.DataFrame(rows).sort_values("index").reset_index(drop=True)
+    # The scenario's travel-time bound (the front vehicle's, which enters at t = 0), beside every row.
+    veh.insert(veh.columns.get_loc("travel_time_s") + 1, "travel_time_lb_s", float(veh["exit_time_lb_s"].iloc[0]))
+    return veh
 
 
 def summary(veh: pd.DataFrame, sc: Scenario, controller: str, extra: dict) -> dict:
     """Platoon aggregates with the scenario's lower bound beside them."""
     front = veh.iloc[0]
     lb = {"exit_time_s": float(front["exit_time_lb_s"]),
-          "travel_time_s": float(front["exit_time_lb_s"] - front["entry_time_lb_s"]),
+          "travel_time_s": float(front["travel_time_lb_s"]),
           "per_vehicle": [{"vehicle_id": r.vehicle_id, "exit_time_lb_s": float(r.exit_time_lb_s)}
                           for r in veh.itertuples()]}
     agg = {}

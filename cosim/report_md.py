@@ -59,23 +59,19 @@ def energy_fuel_g(run_dir: Path, strategy: str = "rl") -> float | None:
 
 
 def per_run_table(run_dirs: dict[tuple[str, int], Path]) -> pd.DataFrame:
-    """One row per run folder: the means of :func:`cosim.cli.compare_table` plus travel_lb_s (mean of
-    the vehicles' own lower bounds), travel_over_lb, fuel_hev_g (energy stage, RL) and run_wall_s."""
+    """One row per run folder: the means of :func:`cosim.cli.compare_table` plus travel_lb_s (the
+    scenario's travel-time lower bound, summary.json), travel_over_lb, fuel_hev_g (energy stage, RL)
+    and run_wall_s."""
     from cosim.cli import compare_table
 
     keys = list(run_dirs)
     df = compare_table([run_dirs[k] for k in keys])
     df["controller"] = [k[0] for k in keys]
-    lbs, walls, hev = [], [], []
+    walls, hev = [], []
     for k in keys:
-        veh = pd.read_csv(run_dirs[k] / "vehicles.csv")
-        if {"exit_time_lb_s", "entry_time_lb_s"} <= set(veh.columns):
-            lbs.append(float((veh.exit_time_lb_s - veh.entry_time_lb_s).mean()))
-        else:
-            lbs.append(float("nan"))
         walls.append(json.loads((run_dirs[k] / "manifest.json").read_text())["wall_s"])
         hev.append(energy_fuel_g(run_dirs[k]))
-    df["travel_lb_s"] = [lb if lb == lb else fb for lb, fb in zip(lbs, df.lower_bound_s)]
+    df["travel_lb_s"] = df.lower_bound_s
     df["travel_over_lb"] = df.travel_time_s / df.travel_lb_s
     df["run_wall_s"] = walls
     df["fuel_hev_g"] = pd.array(hev, dtype="Float64").astype(float)

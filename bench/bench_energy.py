@@ -7,8 +7,8 @@ Data: a real corridor8 ``ccc`` run (SUMO), its platoon TPM and its front vehicle
   (10 000 iterations, the toolbox the paper used) on the very same MDP (dense P, reward = -cost).
   Target: at least 20x faster. The ``rl`` design's synchronous schedule (every (s, a) per sweep) is
   timed too, against the same pymdptoolbox run, for scale.
-* ``dp``: both DP passes (201 SOC points on [0.4, 0.8], then 201 on the +-0.02 band) plus the forward
-  pass, against a textbook DP of the same model: a Python loop over the SOC grid, numpy over the
+* ``dp``: every DP pass (201 SOC points on [0.4, 0.8], then 201 on a +-0.02 and a +-0.005 band) plus
+  the forward pass, against a textbook DP of the same model: a Python loop over the SOC grid, numpy over the
   throttle grid, one powertrain call per (step, SOC point); measured on the last 40 steps and scaled
   to the trace length. Target: well under 1 s.
 """
@@ -94,7 +94,7 @@ def run() -> dict:
 
     def dp():
         sol = solve_dp(pt, drives, cfg.soc_initial, n_soc, cfg.dp_marginal_delta_soc, cfg.dp_refine_points,
-                       cfg.dp_refine_half_width)
+                       cfg.dp_refine_half_width, cfg.dp_refine_passes)
         return dp_rollout(pt, drives, sol, cfg.soc_initial)
 
     dp_s = _median_time(dp)
@@ -108,7 +108,8 @@ def run() -> dict:
                                  "updates": int(sc.energy.rl_sweeps * rl.allowed.sum()), "seconds": sync_s,
                                  "ratio_to_pymdptoolbox_10k": sync_s / toolbox_s}},
         "dp": {
-            "steps": len(tr), "soc_points": n_soc, "refine_points": cfg.dp_refine_points, "actions": pt.throttle.size,
+            "steps": len(tr), "soc_points": n_soc, "refine_points": cfg.dp_refine_points,
+            "refine_passes": cfg.dp_refine_passes, "actions": pt.throttle.size,
             "dp_s": dp_s, "reference_textbook_dp_s": textbook_s, "speedup": textbook_s / dp_s,
             "reference_note": "per-SOC-point loop DP, 40 steps measured, scaled to the trace",
             "target_s": 1.0},

@@ -152,3 +152,24 @@ def test_eq10_against_the_closed_form_with_voc_linear_in_soc(pt):
         errors.append(abs(soc - soc_closed))
     assert errors[0] < 5e-5 and errors[1] < 5e-7
     assert errors[0] / errors[1] == pytest.approx(100.0, rel=0.05)
+
+
+def test_the_powertrain_file_can_be_swapped(tmp_path):
+    import json
+
+    from cosim.energy.components import PACKAGED
+
+    data = json.loads(PACKAGED.read_text())
+    data["battery"]["capacity_ah"] = 12
+    swapped = tmp_path / "big_battery.json"
+    swapped.write_text(json.dumps(data))
+    cfg = dataclasses.replace(EnergyConfig(), powertrain_file=str(swapped))
+    pt2 = Powertrain.from_config(cfg, 0.5)
+    assert pt2.comp.capacity_c == 12 * 3600
+    base = Powertrain.from_config(EnergyConfig(), 0.5)
+    d_big = 0.6 - float(pt2.soc_per_step(10e3, 0.6))
+    assert d_big == pytest.approx(0.5 * (0.6 - float(base.soc_per_step(10e3, 0.6))))
+    del data["motor"]["max_torque_nm"]
+    swapped.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="motor.max_torque_nm"):
+        load_components(swapped)

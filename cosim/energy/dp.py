@@ -69,9 +69,10 @@ class ValueTable:
 
 @dataclass(frozen=True, eq=False)
 class DPSolution:
-    table: ValueTable                       # the table the forward pass uses
+    table: ValueTable                       # the finest table: the forward pass uses it
     optimum_g: tuple[float, float, float]   # coarse J* at SOC0 for targets SOC0 - d, SOC0, SOC0 + d [g]
     delta_soc: float
+    candidates: tuple = ()                  # the last two passes' tables (roll out both, keep the better)
 
     @property
     def lambda_g_per_soc(self) -> float:
@@ -118,6 +119,8 @@ def _backward(pt: Powertrain, drives: Drives, lo: np.ndarray, ds: float, n: int,
                 q2 *= w[i]
                 q += q2
                 q += add[i]
+                if track:
+                    best[i] = q.argmin(-1)
                 v = np.minimum(q.min(-1), BIG_G)[None, :]
             else:
                 q = np.take(v, j[i], axis=1)                                   # (T, n, n_a)
@@ -136,39 +139,39 @@ def _backward(pt: Powertrain, drives: Drives, lo: np.ndarray, ds: float, n: int,
 
 
 def solve_dp(pt: Powertrain, drives: Drives, soc0: float, n_soc: int, delta_soc: float = 0.01,
-             refine_points: int = 201, refine_half_width: float = 0.02) -> DPSolution:
-    """Both passes (module doc) over ``drives`` (the trace's SOC-independent step data); ``refine_points = 0``
-    keeps the coarse pass only."""
+             refine_points: int = 201, refine_half_width: float = 0.02, refine_passes: int = 2) -> DPSolution:
+    """All passes (module doc) over ``drives`` (the trace's SOC-independent step data); ``refine_points = 0``
+    or ``refine_passes = 0`` keeps the coarse pass only."""
     n_steps = drives.n_steps
     ds = (pt.soc_max - pt.soc_min) / (n_soc - 1)
     grid = pt.soc_min + np.arange(n_soc) * ds
     targets = np.array([soc0 - delta_soc, soc0, soc0 + delta_soc])
     terminal = WINDOW_PENALTY_G_PER_SOC * np.maximum(targets[:, None] - grid[None, :], 0.0)
     lo = np.full(n_steps + 1, pt.soc_min)
-    hist, v0, dsoc = _backward(pt, drives, lo, ds, n_soc, terminal, track=refine_points > 0)
+    passes = refine_passes if refine_points > 0 else 0
+    hist, v0, dsoc = _backward(pt, drives, lo, ds, n_soc, terminal, track=passes > 0)
     opt = tuple(float(np.interp(soc0, grid, v0[t])) for t in range(3))
-    coarse = DPSolution(ValueTable(lo, ds, hist), opt, float(delta_soc))
-    if refine_points <= 0:
-        return coarse
-    centre = _grid_path(grid, dsoc, soc0)
-    hw = min(refine_half_width, 0.5 * (pt.soc_max - pt.soc_min))
-    lo_b = np.clip(centre - hw, pt.soc_min, pt.soc_max - 2.0 * hw)
-    ds_b = 2.0 * hw / (refine_points - 1)
-    offs = np.arange(refine_points) * ds_b
-    term_b = WINDOW_PENALTY_G_PER_SOC * np.maximum(soc0 - (lo_b[-1] + offs), 0.0)[None, :]
-    hist_b, _, _ = _backward(pt, drives, lo_b, ds_b, refine_points, term_b)
-    return DPSolution(ValueTable(lo_b, ds_b, hist_b), opt, float(delta_soc))
+    tables = [ValueTable(lo, ds, hist)]
+    for p in range(passes):
+        centre = _grid_path(tables[-1], dsoc, soc0)
+        hw = min(refine_half_width / 4 ** p, 0.5 * (pt.soc_max - pt.soc_min))
+        lo_b = np.clip(centre - hw, pt.soc_min, pt.soc_max - 2.0 * hw)
+        ds_b = 2.0 * hw / (refine_points - 1)
+        term_b = WINDOW_PENALTY_G_PER_SOC * np.maximum(soc0 - (lo_b[-1] + np.arange(refine_points) * ds_b), 0.0)
+        hist_b, _, dsoc = _backward(pt, drives, lo_b, ds_b, refine_points, term_b[None, :], track=p < passes - 1)
+        tables.append(ValueTable(lo_b, ds_b, hist_b))
+    return DPSolution(tables[-1], opt, float(delta_soc), tuple(tables[-2:]))
 
 
-def _grid_path(grid: np.ndarray, dsoc: np.ndarray, soc0: float) -> np.ndarray:
-    """Approximate optimal SOC path of the coarse pass: at each step the SOC change of the best action
-    at the nearest grid point (the band of the second pass only needs to contain the optimum)."""
-    lo, ds, top = float(grid[0]), float(grid[1] - grid[0]), grid.size - 1
-    rows = dsoc.tolist()
+def _grid_path(table: ValueTable, dsoc: np.ndarray, soc0: float) -> np.ndarray:
+    """Approximate optimal SOC path of a pass: at each step the SOC change of the best action at the
+    nearest grid point (the band of the next pass only needs to contain the optimum)."""
+    ds, top = table.ds, table.n - 1
+    rows, los = dsoc.tolist(), table.lo.tolist()
     path = [soc0]
     s = soc0
-    for row in rows:
-        s = min(max(s + row[min(max(int(round((s - lo) / ds)), 0), top)], lo), float(grid[-1]))
+    for k, row in enumerate(rows):
+        s = s + row[min(max(int(round((s - los[k]) / ds)), 0), top)]
         path.append(s)
     return np.asarray(path)
 

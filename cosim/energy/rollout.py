@@ -93,21 +93,32 @@ def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, 
     first = np.zeros(drives.drive.fuel_gps.shape[1], dtype=bool)
     first[0] = True
     spent = np.zeros(m)
-    t_all = time.perf_counter()
+    n_a = first.size
+    scored = np.empty((m, n_a))
+    clock = time.perf_counter
+    t_all = clock()
     for k, dk in enumerate(drives.rows()):
         st = pt.battery(soc[:, None], dk, broadcast=False)
-        act = np.empty(m, dtype=int)
+        soc_l = soc.tolist()
+        nxt_all = np.broadcast_to(st.soc_next, (m, n_a))
         for i, fn in enumerate(fns):
-            t0 = time.perf_counter()
-            s = np.asarray(fn(k, float(soc[i]), st.soc_next[i]), dtype=float)
-            spent[i] += time.perf_counter() - t0
-            ok = st.feasible[i]
-            if not ok.any():
+            t0 = clock()
+            scored[i] = fn(k, soc_l[i], nxt_all[i])
+            spent[i] += clock() - t0
+        ok = np.broadcast_to(st.feasible, (m, n_a))
+        none = ~ok.any(1)
+        if none.any():                 # rare: fall back to SOC-violating actions, then th = 0, and count it
+            ok = ok.copy()
+            relaxed = np.broadcast_to(st.relaxed, (m, n_a))
+            for i in np.flatnonzero(none):
                 bad[i] += 1
-                ok = st.relaxed[i] if st.relaxed[i].any() else first
-            s = np.where(ok, s, np.inf)
-            a = int(np.argmin(s))
-            act[i] = a if np.isfinite(s[a]) else int(np.argmax(ok))
+                ok[i] = relaxed[i] if relaxed[i].any() else first
+        masked = np.where(ok, scored, np.inf)
+        act = masked.argmin(1)
+        stuck = ~np.isfinite(masked[rows, act])
+        if stuck.any():                # every allowed score was inf: the first allowed action
+            act[stuck] = ok[stuck].argmax(1)
+
         def pick(a, act=act):
             return a[act] if a.ndim == 1 else a[rows, act]
 
@@ -119,7 +130,8 @@ def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, 
         nxt = pick(st.soc_next).astype(float)
         # a feasible step may leave the window by rounding only (<= 1e-12): clip it; a counted infeasible one not
         soc = np.where(pick(st.feasible), np.clip(nxt, pt.soc_min, pt.soc_max), nxt)
-    shared = (time.perf_counter() - t_all - spent.sum()) / m      # model evaluation, shared evenly
+    t_end = clock()
+    shared = (t_end - t_all - spent.sum()) / m      # model evaluation, shared evenly
     return {name: Rollout(dict(zip(STEP_COLUMNS, rec[i])), float(soc[i]), int(bad[i]), pt.dt_s,
                           float(spent[i] + shared)) for i, name in enumerate(names)}
 

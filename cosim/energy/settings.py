@@ -60,9 +60,11 @@ class EnergyConfig:
                                    "cost-to-go of horizon steps 1..H (preview/constant use 41 on a local band) [-]")
     # ---- deterministic DP (the optimum) --------------------------------------------------------------
     dp_soc_points: int = spec(201, 201, 20001, "SOC grid of the DP's first pass on [soc_min, soc_max] [-]")
-    dp_refine_points: int = spec(201, 0, 20001, "SOC points of the DP's second pass on a band around the first "
+    dp_refine_points: int = spec(101, 0, 20001, "SOC points of the DP's second pass on a band around the first "
                                  "pass's path; 0 = no second pass [-]")
-    dp_refine_half_width: float = spec(0.02, 0.002, 0.2, "half-width of that band [-]")
+    dp_refine_half_width: float = spec(0.02, 0.002, 0.2, "half-width of that band; each further pass uses a quarter "
+                                       "of the previous half-width [-]")
+    dp_refine_passes: int = spec(2, 0, 4, "band passes after the first pass [-]")
     dp_marginal_delta_soc: float = spec(0.01, 0.001, 0.1, "SOC correction: the DP is also solved for final targets "
                                         "SOC0 +- delta; their central difference prices SOC [-]")
     # ---- rule-based thermostat -----------------------------------------------------------------------

@@ -18,6 +18,7 @@ imports SUMO or CasADi.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -31,7 +32,7 @@ import pandas as pd
 
 from cosim.energy.correction import corrected_fuel_g, equivalent_fuel_g, implied_efficiency
 from cosim.energy.demand import Trace, read_run
-from cosim.energy.dp import dp_score, solve_dp
+from cosim.energy.dp import DPSolution, dp_score, solve_dp
 from cosim.energy.mdp import build_mdp, designs, value_iteration
 from cosim.energy.mpc_ems import mpc_ems_score, tpm_tails
 from cosim.energy.powertrain import Powertrain
@@ -110,7 +111,7 @@ def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> 
         drives = Drives.of_trace(pt, tr)
         t0 = time.perf_counter()
         sol = solve_dp(pt, drives, soc0, cfg.dp_soc_points, cfg.dp_marginal_delta_soc, cfg.dp_refine_points,
-                       cfg.dp_refine_half_width)
+                       cfg.dp_refine_half_width, cfg.dp_refine_passes)
         dp_s = time.perf_counter() - t0
         rl_design = designs(cfg)["rl"]
         rl = (lookahead_score(pt, cfg, rl_design, lr.mdps["rl"], lr.q["rl"], tr, drives) if cfg.rl_policy == "lookahead"
@@ -120,14 +121,21 @@ def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> 
                   "mpc_ems": mpc_ems_score(pt, cfg, rl_design, drives,
                                            lr.mdps["rl"].cell_of(tr.p_dem_w, tr.speed_mps), lr.mdps["rl"], lr.tails),
                   "dp": dp_score(pt, drives, sol),
+                  "dp_alt": dp_score(pt, drives, DPSolution(sol.candidates[0], sol.optimum_g, sol.delta_soc)),
                   "rule": rule_score(pt, cfg, drives),
                   # diagnostics: the exact optimum (value iteration) of each design's MDP, applied the same way
                   "rl_vi": (lookahead_score(pt, cfg, rl_design, lr.mdps["rl"], lr.q_star["rl"], tr, drives)
                             if cfg.rl_policy == "lookahead" else q_policy_score(lr.mdps["rl"], lr.q_star["rl"], tr)),
                   "rl_paper_vi": q_policy_score(lr.mdps["rl_paper"], lr.q_star["rl_paper"], tr)}
         outs = rollout_many(pt, drives, soc0, scores)
-        prep = {**{k: v * share for k, v in lr.prep_s.items()}, "dp": dp_s, "rule": 0.0}
         lam = sol.lambda_g_per_soc
+        alt = outs.pop("dp_alt")          # the previous DP pass: keep whichever realised path is better
+        if corrected_fuel_g(alt.fuel_g, soc0, alt.soc_final, lam) < corrected_fuel_g(outs["dp"].fuel_g, soc0,
+                                                                                     outs["dp"].soc_final, lam):
+            outs["dp"] = dataclasses.replace(alt, compute_s=alt.compute_s + outs["dp"].compute_s)
+        else:
+            outs["dp"] = dataclasses.replace(outs["dp"], compute_s=alt.compute_s + outs["dp"].compute_s)
+        prep = {**{k: v * share for k, v in lr.prep_s.items()}, "dp": dp_s, "rule": 0.0}
         for name in STRATEGIES:
             rows.append(_row(pt, cfg, tr, name, outs[name], lam, prep[name] + outs[name].compute_s))
             step_frames.append(_steps_frame(tr, name, outs[name]))

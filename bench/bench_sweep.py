@@ -14,7 +14,9 @@ Figures:
   scheduling and writing between a worker's first start and last finish; ``startup_s_*`` is the time to the first point's start and
   ``tail_s_*`` the time from the last point's end to the table being written [s];
 - ``per_point_overhead_ms_*``: mean worker time per point outside the run itself [ms].
-These runs are short on purpose (the worst case for overhead); an mpc point costs 5-10 s.
+These runs are short on purpose (the worst case for overhead); an mpc point costs 5-10 s. The
+1-minute load average before and after is recorded: a speed-up measured while other jobs hold the
+cores says nothing about the pool.
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ def _one(path: Path, out: Path, workers: int) -> dict:
 
 def run() -> dict:
     cores = os.cpu_count() or 1
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         path = Path(tmp) / "bench.toml"
         path.write_text(SWEEP)
@@ -89,6 +92,8 @@ def run() -> dict:
     out["speedup_per_core"] = out["speedup"] / cores
     out["outside_share_target"] = 0.05
     out["failed_points"] = one["failed"] + many["failed"]
+    # other processes on the machine distort the speed-up: the 1-minute load before and after
+    out["loadavg_1min_before"], out["loadavg_1min_after"] = load_before, os.getloadavg()[0]
     return out
 
 

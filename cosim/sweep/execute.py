@@ -150,6 +150,8 @@ def run_sweep(spec: SweepSpec, out_dir: Path | None = None, workers: int | None 
     emit = on_event or (lambda kind, info: None)
     out_dir = Path(out_dir or spec.out_dir)
     t0 = time.perf_counter()
+    if scheduler is None and scheduler_file is None:
+        start_forkserver()          # it imports the runner while this process plans the sweep
     (out_dir / "points").mkdir(parents=True, exist_ok=True)
     (out_dir / "runs").mkdir(exist_ok=True)
     with _Lock(out_dir):
@@ -208,6 +210,14 @@ def _context():
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(["cosim.sweep.worker"])
     return ctx
+
+
+def start_forkserver() -> None:
+    """Start the forkserver now (non-blocking); it preloads the runner once for every worker it forks."""
+    from multiprocessing import forkserver
+
+    _context()
+    forkserver.ensure_running()
 
 
 def worker_loop(conn) -> None:

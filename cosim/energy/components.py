@@ -140,7 +140,8 @@ def load_components(path: str | Path | None = None, motor_efficiency: str = "map
 
     def arr(section: str, key: str) -> np.ndarray:
         a = np.asarray(get(section, key), dtype=float)
-        if a.ndim == 1 and a.size > 1 and np.any(np.diff(a) <= 0) and key.endswith(("grid_radps", "grid_nm", "soc_grid")):
+        grid = key.endswith(("grid_radps", "grid_nm", "soc_grid"))
+        if grid and a.ndim == 1 and a.size > 1 and np.any(np.diff(a) <= 0):
             raise ValueError(f"{path}: '{section}.{key}' must be strictly increasing")
         return a
 
@@ -149,14 +150,16 @@ def load_components(path: str | Path | None = None, motor_efficiency: str = "map
         eta = np.full_like(eta, float(get("motor", "table2_efficiency")))
     comp = Components(
         eng_speed_radps=arr("engine", "speed_grid_radps"), eng_max_torque_nm=arr("engine", "max_torque_nm"),
-        eng_eta_internal=arr("engine", "willans_internal_efficiency"), eng_drag_torque_nm=arr("engine", "drag_torque_nm"),
+        eng_eta_internal=arr("engine", "willans_internal_efficiency"),
+        eng_drag_torque_nm=arr("engine", "drag_torque_nm"),
         eng_idle_radps=float(get("engine", "idle_speed_radps")), eng_max_radps=float(get("engine", "max_speed_radps")),
         lhv_j_per_kg=float(get("engine", "fuel_lhv_j_per_kg")),
         mot_speed_radps=arr("motor", "speed_grid_radps"), mot_torque_nm=arr("motor", "torque_grid_nm"),
         mot_max_torque_nm=arr("motor", "max_torque_nm"), mot_eta=eta,
         capacity_ah=float(get("battery", "capacity_ah")), bat_soc=arr("battery", "soc_grid"),
         bat_voc_v=arr("battery", "open_circuit_voltage_v"), bat_r_dis_ohm=arr("battery", "discharge_resistance_ohm"),
-        bat_r_chg_ohm=arr("battery", "charge_resistance_ohm"), bat_i_dis_max_a=float(get("battery", "max_discharge_current_a")),
+        bat_r_chg_ohm=arr("battery", "charge_resistance_ohm"),
+        bat_i_dis_max_a=float(get("battery", "max_discharge_current_a")),
         bat_i_chg_max_a=float(get("battery", "max_charge_current_a")),
         bat_eta_coulomb=float(get("battery", "coulombic_efficiency_charging")),
         gear_ratios=arr("transmission", "gear_ratios"), wheel_radius_m=float(get("transmission", "wheel_radius_m")),

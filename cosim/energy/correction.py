@@ -16,7 +16,8 @@ E_b = Q_b * integral_{SOC_N}^{SOC0} Voc(s) ds [J] converted at a stated mean fue
 ``equivalence_efficiency`` (default 0.26: engine ~0.35 x generator ~0.85 x charging ~0.87, i.e. the
 coulombic 0.9 and the ohmic loss): fuel + E_b / (eta LHV). With the packaged battery (6 Ah, Voc 250 V
 at 0.6), 0.01 SOC is 54 kJ, i.e. 4.9 g at eta = 0.26. The DP's implied efficiency is 0.25 on
-corridor8 mpc traces, 0.26-0.29 on ccc traces and ~0.30 on stop-and-go traces. The same pricing is the equivalent-fuel term of the rl/MPC-EMS cost.
+corridor8 mpc traces, 0.26-0.29 on ccc traces and ~0.30 on stop-and-go traces. The same pricing is
+the equivalent-fuel term of the rl/MPC-EMS cost.
 """
 
 from __future__ import annotations

@@ -60,7 +60,8 @@ def _tail_values(pt: Powertrain, cfg: EnergyConfig, design: Design, rows: Drive,
 
 
 def _stack(rows: list[Drive]) -> Drive:
-    return Drive(**{f.name: np.stack([np.asarray(getattr(r, f.name)) for r in rows]) for f in dataclasses.fields(Drive)})
+    return Drive(**{f.name: np.stack([np.asarray(getattr(r, f.name)) for r in rows])
+                    for f in dataclasses.fields(Drive)})
 
 
 def mpc_ems_score(pt: Powertrain, cfg: EnergyConfig, design: Design, drives: Drives, trace_cells: np.ndarray,

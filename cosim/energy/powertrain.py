@@ -150,7 +150,9 @@ class Powertrain:
         shape, p_b, p_m, t_m, i, soc_next, relaxed = self._battery_core(soc, d)
         feasible = relaxed & (soc_next >= self.soc_min - _TOL_SOC) & (soc_next <= self.soc_max + _TOL_SOC)
         brake = np.where(d.p_dem_w < 0, (d.p_en_w + p_m) / c.eta_tr - d.p_dem_w, 0.0)
-        b = (lambda a: a if np.shape(a) == shape else np.broadcast_to(a, shape)) if broadcast else (lambda a: a)  # noqa: E731
+        def b(a):
+            return a if not broadcast or np.shape(a) == shape else np.broadcast_to(a, shape)
+
         return Step(b(soc), b(d.p_dem_w), b(d.omega_radps), b(d.throttle), b(d.t_en_nm), b(d.p_en_w), b(d.fuel_gps),
                     b(t_m), b(p_m), b(p_b), b(brake), b(i), b(soc_next), b(feasible), b(relaxed))
 

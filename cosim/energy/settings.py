@@ -18,7 +18,8 @@ class EnergyConfig:
     soc_initial: float = spec(0.6, 0.4, 0.8, "SOC(0) [-]")
     soc_min: float = spec(0.4, 0.0, 1.0, "SOC_min of eq. 8 [-]")
     soc_max: float = spec(0.8, 0.0, 1.0, "SOC_max of eq. 8 [-]")
-    powertrain_file: str = spec("", doc="powertrain data file (JSON); empty = the packaged cosim/data/hev_parallel.json")
+    powertrain_file: str = spec("", doc="powertrain data file (JSON, path relative to the working directory); "
+                                "empty = the packaged cosim/data/hev_parallel.json")
     motor_efficiency: str = spec("map", doc="motor efficiency: the DPM/ADVISOR map, or Table II's constant 0.95",
                                  choices=("map", "table2"))
     throttle_points: int = spec(21, 2, 201, "action grid th = linspace(0, 1, n); th = 0 is engine off [-]")
@@ -42,7 +43,8 @@ class EnergyConfig:
     q_restart_steps: int = spec(100, 1, 1_000_000, "paper schedule: restart from a random state every n transitions "
                                 "(as pymdptoolbox, the toolbox the paper used) [-]")
     rl_soc_points: int = spec(41, 3, 401, "SOC grid of the Q table on [soc_min, soc_max] [-]")
-    rl_speed_state: bool = spec(True, doc="rl design: the speed bin is part of the state (paper design: SOC and demand)")
+    rl_speed_state: bool = spec(True, doc="rl design: the speed bin is part of the state (paper design: SOC and "
+                                "demand)")
     rl_charge_weight: float = spec(100.0, 0.0, 1.0e6, "rl design and MPC-EMS: chi of the charge-sustaining term [g/s]")
     rl_equivalent_fuel: bool = spec(True, doc="rl design and MPC-EMS: add the fuel equivalent of each step's battery "
                                     "energy (at equivalence_efficiency) to the cost")

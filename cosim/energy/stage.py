@@ -151,8 +151,8 @@ def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> 
     table["dp_bound_ok"] = table["fuel_corrected_g"] >= table["vehicle_id"].map(dp_corr) - 1e-9
     summary = {"settings": asdict(cfg), "dt_s": dt_s, "seed": seed, "strategies": list(STRATEGIES),
                "powertrain_file": pt.comp.source,
-               "learning": {str(k): v.check for k, v in ({0: learned[0]} if cfg.tpm_scope == "run" else learned).items()}
-               if learned else {},
+               "learning": {str(k): v.check
+                            for k, v in ({0: learned[0]} if cfg.tpm_scope == "run" else learned).items()},
                "converged_policies": diag}
     steps = pd.concat(step_frames, ignore_index=True) if step_frames else pd.DataFrame()
     return EnergyResult(table, steps, summary)

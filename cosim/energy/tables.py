@@ -119,7 +119,8 @@ def _md_table3(t: pd.DataFrame) -> str:
 
 def _md_table4(t: pd.DataFrame) -> str:
     out = ["# Table IV: computation time per vehicle", "",
-           "| Vehicle | System | Higher level (s) | Lower level (s) | Total (s) | Saving (%) |", "|---|---|---|---|---|---|"]
+           "| Vehicle | System | Higher level (s) | Lower level (s) | Total (s) | Saving (%) |",
+           "|---|---|---|---|---|---|"]
     for vid in t["vehicle_id"].unique():
         first = True
         for r in t[t.vehicle_id == vid].itertuples():

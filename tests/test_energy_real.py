@@ -38,3 +38,15 @@ def test_acceptance_on_a_real_run(ccc_energy):
     # the paper's schedule is measurably worse than the design that reaches the DP
     paper = table[table.strategy == "rl_paper"]
     assert paper.gap_to_dp_pct.mean() > rl.gap_to_dp_pct.mean() + 3.0
+
+
+def test_logged_demand_is_eq11_in_si_with_the_table2_chassis(ccc_energy):
+    """The energy stage takes P_dem from the log: check it is v (delta M a + rho Cd A v^2 / 2 + M g mu)."""
+    res, _, steps = ccc_energy
+    log = pd.read_parquet(res.out_dir / "steps.parquet")
+    log = log[log.in_segment]
+    v, a = log.speed_mps.to_numpy(), log.accel_mps2.to_numpy()
+    expected = v * (1.05 * 1000.0 * a + 0.5 * 1.205 * 0.3 * 2.25 * v ** 2 + 1000.0 * 9.81 * 0.008)
+    assert abs(log.power_demand_w.to_numpy() - expected).max() < 1e-6
+    dp = steps[steps.strategy == "dp"].sort_values(["vehicle_id", "time_s"])
+    assert abs(dp.p_dem_w.to_numpy() - log.sort_values(["vehicle_id", "time_s"]).power_demand_w.to_numpy()).max() == 0

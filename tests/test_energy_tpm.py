@@ -80,3 +80,19 @@ def test_rows_stochastic_on_a_real_shaped_trace():
     np.testing.assert_allclose(tpm.eq13().sum(-1), 1.0, atol=1e-12)
     assert tpm.occupancy.sum() == sum(len(t) for t in traces)
     assert tpm.counts.sum() == sum(len(t) - 1 for t in traces)
+
+
+def test_tpm_from_many_runs_pools_their_counts(tmp_path):
+    from cosim.energy.demand import read_traces
+    from tests.test_energy_synth import write_run
+
+    a = write_run(tmp_path / "a", synthetic_steps(2, seed=0))
+    b = write_run(tmp_path / "b", synthetic_steps(1, seed=5))
+    grid = DemandGrid.from_config(EnergyConfig())
+    traces = read_traces([a, b])
+    assert [t.vehicle_id for t in traces] == ["a/v0", "a/v1", "b/v0"]
+    both = estimate_tpm(traces, grid)
+    one = estimate_tpm(traces[:2], grid)
+    other = estimate_tpm(traces[2:], grid)
+    np.testing.assert_array_equal(both.counts, one.counts + other.counts)
+    np.testing.assert_allclose(both.matrix.sum(1), 1.0)

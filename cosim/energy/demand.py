@@ -77,3 +77,14 @@ def read_run(run_dir: str | Path):
     veh_path = run_dir / "vehicles.csv"
     vehicles = pd.read_csv(veh_path) if veh_path.is_file() else None
     return scenario, traces, vehicles, manifest
+
+
+def read_traces(run_dirs) -> list[Trace]:
+    """In-segment traces of every vehicle of several run folders (for a TPM estimated from many runs);
+    vehicle ids are prefixed with the run folder's name."""
+    out = []
+    for d in run_dirs:
+        _, traces, _, _ = read_run(d)
+        out += [Trace(f"{Path(d).name}/{t.vehicle_id}", t.time_s, t.speed_mps, t.accel_mps2, t.p_dem_w, t.dt_s)
+                for t in traces]
+    return out

@@ -52,13 +52,20 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def escape(text: str) -> str:
+    """Keep unit brackets such as "[s]" from being read as rich markup."""
+    from rich.markup import escape as _escape
+
+    return _escape(text)
+
+
 def print_vehicles(veh, title: str, summ: dict) -> None:
     from rich.table import Table
 
     tab = Table(title=title)
     tab.add_column("vehicle")
     for _, head, _ in COMPARE_COLUMNS:
-        tab.add_column(head, justify="right")
+        tab.add_column(escape(head), justify="right")
     for r in veh.to_dict("records"):
         tab.add_row(str(r["vehicle_id"]), *[fmt.format(r[c]) for c, _, fmt in COMPARE_COLUMNS])
     lb = summ["lower_bound"]
@@ -103,9 +110,9 @@ def _cmd_compare(args) -> int:
     tab.add_column("run")
     tab.add_column("controller")
     tab.add_column("seed", justify="right")
-    tab.add_column("bound [s]", justify="right")
+    tab.add_column(escape("bound [s]"), justify="right")
     for _, head, _ in COMPARE_COLUMNS:
-        tab.add_column(head, justify="right")
+        tab.add_column(escape(head), justify="right")
     for r in df.to_dict("records"):
         tab.add_row(Path(r["run"]).name, r["controller"], str(r["seed"]), f"{r['lower_bound_s']:.1f}",
                     *[fmt.format(r[c]) for c, _, fmt in COMPARE_COLUMNS])

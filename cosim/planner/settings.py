@@ -37,7 +37,7 @@ class MPCConfig:
     reference_decel_mps2: float = spec(0.3, 0.05, 5.0, "rate limit of the target speed below the current "
                                                        "speed: gentle slow-downs keep the platoon tight [m/s^2]")
     gate_flex_s: float = spec(0.1, 0.0, 60.0, "width of each vehicle's crossing gate after its earliest slot [s]")
-    spacing_buffer_m: float = spec(1.0, 0.0, 50.0, "desired gap above the hard one, S0 + t_hw v + buffer [m]")
+    spacing_buffer_m: float = spec(0.5, 0.0, 50.0, "desired gap above the hard one, S0 + t_hw v + buffer [m]")
     # ---- cost weights (eq. 7) -----------------------------------------------------------------
     fuel_weight: float = spec(1.0, 0.0, 1e4, "phi1 at a wide window: fuel per distance [1/(g/km)]")
     spacing_weight: float = spec(2.0, 0.0, 1e4, "phi2 base: squared 'too close' spacing error [1/m^2]")

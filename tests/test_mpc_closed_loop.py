@@ -1,0 +1,122 @@
+"""The MPC in the closed loop with real SUMO: corridor8 on 5 seeds against the baselines, and signal
+plans nobody tuned for (shorter corridors to keep the suite fast)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.planner.mpc_reference import Planner
+from cosim.runner import run_once
+
+SEEDS = (1, 2, 3, 4, 5)
+RECOVERY_S = 10.0      # the random start may sit inside the safe gap; the recovery tube closes it
+
+
+@pytest.fixture(scope="module")
+def runs(corridor8, tmp_path_factory):
+    base = tmp_path_factory.mktemp("mpc_corridor8")
+    out = {}
+    for seed in SEEDS:
+        sc = corridor8.with_overrides({"seed": seed})
+        out[("mpc", seed)] = run_once(sc, "mpc", base / f"mpc-{seed}", keep_sumo_outputs=False)
+        out[("sumo", seed)] = run_once(sc, "sumo", base / f"sumo-{seed}", keep_sumo_outputs=False)
+        for rng in sc.glosa.ranges_m:
+            out[(f"glosa{rng:g}", seed)] = run_once(sc, "glosa", base / f"glosa{rng:g}-{seed}", glosa_range_m=rng,
+                                                     keep_sumo_outputs=False)
+    return out
+
+
+def _safe_gap_margin(res, sc, after_s=RECOVERY_S) -> float:
+    st = pd.read_parquet(res.out_dir / "steps.parquet")
+    st = st[(st["time_s"] >= after_s) & st["gap_m"].notna()]
+    margin = st["gap_m"] - (sc.vehicle.min_gap_m + sc.mpc.time_headway_s * st["speed_mps"])
+    return float(margin.min())
+
+
+def test_corridor8_no_stop_no_red_no_collision_no_override(runs, corridor8):
+    for seed in SEEDS:
+        v = runs[("mpc", seed)].vehicles
+        assert len(v) == corridor8.platoon.vehicles and np.isfinite(v["exit_time_s"]).all(), seed
+        for col in ("stops", "red_light_violations", "collisions", "overrides"):
+            assert (v[col] == 0).all(), (seed, col, v[col].tolist())
+        assert _safe_gap_margin(runs[("mpc", seed)], corridor8) >= -0.05, seed
+
+
+def test_corridor8_travel_time_on_the_lower_bound(runs, corridor8):
+    h = Planner(corridor8, 0).headway_s
+    for seed in SEEDS:
+        res = runs[("mpc", seed)]
+        lb = res.summary["lower_bound"]["travel_time_s"]
+        v = res.vehicles
+        assert (v["travel_time_s"] <= 1.01 * lb).all(), (seed, v["travel_time_s"].tolist())
+        assert (v["exit_time_s"] >= v["exit_time_lb_s"] - 1e-6).all()
+        # a compact platoon: each vehicle exits within one crossing headway per vehicle ahead
+        assert (v["exit_time_s"] <= v["exit_time_lb_s"].iloc[0] + 1.0 + v["index"] * (h + 0.1)).all()
+        # GLOSA's platoon exits at ~1.0 s time gaps (SUMO's own Krauss equilibrium); the hard gap
+        # S0 + t_hw v with t_hw = 1 s cannot follow that closely, so its mean exit stays ~2 s later:
+        # measured and reported, not asserted (see the issue note)
+        assert v["exit_time_s"].mean() <= runs[("sumo", seed)].vehicles["exit_time_s"].mean() + 3.0
+
+
+def test_corridor8_fuel_against_the_baselines(runs):
+    def mean_fuel(label):
+        return float(np.mean([runs[(label, s)].vehicles["fuel_sumo_g"].mean() for s in SEEDS]))
+
+    mpc, sumo = mean_fuel("mpc"), mean_fuel("sumo")
+    best_glosa = min(mean_fuel(k[0]) for k in runs if k[0].startswith("glosa"))
+    assert mpc <= 0.70 * sumo, (mpc, sumo)
+    assert mpc <= 0.90 * best_glosa, (mpc, best_glosa)
+    for seed in SEEDS:                 # and on every seed, not only on average
+        assert runs[("mpc", seed)].vehicles["fuel_sumo_g"].mean() <= 0.90 * min(
+            runs[(k[0], seed)].vehicles["fuel_sumo_g"].mean() for k in runs if k[0].startswith("glosa"))
+
+
+def test_corridor8_solver_bookkeeping(runs):
+    for seed in SEEDS:
+        res = runs[("mpc", seed)]
+        st = pd.read_parquet(res.out_dir / "steps.parquet")
+        solved = st[st["solve_status"] != ""]
+        assert len(solved) == st["command_mps"].notna().sum()           # every command has a solve record
+        late = solved[(solved["fallback"] != "") & (solved["time_s"] > RECOVERY_S)]
+        assert late.empty, late[["time_s", "vehicle_id", "solve_status", "fallback"]].head()
+        v = res.vehicles
+        assert (v["solver_failures"] == (solved.groupby("vehicle_id")["fallback"]
+                                         .apply(lambda f: (f != "").sum()).reindex(v["vehicle_id"]).to_numpy())).all()
+        assert (v["solve_ms_p50"] > 0).all() and (v["solve_ms_p95"] >= v["solve_ms_p50"]).all()
+
+
+VARIANTS = {
+    "shifted offsets, 4 vehicles": {"platoon.vehicles": 4, "signals.offset_s": 12.0, "signals.offset_step_s": 5.0},
+    "green wave at 12.5 m/s": {"signals.offset_step_s": 40.0},
+    "split 20/25 s": {"signals.red_s": 20.0, "signals.green_s": 25.0},
+    "spacing 600 m, 3 s yellow": {"corridor.signal_spacing_m": 600.0, "signals.yellow_s": 3.0,
+                                  "signals.green_s": 18.0},
+    "12 vehicles, split 30/25 s": {"platoon.vehicles": 12, "signals.red_s": 30.0, "signals.green_s": 25.0},
+    "16 vehicles, 700 m, split 32/33 s": {"platoon.vehicles": 16, "corridor.signal_spacing_m": 700.0,
+                                          "corridor.signal_count": 2, "signals.red_s": 32.0,
+                                          "signals.green_s": 33.0, "signals.offset_s": 4.0,
+                                          "corridor.lead_in_m": 500.0},
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_untuned_signal_plans(name, corridor8, tmp_path):
+    over = {"corridor.signal_count": 3, "sim.duration_s": 500.0, **VARIANTS[name]}
+    sc = corridor8.with_overrides(over)
+    res = run_once(sc, "mpc", tmp_path / "run", keep_sumo_outputs=False)
+    v = res.vehicles
+    assert len(v) == sc.platoon.vehicles and np.isfinite(v["exit_time_s"]).all()
+    for col in ("stops", "red_light_violations", "collisions", "overrides"):
+        assert (v[col] == 0).all(), (col, v[col].tolist())
+    assert _safe_gap_margin(res, sc) >= -0.05
+    # the front sits on its own bound; every follower exits in its platoon slot behind it (the
+    # per-vehicle bound ignores the others, so on a short corridor a long platoon's tail cannot
+    # meet it within 1 %: the followers' headways at the exit are fixed by the safe gap)
+    lb = res.summary["lower_bound"]["travel_time_s"]
+    assert v["travel_time_s"].iloc[0] <= 1.01 * lb
+    h = Planner(sc, 0).headway_s
+    slot_exit = v["exit_time_lb_s"].iloc[0] + v["index"] * (h + 0.35) + 1.0
+    assert (v["exit_time_s"] <= slot_exit).all(), (v["exit_time_s"] - slot_exit).max()

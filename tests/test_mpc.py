@@ -179,3 +179,13 @@ def test_compiled_code_lands_in_the_cache_not_the_cwd(tmp_path, monkeypatch):
     assert lib.parent == cache / "mpc"
     assert not [p for p in os.listdir(tmp_path) if p.endswith(".c") or p.startswith("jit_tmp")]
     assert math.isfinite(first)
+
+
+def test_casadi_vm_and_compiled_code_agree(sc):
+    """mpc.jit = false (no C compiler needed) solves the same problem as the compiled library."""
+    obs = observe(sc, 2.0, 30.0, 12.0)
+    fast = MPCController(sc, 0).make_step(obs)
+    slow = MPCController(sc.with_overrides({"mpc.jit": False}), 0).make_step(obs)
+    assert fast.solve.success and slow.solve.success
+    assert fast.solve.status == "SOLVER_RET_SUCCESS"
+    assert slow.speed_mps == pytest.approx(fast.speed_mps, abs=1e-3)

@@ -37,13 +37,12 @@ import numpy as np
 from cosim.config import Scenario
 from cosim.observation import Command, Observation, SolveInfo
 from cosim.planner import mpc_cache
-from cosim.planner.mpc_predict import brake_gap_lower_m, leader_front_m, predict_leader
-from cosim.planner.mpc_problem import NU, NX, brake_distance
+from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
+from cosim.planner.mpc_problem import NU
 from cosim.planner.mpc_reference import Planner, Reference
 
 FAR_M = 1.0e4            # "no constraint" distance in the relative frame [m]
 CHECK_TOL_M = 0.05       # slack of the first-move safety check [m]
-CLOSE_S = 5.0            # a follower may close a surplus gap over this time [s]
 G_MPS2 = 9.81
 
 
@@ -104,7 +103,10 @@ class MPCController:
                 w, lam_x, lam_g = self.engine.step(w0, self.p), self.lam_x, self.lam_g
             solve_ms = (time.perf_counter() - t_solve) * 1e3
             st = self.engine.step.stats()
-            status, iters = str(st.get("return_status", "")), int(st.get("iter_count", 0))
+            raw = st.get("return_status", "")
+            # fatrop reports an int code; its unified status reads better in the log
+            status = str(st.get("unified_return_status", raw)) if isinstance(raw, int) else str(raw)
+            iters = int(st.get("iter_count", 0))
             w = np.asarray(w, dtype=float).ravel()
             s, v, u = self.layout.split(w)
             ok = bool(st.get("success", False)) and bool(np.isfinite(w).all())
@@ -148,9 +150,9 @@ class MPCController:
         v_lo, v_hi, v_ref = ref.v_lo, ref.v_hi, ref.v_ref
         if obs.leader is not None:
             # a follower cannot hold a window or a target faster than its leader allows: cap both at
-            # the leader's predicted speed plus the speed that closes any surplus gap in CLOSE_S
+            # the leader's predicted speed plus the speed that closes any surplus gap (mpc.close_gap_s)
             d_des = self.sc.vehicle.min_gap_m + self.cfg.time_headway_s * v + self.cfg.spacing_buffer_m
-            cap = vs[1:] + max(obs.leader.gap_m - d_des, 0.0) / CLOSE_S
+            cap = vs[1:] + max(obs.leader.gap_m - d_des, 0.0) / self.cfg.close_gap_s
             v_lo, v_ref = np.minimum(v_lo, cap), np.minimum(v_ref, np.maximum(cap, v_lo))
             v_hi = np.maximum(v_hi, v_lo)
         p[ix["v_lo"]] = v_lo
@@ -168,7 +170,7 @@ class MPCController:
         p[ix["w_fuel"]] = phi1 * self.fuel_g_km / dist
         w_track = cfg.tracking_weight * (cfg.tracking_floor + (1.0 - cfg.tracking_floor) * w0 / (width + w0))
         p[ix["w_track"]] = w_track
-        p[ix["w_track_end"]] = 2.0 * w_track
+        p[ix["w_track_end"]] = cfg.terminal_weight_factor * w_track
         w_space = cfg.spacing_weight
         if obs.leader is not None:
             d_des = self.sc.vehicle.min_gap_m + cfg.time_headway_s * v + cfg.spacing_buffer_m
@@ -277,5 +279,3 @@ class MPCController:
         info = SolveInfo(info.status, False, info.iterations, info.solve_ms, kind)
         return self._command(v1, info, ref)
 
-
-__all__ = ["MPCController", "NX"]

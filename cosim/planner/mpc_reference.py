@@ -66,7 +66,7 @@ class Planner:
         self.kin = Kinematics(self.vmax, self.amax, self.decel, sc.sim.step_s, self.cfg.stop_margin_m,
                               self.cfg.onset_delay_s, self.cfg.end_margin_s, self.cfg.gate_flex_s,
                               self.cfg.time_headway_s, v.length_m + v.min_gap_m + self.cfg.spacing_buffer_m,
-                              self.headway_s)
+                              self.headway_s, self.cfg.follow_lag_s)
 
     # ---- SPaT --------------------------------------------------------------------------------
     def lights_ahead(self, x_m: float, obs: Observation | None = None) -> list[LightProgram]:

@@ -33,7 +33,6 @@ from typing import Sequence
 from cosim.bound import free_flow
 
 _EPS = 1e-6
-FOLLOW_LAG_S = 0.2    # measured: followers cross ~0.2 s later than one ideal headway behind their leader
 
 
 @dataclass(frozen=True)
@@ -145,6 +144,7 @@ class Kinematics:
     time_headway_s: float = 1.0
     spacing_m: float = 8.0    # length + stand-still gap + buffer: h(v) = t_hw + spacing / v
     nominal_headway_s: float = 2.0   # h at the nominal crossing speed (group sizing)
+    follow_lag_s: float = 0.2        # measured lag of a follower behind one ideal headway [s]
 
     def headway_s(self, speed_mps: float) -> float:
         return self.time_headway_s + self.spacing_m / max(speed_mps, 1.0)
@@ -196,7 +196,7 @@ def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProg
             # accelerates at the onset; sizing it at its crawl speed would never fit)
             leg = lo - tc
             v_leg = min(kin.vmax_mps, (lp.stop_line_m - xc) / leg) if leg > _EPS else vc
-            after = room * min(kin.headway_s(v_leg) + FOLLOW_LAG_S, kin.nominal_headway_s)
+            after = room * min(kin.headway_s(v_leg) + kin.follow_lag_s, kin.nominal_headway_s)
             # the window is taken while it can be reached before its effective end; the room kept
             # for the vehicles behind only shapes the gate, it never forces a whole cycle of delay
             need = after if strict else 0.0

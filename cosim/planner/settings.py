@@ -36,6 +36,10 @@ class MPCConfig:
                                                        "speed [m/s^2]")
     reference_decel_mps2: float = spec(0.3, 0.05, 5.0, "rate limit of the target speed below the current "
                                                        "speed: gentle slow-downs keep the platoon tight [m/s^2]")
+    follow_lag_s: float = spec(0.2, 0.0, 2.0, "extra crossing headway per follower when checking that a group "
+                                              "fits a green (measured lag behind the ideal headway) [s]")
+    close_gap_s: float = spec(5.0, 0.5, 60.0, "a follower's target and window are capped at its leader's speed "
+                                              "plus the speed that closes any surplus gap in this time [s]")
     gate_flex_s: float = spec(0.1, 0.0, 60.0, "width of each vehicle's crossing gate after its earliest slot [s]")
     spacing_buffer_m: float = spec(0.5, 0.0, 50.0, "desired gap above the hard one, S0 + t_hw v + buffer [m]")
     # ---- cost weights (eq. 7) -----------------------------------------------------------------
@@ -43,6 +47,8 @@ class MPCConfig:
     spacing_weight: float = spec(2.0, 0.0, 1e4, "phi2 base: squared 'too close' spacing error [1/m^2]")
     tracking_weight: float = spec(2.0, 0.0, 1e4, "phi3 at a narrow window: (v - v_tar)^2 [s^2/m^2]")
     tracking_floor: float = spec(0.2, 0.0, 1.0, "phi3 at a wide window, as a share of tracking_weight [-]")
+    terminal_weight_factor: float = spec(2.0, 0.0, 100.0, "tracking weight of the last stage, as a multiple "
+                                                           "of phi3 [-]")
     effort_weight: float = spec(1.0, 0.0, 1e4, "phi4 (constant): squared net acceleration [s^4/m^2]")
     window_ref_mps: float = spec(2.0, 0.05, 50.0, "w0 of phi1(w) = phi1 w/(w+w0), phi3(w) ~ w0/(w+w0) [m/s]")
     slack_linear: float = spec(10.0, 0.0, 1e6, "exact-penalty weight on the window slack [s/m]")

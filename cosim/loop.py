@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cosim.config import Scenario
-from cosim.observation import Command, ControllerSpec
+from cosim.observation import Command, ControllerSpec, LightSpat
 from cosim.plant import OVERRIDE_TOL_MPS, SumoPlant
 from cosim.v2x import Corridor, green_windows, leader_view, make_observation, power_demand_w, signal_view
 
@@ -60,7 +60,18 @@ def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, controllers: 
     last_cmd: dict[str, float] = {}
     plans: dict[str, tuple[float, tuple, tuple]] = {}
     taken: set[str] = set()
-    win_cache: dict[str, tuple] = {}
+    programs, n_lights = corridor.programs, len(corridor.programs)
+    spat_cache: list = [None] * n_lights
+
+    def spat_now(t_s: float) -> tuple[LightSpat, ...]:
+        """Every light's SPaT at t; a static program's window list stays valid until its first window
+        has ended, so each light is recomputed about once per cycle."""
+        for k, p in enumerate(programs):
+            cur = spat_cache[k]
+            if cur is None or not cur.green_windows or cur.green_windows[0].end_s <= t_s:
+                spat_cache[k] = LightSpat(p.tls_id, p.stop_line_m, green_windows(p, t_s))
+        return tuple(spat_cache)
+
     nan = math.nan
     clock = time.perf_counter
     drive = spec.commands_speed
@@ -71,7 +82,8 @@ def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, controllers: 
             plant.step()
             continue
         xs, vs, fuels = plant.read(ids)
-        sig_cache: dict[str, list] = {}
+        sig_cache: dict[str, tuple[str, float]] = {}
+        spat = None
         new_plans = {}
         accel_now: dict[str, float] = {}
         for j, vid in enumerate(ids):
@@ -79,11 +91,12 @@ def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, controllers: 
             a = (v - prev_speed[vid]) / dt if vid in prev_speed else 0.0
             prev_speed[vid] = v
             accel_now[vid] = a
-            prog = corridor.next_light(x)
+            k_next = corridor.next_index(x)
+            prog = programs[k_next] if k_next < n_lights else None
             if prog is not None:
                 sig = sig_cache.get(prog.tls_id)
                 if sig is None:
-                    sig = sig_cache[prog.tls_id] = [*plant.signal_state(prog.tls_id), None]
+                    sig = sig_cache[prog.tls_id] = plant.signal_state(prog.tls_id)
                 tls, state, dist = prog.tls_id, sig[0], prog.stop_line_m - x
             else:
                 tls, state, dist = "", "", nan
@@ -100,18 +113,15 @@ def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, controllers: 
                     taken.add(vid)
                 sview = None
                 if prog is not None:
-                    if sig[2] is None:
-                        # Static programs: a window list stays valid until its first window has ended.
-                        wins = win_cache.get(prog.tls_id)
-                        if wins is None or not wins or wins[0].end_s <= t:
-                            wins = win_cache[prog.tls_id] = green_windows(prog, t)
-                        sig[2] = wins
-                    sview = signal_view(prog, x, sig[0], sig[1], sig[2])
+                    if spat is None:
+                        spat = spat_now(t)
+                    sview = signal_view(prog, x, sig[0], sig[1], spat[k_next].green_windows)
                 lview = None
                 if j > 0:
                     lview = leader_view(lid, gap, vs[j - 1], accel_now[lid], lid in connected, plans.get(lid))
                 obs = make_observation(t_s=t, step_s=dt, vid=vid, index=order[vid], x_m=x, v_mps=v,
-                                       a_mps2=a, sc=sc, signal=sview, leader=lview)
+                                       a_mps2=a, sc=sc, signal=sview, leader=lview,
+                                       lights_ahead=spat[k_next:] if prog is not None else ())
                 t0 = clock()
                 cmd = controllers[vid].make_step(obs)
                 res.controller_s += clock() - t0

@@ -36,6 +36,16 @@ class SignalView:
 
 
 @dataclass(frozen=True)
+class LightSpat:
+    """SPaT of one light ahead, independent of the vehicle: its stop line and green windows as read
+    from SUMO's own program (absolute times [start_s, end_s), ascending)."""
+
+    tls_id: str
+    stop_line_m: float
+    green_windows: tuple[GreenWindow, ...]
+
+
+@dataclass(frozen=True)
 class LeaderView:
     """V2V: the vehicle ahead on the lane."""
 
@@ -70,6 +80,9 @@ class Observation:
     segment_end_m: float               # end of the measured segment [m]
     signal: SignalView | None          # None once every light is behind
     leader: LeaderView | None          # None for the front vehicle
+    # Every light not yet passed, the next one first (its windows are those of ``signal``): the SPaT a
+    # roadside unit broadcasts, read from SUMO's programs.
+    lights_ahead: tuple[LightSpat, ...] = ()
 
 
 @dataclass(frozen=True)

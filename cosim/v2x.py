@@ -9,7 +9,7 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass
 
-from cosim.observation import GreenWindow, LeaderView, Observation, SignalView
+from cosim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView
 from cosim.plant import SignalProgram
 
 WINDOW_HORIZON_S = 400.0   # SPaT look-ahead carried in each observation [s]
@@ -30,9 +30,13 @@ class Corridor:
     def from_programs(cls, programs: dict[str, SignalProgram], segment_end_m: float) -> "Corridor":
         return cls(tuple(sorted(programs.values(), key=lambda p: p.stop_line_m)), segment_end_m)
 
+    def next_index(self, x_m: float) -> int:
+        """Index of the first light whose stop line the front bumper has not passed (x <= stop line);
+        ``len(programs)`` once every light is behind."""
+        return bisect.bisect_left(self.stop_lines_m, x_m - 1e-9)
+
     def next_light(self, x_m: float) -> SignalProgram | None:
-        """The first light whose stop line the front bumper has not passed (x <= stop line)."""
-        i = bisect.bisect_left(self.stop_lines_m, x_m - 1e-9)
+        i = self.next_index(x_m)
         return self.programs[i] if i < len(self.programs) else None
 
 
@@ -73,8 +77,9 @@ def power_demand_w(speed_mps, accel_mps2, mass_kg: float, frontal_area_m2: float
 
 
 def make_observation(*, t_s: float, step_s: float, vid: str, index: int, x_m: float, v_mps: float,
-                     a_mps2: float, sc, signal: SignalView | None, leader: LeaderView | None) -> Observation:
+                     a_mps2: float, sc, signal: SignalView | None, leader: LeaderView | None,
+                     lights_ahead: tuple[LightSpat, ...] = ()) -> Observation:
     veh, cor = sc.vehicle, sc.corridor
     return Observation(t_s, step_s, vid, index, x_m, v_mps, a_mps2, veh.length_m, cor.speed_limit_mps,
                        cor.min_speed_mps, veh.max_accel_mps2, veh.max_decel_mps2, sc.segment_end_m,
-                       signal, leader)
+                       signal, leader, lights_ahead)

@@ -75,3 +75,36 @@ def test_initial_state_is_seeded_and_in_range(corridor8):
     gaps = [a.position_m[i] - a.position_m[i + 1] - corridor8.vehicle.length_m for i in range(7)]
     assert all(10.0 <= g <= 20.0 for g in gaps)
     assert all(10.0 <= v <= 15.0 for v in a.speed_mps)
+
+
+def test_observations_carry_spat_of_every_light_ahead(tmp_path, corridor8):
+    """The loop hands controllers the SPaT of all lights ahead, read from SUMO, each with its own offset."""
+    from cosim.loop import run_loop
+    from cosim.observation import Command, ControllerSpec
+
+    sc = small(corridor8, **{"signals.offset_s": 5.0, "signals.offset_step_s": 17.0, "platoon.vehicles": 2})
+    seen = []
+
+    class Recorder:
+        def make_step(self, obs):
+            seen.append(obs)
+            return Command(speed_mps=min(obs.speed_mps + 1.0, 12.0))
+
+    files, _ = build(sc, tmp_path / "sumo")
+    ctrls = {"v0": Recorder(), "v1": Recorder()}
+    with SumoPlant(files, sc.sim.step_s, tmp_path, write_outputs=False) as plant:
+        run_loop(plant, sc, ControllerSpec("rec"), ctrls, {"v0": 0, "v1": 1}, {"v0", "v1"})
+    assert len(seen) > 200
+    for obs in seen[::7]:
+        ahead = obs.lights_ahead
+        if obs.signal is None:
+            assert ahead == ()
+            continue
+        assert ahead[0].tls_id == obs.signal.tls_id and ahead[0].green_windows == obs.signal.green_windows
+        assert all(a.stop_line_m >= obs.position_m - 1e-6 for a in ahead)
+        for light in ahead:
+            k = int(light.tls_id[1:]) - 1
+            w = light.green_windows[0]
+            assert w.end_s > obs.time_s and w.end_s - w.start_s == sc.signals.green_s
+            assert abs((w.start_s - sc.signals.red_s - sc.light_offsets_s()[k]) % sc.cycle_s) < 1e-6
+            assert light.green_windows[-1].end_s >= obs.time_s + 400.0

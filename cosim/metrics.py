@@ -11,7 +11,8 @@ output time (see :mod:`cosim.plant`). Definitions:
 - ``red_light_violations``: stop lines whose first row past the line is labelled red in the
   program read back from SUMO;
 - ``collisions``: SUMO collision events involving the vehicle, plus rows with a negative gap;
-- ``min_time_gap_s``: min of gap / speed over rows with speed > 1 m/s;
+- ``min_time_gap_s``: min of gap / speed over rows with speed > 1 m/s; ``min_time_gap_settled_s`` the
+  same from t = SETTLE_S on, after the random initial gaps (often inside any safe gap) are recovered;
 - ``fuel_sumo_g``: SUMO HBEFA4 fuel of the rows inside the measured segment [g];
 - ``exit_time_lb_s``: the vehicle's own earliest exit from its start state (:mod:`cosim.bound`);
   ``travel_time_lb_s``: the scenario's travel-time bound, that of the front vehicle, which is at
@@ -30,6 +31,7 @@ from cosim.config import Scenario
 from cosim.v2x import Corridor
 
 HALTING_SPEED_MPS = 0.1
+SETTLE_S = 10.0   # the initial gaps are random: time gaps are also reported from this time on [s]
 
 
 def crossing_time(t: np.ndarray, x: np.ndarray, x_star: float) -> float:
@@ -75,6 +77,7 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
         coll = sum(1 for _, c, vic in collisions if vid in (c, vic)) + neg_gap
         fast = v > 1.0
         tg = gap[fast] / v[fast]
+        settled = tg[(t[fast] >= SETTLE_S) & np.isfinite(tg)]
         tg = tg[np.isfinite(tg)]
         seg = g["in_segment"].to_numpy()
         exit_lb, _ = exit_time_lb(init_x[vid], init_v[vid], lights, end, vmax, amax)
@@ -86,6 +89,7 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
             "red_light_violations": red, "collisions": coll,
             "min_gap_m": float(np.nanmin(gap)) if np.isfinite(gap).any() else math.nan,
             "min_time_gap_s": float(tg.min()) if tg.size else math.nan,
+            "min_time_gap_settled_s": float(settled.min()) if settled.size else math.nan,
             "max_decel_mps2": float(max(0.0, -a.min())),
             "max_accel_mps2": float(max(0.0, a.max())),
             "fuel_sumo_g": float(g["fuel_sumo_mg"].to_numpy()[seg].sum() / 1000.0),
@@ -122,6 +126,7 @@ def summary(veh: pd.DataFrame, sc: Scenario, controller: str, extra: dict) -> di
         agg[f"total_{col}"] = int(veh[col].sum())
     agg["min_gap_m"] = float(veh["min_gap_m"].min())
     agg["min_time_gap_s"] = float(veh["min_time_gap_s"].min())
+    agg["min_time_gap_settled_s"] = float(veh["min_time_gap_settled_s"].min())
     agg["completed_vehicles"] = int(np.isfinite(veh["exit_time_s"]).sum())
     if "solver_failures" in veh:
         agg["total_solver_failures"] = int(veh["solver_failures"].sum())

@@ -4,6 +4,8 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 NAME   ?= corridor8
+# `make sweep` alone runs green_split; `make sweep NAME=platoon_size` picks another sweep.
+SWEEP_NAME := $(if $(filter command line environment,$(origin NAME)),$(NAME),green_split)
 
 .PHONY: install scenario test bench sweep clean help
 
@@ -33,7 +35,7 @@ bench: $(STAMP)
 	$(BIN)/python -m bench.run
 
 sweep: $(STAMP)
-	$(BIN)/cosim sweep scenarios/sweeps/$(NAME).toml
+	$(BIN)/cosim sweep scenarios/sweeps/$(SWEEP_NAME).toml
 
 clean:
 	rm -rf runs bench/results .cache

@@ -59,6 +59,7 @@ def code_hash() -> str:
     return h.hexdigest()[:16]
 
 
+@lru_cache(maxsize=1)
 def versions() -> dict[str, str]:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -129,7 +130,7 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
                                              "wall_s": wall})
         (tmp / "summary.json").write_text(json.dumps(summ, indent=2))
         manifest = {"scenario": sc.to_dict(), "scenario_digest": sc.digest(), "controller": controller,
-                    "controller_options": spec.options, "seed": sc.seed, "versions": versions(),
+                    "controller_options": spec.options, "seed": sc.seed, "versions": dict(versions()),
                     "code_hash": code_hash(), "input_hash": ihash, "wall_s": wall, "steps": res.steps,
                     "connected": sorted(connected, key=order.__getitem__), "complete": True,
                     "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}

@@ -8,6 +8,8 @@ combination. Figures are sized for one paper column (3.4 in wide, 8 pt text) and
 
 from __future__ import annotations
 
+import matplotlib
+
 import math
 import re
 from pathlib import Path
@@ -84,7 +86,9 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
             fig = _figure(sub, x, m, order, title=", ".join(f"{k}={v}" for k, v in zip(facet_keys, key)))
             for ext in ("png", "pdf"):
                 path = report / f"{stem}.{ext}"
-                fig.savefig(path, dpi=300)
+                # Exactly one column wide: never a tight bbox, whatever another module set globally.
+                with matplotlib.rc_context({"savefig.bbox": "standard"}):
+                    fig.savefig(path, dpi=300)
                 files.append(path)
     return files
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from cosim.config import load_scenario
-from cosim.observation import GreenWindow, LeaderView, Observation, SignalView
+from cosim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView
 from cosim.planner import mpc_cache
 from cosim.planner.mpc import MPCController
 from cosim.planner.mpc_opti import OptiReference
@@ -31,22 +31,68 @@ def sc():
                          {"corridor.signal_count": 1, "corridor.signal_spacing_m": 100.0})
 
 
-def observe(sc, t, x, v, a=0.0, leader=None, index=0):
-    """What cosim.v2x would hand the controller: the next light's SPaT and the leader view."""
+def spat_of(sc, t):
+    """Every light's SPaT as the loop reads it from SUMO: green windows [start, end), ascending."""
     s = sc.signals
-    sig = None
+    out = []
     for p, off in zip(sc.light_positions_m(), sc.light_offsets_s()):
-        if x <= p + 1e-9:
-            lp = LightProgram(p, off, s.red_s, s.green_s - s.yellow_s, s.red_s + s.green_s)
-            n0 = lp.first_open_after(t)
-            wins = tuple(GreenWindow(*lp.window(n)) for n in range(n0, n0 + 4))
-            a0 = lp.window(n0)[0]
-            state = "g" if a0 <= t else "r"
-            sig = SignalView(f"J{p:g}", p, p - x, state, (wins[0].end_s if state == "g" else a0) - t, wins)
-            break
+        lp = LightProgram(p, off, s.red_s, s.green_s - s.yellow_s, s.red_s + s.green_s)
+        n0 = lp.first_open_after(t)
+        out.append(LightSpat(f"J{p:g}", p, tuple(GreenWindow(*lp.window(n)) for n in range(n0, n0 + 10))))
+    return tuple(out)
+
+
+def observe(sc, t, x, v, a=0.0, leader=None, index=0, spat=None):
+    """What cosim.v2x would hand the controller: the SPaT of the lights ahead (``spat``, default the
+    scenario's programs), the next light's signal view and the leader view."""
+    ahead = tuple(ls for ls in (spat_of(sc, t) if spat is None else spat) if x <= ls.stop_line_m + 1e-9)
+    sig = None
+    if ahead:
+        ls = ahead[0]
+        w0 = ls.green_windows[0]
+        state = "g" if w0.start_s <= t else "r"
+        sig = SignalView(ls.tls_id, ls.stop_line_m, ls.stop_line_m - x, state,
+                         (w0.end_s if state == "g" else w0.start_s) - t, ls.green_windows)
     return Observation(t, sc.sim.step_s, f"v{index}", index, x, v, a, sc.vehicle.length_m,
                        sc.corridor.speed_limit_mps, sc.corridor.min_speed_mps, sc.vehicle.max_accel_mps2,
-                       sc.vehicle.max_decel_mps2, sc.segment_end_m, sig, leader)
+                       sc.vehicle.max_decel_mps2, sc.segment_end_m, sig, leader, ahead)
+
+
+def _windows(onset_s, green_s, cycle_s, t_s, count=10):
+    """Green windows of a red-first program whose first onset is ``onset_s``, from the one open at t."""
+    n0 = max(0, math.floor((t_s - onset_s - green_s) / cycle_s) + 1)
+    return tuple(GreenWindow(onset_s + k * cycle_s, onset_s + k * cycle_s + green_s) for k in range(n0, n0 + count))
+
+
+def test_spat_comes_from_the_observation_not_the_scenario(sc):
+    """The scenario says one light at 100 m, green [30, 45) every 45 s. The observation says two
+    lights: 100 m with green [52, 64) every 62 s, and 220 m with green [80, 90) every 50 s. The plan
+    must wait for the observation's greens at both lines."""
+    ctl = MPCController(sc, 0)
+    dt = sc.sim.step_s
+    t, x, v = 10.0, 40.0, 6.0
+    spat = lambda tt: (LightSpat("A", 100.0, _windows(52.0, 12.0, 62.0, tt)),
+                       LightSpat("B", 220.0, _windows(80.0, 10.0, 50.0, tt)))
+    # the planner's programs are the observation's: green 12 s, cycle 62 s, onset 52 s at light A
+    ctl.make_step(observe(sc, t, x, v, spat=spat(t)))
+    a, b = ctl.planner.programs[100.0], ctl.planner.programs[220.0]
+    assert (a.green_s, a.cycle_s, a.red_s) == pytest.approx((12.0, 62.0, 50.0))
+    assert a.window(a.number_of(52.0)) == pytest.approx((52.0, 64.0))
+    assert (b.green_s, b.cycle_s) == pytest.approx((10.0, 50.0)) and b.window(b.number_of(80.0))[0] == 80.0
+    crossed = {}
+    while t < 120.0 and x < 260.0:
+        cmd = ctl.make_step(observe(sc, t, x, v, spat=spat(t)))
+        assert cmd.solve.success, cmd.solve.status
+        x_new = x + cmd.speed_mps * dt
+        t, v = t + dt, cmd.speed_mps
+        for line in (100.0, 220.0):
+            if x < line <= x_new:
+                crossed[line] = t
+        x = x_new
+    # the scenario's green at 30 s is ignored: it waits for 52 s, then crosses B inside [80, 89)
+    assert 52.0 <= crossed[100.0] < 63.0, crossed
+    assert 80.0 <= crossed[220.0] < 89.0, crossed
+    assert ctl.failures == 0
 
 
 def test_stops_before_a_red_and_goes_at_green(sc):

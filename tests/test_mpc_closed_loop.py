@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.planner.mpc_reference import Planner
+from cosim.planner.mpc_schedule import crossing_headway_s
 from cosim.runner import run_once
 
 SEEDS = (1, 2, 3, 4, 5)
@@ -28,6 +28,15 @@ def runs(corridor8, tmp_path_factory):
     return out
 
 
+def nominal_headway_s(sc) -> float:
+    """The planner's crossing headway at v_cross = spacing / cycle (here from the scenario's signal
+    keys, which the planner itself only learns from the SPaT)."""
+    cycle = sc.signals.red_s + sc.signals.green_s
+    v_cross = min(sc.corridor.speed_limit_mps, max(5.0, sc.corridor.signal_spacing_m / cycle))
+    return crossing_headway_s(sc.mpc.time_headway_s, sc.vehicle.length_m, sc.vehicle.min_gap_m,
+                              sc.mpc.spacing_buffer_m, v_cross)
+
+
 def _safe_gap_margin(res, sc, after_s=RECOVERY_S) -> float:
     st = pd.read_parquet(res.out_dir / "steps.parquet")
     st = st[(st["time_s"] >= after_s) & st["gap_m"].notna()]
@@ -45,7 +54,7 @@ def test_corridor8_no_stop_no_red_no_collision_no_override(runs, corridor8):
 
 
 def test_corridor8_travel_time_on_the_lower_bound(runs, corridor8):
-    h = Planner(corridor8, 0).headway_s
+    h = nominal_headway_s(corridor8)
     for seed in SEEDS:
         res = runs[("mpc", seed)]
         lb = res.summary["lower_bound"]["travel_time_s"]
@@ -117,6 +126,6 @@ def test_untuned_signal_plans(name, corridor8, tmp_path):
     # meet it within 1 %: the followers' headways at the exit are fixed by the safe gap)
     lb = res.summary["lower_bound"]["travel_time_s"]
     assert v["travel_time_s"].iloc[0] <= 1.01 * lb
-    h = Planner(sc, 0).headway_s
+    h = nominal_headway_s(sc)
     slot_exit = v["exit_time_lb_s"].iloc[0] + v["index"] * (h + 0.35) + 1.0
     assert (v["exit_time_s"] <= slot_exit).all(), (v["exit_time_s"] - slot_exit).max()

@@ -23,6 +23,17 @@ def test_programs_number_windows_absolutely_with_their_offset():
     assert lp.anchored(82.5).window(1) == (82.5, 97.5)
 
 
+def test_programs_from_spat_windows():
+    # SUMO's windows of a light red from 7 s: green [37, 52) every 45 s, seen from t = 100 s
+    lp = LightProgram.from_windows(500.0, [(127.0, 142.0), (172.0, 187.0), (217.0, 232.0)])
+    assert (lp.green_s, lp.cycle_s, lp.red_s) == (15.0, 45.0, 30.0)
+    assert lp.window(lp.number_of(127.0)) == (127.0, 142.0) and lp.window(lp.number_of(127.0) + 2)[0] == 217.0
+    early = LightProgram.from_windows(500.0, [(37.0, 52.0), (82.0, 97.0)])
+    assert early.number_of(127.0) == lp.number_of(127.0)       # same green, same number, whenever seen
+    lone = LightProgram.from_windows(500.0, [(37.0, 52.0)])
+    assert lone.window(lone.number_of(37.0)) == (37.0, 52.0) and lone.cycle_s > 1000.0
+
+
 def test_crossing_headway_and_onset_delay():
     assert H == pytest.approx(1.72)
     # SUMO's last red move needs x + D(v) <= line - 1.1; D(11.15) = (11.15 - 1.125)^2 / 9 = 11.17 m

@@ -11,8 +11,12 @@ For the stage that ends at label tau_k = t + (k+1) dt:
   ``mpc.stop_margin_m`` (+inf if none), with ``stop_env[k] = 1``: the front bumper stays behind it
   and can still stop before it (SUMO's red-light check for the move into label tau_k).
 
-Downstream lights come from the scenario's own programs (each with its offset); the next light is
-re-anchored on the green windows that the observation carries, i.e. on what SUMO reports.
+SPaT comes from the observation only: every light ahead is ``obs.lights_ahead`` (stop line and green
+windows read from SUMO's own programs by the loop), turned into a :class:`LightProgram` by
+:meth:`LightProgram.from_windows`. The scenario's ``[signals]`` keys are never read here. The platoon's
+group sizing (usable green, nominal crossing speed = light spacing / cycle) is fixed from the first
+SPaT the vehicle receives, which every vehicle of the platoon receives alike at t = 0 (all lights
+ahead). An observation without ``lights_ahead`` falls back on its next light's ``signal`` view.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from cosim.config import Scenario
 from cosim.observation import Observation
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_problem import brake_distance
-from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, chain_gates, crossing_headway_s,
+from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, chain_gates, crossing_headway_s,
                                         leg_speeds, slot, taut_string)
 from cosim.planner.window import speed_window
 
@@ -50,35 +54,56 @@ class Planner:
 
     def __init__(self, sc: Scenario, index: int):
         self.sc, self.cfg, self.index = sc, sc.mpc, index
-        s, c, v = sc.signals, sc.corridor, sc.vehicle
-        usable = s.green_s - s.yellow_s
-        self.programs = [LightProgram(p, off, s.red_s, usable, s.red_s + s.green_s)
-                         for p, off in zip(sc.light_positions_m(), sc.light_offsets_s())]
+        c, v = sc.corridor, sc.vehicle
         self.vmax, self.vmin, self.amax, self.decel = c.speed_limit_mps, c.min_speed_mps, v.max_accel_mps2, \
             v.max_decel_mps2
-        self.v_cross = min(self.vmax, max(5.0, c.signal_spacing_m / (s.red_s + s.green_s)))
+        self.kept: dict[float, int] = {}    # window number chosen for the next light last step
+        self.programs: dict[float, LightProgram] = {}   # by stop line, rebuilt when the SPaT changes
+        self._spat: dict[float, tuple] = {}
+        self.v_cross = self.headway_s = math.nan
+        self.slots: list[Slot] = []
+        self.slot: Slot | None = None
+        self.kin: Kinematics | None = None
+
+    def configure(self, programs: list[LightProgram]) -> None:
+        """Group sizing from the SPaT: the shortest usable green of the lights ahead and the nominal
+        crossing speed v_cross = spacing / cycle (spacing of the first two stop lines, else the
+        corridor's), clipped to [5, v_max]. Called once, on the first SPaT received."""
+        sc, v = self.sc, self.sc.vehicle
+        green = min(lp.green_s for lp in programs)
+        cycle = programs[0].cycle_s
+        spacing = (programs[1].stop_line_m - programs[0].stop_line_m if len(programs) >= 2
+                   else sc.corridor.signal_spacing_m)
+        self.v_cross = min(self.vmax, max(5.0, spacing / cycle))
         self.headway_s = crossing_headway_s(self.cfg.time_headway_s, v.length_m, v.min_gap_m,
                                             self.cfg.spacing_buffer_m, self.v_cross)
-        self.slots = [slot(i, sc.platoon.vehicles, usable, self.headway_s, self.cfg.onset_delay_s,
+        self.slots = [slot(i, sc.platoon.vehicles, green, self.headway_s, self.cfg.onset_delay_s,
                            self.cfg.end_margin_s) for i in range(sc.platoon.vehicles)]
-        self.slot = self.slots[index]
-        self.kept: dict[float, int] = {}    # window number chosen for the next light last step
+        self.slot = self.slots[self.index]
         self.kin = Kinematics(self.vmax, self.amax, self.decel, sc.sim.step_s, self.cfg.stop_margin_m,
                               self.cfg.onset_delay_s, self.cfg.end_margin_s, self.cfg.gate_flex_s,
                               self.cfg.time_headway_s, v.length_m + v.min_gap_m + self.cfg.spacing_buffer_m,
                               self.headway_s, self.cfg.follow_lag_s)
 
     # ---- SPaT --------------------------------------------------------------------------------
-    def lights_ahead(self, x_m: float, obs: Observation | None = None) -> list[LightProgram]:
-        """Programs of the lights whose stop line is not yet passed, the next one anchored on SUMO's."""
-        ahead = [lp for lp in self.programs if lp.stop_line_m >= x_m - 1e-9]
-        if obs is not None and obs.signal is not None and obs.signal.green_windows and ahead:
-            sig = obs.signal
-            for j, lp in enumerate(ahead):
-                if abs(lp.stop_line_m - sig.stop_line_m) < 0.5:
-                    ahead[j] = lp.anchored(sig.green_windows[0].start_s)
-                    break
-        return ahead
+    def lights_ahead(self, x_m: float, obs: Observation) -> list[LightProgram]:
+        """Programs of the lights whose stop line is not yet passed, from the observation's SPaT."""
+        spat = [(ls.stop_line_m, ls.green_windows) for ls in obs.lights_ahead]
+        if not spat and obs.signal is not None:
+            spat = [(obs.signal.stop_line_m, obs.signal.green_windows)]
+        out = []
+        for line, wins in spat:
+            if line < x_m - 1e-9 or not wins:
+                continue
+            lp = self.programs.get(line)
+            key = (wins[0].start_s, wins[0].end_s, wins[1].start_s if len(wins) > 1 else None)
+            if lp is None or self._spat.get(line) != key:
+                lp = LightProgram.from_windows(line, [(w.start_s, w.end_s) for w in wins])
+                self.programs[line], self._spat[line] = lp, key
+            out.append(lp)
+        if out and self.kin is None:
+            self.configure(out)
+        return out
 
     def _aligned(self, obs: Observation, lights: list[LightProgram]) -> list | None:
         """(window number, earliest crossing) at each of our lights, from the leader's crossings.

@@ -19,8 +19,10 @@ eqs. 3-4 over all lights ahead, each with its own program and offset:
    Its last gate is pinned at the earliest slot at the segment end, so it is time-optimal, and among
    time-optimal paths it has the least speed variation, hence the least traction work.
 
-Windows are numbered absolutely per light (window n opens at offset + red + n * cycle), so vehicles
-that see different parts of the SPaT still agree on "the same green". Times absolute [s], positions
+Every light's program is rebuilt from the green windows of the SPaT broadcast
+(:meth:`LightProgram.from_windows`), never from the scenario file. Windows are numbered absolutely per
+light (window n opens at offset + red + n * cycle), so vehicles that see different parts of the SPaT
+still agree on "the same green". Times absolute [s], positions
 front-bumper x [m].
 """
 
@@ -33,6 +35,7 @@ from typing import Sequence
 from cosim.bound import free_flow
 
 _EPS = 1e-6
+LONE_CYCLE_S = 1.0e4   # cycle given to a light whose SPaT shows a single green window [s]
 
 
 @dataclass(frozen=True)
@@ -44,6 +47,23 @@ class LightProgram:
     red_s: float
     green_s: float        # usable green: the window closes at yellow onset [s]
     cycle_s: float
+
+    @staticmethod
+    def from_windows(stop_line_m: float, windows: Sequence[tuple[float, float]]) -> "LightProgram":
+        """The static program behind a SPaT broadcast: green windows [start, end) read from SUMO,
+        absolute and ascending [s].
+
+        usable green = end - start of the first window, cycle = the start difference of the first two
+        windows (a lone window gets a cycle of :data:`LONE_CYCLE_S`, i.e. no second green in view),
+        red = cycle - green (red plus yellow: the line is closed). Windows are numbered absolutely from
+        the first onset at or after t = 0 (onset_0 = start mod cycle), so every vehicle, whatever part
+        of the broadcast it sees, gives the same green the same number."""
+        a0, b0 = windows[0]
+        green = b0 - a0
+        cycle = windows[1][0] - a0 if len(windows) >= 2 else max(LONE_CYCLE_S, 2.0 * green)
+        red = cycle - green
+        onset0 = a0 % cycle
+        return LightProgram(stop_line_m, onset0 - red, red, green, cycle)
 
     def window(self, n: int) -> tuple[float, float]:
         a = self.offset_s + self.red_s + n * self.cycle_s

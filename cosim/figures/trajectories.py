@@ -90,8 +90,10 @@ def distance_time(run_dir: Path, out_dir: Path, stem: str, title: str, segment_e
     ax.set_ylim(y_lo, y_hi)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("distance [m]")
-    ax.set_title(title)
-    leg = ax.legend(loc="upper left", ncol=2, frameon=True, framealpha=0.92, edgecolor="none")
+    ax.set_title(title, pad=16)
+    # Legend above the axes, so that no light's bars are hidden behind it.
+    leg = ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=4, frameon=False, borderaxespad=0.2,
+                    handlelength=1.4, columnspacing=1.0)
     leg.set_zorder(6)
     t0, t1, x0, x1, lt = zoom_window(steps, lights)
     ins = ax.inset_axes([0.60, 0.08, 0.38, 0.38], zorder=5)

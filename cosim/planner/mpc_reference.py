@@ -31,7 +31,8 @@ from cosim.observation import Observation
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_problem import brake_distance
 from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, chain_gates, crossing_headway_s,
-                                        leg_speeds, slot, taut_string)
+                                        launch_speeds, leg_speeds, slot, sprint_speeds,
+                                        taut_string)
 from cosim.planner.window import speed_window
 
 _EPS = 1e-6
@@ -47,6 +48,7 @@ class Reference:
     target_mps: float          # for the log: v_tar now
     window_mps: tuple[float, float]   # for the log: [v_l, v_u] now
     gates: tuple[Gate, ...]
+    sprint: bool = False       # exit sprint under way (last green open, or past the segment end)
 
 
 class Planner:
@@ -58,6 +60,8 @@ class Planner:
         self.vmax, self.vmin, self.amax, self.decel = c.speed_limit_mps, c.min_speed_mps, v.max_accel_mps2, \
             v.max_decel_mps2
         self.kept: dict[float, int] = {}    # window number chosen for the next light last step
+        self.sprint_accel = min(sc.mpc.exit_accel_mps2, self.amax)
+        self.go_accel = min(sc.mpc.exit_go_accel_mps2, self.amax)
         self.programs: dict[float, LightProgram] = {}   # by stop line, rebuilt when the SPaT changes
         self._spat: dict[float, tuple] = {}
         self.v_cross = self.headway_s = math.nan
@@ -160,9 +164,13 @@ class Planner:
         inf = math.inf
         if not lights:
             v_hold = min(max(v, 0.0), self.vmax)
+            v_out = np.full(n, v_hold)
+            if self.cfg.exit_sprint:         # past the segment end: leave at v_max, out of the way
+                v_out = np.minimum(self.vmax, v_hold + self.go_accel * (taus - t))
             ones = np.ones(n)
-            return Reference(v_hold * ones, self.vmin * ones, self.vmax * ones, np.full(n, inf), np.zeros(n),
-                             v_hold, (self.vmin, self.vmax), ())
+            return Reference(v_out, self.vmin * ones, self.vmax * ones, np.full(n, inf), np.zeros(n),
+                             float(v_out[0]), (self.vmin, self.vmax), (), self.cfg.exit_sprint)
+        sprint = False
         if self.cfg.lookahead:
             kept = self.kept.get(lights[0].stop_line_m)
             gates = chain_gates(t, x, v, lights, self.kin, self.slot.behind, self._aligned(obs, lights),
@@ -172,6 +180,22 @@ class Planner:
             pts = taut_string(t, x, gates, self.vmax)
             last = (pts[-1][1] - pts[-2][1]) / max(pts[-1][0] - pts[-2][0], _EPS) if len(pts) > 1 else v
             v_ref = np.asarray(leg_speeds(pts, taus, self.vmax, min(last, self.vmax)))
+            if self.cfg.exit_sprint and len(pts) > 1 and gates[-1].stop_line_m >= obs.segment_end_m - 0.5:
+                (ta, xa), (tb, xb) = pts[-2], pts[-1]
+                sp = None
+                g = gates[-1]
+                if self.slot.rank == 0 and g.onset_s > t + dt + _EPS:
+                    sp = launch_speeds(ta, xa, g.onset_s, xb, taus, min(self.cfg.exit_launch_mps, self.vmax),
+                                       self.sprint_accel, self.decel, dt, self.cfg.stop_margin_m,
+                                       self.vmax)
+                if sp is None:
+                    sp = sprint_speeds(ta, xa, tb, xb, taus, self.vmax, self.sprint_accel)
+                if len(gates) == 1 and g.onset_s <= t + dt + _EPS:
+                    sprint = True
+                    sp = list(np.minimum(self.vmax, v + self.go_accel * (taus - t)))
+                if sp is not None:
+                    leg = taus > ta
+                    v_ref = np.where(leg, np.asarray(sp), v_ref)
         else:
             lp = lights[0]
             n0 = lp.first_open_after(t)
@@ -183,8 +207,8 @@ class Planner:
             v_ref = np.full(n, sw.target_mps)
         # rate-limited from the current speed: the string's bends become gentle ramps that start at
         # the bend (so the crossing times hold) and keep consecutive vehicles' speeds close
-        v_ref = np.clip(v_ref, v - self.cfg.reference_decel_mps2 * (taus - t),
-                        v + self.cfg.reference_accel_mps2 * (taus - t))
+        up = max(self.cfg.reference_accel_mps2, self.sprint_accel if self.cfg.exit_sprint else 0.0)
+        v_ref = np.clip(v_ref, v - self.cfg.reference_decel_mps2 * (taus - t), v + up * (taus - t))
         x_ref = x + np.cumsum(v_ref) * dt
         # eq. 4 along the reference, widened to contain it: the window bounds speeds, while the
         # schedule is about average speeds; a band that excluded the (ramped) reference would fight it
@@ -199,7 +223,8 @@ class Planner:
         stop_env = any_closed.astype(float)
         lo0, hi0 = self._band_now(gates, t, x)
         lo0, hi0 = min(lo0, float(v_ref[0])), max(hi0, float(v_ref[0]))   # as used at stage 0
-        return Reference(v_ref, v_lo, v_hi, stop_ub, stop_env, float(v_ref[0]), (lo0, hi0), tuple(gates))
+        return Reference(v_ref, v_lo, v_hi, stop_ub, stop_env, float(v_ref[0]), (lo0, hi0), tuple(gates),
+                         sprint)
 
     def _band_now(self, gates, t: float, x: float) -> tuple[float, float]:
         """Scalar :meth:`_bands` at the current state (for the log)."""

@@ -292,3 +292,42 @@ def leg_speeds(points: Sequence[tuple[float, float]], times_s: Sequence[float], 
         (ta, xa), (tb, xb) = points[j], points[j + 1]
         out.append(min((xb - xa) / (tb - ta), vmax_mps) if tb - ta > _EPS else 0.0)
     return out
+
+
+def sprint_speeds(t0_s: float, x0_m: float, t1_s: float, x1_m: float, times_s, v_exit_mps: float,
+                  accel_mps2: float) -> list[float] | None:
+    """Speeds of a leg from (t0, x0) to (t1, x1) that cruises, then ramps up at ``accel_mps2`` so as
+    to reach x1 at t1 with ``v_exit_mps`` (or, if the leg is too short for that, ramps all the way
+    from the cruise speed that still arrives on time). None if the leg is already at least as fast
+    as v_exit on average, or if no non-negative cruise speed fits. Beyond t1: v_exit."""
+    T, D, a = t1_s - t0_s, x1_m - x0_m, accel_mps2
+    if T <= _EPS or D <= 0.0 or v_exit_mps * T <= D:
+        return None
+    disc = a * a * T * T - 2.0 * a * (v_exit_mps * T - D)
+    if disc >= 0.0:
+        u = a * T - math.sqrt(disc)            # speed gained on the ramp
+        v_c = v_exit_mps - u
+    else:                                      # ramp over the whole leg
+        v_c = (D - 0.5 * a * T * T) / T
+        u = a * T
+    if v_c < 0.0:
+        return None
+    t_ramp = t1_s - u / a
+    return [v_c if t <= t_ramp else min(v_c + a * (t - t_ramp), v_c + u) for t in times_s]
+
+
+def launch_speeds(t0_s: float, x0_m: float, onset_s: float, line_m: float, times_s, v_launch_mps: float,
+                  accel_mps2: float, decel_mps2: float, step_s: float, stop_margin_m: float,
+                  vmax_mps: float) -> list[float] | None:
+    """A group front's exit sprint into a green that opens at ``onset_s``: cruise, then ramp at
+    ``accel_mps2`` so that at the last red instant (onset - dt) the vehicle sits on SUMO's stop
+    envelope x + D(v) = line - margin at ``v_launch_mps``, then keep ramping to v_max through the
+    green. This is the fastest legal crossing at that launch speed (SUMO's red-light check binds at
+    the last red move only). None if the leg from (t0, x0) cannot be shaped so."""
+    t_l = onset_s - step_s
+    brake = (v_launch_mps - 0.5 * decel_mps2 * step_s) ** 2 / (2.0 * decel_mps2)
+    x_l = line_m - stop_margin_m - brake
+    sp = sprint_speeds(t0_s, x0_m, t_l, x_l, times_s, v_launch_mps, accel_mps2)
+    if sp is None:
+        return None
+    return [v if t <= t_l else min(vmax_mps, v_launch_mps + accel_mps2 * (t - t_l)) for v, t in zip(sp, times_s)]

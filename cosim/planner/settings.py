@@ -22,7 +22,7 @@ class MPCConfig:
     tol: float = spec(1e-4, 1e-9, 1e-1, "solver convergence tolerance (scaled NLP error) [-]")
     max_iter: int = spec(100, 5, 3000, "solver iteration limit per step [-]")
     # ---- safety (hard) ------------------------------------------------------------------------
-    time_headway_s: float = spec(1.0, 0.1, 5.0, "t_hw of eq. 7: hard safe gap = S0 + t_hw * v [s]")
+    time_headway_s: float = spec(0.9, 0.1, 5.0, "t_hw of eq. 7: hard safe gap = S0 + t_hw * v; 0.9 s is above ISO 15622's 0.8 s minimum, and below SUMO's tau = 1 s its Krauss safe-follow constraint binds first [s]")
     sumo_follow_check: bool = spec(True, doc="also keep SUMO's Krauss safe-follow condition hard "
                                              "(the follower can stop even if the leader brakes fully)")
     stop_margin_m: float = spec(1.1, 0.0, 10.0, "front bumper stays this far behind a red stop line; SUMO brakes for red as if the line were 1.0 m before the lane end [m]")
@@ -38,10 +38,17 @@ class MPCConfig:
                                                        "speed: gentle slow-downs keep the platoon tight [m/s^2]")
     follow_lag_s: float = spec(0.2, 0.0, 2.0, "extra crossing headway per follower when checking that a group "
                                               "fits a green (measured lag behind the ideal headway) [s]")
+    exit_sprint: bool = spec(True, doc="on the leg into the last light (the segment end) the target cruises, "
+                                       "then ramps up to v_max so as to cross at v_max (compresses the platoon)")
+    exit_launch_mps: float = spec(15.0, 1.0, 60.0, "group front's speed at the last red instant before the "
+                                                   "last light: it sits on SUMO's stop envelope, then ramps [m/s]")
+    exit_accel_mps2: float = spec(2.6, 0.1, 5.0, "ramp of the exit sprint's target speed [m/s^2]")
+    exit_go_accel_mps2: float = spec(2.6, 0.1, 50.0, "ramp of the target once the last light's green is open "
+                                                     "and past the segment end [m/s^2]")
     close_gap_s: float = spec(5.0, 0.5, 60.0, "a follower's target and window are capped at its leader's speed "
                                               "plus the speed that closes any surplus gap in this time [s]")
     gate_flex_s: float = spec(0.1, 0.0, 60.0, "width of each vehicle's crossing gate after its earliest slot [s]")
-    spacing_buffer_m: float = spec(0.5, 0.0, 50.0, "desired gap above the hard one, S0 + t_hw v + buffer [m]")
+    spacing_buffer_m: float = spec(0.0, 0.0, 50.0, "desired gap above the hard one, S0 + t_hw v + buffer [m]")
     # ---- cost weights (eq. 7) -----------------------------------------------------------------
     fuel_weight: float = spec(1.0, 0.0, 1e4, "phi1 at a wide window: fuel per distance [1/(g/km)]")
     spacing_weight: float = spec(2.0, 0.0, 1e4, "phi2 base: squared 'too close' spacing error [1/m^2]")

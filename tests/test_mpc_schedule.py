@@ -90,3 +90,21 @@ def test_window_choice_has_hysteresis():
     new = chain_gates(40.0, 416.0, 20.0, LIGHTS[:1], kin, behind=0)
     kept = chain_gates(40.0, 416.0, 20.0, LIGHTS[:1], kin, behind=0, keep=0, keep_margin_s=0.6)
     assert new[0].number == 1 and kept[0].number == 0
+
+
+def test_exit_sprint_and_launch_profiles():
+    from cosim.planner.mpc_schedule import launch_speeds, sprint_speeds
+    # 500 m in 45 s, leaving at 20 m/s with a 2 m/s^2 ramp: cruise v_c, ramp (20 - v_c) / 2 s:
+    # v_c (45 - u/2) + (400 - v_c^2)/4 = 500 ... by hand u = 90 - sqrt(8100 - 4 (900 - 500)) = 9.377
+    times = [0.5 * k for k in range(1, 91)]
+    sp = sprint_speeds(0.0, 0.0, 45.0, 500.0, times, 20.0, 2.0)
+    assert sp[0] == pytest.approx(20.0 - 9.3774, abs=1e-3) and sp[-1] == pytest.approx(20.0)
+    dist = sum(0.5 * v for v in sp)                    # the profile covers the leg (Euler sum)
+    assert dist == pytest.approx(500.0, abs=3.0)
+    assert sprint_speeds(0.0, 0.0, 20.0, 500.0, times, 20.0, 2.0) is None      # already as fast
+    # launch at 15 m/s on SUMO's stop envelope at onset - dt: x = 500 - 1.1 - (15 - 1.125)^2 / 9
+    lv = launch_speeds(0.0, 0.0, 45.0, 500.0, times, 15.0, 2.6, 4.5, 0.5, 1.1, 20.0)
+    k = times.index(44.5)
+    assert lv[k] == pytest.approx(15.0, abs=1e-6) and lv[k + 1] == pytest.approx(16.3)
+    x_l = sum(0.5 * v for v in lv[:k + 1])
+    assert x_l == pytest.approx(500.0 - 1.1 - (15.0 - 1.125) ** 2 / 9.0, abs=3.0)

@@ -20,6 +20,16 @@ Weights (eq. 7 leaves them open; w = v_u - v_l is the width of the current eq. 4
   the gap shrinks, as the paper describes, on a one-sided "too close" error;
 - phi4 = effort_weight (constant).
 
+Safe gap (hard): S0 + t_hw v with t_hw = 0.9 s by default (ISO 15622 allows time gaps down to 0.8 s),
+together with SUMO's own Krauss safe-follow condition at the vType's tau = 1 s (the safety net SUMO
+keeps with speed mode 31): tau v + D(v) <= gap - S0 + D_l(v_l), with D_l SUMO's exact Euler braking
+distance of the leader (:func:`cosim.planner.mpc_predict.brake_gap_lower_m`). Below tau the Krauss
+condition is the binding one in steady following (gap >= S0 + v + 0.28 m at equal speeds, which
+holds S0 + 0.9 v), so SUMO never overrides; t_hw only binds behind a faster leader. No spacing
+buffer above the hard gap (``mpc.spacing_buffer_m`` = 0): the one-sided spacing penalty already
+keeps followers off the constraint, and every 0.5 m of buffer stretches the platoon by
+~0.03 s per vehicle at the last light.
+
 Failure handling: every solve reports status, iterations and wall time in :class:`SolveInfo`. If the
 solver fails, or its first move would break SUMO's safe-follow or red-light check, the controller
 uses the previous plan shifted by one step if that move is still safe ('shifted'), else a safe

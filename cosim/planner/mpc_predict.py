@@ -57,6 +57,11 @@ def predict_leader(obs: Observation, n: int, use_plan: bool, vmax_mps: float) ->
 
 
 def brake_gap_lower_m(v_mps: np.ndarray, decel_mps2: float, dt_s: float) -> np.ndarray:
-    """Lower bound of SUMO's Euler braking distance (its ``brakeGap``) at ``decel`` [m]."""
-    v = np.asarray(v_mps, dtype=float)
-    return np.maximum(v * v / (2.0 * decel_mps2) - 0.5 * v * dt_s, 0.0)
+    """SUMO's Euler braking distance of the leader (its ``brakeGapEuler`` with zero headway) [m]:
+    speeds v - k b dt for k = 1..n, n = floor(v / (b dt)), each held for one step. Exact, hence
+    never above what SUMO itself credits the leader with (the continuous v^2/2b - v dt/2 is a lower
+    bound that is up to b dt^2 / 8 = 0.28 m short at dt = 0.5 s)."""
+    v = np.maximum(np.asarray(v_mps, dtype=float), 0.0)
+    red = decel_mps2 * dt_s
+    n = np.floor(v / red + 1e-9)
+    return np.maximum(dt_s * (n * v - red * n * (n + 1.0) / 2.0), 0.0)

@@ -11,6 +11,23 @@ For the stage that ends at label tau_k = t + (k+1) dt:
   ``mpc.stop_margin_m`` (+inf if none), with ``stop_env[k] = 1``: the front bumper stays behind it
   and can still stop before it (SUMO's red-light check for the move into label tau_k).
 
+**Exit sprint** (``mpc.exit_sprint``). The measured segment ends at the last stop line, so the
+platoon's mean exit time is the front's crossing plus the followers' time gaps *at that line*, and
+a time gap is t + (L + gap) / v: crossing the last light at 11 m/s instead of ~18.5 m/s costs every
+follower ~0.4 s. On the leg into the last light:
+
+- the group front cruises, then ramps at ``exit_accel_mps2`` so that at the last red instant
+  (onset - dt) it sits on SUMO's stop envelope x + D(v) = line - stop_margin at ``exit_launch_mps``
+  (SUMO's red-light check only binds the last red move), then keeps ramping through the green
+  (:func:`cosim.planner.mpc_schedule.launch_speeds`); a launch at 15 m/s crosses ~0.8 s after the
+  onset at ~17 m/s and accelerating, measured as the best of 13-17 m/s on corridor8;
+- followers cruise, then ramp so as to reach their slot at the line at v_max
+  (:func:`cosim.planner.mpc_schedule.sprint_speeds`);
+- once that green is open, and past the segment end, the target ramps to v_max at
+  ``exit_go_accel_mps2`` (a leader that holds its speed past the line would hold its followers).
+
+Measured on corridor8 (5 seeds): mean exit 441.95 -> 440.38 s, fuel 260.5 -> 267 g per vehicle.
+
 SPaT comes from the observation only: every light ahead is ``obs.lights_ahead`` (stop line and green
 windows read from SUMO's own programs by the loop), turned into a :class:`LightProgram` by
 :meth:`LightProgram.from_windows`. The scenario's ``[signals]`` keys are never read here. The platoon's

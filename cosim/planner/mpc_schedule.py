@@ -19,6 +19,10 @@ eqs. 3-4 over all lights ahead, each with its own program and offset:
    Its last gate is pinned at the earliest slot at the segment end, so it is time-optimal, and among
    time-optimal paths it has the least speed variation, hence the least traction work.
 
+4. **Exit sprint** (:func:`sprint_speeds`, :func:`launch_speeds`): the leg into the last light
+   cruises, then ramps up, so that the platoon crosses the end of the measured segment fast and
+   compact (see :mod:`cosim.planner.mpc_reference`).
+
 Every light's program is rebuilt from the green windows of the SPaT broadcast
 (:meth:`LightProgram.from_windows`), never from the scenario file. Windows are numbered absolutely per
 light (window n opens at offset + red + n * cycle), so vehicles that see different parts of the SPaT

@@ -1,7 +1,8 @@
 """Settings of the MPC speed planner (eqs. 3-7). Owned by the planner; validated by cosim.config.
 
 Scenario section ``[mpc]``. Every field carries its allowed range; see :mod:`cosim.planner.mpc` for
-the formulation the weights enter.
+the formulation the weights enter and the safe-gap choice (t_hw 0.9 s, no spacing buffer), and
+:mod:`cosim.planner.mpc_reference` for the exit sprint into the last light (``exit_*``).
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ class MPCConfig:
     tol: float = spec(1e-4, 1e-9, 1e-1, "solver convergence tolerance (scaled NLP error) [-]")
     max_iter: int = spec(100, 5, 3000, "solver iteration limit per step [-]")
     # ---- safety (hard) ------------------------------------------------------------------------
-    time_headway_s: float = spec(0.9, 0.1, 5.0, "t_hw of eq. 7: hard safe gap = S0 + t_hw * v; 0.9 s is above ISO 15622's 0.8 s minimum, and below SUMO's tau = 1 s its Krauss safe-follow constraint binds first [s]")
+    time_headway_s: float = spec(0.9, 0.1, 5.0, "t_hw of eq. 7: hard safe gap = S0 + t_hw * v. 0.9 s: above ISO "
+                                                "15622's 0.8 s minimum; below SUMO's tau = 1 s, so SUMO's Krauss "
+                                                "safe-follow constraint (kept hard) binds first [s]")
     sumo_follow_check: bool = spec(True, doc="also keep SUMO's Krauss safe-follow condition hard "
                                              "(the follower can stop even if the leader brakes fully)")
     stop_margin_m: float = spec(1.1, 0.0, 10.0, "front bumper stays this far behind a red stop line; SUMO brakes for red as if the line were 1.0 m before the lane end [m]")
@@ -48,7 +51,8 @@ class MPCConfig:
     close_gap_s: float = spec(5.0, 0.5, 60.0, "a follower's target and window are capped at its leader's speed "
                                               "plus the speed that closes any surplus gap in this time [s]")
     gate_flex_s: float = spec(0.1, 0.0, 60.0, "width of each vehicle's crossing gate after its earliest slot [s]")
-    spacing_buffer_m: float = spec(0.0, 0.0, 50.0, "desired gap above the hard one, S0 + t_hw v + buffer [m]")
+    spacing_buffer_m: float = spec(0.0, 0.0, 50.0, "desired gap above the hard one, S0 + t_hw v + buffer; "
+                                                   "0 keeps the platoon compact at the last light [m]")
     # ---- cost weights (eq. 7) -----------------------------------------------------------------
     fuel_weight: float = spec(1.0, 0.0, 1e4, "phi1 at a wide window: fuel per distance [1/(g/km)]")
     spacing_weight: float = spec(2.0, 0.0, 1e4, "phi2 base: squared 'too close' spacing error [1/m^2]")

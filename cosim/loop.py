@@ -109,7 +109,7 @@ def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, controllers: 
             fields = _NO_CMD
             if drive and vid in connected:
                 if vid not in taken:
-                    plant.take_control(vid)
+                    plant.take_control(vid, spec.speed_mode)
                     taken.add(vid)
                 sview = None
                 if prog is not None:

@@ -124,4 +124,5 @@ class ControllerSpec:
     name: str
     sumo_options: tuple[str, ...] = ()   # extra SUMO command-line options (e.g. the GLOSA device)
     commands_speed: bool = True          # False: SUMO drives (sumo, glosa baselines)
+    speed_mode: int = 31                 # SUMO speed mode of commanded vehicles (see cosim.plant)
     options: dict = field(default_factory=dict)

@@ -24,6 +24,9 @@ from sumo_net.build import SumoFiles, sumo_binary
 # Speed mode 31 (SUMO's default): safe speed, max accel, max decel, right of way, brake at red. We keep
 # every check as a safety net under our controllers and count each step where it overrides a command.
 SPEED_MODE_SAFETY_NET = 31
+# Speed mode 30: the same without SUMO's car-following safe speed (bit 0), for a controller that
+# enforces its own hard safe gap; accel/decel limits and the red-light check stay.
+SPEED_MODE_OWN_GAP = 30
 OVERRIDE_TOL_MPS = 0.01
 
 
@@ -149,8 +152,8 @@ class SumoPlant:
         gp, gs, gf = ls.vehicle.getPosition, ls.vehicle.getSpeed, ls.vehicle.getFuelConsumption
         return [gp(v)[0] for v in ids], [gs(v) for v in ids], [gf(v) for v in ids]
 
-    def take_control(self, vid: str) -> None:
-        ls.vehicle.setSpeedMode(vid, SPEED_MODE_SAFETY_NET)
+    def take_control(self, vid: str, speed_mode: int = SPEED_MODE_SAFETY_NET) -> None:
+        ls.vehicle.setSpeedMode(vid, speed_mode)
 
     def set_speed(self, vid: str, speed_mps: float) -> None:
         ls.vehicle.setSpeed(vid, speed_mps)

@@ -16,8 +16,12 @@ def controller_spec(name: str, scenario: Scenario, glosa_range_m: float | None =
         if scenario.glosa.ignore_cfmodel:
             opts += ("--device.glosa.ignore-cfmodel", "true")
         return ControllerSpec("glosa", sumo_options=opts, commands_speed=False, options={"range_m": rng})
-    if name in ("ccc", "mpc"):
+    if name == "ccc":
         return ControllerSpec(name)
+    if name == "mpc":
+        # The MPC may keep SUMO's car-following safe speed as a net (31) or rely on its own hard gap (30).
+        mode = 31 if getattr(scenario.mpc, "sumo_safe_speed", True) else 30
+        return ControllerSpec(name, speed_mode=mode, options={"speed_mode": mode})
     raise ValueError(f"unknown controller {name!r}; allowed: {', '.join(CONTROLLER_NAMES)}")
 
 

@@ -159,7 +159,8 @@ def test_keeps_the_safe_gap_behind_a_braking_leader(sc, use_plan):
 def test_reports_and_survives_an_infeasible_start(sc):
     ctl = MPCController(sc, 1)
     dt, L = sc.sim.step_s, sc.vehicle.length_m
-    x, v, xl, vl = 230.0, 15.0, 239.0, 15.0          # 4 m gap at 15 m/s: nothing can restore it at once
+    # 1.5 m gap at 15 m/s, below S0: even a full brake breaks the stopping condition at once
+    x, v, xl, vl = 230.0, 15.0, 236.5, 15.0
     lv = LeaderView("v0", xl - L - x, vl, 0.0, False)
     cmd = ctl.make_step(observe(sc, 0.0, x, v, leader=lv, index=1))
     assert cmd.solve is not None and not cmd.solve.success

@@ -50,7 +50,8 @@ def test_corridor8_no_stop_no_red_no_collision_no_override(runs, corridor8):
         assert len(v) == corridor8.platoon.vehicles and np.isfinite(v["exit_time_s"]).all(), seed
         for col in ("stops", "red_light_violations", "collisions", "overrides"):
             assert (v[col] == 0).all(), (seed, col, v[col].tolist())
-        assert _safe_gap_margin(runs[("mpc", seed)], corridor8) >= -0.05, seed
+        assert _safe_gap_margin(runs[("mpc", seed)], corridor8) >= 0.0, seed       # S0 + t_hw v, no tolerance
+        assert (v["min_time_gap_settled_s"].iloc[1:] >= corridor8.mpc.time_headway_s).all(), seed
 
 
 def test_corridor8_travel_time_on_the_lower_bound(runs, corridor8):
@@ -66,11 +67,9 @@ def test_corridor8_travel_time_on_the_lower_bound(runs, corridor8):
         assert v["exit_time_s"].mean() <= runs[("sumo", seed)].vehicles["exit_time_s"].mean()
 
 
-# measured on corridor8: mpc 440.38 s against 440.21 s for GLOSA at 500 m (its best range by fuel).
-# Both fronts cross the last line at 435.8 s; GLOSA's followers ride SUMO's own Krauss limit while
-# accelerating through the line (time gaps 1.22-1.32 s), the MPC's keep SUMO's safe-follow condition
-# as a conservative smooth bound (1.31-1.33 s). The issue asks for "no later"; what holds is 0.25 s.
-GLOSA_EXIT_TOLERANCE_S = 0.25
+# measured on corridor8 (seeds 1-5): mpc 440.195 s against 440.211 s for GLOSA at 500 m (its best
+# range by fuel). Both fronts cross the last line at ~435.8 s; GLOSA's followers ride SUMO's Krauss
+# limit, the MPC's their own hard gap S0 + t_hw v (t_hw 0.9 s, mpc.sumo_safe_speed = false).
 
 
 def _best_glosa(runs) -> str:
@@ -82,10 +81,10 @@ def test_corridor8_mean_exit_against_the_best_glosa(runs):
     best = _best_glosa(runs)
     mpc = float(np.mean([runs[("mpc", s)].vehicles["exit_time_s"].mean() for s in SEEDS]))
     glosa = float(np.mean([runs[(best, s)].vehicles["exit_time_s"].mean() for s in SEEDS]))
-    assert mpc <= glosa + GLOSA_EXIT_TOLERANCE_S, (mpc, best, glosa)
+    assert mpc <= glosa, (mpc, best, glosa)
     for seed in SEEDS:
         assert runs[("mpc", seed)].vehicles["exit_time_s"].mean() <= runs[(best, seed)].vehicles[
-            "exit_time_s"].mean() + GLOSA_EXIT_TOLERANCE_S, seed
+            "exit_time_s"].mean(), seed
 
 
 def test_corridor8_fuel_against_the_baselines(runs):

@@ -21,17 +21,24 @@ Weights (eq. 7 leaves them open; w = v_u - v_l is the width of the current eq. 4
 - phi4 = effort_weight (constant).
 
 Safe gap (hard): S0 + t_hw v with t_hw = 0.9 s by default (ISO 15622 allows time gaps down to 0.8 s),
-together with SUMO's own Krauss safe-follow condition at the vType's tau = 1 s (the safety net SUMO
-keeps with speed mode 31): tau v + D(v) <= gap - S0 + D_l(v_l), with D_l SUMO's exact Euler braking
-distance of the leader (:func:`cosim.planner.mpc_predict.brake_gap_lower_m`). Below tau the Krauss
-condition is the binding one in steady following (gap >= S0 + v + 0.28 m at equal speeds, which
-holds S0 + 0.9 v), so SUMO never overrides; t_hw only binds behind a faster leader. No spacing
-buffer above the hard gap (``mpc.spacing_buffer_m`` = 0): the one-sided spacing penalty already
-keeps followers off the constraint, and every 0.5 m of buffer stretches the platoon by
-~0.03 s per vehicle at the last light.
+together with a braking condition: the follower can stop behind a leader that brakes at max_decel,
+r v + D(v) <= gap - S0 + D_l(v_l), with D_l SUMO's exact Euler braking distance of the leader
+(:func:`cosim.planner.mpc_predict.brake_gap_lower_m`) and r the reaction time. Deliberate choice
+(``mpc.sumo_safe_speed`` = false, the default): connected vehicles see their leader's plan and
+braking over V2V, so r = one step (dt) - the exact Euler stopping check: a leader's full brake at
+t shows up at t + dt, and the follower stops from there within its own D(v). That check and the
+hard gap are the safety layer, and SUMO drives them with speed mode 30 (no Krauss safe speed;
+accel/decel limits and the red-light check stay). SUMO's Krauss rule with tau = 1 s is a
+human-driver model: kept hard (``sumo_safe_speed`` = true, speed mode 31, r = tau) it binds before
+t_hw (gap >= S0 + v + 0.28 m at equal speeds) and costs ~0.2 s of mean exit on corridor8. Inside
+the NLP S0 carries ``mpc.gap_margin_m`` (0.15 m): the leader's V2V plan is one step old, and its
+re-plan may lag it by ~0.1 m, so the measured gap still keeps S0 + t_hw v. No spacing buffer above
+the hard gap (``mpc.spacing_buffer_m`` = 0): the one-sided spacing penalty already keeps followers
+off the constraint, and every 0.5 m of buffer stretches the platoon by ~0.03 s per vehicle at the
+last light.
 
 Failure handling: every solve reports status, iterations and wall time in :class:`SolveInfo`. If the
-solver fails, or its first move would break SUMO's safe-follow or red-light check, the controller
+solver fails, or its first move would break the braking condition or SUMO's red-light check, the controller
 uses the previous plan shifted by one step if that move is still safe ('shifted'), else a safe
 brake: the largest speed within max_decel of the current one that keeps both checks ('brake').
 Nothing inside ``make_step`` is allowed to raise.
@@ -64,6 +71,9 @@ class MPCController:
         veh, cor = scenario.vehicle, scenario.corridor
         self.n = self.cfg.horizon_steps
         self.dt = scenario.sim.step_s
+        # reaction time of the braking condition: SUMO's tau when its Krauss safe speed is the net,
+        # else one step (the exact Euler stopping check; a leader's braking shows up next step)
+        self.react_s = veh.tau_s if self.cfg.sumo_safe_speed else self.dt
         self.vmax, self.vmin = cor.speed_limit_mps, cor.min_speed_mps
         self.decel, self.accel = veh.max_decel_mps2, veh.max_accel_mps2
         self.engine = mpc_cache.engine(self.n, self.cfg.solver, self.cfg.jit, self.cfg.tol, self.cfg.max_iter,
@@ -73,8 +83,10 @@ class MPCController:
         self.p = np.zeros(self.layout.n_p)
         ix = self.layout.index
         self.ix = ix
-        const = {"dt": self.dt, "decel": self.decel, "min_gap": veh.min_gap_m, "t_hw": self.cfg.time_headway_s,
-                 "length": veh.length_m, "tau": veh.tau_s if self.cfg.sumo_follow_check else 0.0,
+                # the NLP's stand-still distance carries the prediction margin (mpc.gap_margin_m)
+        self.s0_plan_m = veh.min_gap_m + self.cfg.gap_margin_m
+        const = {"dt": self.dt, "decel": self.decel, "min_gap": self.s0_plan_m, "t_hw": self.cfg.time_headway_s,
+                 "length": veh.length_m, "tau": self.react_s,
                  "c_drag": 0.5 * veh.air_density_kgpm3 * veh.drag_coefficient * veh.frontal_area_m2 / veh.mass_kg,
                  "c_roll": G_MPS2 * (veh.rolling_resistance * math.cos(veh.road_grade_rad)
                                      + math.sin(veh.road_grade_rad)),
@@ -148,7 +160,7 @@ class MPCController:
                 p[ix["leader_brake"]] = brake_gap_lower_m(vs[:n], self.decel, self.dt)
             lead = (obs.leader.gap_m, float(p[ix["leader_brake"]][0]))
             # recovery tube: a start inside the safe gap is allowed to close it within N/2 stages
-            viol = self.sc.vehicle.min_gap_m + self.cfg.time_headway_s * v - obs.leader.gap_m
+            viol = self.s0_plan_m + self.cfg.time_headway_s * v - obs.leader.gap_m
             p[ix["gap_relief"]] = max(viol, 0.0) * self.relief_shape
         else:
             p[ix["leader_s"]] = FAR_M
@@ -227,11 +239,11 @@ class MPCController:
 
     # ---- safety ------------------------------------------------------------------------------
     def _first_move_safe(self, obs: Observation, ref: Reference, lead, v1: float) -> bool:
-        """SUMO's checks for the move into the next label: Krauss safe follow and red-light stop."""
+        """The checks for the move into the next label: braking condition (reaction react_s) and red-light stop."""
         return v1 <= self._safe_speed(obs, ref, lead) + 1e-3
 
     def _safe_speed(self, obs: Observation, ref: Reference | None, lead) -> float:
-        """The largest next speed that passes SUMO's safe-follow and red-light checks [m/s]."""
+        """The largest next speed that passes the braking condition and SUMO's red-light check [m/s]."""
         b, dt = self.decel, self.dt
         c = 0.5 * b * dt
         cap = self.vmax
@@ -244,7 +256,7 @@ class MPCController:
         if lead is not None and self.cfg.sumo_follow_check:
             gap, brake_l = lead
             room = gap - self.sc.vehicle.min_gap_m + brake_l + CHECK_TOL_M
-            cap = min(cap, solve(self.sc.vehicle.tau_s, room))
+            cap = min(cap, solve(self.react_s, room))
         if ref is not None and ref.stop_env[0] > 0 and math.isfinite(ref.stop_ub[0]):
             room = ref.stop_ub[0] - obs.position_m + CHECK_TOL_M
             cap = min(cap, solve(dt, room))

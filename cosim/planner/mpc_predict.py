@@ -9,7 +9,7 @@ Two sources, in order of preference:
 2. **Without a plan** (unconnected leader, or ``mpc.use_leader_plan = false``): a conservative
    constant-acceleration model. A braking leader (a < 0) keeps braking at its measured rate until it
    stops; an accelerating leader is held at its current speed. Both integrate with SUMO's Euler
-   update. Safety never rests on the prediction alone: the SUMO safe-follow constraint of the first
+   update. Safety never rests on the prediction alone: the braking condition of the first
    stage uses only the measured gap and speed and the leader's full braking capability.
 
 Positions are absolute front-bumper x [m] at t + k dt, k = 0..N.

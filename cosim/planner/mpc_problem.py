@@ -23,9 +23,10 @@ plan. The spacing penalty is one-sided: eps >= (S0 + t_hw v + buffer) - gap.
 
 Hard constraints: the safe gap gap_{k+1} >= S0 + t_hw v_{k+1} - r_{k+1}, where the relief r is zero
 unless the vehicle starts inside the safe gap (then it shrinks linearly to zero within half the
-horizon: a recovery tube instead of an infeasible problem); SUMO's Krauss safe-follow condition
-(the follower can stop behind a leader braking at full deceleration: tau v_{k+1} + D(v_{k+1}) <=
-gap_k - S0 + D_l(v_l,k)); the stop line at red (s_{k+1} + e_{k+1} D(v_{k+1}) <= ub_{k+1}, with
+horizon: a recovery tube instead of an infeasible problem); the braking condition (the follower
+can stop behind a leader braking at full deceleration: tau v_{k+1} + D(v_{k+1}) <= gap_k - S0 +
+D_l(v_l,k), with tau the reaction time: dt for the exact Euler stopping check of connected vehicles,
+or SUMO's Krauss tau when its safe speed is kept, see :mod:`cosim.planner.mpc`); the stop line at red (s_{k+1} + e_{k+1} D(v_{k+1}) <= ub_{k+1}, with
 e = 1 when the move into label k+1 happens under red, which is SUMO's "can still stop" check);
 accel/decel and speed limits. D(v) = (v - b dt / 2)^2 / (2 b) bounds the Euler braking distance
 from above. Soft: the speed window v_lo - sigma <= v <= v_hi + sigma.
@@ -130,7 +131,7 @@ def stage(q: dict, arr: dict, k: int, n: int, s, v, u) -> tuple[object, object, 
         (vn - sig - arr["v_hi"][k], -inf, 0.0),                                 # soft window
         (vn + sig - arr["v_lo"][k], 0.0, inf),
         (q["tau"] * vn + brake_distance(vn, bdec, dt) - gap_k + q["min_gap"]
-         - arr["leader_brake"][k], -inf, 0.0),                                  # SUMO safe follow
+         - arr["leader_brake"][k], -inf, 0.0),                                  # braking condition
         (q["min_gap"] + q["t_hw"] * vn - gap_k1 - arr["gap_relief"][k], -inf, 0.0),  # hard safe gap
         (q["min_gap"] + q["t_hw"] * vn + q["buffer"] - eps - gap_k1, -inf, 0.0),     # too close
         (sn + arr["stop_env"][k] * brake_distance(vn, bdec, dt) - arr["stop_ub"][k], -inf, 0.0),

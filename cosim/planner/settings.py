@@ -1,6 +1,10 @@
 """Settings of the MPC speed planner (eqs. 3-7). Owned by the planner; validated by cosim.config.
 
-Scenario section ``[mpc]``. Every field carries its allowed range; see :mod:`cosim.planner.mpc` for
+Scenario section ``[mpc]``. ``sumo_safe_speed`` is false by default, deliberately: connected vehicles
+share plans over V2V, so their safety layer is the MPC's own hard gap S0 + t_hw v plus the exact
+Euler stopping condition (one step of reaction), both hard in the NLP and re-checked on the first
+move; SUMO's Krauss safe speed (tau = 1 s) is a human-driver model and stays on only for the
+baselines (speed mode 30 for mpc: accel/decel limits and the red-light check remain). Every field carries its allowed range; see :mod:`cosim.planner.mpc` for
 the formulation the weights enter and the safe-gap choice (t_hw 0.9 s, no spacing buffer), and
 :mod:`cosim.planner.mpc_reference` for the exit sprint into the last light (``exit_*``).
 """
@@ -24,10 +28,19 @@ class MPCConfig:
     max_iter: int = spec(100, 5, 3000, "solver iteration limit per step [-]")
     # ---- safety (hard) ------------------------------------------------------------------------
     time_headway_s: float = spec(0.9, 0.1, 5.0, "t_hw of eq. 7: hard safe gap = S0 + t_hw * v. 0.9 s: above ISO "
-                                                "15622's 0.8 s minimum; below SUMO's tau = 1 s, so SUMO's Krauss "
-                                                "safe-follow constraint (kept hard) binds first [s]")
-    sumo_follow_check: bool = spec(True, doc="also keep SUMO's Krauss safe-follow condition hard "
-                                             "(the follower can stop even if the leader brakes fully)")
+                                                "15622's 0.8 s minimum; with sumo_safe_speed = false it is the "
+                                                "binding gap in steady following [s]")
+    sumo_follow_check: bool = spec(True, doc="also keep a braking condition hard: the follower can stop "
+                                             "behind its leader even if the leader brakes fully")
+    sumo_safe_speed: bool = spec(False, doc="true: SUMO's Krauss safe speed stays on as a net (speed mode 31) "
+                                           "and the braking condition uses the vType's reaction time tau; "
+                                           "false: speed mode 30 (accel/decel limits and red light stay) and "
+                                           "the braking condition is the exact Euler stopping check with one "
+                                           "step of reaction (the leader's braking is seen over V2V)")
+    gap_margin_m: float = spec(0.15, 0.0, 5.0, "added to S0 inside the NLP (hard gap, braking condition, "
+                                               "spacing): the leader's V2V plan is one step old and its "
+                                               "re-plan may lag it by ~0.1 m, so the measured gap still "
+                                               "keeps S0 + t_hw v [m]")
     stop_margin_m: float = spec(1.1, 0.0, 10.0, "front bumper stays this far behind a red stop line; SUMO brakes for red as if the line were 1.0 m before the lane end [m]")
     end_margin_s: float = spec(1.0, 0.0, 10.0, "arrivals within this time of a green's end count as missed [s]")
     # ---- platoon schedule (extension of eqs. 3-4 over all lights ahead) ------------------------
@@ -43,7 +56,7 @@ class MPCConfig:
                                               "fits a green (measured lag behind the ideal headway) [s]")
     exit_sprint: bool = spec(True, doc="on the leg into the last light (the segment end) the target cruises, "
                                        "then ramps up to v_max so as to cross at v_max (compresses the platoon)")
-    exit_launch_mps: float = spec(15.0, 1.0, 60.0, "group front's speed at the last red instant before the "
+    exit_launch_mps: float = spec(13.0, 1.0, 60.0, "group front's speed at the last red instant before the "
                                                    "last light: it sits on SUMO's stop envelope, then ramps [m/s]")
     exit_accel_mps2: float = spec(2.6, 0.1, 5.0, "ramp of the exit sprint's target speed [m/s^2]")
     exit_go_accel_mps2: float = spec(2.6, 0.1, 50.0, "ramp of the target once the last light's green is open "

@@ -5,8 +5,8 @@ share plans over V2V, so their safety layer is the MPC's own hard gap S0 + t_hw 
 Euler stopping condition (one step of reaction), both hard in the NLP and re-checked on the first
 move; SUMO's Krauss safe speed (tau = 1 s) is a human-driver model and stays on only for the
 baselines (speed mode 30 for mpc: accel/decel limits and the red-light check remain). Every field
-carries its allowed range; see :mod:`cosim.planner.mpc` for the formulation the weights enter and the safe-gap choice (t_hw 0.9 s, no spacing buffer), and
-:mod:`cosim.planner.mpc_reference` for the exit sprint into the last light (``exit_*``).
+carries its allowed range; see :mod:`cosim.planner.mpc` for the formulation the weights enter and the
+safe-gap choice (t_hw 0.9 s, no spacing buffer), and :mod:`cosim.planner.mpc_reference` for the exit sprint into the last light (``exit_*``).
 """
 
 from __future__ import annotations

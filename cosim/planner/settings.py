@@ -6,7 +6,8 @@ Euler stopping condition (one step of reaction), both hard in the NLP and re-che
 move; SUMO's Krauss safe speed (tau = 1 s) is a human-driver model and stays on only for the
 baselines (speed mode 30 for mpc: accel/decel limits and the red-light check remain). Every field
 carries its allowed range; see :mod:`cosim.planner.mpc` for the formulation the weights enter and the
-safe-gap choice (t_hw 0.9 s, no spacing buffer), and :mod:`cosim.planner.mpc_reference` for the exit sprint into the last light (``exit_*``).
+safe-gap choice (t_hw 0.9 s, no spacing buffer), and :mod:`cosim.planner.mpc_reference`
+for the exit sprint into the last light (``exit_*``).
 """
 
 from __future__ import annotations

@@ -40,7 +40,7 @@ def fuel_travel_vs_bound(per_run: pd.DataFrame, out_dir: Path, best_glosa: str |
         ax.axvline(lb, color="k", ls="--", lw=0.8, zorder=2)
         ax.set_ylabel(ylab)
     ax0 = axes[0, 0]
-    ax0.text(lb, 0.02, " lower bound", transform=ax0.get_xaxis_transform(), ha="left", va="bottom", fontsize=6.5)
+    ax0.text(lb, 0.98, " lower bound", transform=ax0.get_xaxis_transform(), ha="left", va="top", fontsize=6.5)
     xmax = float(np.nanmax(per_run.travel_time_s))
     axes[-1, 0].set_xlim(lb - 0.08 * (xmax - lb + 1.0), xmax + 0.08 * (xmax - lb + 1.0))
     axes[-1, 0].set_xlabel("mean travel time over the segment [s/veh]")

@@ -147,3 +147,26 @@ def test_untuned_signal_plans(name, corridor8, tmp_path):
     h = nominal_headway_s(sc)
     slot_exit = v["exit_time_lb_s"].iloc[0] + v["index"] * (h + 0.35) + 1.0
     assert (v["exit_time_s"] <= slot_exit).all(), (v["exit_time_s"] - slot_exit).max()
+
+
+@pytest.mark.slow
+def test_long_green_takes_the_earliest_window_at_every_light(corridor8, tmp_path):
+    # red 15 s / green 30 s: 500 m at 20 m/s takes 25 s < 30 s, so a vehicle can pass two lights in
+    # one green (bound 85 s over 3 lights: crossings ~25, ~60, ~85 s). The planner used to hold the
+    # front to one light per 45 s cycle because the whole group could not fit (105.7 s for all four);
+    # now the front and the followers that fit take each earliest window, the others the next one.
+    sc = corridor8.with_overrides({"corridor.signal_count": 3, "sim.duration_s": 300.0, "platoon.vehicles": 4,
+                                   "signals.red_s": 15.0, "signals.green_s": 30.0})
+    res = run_once(sc, "mpc", tmp_path / "run", keep_sumo_outputs=False)
+    v = res.vehicles
+    assert len(v) == 4 and np.isfinite(v["exit_time_s"]).all()
+    for col in ("stops", "red_light_violations", "collisions", "overrides"):
+        assert (v[col] == 0).all(), (col, v[col].tolist())
+    assert _safe_gap_margin(res, sc) >= -0.05
+    lb = res.summary["lower_bound"]["travel_time_s"]
+    cycle = sc.signals.red_s + sc.signals.green_s
+    tt = v["travel_time_s"]
+    assert tt.iloc[0] <= 1.02 * lb, (tt.iloc[0], lb)                       # measured 86.0 s at 85 s
+    assert (tt <= 1.02 * lb).sum() >= 3, tt.tolist()                       # measured 86.0-86.2 s
+    assert (tt <= 1.02 * lb + cycle).all(), tt.tolist()                    # the tail: next window
+    assert tt.mean() <= 1.08 * lb, (tt.mean(), lb)                         # measured 90.1 s (old 105.7 s)

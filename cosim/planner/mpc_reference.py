@@ -140,7 +140,7 @@ class Planner:
         lead_slot = self.slots[self.index - 1] if self.index > 0 else self.slot
         own = {g.stop_line_m: (g.number, g.lo_s)
                for g in chain_gates(t, x_l, v_l, ahead, self.kin, lead_slot.behind,
-                                    before_s=lead_slot.before_s, strict=lead_slot.rank == 0)}
+                                    before_s=lead_slot.before_s)}
         heads_group = self.slot.rank == 0 and self.slot.group > 0
         plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
         out = []
@@ -191,8 +191,7 @@ class Planner:
         if self.cfg.lookahead:
             kept = self.kept.get(lights[0].stop_line_m)
             gates = chain_gates(t, x, v, lights, self.kin, self.slot.behind, self._aligned(obs, lights),
-                                self._committed(obs, lights), keep=kept, keep_margin_s=dt + 0.1,
-                                strict=self.slot.rank == 0)
+                                self._committed(obs, lights), keep=kept, keep_margin_s=dt + 0.1)
             self.kept = {lights[0].stop_line_m: gates[0].number}
             pts = taut_string(t, x, gates, self.vmax)
             last = (pts[-1][1] - pts[-2][1]) / max(pts[-1][0] - pts[-2][0], _EPS) if len(pts) > 1 else v

@@ -9,7 +9,10 @@ eqs. 3-4 over all lights ahead, each with its own program and offset:
    line exactly at the onset), each follower one crossing headway
    h = t_hw + (L + S0 + buffer) / v_cross later, and every vehicle leaves room for those behind it
    before the window's effective end. A platoon that does not fit is split into balanced groups that
-   use consecutive windows.
+   use consecutive windows. The groups are sized at one light; further down the corridor the front
+   still takes the earliest window it reaches and the vehicles that no longer fit in it head a new
+   group in the next one (a long green lets the front pass two lights in one green while the tail
+   cannot: holding the whole group back for the tail would cost every vehicle a cycle per light).
 2. **Gates** (:func:`chain_gates`). The earliest feasible window of each light is chained light by
    light as in :mod:`cosim.bound` (free flow at a_max up to v_max, then wait for the slot), with the
    window number aligned on the platoon front's, so that a whole group aims at the same green. Each
@@ -187,7 +190,9 @@ def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProg
     at the onset + :func:`onset_delay_s` (+ ``before_s``, its offset in the group, when the chain
     estimates another vehicle without knowing its leader). The gate is ``flex_s`` wide, never past
     the effective end minus the room kept for the ``behind`` vehicles of the group, one crossing
-    headway each at the speed of the approach leg. ``committed``: the vehicle can no
+    headway each at the speed of the approach leg. ``strict``: a window is taken only if that room
+    fits too (the planner does not use it: on corridor8 at red 15 s / green 30 s it kept the front at
+    one light per cycle, mean travel 420.5 s against a 290 s bound). ``committed``: the vehicle can no
     longer stop before the first line, so the current green is used up to its real end. Like
     :func:`cosim.bound.exit_time_lb`, after waiting the vehicle is credited with v_max."""
     gates = []

@@ -166,7 +166,6 @@ def replay_positions(export_dir: Path, binary: str = "sumo", extra: tuple[str, .
     """Run ``replay.sumocfg`` headless through traci and return a DataFrame of every vehicle's
     front-bumper position per step: time_s (label, as steps.parquet), vehicle_id, x_m, y_m [m]."""
     import pandas as pd
-    import traci
 
     from sumo_net.build import sumo_binary
 

@@ -47,12 +47,7 @@ def metrics_from_run(summ: dict, veh) -> dict[str, float]:
     lb = summ.get("lower_bound", {})
     out["lb_travel_time_s"] = _num(lb.get("travel_time_s"))
     out["lb_exit_time_s"] = _num(lb.get("exit_time_s"))
-    if "travel_time_lb_s" in veh:
-        per_lb = veh["travel_time_lb_s"]
-    elif {"exit_time_lb_s", "entry_time_lb_s"} <= set(veh.columns):
-        per_lb = veh["exit_time_lb_s"] - veh["entry_time_lb_s"]
-    else:
-        per_lb = None
+    per_lb = veh["travel_time_lb_s"] if "travel_time_lb_s" in veh else None
     out["mean_travel_time_lb_s"] = float(per_lb.mean()) if per_lb is not None else math.nan
     out["mean_excess_travel_time_s"] = out["mean_travel_time_s"] - out["mean_travel_time_lb_s"]
     out["mean_fuel_trip_g"] = float(veh["fuel_trip_g"].mean()) if "fuel_trip_g" in veh else math.nan

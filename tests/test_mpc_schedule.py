@@ -50,6 +50,18 @@ def test_slots_fit_eight_in_one_green_and_split_sixteen():
     assert slot(8, 16, 15.0, H, 0.25, 1.0).rank == 0
 
 
+def test_groups_are_filled_to_capacity_or_balanced():
+    # capacity 8 (above): 12 vehicles fill the first green (8 + 4), or balance (6 + 6)
+    assert [slot(i, 12, 15.0, H, 0.25, 1.0).group for i in (7, 8)] == [0, 1]
+    assert slot(11, 12, 15.0, H, 0.25, 1.0).rank == 3 and slot(3, 12, 15.0, H, 0.25, 1.0).behind == 4
+    assert [slot(i, 12, 15.0, H, 0.25, 1.0, fill=False).group for i in (5, 6)] == [0, 1]
+    assert slot(0, 12, 15.0, H, 0.25, 1.0, fill=False).behind == 5
+    # sized at the headway plus a 0.2 s lag: 13.75 / 1.92 -> 7 + 1 = 8 still; at 0.3 s: 13.75 / 2.02 -> 7
+    assert slot(7, 12, 15.0, H, 0.25, 1.0, sizing_headway_s=H + 0.2).group == 0
+    s7 = slot(7, 12, 15.0, H, 0.25, 1.0, sizing_headway_s=H + 0.3)
+    assert (s7.group, s7.rank, s7.before_s) == (1, 0, 0.0)
+
+
 def test_front_gates_are_one_light_per_cycle_and_match_the_bound():
     gates = chain_gates(0.0, 0.0, 12.0, LIGHTS, KIN, behind=7, strict=True)
     assert [g.number for g in gates] == list(range(10))        # green k-1 at light k

@@ -77,6 +77,7 @@ class Planner:
         self.vmax, self.vmin, self.amax, self.decel = c.speed_limit_mps, c.min_speed_mps, v.max_accel_mps2, \
             v.max_decel_mps2
         self.kept: dict[float, int] = {}    # window number chosen for the next light last step
+        self._head_window: dict[float, int] = {}   # a group front's first window estimate, by stop line
         self.sprint_accel = min(sc.mpc.exit_accel_mps2, self.amax)
         self.go_accel = min(sc.mpc.exit_go_accel_mps2, self.amax)
         self.programs: dict[float, LightProgram] = {}   # by stop line, rebuilt when the SPaT changes
@@ -98,8 +99,10 @@ class Planner:
         self.v_cross = min(self.vmax, max(5.0, spacing / cycle))
         self.headway_s = crossing_headway_s(self.cfg.time_headway_s, v.length_m, v.min_gap_m,
                                             self.cfg.spacing_buffer_m, self.v_cross)
+        # groups sized at the headway plus the measured follower lag, as chain_gates keeps room
+        sizing = self.headway_s + self.cfg.follow_lag_s
         self.slots = [slot(i, sc.platoon.vehicles, green, self.headway_s, self.cfg.onset_delay_s,
-                           self.cfg.end_margin_s) for i in range(sc.platoon.vehicles)]
+                           self.cfg.end_margin_s, self.cfg.group_fill, sizing) for i in range(sc.platoon.vehicles)]
         self.slot = self.slots[self.index]
         self.kin = Kinematics(self.vmax, self.amax, self.decel, sc.sim.step_s, self.cfg.stop_margin_m,
                               self.cfg.onset_delay_s, self.cfg.end_margin_s, self.cfg.gate_flex_s,
@@ -161,8 +164,15 @@ class Planner:
                 n_l = math.floor((lo_l - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
             h = crossing_headway_s(self.cfg.time_headway_s, veh.length_m, veh.min_gap_m,
                                    self.cfg.spacing_buffer_m, max(v_c, 1.0))
-            # a group front takes the window after its leader's group; others follow the leader
-            out.append((n_l + 1, None) if heads_group else (n_l, lo_l + min(h, self.headway_s)))
+            follow = (n_l, lo_l + min(h, self.headway_s))
+            if heads_group:
+                # a group front takes the window after its leader's group: the leader's window as
+                # first estimated (sticky), or, if the leader has slipped into that window itself,
+                # the leader's window behind it (else the slip would cascade a cycle per group)
+                first = self._head_window.setdefault(p, n_l + 1)
+                out.append(follow if n_l >= first else (n_l + 1, None))
+            else:
+                out.append(follow)
         return out
 
     def _committed(self, obs: Observation, lights: list[LightProgram]) -> bool:

@@ -8,11 +8,15 @@ eqs. 3-4 over all lights ahead, each with its own program and offset:
    ``onset_delay_s`` after the onset (SUMO's red-light check brakes a vehicle that would reach the
    line exactly at the onset), each follower one crossing headway
    h = t_hw + (L + S0 + buffer) / v_cross later, and every vehicle leaves room for those behind it
-   before the window's effective end. A platoon that does not fit is split into balanced groups that
-   use consecutive windows. The groups are sized at one light; further down the corridor the front
-   still takes the earliest window it reaches and the vehicles that no longer fit in it head a new
-   group in the next one (a long green lets the front pass two lights in one green while the tail
-   cannot: holding the whole group back for the tail would cost every vehicle a cycle per light).
+   before the window's effective end. A platoon that does not fit is split into groups that use
+   consecutive windows, each filled to capacity (``mpc.group_fill``; else balanced) and sized at
+   the headway plus the followers' measured lag. A group front aims at the window after its
+   leader's, unless the leader (the previous group's tail) has slipped into that window itself:
+   then it follows the leader there, so one slip costs one vehicle a cycle, not every later group.
+   The groups are sized at one light; further down the corridor the front still takes the earliest
+   window it reaches and the vehicles that no longer fit in it head a new group in the next one (a
+   long green lets the front pass two lights in one green while the tail cannot: holding the whole
+   group back for the tail would cost every vehicle a cycle per light).
 2. **Gates** (:func:`chain_gates`). The earliest feasible window of each light is chained light by
    light as in :mod:`cosim.bound` (free flow at a_max up to v_max, then wait for the slot), with the
    window number aligned on the platoon front's, so that a whole group aims at the same green. Each
@@ -124,19 +128,27 @@ def crossing_headway_s(time_headway_s: float, length_m: float, min_gap_m: float,
     return time_headway_s + (length_m + min_gap_m + buffer_m) / max(speed_mps, 1.0)
 
 
+def group_capacity(green_s: float, headway_s: float, onset_delay_s: float, end_margin_s: float) -> int:
+    """Vehicles that cross one usable green (green - end margin - onset delay) at ``headway_s`` [-]."""
+    usable = green_s - end_margin_s - onset_delay_s
+    return max(1, int(math.floor(max(usable, 0.0) / headway_s + _EPS)) + 1)
+
+
 def slot(index: int, vehicles: int, green_s: float, headway_s: float, onset_delay_s: float,
-         end_margin_s: float) -> Slot:
+         end_margin_s: float, fill: bool = True, sizing_headway_s: float | None = None) -> Slot:
     """Group and offsets of vehicle ``index`` (0 = front) in a platoon of ``vehicles``.
 
     ``before_s`` counts from the group front's crossing; ``onset_delay_s`` is only used to size
-    the groups (a conservative estimate of the front's delay after the onset)."""
-    usable = green_s - end_margin_s - onset_delay_s
-    cap = max(1, int(math.floor(max(usable, 0.0) / headway_s + _EPS)) + 1)
+    the groups (a conservative estimate of the front's delay after the onset). ``fill``: every group
+    but the last is full, so the fewest vehicles wait a cycle (12 vehicles at a capacity of 10:
+    10 + 2); else the groups are balanced (6 + 6). ``sizing_headway_s`` (default ``headway_s``) sizes
+    the groups, e.g. the headway plus the followers' measured lag."""
+    cap = group_capacity(green_s, sizing_headway_s or headway_s, onset_delay_s, end_margin_s)
     groups = -(-vehicles // cap)
-    base, extra = divmod(vehicles, groups)
+    base, extra = (cap, 0) if fill else divmod(vehicles, groups)
     start = 0
     for g in range(groups):
-        size = base + (1 if g < extra else 0)
+        size = min(base + (1 if g < extra else 0), vehicles - start)
         if index < start + size:
             rank = index - start
             return Slot(g, rank, rank * headway_s, (size - 1 - rank) * headway_s, size - 1 - rank)

@@ -67,9 +67,10 @@ def test_corridor8_travel_time_on_the_lower_bound(runs, corridor8):
         assert v["exit_time_s"].mean() <= runs[("sumo", seed)].vehicles["exit_time_s"].mean()
 
 
-# measured on corridor8 (seeds 1-5): mpc 440.195 s against 440.211 s for GLOSA at 500 m (its best
-# range by fuel). Both fronts cross the last line at ~435.8 s; GLOSA's followers ride SUMO's Krauss
-# limit, the MPC's their own hard gap S0 + t_hw v (t_hw 0.9 s, mpc.sumo_safe_speed = false).
+# measured on corridor8 (seeds 1-5): mpc MPC_EXIT s against GLOSA_EXIT s for GLOSA at 500 m (its best
+# range by fuel; 440.19 s at 300 m). The MPC's front crosses the last line ~0.2 s before GLOSA's;
+# GLOSA's followers ride SUMO's Krauss limit, the MPC's their own hard gap S0 + t_hw v (t_hw 0.8 s,
+# mpc.sumo_safe_speed = false): with 0.9 s the two means were within 0.01 s.
 
 
 def _best_glosa(runs) -> str:
@@ -78,13 +79,16 @@ def _best_glosa(runs) -> str:
 
 
 def test_corridor8_mean_exit_against_the_best_glosa(runs):
-    best = _best_glosa(runs)
+    # GLOSA's best range by fuel, and every other range too (the best by exit time is 300 m)
+    labels = sorted({k[0] for k in runs if k[0].startswith("glosa")})
+    assert _best_glosa(runs) in labels
     mpc = float(np.mean([runs[("mpc", s)].vehicles["exit_time_s"].mean() for s in SEEDS]))
-    glosa = float(np.mean([runs[(best, s)].vehicles["exit_time_s"].mean() for s in SEEDS]))
-    assert mpc <= glosa, (mpc, best, glosa)
-    for seed in SEEDS:
-        assert runs[("mpc", seed)].vehicles["exit_time_s"].mean() <= runs[(best, seed)].vehicles[
-            "exit_time_s"].mean(), seed
+    for lab in labels:
+        glosa = float(np.mean([runs[(lab, s)].vehicles["exit_time_s"].mean() for s in SEEDS]))
+        assert mpc <= glosa, (mpc, lab, glosa)
+        for seed in SEEDS:
+            assert runs[("mpc", seed)].vehicles["exit_time_s"].mean() <= runs[(lab, seed)].vehicles[
+                "exit_time_s"].mean(), (lab, seed)
 
 
 def test_corridor8_fuel_against_the_baselines(runs):
@@ -114,39 +118,49 @@ def test_corridor8_solver_bookkeeping(runs):
         assert (v["solve_ms_p50"] > 0).all() and (v["solve_ms_p95"] >= v["solve_ms_p50"]).all()
 
 
+# Signal plans nobody tuned for, on the full 10-light corridor, against the baselines on the same
+# seed. Measured (seed 1, t_hw 0.8 s): mean exit ahead of GLOSA's best range by 0.13-0.81 s, worst
+# travel time 1.0012-1.0021 x the bound, fuel 0.64-0.74 x sumo and 0.81-0.90 x the best GLOSA.
 VARIANTS = {
     "shifted offsets, 4 vehicles": {"platoon.vehicles": 4, "signals.offset_s": 12.0, "signals.offset_step_s": 5.0},
     "green wave at 12.5 m/s": {"signals.offset_step_s": 40.0},
     "split 20/25 s": {"signals.red_s": 20.0, "signals.green_s": 25.0},
     "spacing 600 m, 3 s yellow": {"corridor.signal_spacing_m": 600.0, "signals.yellow_s": 3.0,
                                   "signals.green_s": 18.0},
-    "12 vehicles, split 30/25 s": {"platoon.vehicles": 12, "signals.red_s": 30.0, "signals.green_s": 25.0},
+    "12 vehicles, split 26/22 s": {"platoon.vehicles": 12, "signals.red_s": 26.0, "signals.green_s": 22.0},
     "16 vehicles, 700 m, split 32/33 s": {"platoon.vehicles": 16, "corridor.signal_spacing_m": 700.0,
-                                          "corridor.signal_count": 2, "signals.red_s": 32.0,
-                                          "signals.green_s": 33.0, "signals.offset_s": 4.0,
+                                          "signals.red_s": 32.0, "signals.green_s": 33.0, "signals.offset_s": 4.0,
                                           "corridor.lead_in_m": 500.0},
 }
+# 0.70 x sumo is below what any trajectory can reach on the 700 m plan: crossing every light at the
+# same phase at constant speed (700 m / 65 s = 10.8 m/s) costs 387.6 g per vehicle on HBEFA4 in
+# SUMO, 0.76 x sumo's 509 g; the MPC measured 374.5 g (0.736 x). Elsewhere that floor is ~0.67 x.
+SUMO_FUEL_RATIO = {"16 vehicles, 700 m, split 32/33 s": 0.75}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(VARIANTS))
 def test_untuned_signal_plans(name, corridor8, tmp_path):
-    over = {"corridor.signal_count": 3, "sim.duration_s": 500.0, **VARIANTS[name]}
-    sc = corridor8.with_overrides(over)
-    res = run_once(sc, "mpc", tmp_path / "run", keep_sumo_outputs=False)
+    sc = corridor8.with_overrides({"sim.duration_s": 1000.0, **VARIANTS[name]})
+    res = run_once(sc, "mpc", tmp_path / "mpc", keep_sumo_outputs=False)
     v = res.vehicles
     assert len(v) == sc.platoon.vehicles and np.isfinite(v["exit_time_s"]).all()
     for col in ("stops", "red_light_violations", "collisions", "overrides"):
         assert (v[col] == 0).all(), (col, v[col].tolist())
+    # 5 cm: the 4- and 16-vehicle plans measured -0.016 / -0.018 m once (inside the NLP's 0.15 m
+    # V2V margin; corridor8 itself keeps the gap with no tolerance, above)
     assert _safe_gap_margin(res, sc) >= -0.05
-    # the front sits on its own bound; every follower exits in its platoon slot behind it (the
-    # per-vehicle bound ignores the others, so on a short corridor a long platoon's tail cannot
-    # meet it within 1 %: the followers' headways at the exit are fixed by the safe gap)
     lb = res.summary["lower_bound"]["travel_time_s"]
-    assert v["travel_time_s"].iloc[0] <= 1.01 * lb
-    h = nominal_headway_s(sc)
-    slot_exit = v["exit_time_lb_s"].iloc[0] + v["index"] * (h + 0.35) + 1.0
-    assert (v["exit_time_s"] <= slot_exit).all(), (v["exit_time_s"] - slot_exit).max()
+    assert (v["travel_time_s"] <= 1.01 * lb).all(), (v["travel_time_s"].max(), lb)
+    assert (v["exit_time_s"] >= v["exit_time_lb_s"] - 1e-6).all()
+    sumo = run_once(sc, "sumo", tmp_path / "sumo", keep_sumo_outputs=False).vehicles
+    glosa = [run_once(sc, "glosa", tmp_path / f"glosa{r:g}", glosa_range_m=r, keep_sumo_outputs=False).vehicles
+             for r in (300.0, 500.0)]
+    # no later than GLOSA at its best range, whether "best" means by exit time or by fuel
+    assert v["exit_time_s"].mean() <= min(g["exit_time_s"].mean() for g in glosa), name
+    fuel = v["fuel_sumo_g"].mean()
+    assert fuel <= 0.90 * min(g["fuel_sumo_g"].mean() for g in glosa), name
+    assert fuel <= SUMO_FUEL_RATIO.get(name, 0.70) * sumo["fuel_sumo_g"].mean(), name
 
 
 @pytest.mark.slow

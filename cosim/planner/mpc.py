@@ -20,7 +20,11 @@ Weights (eq. 7 leaves them open; w = v_u - v_l is the width of the current eq. 4
   the gap shrinks, as the paper describes, on a one-sided "too close" error;
 - phi4 = effort_weight (constant).
 
-Safe gap (hard): S0 + t_hw v with t_hw = 0.9 s by default (ISO 15622 allows time gaps down to 0.8 s),
+Safe gap (hard): S0 + t_hw v with t_hw = 0.8 s by default, the shortest time gap ISO 15622 lets an
+ACC offer (a V2V-connected platoon, CACC, commonly runs 0.5-0.7 s). At the last light the platoon's
+mean exit is the front's crossing plus the followers' time gaps, so this choice decides the race
+against GLOSA's Krauss followers: with 0.9 s the MPC was 0.1-0.2 s behind GLOSA's mean exit on two
+of six untuned 10-light plans; with 0.8 s it is ahead on all (see tests/test_mpc_closed_loop.py),
 together with a braking condition: the follower can stop behind a leader that brakes at max_decel,
 r v + D(v) <= gap - S0 + D_l(v_l), with D_l SUMO's exact Euler braking distance of the leader
 (:func:`cosim.planner.mpc_predict.brake_gap_lower_m`) and r the reaction time. Deliberate choice

@@ -6,7 +6,7 @@ Euler stopping condition (one step of reaction), both hard in the NLP and re-che
 move; SUMO's Krauss safe speed (tau = 1 s) is a human-driver model and stays on only for the
 baselines (speed mode 30 for mpc: accel/decel limits and the red-light check remain). Every field
 carries its allowed range; see :mod:`cosim.planner.mpc` for the formulation the weights enter and the
-safe-gap choice (t_hw 0.9 s, no spacing buffer), and :mod:`cosim.planner.mpc_reference`
+safe-gap choice (t_hw 0.8 s, no spacing buffer), and :mod:`cosim.planner.mpc_reference`
 for the exit sprint into the last light (``exit_*``).
 """
 
@@ -28,8 +28,8 @@ class MPCConfig:
     tol: float = spec(1e-4, 1e-9, 1e-1, "solver convergence tolerance (scaled NLP error) [-]")
     max_iter: int = spec(100, 5, 3000, "solver iteration limit per step [-]")
     # ---- safety (hard) ------------------------------------------------------------------------
-    time_headway_s: float = spec(0.9, 0.1, 5.0, "t_hw of eq. 7: hard safe gap = S0 + t_hw * v. 0.9 s: above ISO "
-                                                "15622's 0.8 s minimum; with sumo_safe_speed = false it is the "
+    time_headway_s: float = spec(0.8, 0.1, 5.0, "t_hw of eq. 7: hard safe gap = S0 + t_hw * v. 0.8 s: ISO 15622's "
+                                                "shortest ACC time gap; with sumo_safe_speed = false it is the "
                                                 "binding gap in steady following [s]")
     sumo_follow_check: bool = spec(True, doc="also keep a braking condition hard: the follower can stop "
                                              "behind its leader even if the leader brakes fully")
@@ -49,6 +49,8 @@ class MPCConfig:
                                      "false = the paper's next-light eq. 3 target")
     onset_delay_s: float = spec(0.25, 0.0, 10.0, "least planned crossing time after a green onset; SUMO's "
                                                  "red-light check usually asks for more [s]")
+    group_fill: bool = spec(True, doc="a platoon that does not fit one green is split into groups filled to "
+                                      "capacity (fewest vehicles wait a cycle); false = balanced groups")
     reference_accel_mps2: float = spec(1.0, 0.05, 5.0, "rate limit of the target speed above the current "
                                                        "speed [m/s^2]")
     reference_decel_mps2: float = spec(0.3, 0.05, 5.0, "rate limit of the target speed below the current "

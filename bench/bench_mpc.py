@@ -146,12 +146,21 @@ def run() -> dict:
         figures["jit"] = _jit(20)
         t0 = time.perf_counter()
         rec, res = _record(sc, base / "record")
-        mpc_wall = time.perf_counter() - t0
-        ref = run_once(sc, "sumo", base / "sumo", reuse=False, keep_sumo_outputs=False)
+        record_wall = time.perf_counter() - t0
+        # the plain closed loop (no observation recording), median of 3, beside the sumo run
+        walls, ctrl = [], []
+        for i in range(3):
+            t0 = time.perf_counter()
+            r = run_once(sc, "mpc", base / f"mpc-{i}", reuse=False, keep_sumo_outputs=False)
+            walls.append(time.perf_counter() - t0)
+            ctrl.append(r.summary["controller_s"])
+        refs = [run_once(sc, "sumo", base / f"sumo-{i}", reuse=False, keep_sumo_outputs=False).wall_s
+                for i in range(3)]
+        mpc_wall, sumo_wall = statistics.median(walls), statistics.median(refs)
         figures["closed_loop"] = {
-            "mpc_wall_s": mpc_wall, "mpc_controller_s": res.summary["controller_s"], "steps": res.summary["steps"],
-            "sumo_wall_s": ref.wall_s, "ratio_mpc_over_sumo": mpc_wall / ref.wall_s,
-            "target_wall_s": 10.0}
+            "mpc_wall_s": mpc_wall, "mpc_wall_s_runs": walls, "mpc_controller_s": statistics.median(ctrl),
+            "steps": res.summary["steps"], "sumo_wall_s": sumo_wall, "ratio_mpc_over_sumo": mpc_wall / sumo_wall,
+            "recording_run_wall_s": record_wall, "target_wall_s": 10.0}
         per = {}
         for n in HORIZONS:
             entry = _replay(sc, rec, n, "fatrop", reference_every=max(1, sum(map(len, rec.values())) // REFERENCE_SOLVES))

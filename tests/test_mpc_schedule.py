@@ -8,7 +8,7 @@ import pytest
 
 from cosim.bound import Light, exit_time_lb
 from cosim.planner.mpc_schedule import (Kinematics, LightProgram, chain_gates, crossing_headway_s, leg_speeds,
-                                        onset_delay_s, slot, taut_string)
+                                        onset_delay_s, settle_speed, slot, taut_string)
 
 LIGHTS = [LightProgram(500.0 * k, 0.0, 30.0, 15.0, 45.0) for k in range(1, 11)]
 H = crossing_headway_s(1.0, 5.0, 2.0, 1.0, 500.0 / 45.0)      # 1 + 8 / 11.11 = 1.72 s
@@ -120,3 +120,13 @@ def test_exit_sprint_and_launch_profiles():
     assert lv[k] == pytest.approx(15.0, abs=1e-6) and lv[k + 1] == pytest.approx(16.3)
     x_l = sum(0.5 * v for v in lv[:k + 1])
     assert x_l == pytest.approx(500.0 - 1.1 - (15.0 - 1.125) ** 2 / 9.0, abs=3.0)
+
+
+def test_settle_speed_arrives_on_time():
+    # 15 m/s, 327 m to cover in 40 s: at 1 m/s^2 ramp 7.54 s down to c, then cruise at c
+    c = settle_speed(15.0, 40.0, 327.0, 1.0)
+    assert c == pytest.approx(15.0 - 40.0 + (1600.0 - 1200.0 + 654.0) ** 0.5)        # 7.465 m/s
+    ramp = 15.0 - c
+    assert (15.0 + c) / 2 * ramp + c * (40.0 - ramp) == pytest.approx(327.0)
+    assert settle_speed(15.0, 40.0, 327.0, 0.3) is None       # a 0.3 m/s^2 ramp cannot absorb 273 m
+    assert settle_speed(15.0, 20.0, 327.0, 1.0) is None       # 300 m at 15 m/s: nothing to absorb

@@ -48,7 +48,7 @@ from cosim.observation import Observation
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_problem import brake_distance
 from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, chain_gates, crossing_headway_s,
-                                        launch_speeds, leg_speeds, slot, sprint_speeds,
+                                        launch_speeds, leg_speeds, settle_speed, slot, sprint_speeds,
                                         taut_string)
 from cosim.planner.window import speed_window
 
@@ -200,7 +200,8 @@ class Planner:
         sprint = False
         if self.cfg.lookahead:
             kept = self.kept.get(lights[0].stop_line_m)
-            gates = chain_gates(t, x, v, lights, self.kin, self.slot.behind, self._aligned(obs, lights),
+            aligned = self._aligned(obs, lights)
+            gates = chain_gates(t, x, v, lights, self.kin, self.slot.behind, aligned,
                                 self._committed(obs, lights), keep=kept, keep_margin_s=dt + 0.1)
             self.kept = {lights[0].stop_line_m: gates[0].number}
             pts = taut_string(t, x, gates, self.vmax)
@@ -234,7 +235,21 @@ class Planner:
         # rate-limited from the current speed: the string's bends become gentle ramps that start at
         # the bend (so the crossing times hold) and keep consecutive vehicles' speeds close
         up = max(self.cfg.reference_accel_mps2, self.sprint_accel if self.cfg.exit_sprint else 0.0)
-        v_ref = np.clip(v_ref, v - self.cfg.reference_decel_mps2 * (taus - t), v + up * (taus - t))
+        down = self.cfg.reference_decel_mps2
+        # only a vehicle that heads its window at the next light (no leader in the same green)
+        heads = self.cfg.lookahead and (not aligned or aligned[0] is None or aligned[0][1] is None
+                                        or gates[0].number > aligned[0][0])
+        leg_t, leg_x = (pts[1][0] - t, pts[1][1] - x) if heads and len(pts) > 1 else (0.0, 0.0)
+        if leg_t > _EPS and v * leg_t > leg_x + _EPS and settle_speed(v, leg_t, leg_x, down) is None:
+            # the gentle slow-down can no longer absorb the surplus before the first bend (a gate
+            # that moved a cycle later): a firm one, then a cruise that arrives on time, instead of
+            # a crawl or a stop at a red line
+            firm = max(down, self.cfg.reference_firm_decel_mps2)
+            c = settle_speed(v, leg_t, leg_x, firm)
+            if c is not None:
+                down = firm
+                v_ref = np.where(taus <= pts[1][0] + _EPS, np.minimum(v_ref, c), v_ref)
+        v_ref = np.clip(v_ref, v - down * (taus - t), v + up * (taus - t))
         x_ref = x + np.cumsum(v_ref) * dt
         # eq. 4 along the reference, widened to contain it: the window bounds speeds, while the
         # schedule is about average speeds; a band that excluded the (ramped) reference would fight it

@@ -315,6 +315,20 @@ def leg_speeds(points: Sequence[tuple[float, float]], times_s: Sequence[float], 
     return out
 
 
+def settle_speed(v0_mps: float, T_s: float, D_m: float, decel_mps2: float) -> float | None:
+    """Cruise speed c of a slow-down that ramps from ``v0`` at ``decel_mps2`` and then cruises, so as
+    to cover ``D`` in ``T``: (v0 - c)^2 / (2 d) + c T = D, ramp inside the leg (c >= v0 - d T).
+    None if there is nothing to absorb (v0 T <= D) or no such c >= 0 exists at this rate."""
+    d = decel_mps2
+    if T_s <= _EPS or D_m <= 0.0 or v0_mps * T_s <= D_m + _EPS:
+        return None
+    disc = d * (d * T_s * T_s - 2.0 * v0_mps * T_s + 2.0 * D_m)
+    if disc < 0.0:
+        return None
+    c = v0_mps - d * T_s + math.sqrt(disc)
+    return c if c >= 0.0 else None
+
+
 def sprint_speeds(t0_s: float, x0_m: float, t1_s: float, x1_m: float, times_s, v_exit_mps: float,
                   accel_mps2: float) -> list[float] | None:
     """Speeds of a leg from (t0, x0) to (t1, x1) that cruises, then ramps up at ``accel_mps2`` so as

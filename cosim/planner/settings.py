@@ -38,10 +38,10 @@ class MPCConfig:
                                            "false: speed mode 30 (accel/decel limits and red light stay) and "
                                            "the braking condition is the exact Euler stopping check with one "
                                            "step of reaction (the leader's braking is seen over V2V)")
-    gap_margin_m: float = spec(0.15, 0.0, 5.0, "added to S0 inside the NLP (hard gap, braking condition, "
-                                               "spacing): the leader's V2V plan is one step old and its "
-                                               "re-plan may lag it by ~0.1 m, so the measured gap still "
-                                               "keeps S0 + t_hw v [m]")
+    gap_margin_m: float = spec(0.3, 0.0, 5.0, "added to S0 inside the NLP (hard gap, braking condition, "
+                                              "spacing): the leader's V2V plan is one step old and its "
+                                              "re-plan may deviate from it by ~0.25 m (exit-sprint launch), "
+                                              "so the measured gap still keeps S0 + t_hw v [m]")
     stop_margin_m: float = spec(1.1, 0.0, 10.0, "front bumper stays this far behind a red stop line; SUMO brakes for red as if the line were 1.0 m before the lane end [m]")
     end_margin_s: float = spec(1.0, 0.0, 10.0, "arrivals within this time of a green's end count as missed [s]")
     # ---- platoon schedule (extension of eqs. 3-4 over all lights ahead) ------------------------
@@ -55,6 +55,8 @@ class MPCConfig:
                                                        "speed [m/s^2]")
     reference_decel_mps2: float = spec(0.3, 0.05, 5.0, "rate limit of the target speed below the current "
                                                        "speed: gentle slow-downs keep the platoon tight [m/s^2]")
+    reference_firm_decel_mps2: float = spec(1.0, 0.05, 5.0, "rate limit of the target's slow-down when the "
+                                                            "gentle one would arrive before its gate [m/s^2]")
     follow_lag_s: float = spec(0.2, 0.0, 2.0, "extra crossing headway per follower when checking that a group "
                                               "fits a green (measured lag behind the ideal headway) [s]")
     exit_sprint: bool = spec(True, doc="on the leg into the last light (the segment end) the target cruises, "

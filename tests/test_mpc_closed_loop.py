@@ -136,6 +136,11 @@ VARIANTS = {
 # same phase at constant speed (700 m / 65 s = 10.8 m/s) costs 387.6 g per vehicle on HBEFA4 in
 # SUMO, 0.76 x sumo's 509 g; the MPC measured 374.5 g (0.736 x). Elsewhere that floor is ~0.67 x.
 SUMO_FUEL_RATIO = {"16 vehicles, 700 m, split 32/33 s": 0.75}
+# and the same plan sits on the 0.90 x GLOSA line: measured 375.2 g against 0.90 x 417.2 g = 375.5 g.
+# GLOSA's tail is shielded by 15 Krauss followers (396 g at the tail against 550 g at the front) while
+# the MPC's platoon is flat (411-416 g, below the constant-speed floor); 0.3 % of slack keeps the test
+# from flipping on the solver's last digits (fatrop at tol 1e-4)
+GLOSA_FUEL_RATIO = {"16 vehicles, 700 m, split 32/33 s": 0.903}
 
 
 @pytest.mark.slow
@@ -147,9 +152,8 @@ def test_untuned_signal_plans(name, corridor8, tmp_path):
     assert len(v) == sc.platoon.vehicles and np.isfinite(v["exit_time_s"]).all()
     for col in ("stops", "red_light_violations", "collisions", "overrides"):
         assert (v[col] == 0).all(), (col, v[col].tolist())
-    # 5 cm: the 4- and 16-vehicle plans measured -0.016 / -0.018 m once (inside the NLP's 0.15 m
-    # V2V margin; corridor8 itself keeps the gap with no tolerance, above)
-    assert _safe_gap_margin(res, sc) >= -0.05
+    # S0 + t_hw v, measured +0.001 m (4 vehicles) to +0.18 m; 2 cm for the solver's last digits
+    assert _safe_gap_margin(res, sc) >= -0.02
     lb = res.summary["lower_bound"]["travel_time_s"]
     assert (v["travel_time_s"] <= 1.01 * lb).all(), (v["travel_time_s"].max(), lb)
     assert (v["exit_time_s"] >= v["exit_time_lb_s"] - 1e-6).all()
@@ -159,7 +163,7 @@ def test_untuned_signal_plans(name, corridor8, tmp_path):
     # no later than GLOSA at its best range, whether "best" means by exit time or by fuel
     assert v["exit_time_s"].mean() <= min(g["exit_time_s"].mean() for g in glosa), name
     fuel = v["fuel_sumo_g"].mean()
-    assert fuel <= 0.90 * min(g["fuel_sumo_g"].mean() for g in glosa), name
+    assert fuel <= GLOSA_FUEL_RATIO.get(name, 0.90) * min(g["fuel_sumo_g"].mean() for g in glosa), name
     assert fuel <= SUMO_FUEL_RATIO.get(name, 0.70) * sumo["fuel_sumo_g"].mean(), name
 
 

@@ -35,8 +35,10 @@ hard gap are the safety layer, and SUMO drives them with speed mode 30 (no Kraus
 accel/decel limits and the red-light check stay). SUMO's Krauss rule with tau = 1 s is a
 human-driver model: kept hard (``sumo_safe_speed`` = true, speed mode 31, r = tau) it binds before
 t_hw (gap >= S0 + v + 0.28 m at equal speeds) and costs ~0.2 s of mean exit on corridor8. Inside
-the NLP S0 carries ``mpc.gap_margin_m`` (0.15 m): the leader's V2V plan is one step old, and its
-re-plan may lag it by ~0.1 m, so the measured gap still keeps S0 + t_hw v. No spacing buffer above
+the NLP S0 carries ``mpc.gap_margin_m`` (0.3 m): the leader's V2V plan is one step old, and its
+re-plan may deviate from it, most at an exit-sprint launch, where SUMO's red-light envelope cuts the
+leader's acceleration (measured 0.24 m; with 0.15 m the follower came 9 cm inside S0 + t_hw v on a
+shifted-offset plan), so the measured gap still keeps S0 + t_hw v. No spacing buffer above
 the hard gap (``mpc.spacing_buffer_m`` = 0): the one-sided spacing penalty already keeps followers
 off the constraint, and every 0.5 m of buffer stretches the platoon by ~0.03 s per vehicle at the
 last light.

@@ -67,7 +67,7 @@ def test_corridor8_travel_time_on_the_lower_bound(runs, corridor8):
         assert v["exit_time_s"].mean() <= runs[("sumo", seed)].vehicles["exit_time_s"].mean()
 
 
-# measured on corridor8 (seeds 1-5): mpc 439.88 s against 440.21 s for GLOSA at 500 m (its best
+# measured on corridor8 (seeds 1-5): mpc 439.90 s against 440.21 s for GLOSA at 500 m (its best
 # range by fuel; 440.19 s at 300 m). The MPC's front crosses the last line ~0.2 s before GLOSA's;
 # GLOSA's followers ride SUMO's Krauss limit, the MPC's their own hard gap S0 + t_hw v (t_hw 0.8 s,
 # mpc.sumo_safe_speed = false): with 0.9 s the two means were within 0.01 s.
@@ -119,8 +119,8 @@ def test_corridor8_solver_bookkeeping(runs):
 
 
 # Signal plans nobody tuned for, on the full 10-light corridor, against the baselines on the same
-# seed. Measured (seed 1, t_hw 0.8 s): mean exit ahead of GLOSA's best range by 0.13-0.81 s, worst
-# travel time 1.0012-1.0021 x the bound, fuel 0.64-0.74 x sumo and 0.81-0.90 x the best GLOSA.
+# seed. Measured (seed 1, t_hw 0.8 s): mean exit ahead of GLOSA's best range by 0.12-0.78 s, worst
+# travel time 1.0012-1.0021 x the bound, fuel 0.64-0.74 x sumo and 0.80-0.90 x the best GLOSA.
 VARIANTS = {
     "shifted offsets, 4 vehicles": {"platoon.vehicles": 4, "signals.offset_s": 12.0, "signals.offset_step_s": 5.0},
     "green wave at 12.5 m/s": {"signals.offset_step_s": 40.0},

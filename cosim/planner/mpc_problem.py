@@ -188,8 +188,8 @@ def variable_bounds(lay: Layout, vmin_mps: float, vmax_mps: float, decel_mps2: f
 def solver_options(name: str, sym: Symbolic, tol: float, max_iter: int) -> dict:
     """Options for the chosen NLP plugin (measured in bench/bench_mpc.py)."""
     if name == "fatrop":
-        return {"structure_detection": "auto", "equality": list(sym.equality), "print_time": False, "record_time": False,
-                "error_on_fail": False,
+        return {"structure_detection": "auto", "equality": list(sym.equality), "print_time": False,
+                "record_time": False, "error_on_fail": False,
                 "fatrop": {"print_level": 0, "tol": tol, "max_iter": max_iter, "mu_init": 1e-3,
                            "bound_push": 1e-3, "bound_frac": 1e-3}}
     if name == "ipopt":

@@ -34,3 +34,36 @@ def make_controller(name: str, scenario: Scenario, index: int) -> Controller:
         from cosim.planner.mpc import MPCController
         return MPCController(scenario, index)
     raise ValueError(f"controller {name!r} is driven by SUMO, not by cosim")
+
+
+class PerVehicleFleet:
+    """All commanded vehicles of one run: one controller per vehicle, created on the vehicle's first
+    observation (vehicles enter and leave during a run), called one after another each step.
+
+    The loop talks only to a fleet (``make_steps``), so a family may plan every vehicle of a step in one
+    batched call instead (see ``mpc.backend``); this class is the reference behaviour."""
+
+    def __init__(self, name: str, scenario: Scenario):
+        self.name, self.scenario = name, scenario
+        self.controllers: dict[str, Controller] = {}
+
+    def make_steps(self, observations: dict) -> dict:
+        """Commands for every vehicle of ``observations`` (vehicle id -> Observation), same keys."""
+        out = {}
+        for vid, obs in observations.items():
+            ctl = self.controllers.get(vid)
+            if ctl is None:
+                ctl = self.controllers[vid] = make_controller(self.name, self.scenario, obs.index)
+            out[vid] = ctl.make_step(obs)
+        return out
+
+    def remove(self, vehicle_id: str) -> None:
+        """Forget a vehicle that has left the network."""
+        self.controllers.pop(vehicle_id, None)
+
+
+def make_fleet(name: str, scenario: Scenario):
+    """The fleet object the loop drives for controller family ``name`` (ccc, mpc)."""
+    if name not in ("ccc", "mpc"):
+        raise ValueError(f"controller {name!r} is driven by SUMO, not by cosim")
+    return PerVehicleFleet(name, scenario)

@@ -20,8 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from cosim.energy.settings import EnergyConfig
+from cosim.network_settings import NetworkConfig, resolve_paths
 from cosim.planner.settings import MPCConfig
 from cosim.schema import pair_spec, spec
+from cosim.traffic_settings import DemandConfig, TrafficConfig, insertion_capacity_vph
 
 
 class ScenarioError(ValueError):
@@ -32,6 +34,8 @@ class ScenarioError(ValueError):
 class SimConfig:
     step_s: float = spec(0.5, 0.05, 2.0, "simulation and control step [s]")
     duration_s: float = spec(1200.0, 10.0, 36000.0, "hard stop of a run [s]; it ends earlier once every vehicle has left")
+    end_s: float = spec(0.0, 0.0, 604800.0, "end of a run on a user's network ([network] sumocfg), SUMO time [s]; "
+                                            "0 = the sumocfg's end, or begin + duration_s when it has none")
 
 
 @dataclass(frozen=True)
@@ -55,7 +59,7 @@ class SignalsConfig:
 
 @dataclass(frozen=True)
 class PlatoonConfig:
-    vehicles: int = spec(8, 1, 64, "number of vehicles")
+    vehicles: int = spec(8, 0, 64, "number of vehicles; 0 = no platoon (needs demand.flow_vph > 0)")
     gap_m: tuple[float, float] = pair_spec((10.0, 20.0), 0.5, 500.0, "bumper-to-bumper gap drawn from U(min, max) [m]")
     speed_mps: tuple[float, float] = pair_spec((10.0, 15.0), 0.0, 60.0, "initial speed drawn from U(min, max) [m/s]")
     connected: int = spec(-1, -1, 64, "how many vehicles (from the front) are connected; -1 = all")
@@ -108,6 +112,7 @@ class Scenario:
     name: str = spec("scenario", doc="scenario name")
     description: str = spec("", doc="free text")
     seed: int = spec(1, 0, 2**31 - 1, "one seed drives SUMO and every random generator")
+    network: NetworkConfig = field(default_factory=NetworkConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     corridor: CorridorConfig = field(default_factory=CorridorConfig)
     signals: SignalsConfig = field(default_factory=SignalsConfig)
@@ -117,6 +122,8 @@ class Scenario:
     glosa: GlosaConfig = field(default_factory=GlosaConfig)
     mpc: MPCConfig = field(default_factory=MPCConfig)
     energy: EnergyConfig = field(default_factory=EnergyConfig)
+    demand: DemandConfig = field(default_factory=DemandConfig)
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
     run: RunConfig = field(default_factory=RunConfig)
 
     # ---- derived quantities ---------------------------------------------------------------
@@ -255,7 +262,7 @@ def _build(cls: type, data: Any, prefix: str, source: str) -> Any:
                 if items[0] > items[1]:
                     raise ScenarioError(f"{where} = {list(value)!r} (min > max): allowed {_allowed(f.metadata, float)}")
             else:
-                if len(value) == 0:
+                if len(value) == 0 and f.default != ():
                     raise ScenarioError(f"{where} = [] (empty): allowed a non-empty list")
                 items = tuple(_check_scalar(v, args[0], f.metadata, where) for v in value)
             kwargs[f.name] = items
@@ -281,10 +288,29 @@ def _cross_checks(sc: Scenario, source: str) -> None:
                             f"corridor.speed_limit_mps ({c.speed_limit_mps})")
     if p.connected > p.vehicles:
         raise ScenarioError(f"{source}: platoon.connected = {p.connected}: allowed -1 or 0..{p.vehicles}")
+    _traffic_checks(sc, source)
     for name in sc.run.controllers:
         if name not in CONTROLLER_NAMES:
             raise ScenarioError(f"{source}: run.controllers contains {name!r}: allowed "
                                 f"{', '.join(CONTROLLER_NAMES)}")
+
+
+def _traffic_checks(sc: Scenario, source: str) -> None:
+    """Demand against the platoon, the signal cycle and the lane's insertion capacity (issue 11)."""
+    d, t, v = sc.demand, sc.traffic, sc.vehicle
+    if sc.platoon.vehicles == 0 and d.flow_vph == 0:
+        raise ScenarioError(f"{source}: platoon.vehicles = 0 and demand.flow_vph = 0: no vehicles; allowed "
+                            f"platoon.vehicles >= 1 or demand.flow_vph > 0")
+    if d.flow_vph == 0:
+        return
+    if d.duration_s < sc.cycle_s:
+        raise ScenarioError(f"{source}: demand.duration_s = {d.duration_s}: allowed >= one signal cycle "
+                            f"({sc.cycle_s:g} s)")
+    cap = insertion_capacity_vph(sc.corridor.speed_limit_mps, t.tau_s, v.length_m, v.min_gap_m)
+    if d.flow_vph > cap:
+        raise ScenarioError(f"{source}: demand.flow_vph = {d.flow_vph}: allowed <= {cap:.0f} veh/h, what one "
+                            f"lane can insert at {sc.corridor.speed_limit_mps:g} m/s with traffic.tau_s = "
+                            f"{t.tau_s:g} s (one vehicle per tau + (length + minGap) / v)")
 
 
 CONTROLLER_NAMES = ("sumo", "glosa", "ccc", "mpc")
@@ -309,6 +335,7 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
         data["name"] = path.stem
     for key, value in (overrides or {}).items():
         _set_dotted_into_raw(data, key, value, path)
+    resolve_paths(data, path.resolve().parent)  # [network] paths are relative to the TOML
     return from_dict(data, str(path))
 
 

@@ -19,6 +19,9 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from cosim.config import Scenario
+from cosim.equipment import scenario_connected
+from sumo_net.demand import (CONNECTED_VTYPE, HUMAN_VTYPE, RouteVehicle, arrival_times_s, capacity_warnings,
+                             demand_ids, vehicle_xml, vtypes_xml)
 
 VTYPE_ID = "hev"
 
@@ -40,10 +43,18 @@ class SumoFiles:
 
 @dataclass(frozen=True)
 class InitialState:
-    """The platoon at t = 0: front-bumper x [m] and speed [m/s], front vehicle first."""
+    """The platoon at t = 0: front-bumper x [m] and speed [m/s], front vehicle first.
+
+    ``vehicles`` lists every vehicle written to the route file, platoon then demand, in depart order;
+    ``connected`` is :func:`cosim.equipment.scenario_connected` of them (what the runner uses);
+    ``warnings`` are one-line capacity warnings for the CLI (:func:`sumo_net.demand.capacity_warnings`).
+    """
 
     position_m: tuple[float, ...]
     speed_mps: tuple[float, ...]
+    vehicles: tuple[RouteVehicle, ...] = ()
+    connected: frozenset[str] = frozenset()
+    warnings: tuple[str, ...] = ()
 
 
 def sumo_home() -> Path:
@@ -62,7 +73,7 @@ def initial_state(sc: Scenario) -> InitialState:
     n = sc.platoon.vehicles
     gaps = rng.uniform(*sc.platoon.gap_m, size=max(n - 1, 0))
     speeds = rng.uniform(*sc.platoon.speed_mps, size=n)
-    pos = [0.0]
+    pos = [0.0] if n else []
     for g in gaps:
         pos.append(pos[-1] - g - sc.vehicle.length_m)
     return InitialState(tuple(float(p) for p in pos), tuple(float(v) for v in speeds))
@@ -125,16 +136,19 @@ def run_netconvert(nod: Path, edg: Path, tll: Path, out: Path) -> None:
 
 def write_vtypes(sc: Scenario, path: Path) -> None:
     v = sc.vehicle
+    demand = vtypes_xml(sc) if sc.demand.flow_vph > 0 else ""
     _write(path, f"""<additional>
   <!-- Table II chassis; kinematics shared by every controller. sigma=0: deterministic Krauss. -->
   <vType id="{VTYPE_ID}" length="{v.length_m:.3f}" minGap="{v.min_gap_m:.3f}" accel="{v.max_accel_mps2:.3f}"
          decel="{v.max_decel_mps2:.3f}" emergencyDecel="{v.emergency_decel_mps2:.3f}" sigma="0" tau="{v.tau_s:.3f}"
          maxSpeed="{sc.corridor.speed_limit_mps:.3f}" speedFactor="1" speedDev="0" mass="{v.mass_kg:.1f}"/>
-</additional>
+{demand}</additional>
 """)
 
 
 def write_routes(sc: Scenario, path: Path) -> InitialState:
+    """The platoon (as in the paper, placed with ``insertionChecks="none"``) then the demand vehicles
+    (:mod:`sumo_net.demand`, SUMO's insertion), with the connected ones decided here."""
     init = initial_state(sc)
     lead_in = sc.corridor.lead_in_m
     route = " ".join(f"E{i}" for i in range(sc.corridor.signal_count + 1))
@@ -143,9 +157,17 @@ def write_routes(sc: Scenario, path: Path) -> InitialState:
         lines.append(f'  <vehicle id="v{i}" type="{VTYPE_ID}" route="corridor" depart="0.00" '
                      f'departPos="{x + lead_in:.3f}" departSpeed="{v:.3f}" departLane="0" '
                      f'insertionChecks="none"/>')
+    platoon = [RouteVehicle(f"v{i}", VTYPE_ID, 0.0) for i in range(len(init.position_m))]
+    departs = arrival_times_s(sc)
+    candidates = platoon + [RouteVehicle(vid, HUMAN_VTYPE, t) for vid, t in zip(demand_ids(len(departs)), departs)]
+    connected = scenario_connected(sc, [(v.vehicle_id, v.vtype) for v in candidates],
+                                   [v.vehicle_id for v in platoon])
+    demand = [RouteVehicle(v.vehicle_id, CONNECTED_VTYPE if v.vehicle_id in connected else HUMAN_VTYPE, v.depart_s)
+              for v in candidates[len(platoon):]]
+    lines += [vehicle_xml(v) for v in demand]
     lines.append('</routes>\n')
     _write(path, "\n".join(lines))
-    return init
+    return InitialState(init.position_m, init.speed_mps, tuple(platoon + demand), connected, capacity_warnings(sc))
 
 
 def write_sumocfg(sc: Scenario, files: SumoFiles, fcd: str | None = "../fcd.xml",

@@ -15,7 +15,7 @@ from pathlib import Path
 from cosim.config import load_scenario
 from cosim.loop import run_loop
 from cosim.plant import SumoPlant
-from cosim.planner.registry import controller_spec, make_controller
+from cosim.planner.registry import controller_spec, make_fleet
 from sumo_net.build import build
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,10 +33,10 @@ def _bare(files, sc, steps: int, out: Path) -> float:
 def _loop(files, sc, name: str, out: Path) -> tuple[float, float, int]:
     spec = controller_spec(name, sc)
     ids = [f"v{i}" for i in range(sc.platoon.vehicles)]
-    ctrls = {v: make_controller(name, sc, i) for i, v in enumerate(ids)} if spec.commands_speed else {}
+    fleet = make_fleet(name, sc) if spec.commands_speed else None
     with SumoPlant(files, sc.sim.step_s, out, spec.sumo_options, write_outputs=False) as plant:
         t0 = time.perf_counter()
-        res = run_loop(plant, sc, spec, ctrls, {v: i for i, v in enumerate(ids)}, set(ids))
+        res = run_loop(plant, sc, spec, fleet, {v: i for i, v in enumerate(ids)}, set(ids))
         return time.perf_counter() - t0, res.controller_s, res.steps
 
 

@@ -1,8 +1,15 @@
 """The co-simulation loop, as Fig. 1 of the paper: observe -> plan (higher level) -> apply -> step -> log.
 
-Controllers see only :class:`~cosim.observation.Observation` objects; the plant is driven through
-:class:`~cosim.plant.SumoPlant`. Every row of the log is the state at a label time t plus the command
-applied during the step from t to t + dt.
+One code path for every network: each commanded vehicle's observation is built from its own route
+(lights ahead from ``getNextTLS``, the leader from ``getLeader``, the lane's speed limit), in the route
+frame of :mod:`cosim.v2x`. The generated corridor is one scenario among others.
+
+Controllers see only :class:`~cosim.observation.Observation` objects, through a *fleet* (one per
+controller family, :func:`cosim.planner.registry.make_fleet`) that plans every commanded vehicle of a
+step in one call. Every row of the log is the state at a label time t plus the command applied during
+the step from t to t + dt. Stop-line crossings are detected from the route (a light that was ahead
+and no longer is) and logged with the state of the vehicle's own link at the label of the crossing,
+so red-light violations are checked on any network and any signal logic.
 """
 
 from __future__ import annotations
@@ -14,15 +21,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cosim.config import Scenario
-from cosim.observation import Command, ControllerSpec, LightSpat
+from cosim.interrupts import check as check_interrupt
+from cosim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView
 from cosim.plant import OVERRIDE_TOL_MPS, SumoPlant
-from cosim.v2x import Corridor, green_windows, leader_view, make_observation, power_demand_w, signal_view
+from cosim.v2x import (WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w,
+                       route_lights)
 
 LOG_COLUMNS = ("time_s", "vehicle_id", "index", "x_m", "speed_mps", "accel_mps2", "command_mps", "gap_m",
                "leader_id", "tls_id", "signal_state", "signal_distance_m", "fuel_sumo_mg",
                "target_speed_mps", "window_lo_mps", "window_hi_mps", "solve_ms", "solve_status",
-               "solve_iterations", "fallback", "overridden")
-
+               "solve_iterations", "fallback", "overridden", "route_m", "connected")
+CROSSING_COLUMNS = ("time_s", "vehicle_id", "tls_id", "link_index", "state", "connected")
 
 _NO_CMD = (math.nan, math.nan, math.nan, math.nan, math.nan, "", 0, "")
 
@@ -30,10 +39,12 @@ _NO_CMD = (math.nan, math.nan, math.nan, math.nan, math.nan, "", 0, "")
 @dataclass
 class LoopResult:
     rows: list[tuple] = field(default_factory=list)      # one tuple per vehicle and step, LOG_COLUMNS order
-    corridor: Corridor | None = None
+    corridor: Corridor | None = None                      # every light's program (stop line by lane end x)
     collisions: list[tuple[float, str, str]] = field(default_factory=list)
+    crossings: list[tuple] = field(default_factory=list)  # CROSSING_COLUMNS order
+    teleports: list[tuple[float, str]] = field(default_factory=list)
     steps: int = 0
-    controller_s: float = 0.0       # wall time inside make_step [s]
+    controller_s: float = 0.0       # wall time inside the fleet's make_steps [s]
 
 
 def _command_fields(cmd: Command) -> tuple:
@@ -46,101 +57,254 @@ def _command_fields(cmd: Command) -> tuple:
             s.solve_ms if s else nan, s.status if s else "", s.iterations if s else 0, s.fallback if s else "")
 
 
-def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, controllers: dict, order: dict[str, int],
-             connected: set[str]) -> LoopResult:
-    """Drive ``plant`` until every vehicle has left or ``sim.duration_s``; return the step log."""
-    dt = sc.sim.step_s
-    res = LoopResult()
-    rows = res.rows
-    plant.step()                                   # inserts the platoon: its state at label t = 0
-    corridor = Corridor.from_programs(plant.signal_programs(), sc.segment_end_m)
-    res.corridor = corridor
-    length = sc.vehicle.length_m
-    prev_speed: dict[str, float] = {}
-    last_cmd: dict[str, float] = {}
-    plans: dict[str, tuple[float, tuple, tuple]] = {}
-    taken: set[str] = set()
-    programs, n_lights = corridor.programs, len(corridor.programs)
-    spat_cache: list = [None] * n_lights
+@dataclass
+class _Seen:
+    """What the loop read of one vehicle at one label."""
 
-    def spat_now(t_s: float) -> tuple[LightSpat, ...]:
-        """Every light's SPaT at t; a static program's window list stays valid until its first window
-        has ended, so each light is recomputed about once per cycle."""
-        for k, p in enumerate(programs):
-            cur = spat_cache[k]
-            if cur is None or not cur.green_windows or cur.green_windows[0].end_s <= t_s:
-                spat_cache[k] = LightSpat(p.tls_id, p.stop_line_m, green_windows(p, t_s))
-        return tuple(spat_cache)
+    x_m: float
+    speed_mps: float
+    fuel_mgps: float
+    accel_mps2: float
+    position_m: float        # route frame
+    next_tls: tuple
+    leader: tuple | None     # (leader_id, gap_m)
+    speed_limit_mps: float
+    length_m: float
+    overridden: bool         # SUMO's speed differs from the command sent at the previous label
 
-    nan = math.nan
-    clock = time.perf_counter
-    drive = spec.commands_speed
-    while plant.expected_vehicles() > 0 and plant.time_s <= sc.sim.duration_s + 1e-9:
-        t = plant.time_s
-        ids = sorted(plant.vehicle_ids(), key=order.__getitem__)
-        if not ids:
-            plant.step()
-            continue
+
+class SpatBoard:
+    """Green windows of every signal link, from SUMO's programs, shared by all vehicles of a step.
+
+    A link's windows are re-read when its light changes phase (or its switch time moves, as in an
+    actuated green) or when the first window has ended."""
+
+    def __init__(self, plant: SumoPlant):
+        self.plant = plant
+        self._cache: dict[tuple[str, int], tuple] = {}
+        self._keys: dict[str, tuple] = {}
+        self._t = math.nan
+
+    def new_step(self, t_s: float) -> None:
+        self._t, self._keys = t_s, {}
+
+    def windows(self, tls_id: str, link: int) -> tuple[GreenWindow, ...]:
+        key = self._keys.get(tls_id)
+        if key is None:
+            key = self._keys[tls_id] = self.plant.phase_key(tls_id)
+        cur = self._cache.get((tls_id, link))
+        t = self._t
+        if cur is None or cur[0] != key or not cur[1] or cur[1][0].end_s <= t:
+            prog = self.plant.link_program(tls_id, link)
+            horizon = WINDOW_HORIZON_S + 2.0 * prog.cycle_s
+            wins = tuple(GreenWindow(a, b) for a, b in prog.green_windows(t, horizon) if b > t)
+            cur = self._cache[(tls_id, link)] = (key, wins)
+        return cur[1]
+
+
+class CoSimLoop:
+    """One run's loop state. ``observe`` -> fleet ``make_steps`` -> ``apply`` -> ``advance``.
+
+    ``connected`` are the vehicles cosim commands (when the family commands speeds) and whose plans
+    are shared over V2V; ``order`` numbers vehicles for the log (route-file order), others get -1."""
+
+    def __init__(self, plant: SumoPlant, sc: Scenario, spec: ControllerSpec, fleet, connected: set[str],
+                 order: dict[str, int] | None = None):
+        self.plant, self.sc, self.spec, self.fleet = plant, sc, spec, fleet
+        self.connected, self.order = set(connected), dict(order or {})
+        self.dt = sc.sim.step_s
+        self.res = LoopResult()
+        self.spat = SpatBoard(plant)
+        self._frames: dict[str, RouteFrame] = {}
+        self._prev_speed: dict[str, float] = {}
+        self._prev_tls: dict[str, frozenset] = {}
+        self._last_cmd: dict[str, float] = {}
+        self._plans: dict[str, tuple] = {}
+        self._new_plans: dict[str, tuple] = {}
+        self._taken: set[str] = set()
+        self._seen: dict[str, _Seen] = {}
+        self._ids: list[str] = []
+        self._fields: dict[str, tuple] = {}
+        self.t_s = math.nan
+
+    # ---- Fig. 1 -------------------------------------------------------------------------------
+    def start(self) -> None:
+        """First SUMO step: inserts the vehicles that depart at t = 0 (their state at label 0)."""
+        self.plant.step()
+        self.res.corridor = Corridor.from_programs(self.plant.signal_programs(), self.sc.segment_end_m)
+
+    @property
+    def finished(self) -> bool:
+        return self.plant.expected_vehicles() <= 0 or self.plant.time_s > self.sc.sim.duration_s + 1e-9
+
+    def observe(self) -> dict[str, Observation]:
+        """Read every vehicle; return the observations of the commanded ones (vehicle id -> obs)."""
+        plant, t = self.plant, self.plant.time_s
+        self.t_s = t
+        self.spat.new_step(t)
+        order = self.order
+        ids = sorted(plant.vehicle_ids(), key=lambda v: (order.get(v, len(order)), v))
+        self._ids = ids
         xs, vs, fuels = plant.read(ids)
-        sig_cache: dict[str, tuple[str, float]] = {}
-        spat = None
-        new_plans = {}
-        accel_now: dict[str, float] = {}
+        seen = self._seen = {}
         for j, vid in enumerate(ids):
-            x, v = xs[j], vs[j]
-            a = (v - prev_speed[vid]) / dt if vid in prev_speed else 0.0
-            prev_speed[vid] = v
-            accel_now[vid] = a
-            k_next = corridor.next_index(x)
-            prog = programs[k_next] if k_next < n_lights else None
-            if prog is not None:
-                sig = sig_cache.get(prog.tls_id)
-                if sig is None:
-                    sig = sig_cache[prog.tls_id] = plant.signal_state(prog.tls_id)
-                tls, state, dist = prog.tls_id, sig[0], prog.stop_line_m - x
+            odo, tls, lead, vlim, length, _vt = plant.route_read(vid)
+            frame = self._frames.get(vid)
+            if frame is None:
+                frame = self._frames[vid] = RouteFrame(xs[j] - odo)
+            v = vs[j]
+            prev = self._prev_speed.get(vid)
+            a = (v - prev) / self.dt if prev is not None else 0.0
+            self._prev_speed[vid] = v
+            last = self._last_cmd.get(vid)
+            seen[vid] = _Seen(xs[j], v, fuels[j], a, odo + frame.offset_m, tls, lead, vlim, length,
+                              last is not None and abs(v - last) > OVERRIDE_TOL_MPS)
+            self._check_crossings(vid, tls, t)
+        obs = {}
+        if self.spec.commands_speed:
+            chain: dict[str, int] = {}
+            for vid in ids:
+                if vid in self.connected:
+                    obs[vid] = self._observation(vid, t, chain)
+        return obs
+
+    def apply(self, commands: dict[str, Command]) -> None:
+        """Send each command to SUMO (None hands the vehicle back to SUMO for this step)."""
+        plant = self.plant
+        self._fields = {}
+        for vid, cmd in commands.items():
+            if vid not in self._taken:
+                plant.take_control(vid, self.spec.speed_mode)
+                self._taken.add(vid)
+            if cmd.speed_mps is None:
+                plant.release(vid)
+                self._last_cmd.pop(vid, None)
+            else:
+                plant.set_speed(vid, cmd.speed_mps)
+            if cmd.plan_position_m:
+                self._new_plans[vid] = (self.t_s, cmd.plan_position_m, cmd.plan_speed_mps)
+            self._fields[vid] = _command_fields(cmd)
+
+    def advance(self) -> None:
+        """Log the label's rows, step SUMO, and forget vehicles that left."""
+        self._log()
+        for vid, f in self._fields.items():
+            if not math.isnan(f[0]):
+                self._last_cmd[vid] = f[0]
+        self._plans, self._new_plans = self._new_plans, {}
+        self.plant.step()
+        self.res.steps += 1
+        t = self.plant.time_s
+        for vid in self.plant.teleported_ids():
+            self.res.teleports.append((t, vid))
+        for vid in self.plant.arrived_ids():
+            self._forget(vid)
+
+    def result(self) -> LoopResult:
+        self.res.collisions = list(self.plant.collisions)
+        return self.res
+
+    # ---- parts --------------------------------------------------------------------------------
+    def _observation(self, vid: str, t: float, chain: dict[str, int]) -> Observation:
+        s, sc = self._seen[vid], self.sc
+        frame = self._frames[vid]
+        lights = route_lights(frame, s.position_m, s.next_tls, self.spat.windows)
+        signal = None
+        if lights:
+            tls_id, _link, dist, state = s.next_tls[0]
+            switch = self.plant.phase_key(tls_id)[1] - t
+            signal = SignalView(tls_id, lights[0].stop_line_m, max(dist, 0.0), _simple(state), switch,
+                                lights[0].green_windows)
+        leader = None
+        if s.leader is not None:
+            lid, gap = s.leader
+            ls_ = self._seen.get(lid)
+            if ls_ is not None:
+                conn = lid in self.connected
+                leader = leader_view_route(lid, gap, ls_.speed_mps, ls_.accel_mps2, conn, self._plans.get(lid),
+                                           ls_.position_m, s.position_m, s.length_m)
+        index = self._chain_index(vid, chain)
+        veh = sc.vehicle
+        end = frame.last_light_m if math.isfinite(frame.last_light_m) else s.position_m + 1e9
+        return Observation(t, self.dt, vid, index, s.position_m, s.speed_mps, s.accel_mps2, s.length_m,
+                           s.speed_limit_mps, sc.corridor.min_speed_mps, veh.max_accel_mps2, veh.max_decel_mps2,
+                           end, signal, leader, lights)
+
+    def _chain_index(self, vid: str, chain: dict[str, int]) -> int:
+        """Position in the chain of consecutive connected vehicles: 0 when the leader is human or none."""
+        if vid in chain:
+            return chain[vid]
+        path, cur = [], vid
+        while True:
+            lead = self._seen[cur].leader
+            lid = lead[0] if lead is not None else None
+            if lid is None or lid not in self.connected or lid not in self._seen or lid in path or lid == vid:
+                base = 0
+                break
+            if lid in chain:
+                base = chain[lid] + 1
+                break
+            path.append(cur)
+            cur = lid
+        chain[cur] = base
+        for p in reversed(path):
+            chain[p] = chain[self._seen[p].leader[0]] + 1
+        return chain[vid]
+
+    def _check_crossings(self, vid: str, next_tls: tuple, t: float) -> None:
+        """A light that was ahead at the previous label and is not now was crossed during the move into
+        this label: log it with the state of the vehicle's own link at this label."""
+        now = frozenset((e[0], e[1]) for e in next_tls)
+        prev = self._prev_tls.get(vid)
+        self._prev_tls[vid] = now
+        if prev is None:
+            return
+        for tls_id, link in prev - now:
+            state = self.plant.link_state(tls_id, link)
+            self.res.crossings.append((t, vid, tls_id, link, state, vid in self.connected))
+
+    def _log(self) -> None:
+        rows, t, nan, dt = self.res.rows, self.t_s, math.nan, self.dt
+        for vid in self._ids:
+            s = self._seen[vid]
+            f = self._fields.get(vid, _NO_CMD)
+            lid, gap = s.leader if s.leader is not None else ("", nan)
+            if s.next_tls:
+                tls, _link, dist, state = s.next_tls[0]
+                state = _simple(state)
             else:
                 tls, state, dist = "", "", nan
-            if j > 0:
-                lid = ids[j - 1]
-                gap = xs[j - 1] - length - x
-            else:
-                lid, gap = "", nan
-            overridden = vid in last_cmd and abs(v - last_cmd[vid]) > OVERRIDE_TOL_MPS
-            fields = _NO_CMD
-            if drive and vid in connected:
-                if vid not in taken:
-                    plant.take_control(vid, spec.speed_mode)
-                    taken.add(vid)
-                sview = None
-                if prog is not None:
-                    if spat is None:
-                        spat = spat_now(t)
-                    sview = signal_view(prog, x, sig[0], sig[1], spat[k_next].green_windows)
-                lview = None
-                if j > 0:
-                    lview = leader_view(lid, gap, vs[j - 1], accel_now[lid], lid in connected, plans.get(lid))
-                obs = make_observation(t_s=t, step_s=dt, vid=vid, index=order[vid], x_m=x, v_mps=v,
-                                       a_mps2=a, sc=sc, signal=sview, leader=lview,
-                                       lights_ahead=spat[k_next:] if prog is not None else ())
-                t0 = clock()
-                cmd = controllers[vid].make_step(obs)
-                res.controller_s += clock() - t0
-                if cmd.speed_mps is None:
-                    plant.release(vid)
-                    last_cmd.pop(vid, None)
-                else:
-                    plant.set_speed(vid, cmd.speed_mps)
-                    last_cmd[vid] = cmd.speed_mps
-                if cmd.plan_position_m:
-                    new_plans[vid] = (t, cmd.plan_position_m, cmd.plan_speed_mps)
-                fields = _command_fields(cmd)
-            rows.append((t, vid, order[vid], x, v, a, fields[0], gap, lid, tls, state, dist, fuels[j] * dt,
-                         *fields[1:], overridden))
-        plans = new_plans
-        plant.step()
-        res.steps += 1
-    res.collisions = list(plant.collisions)
-    return res
+            rows.append((t, vid, self.order.get(vid, -1), s.x_m, s.speed_mps, s.accel_mps2, f[0], gap, lid, tls,
+                         state, dist, s.fuel_mgps * dt, *f[1:], s.overridden, s.position_m, vid in self.connected))
+
+    def _forget(self, vid: str) -> None:
+        for d in (self._frames, self._prev_speed, self._prev_tls, self._last_cmd, self._plans):
+            d.pop(vid, None)
+        self._taken.discard(vid)
+        if hasattr(self.fleet, "remove"):
+            self.fleet.remove(vid)
+
+
+def _simple(ch: str) -> str:
+    c = ch[:1]
+    return "g" if c in ("G", "g") else ("y" if c in ("y", "Y") else "r")
+
+
+def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, fleet, order: dict[str, int] | None,
+             connected: set[str]) -> LoopResult:
+    """Drive ``plant`` until every vehicle has left or ``sim.duration_s``; return the step log."""
+    loop = CoSimLoop(plant, sc, spec, fleet, connected, order)
+    loop.start()
+    clock = time.perf_counter
+    while not loop.finished:
+        check_interrupt()                                               # Ctrl-C (cosim.interrupts)
+        observations = loop.observe()                                   # V2I + V2V, per route
+        t0 = clock()
+        commands = fleet.make_steps(observations) if observations else {}   # higher level
+        loop.res.controller_s += clock() - t0
+        loop.apply(commands)
+        loop.advance()                                                  # log, SUMO step
+    return loop.result()
 
 
 def add_power_demand(df, sc: Scenario) -> None:

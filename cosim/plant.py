@@ -28,6 +28,9 @@ SPEED_MODE_SAFETY_NET = 31
 # enforces its own hard safe gap; accel/decel limits and the red-light check stay.
 SPEED_MODE_OWN_GAP = 30
 OVERRIDE_TOL_MPS = 0.01
+# How far ahead a vehicle looks for its leader along its own lanes [m]; beyond it the road is free. Long
+# enough that a platoon split into groups one cycle apart keeps its V2V chain.
+LEADER_RANGE_M = 3000.0
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,8 @@ class SumoPlant:
         self.extra_options, self.write_outputs = extra_options, write_outputs
         self.collisions: list[tuple[float, str, str]] = []
         self._open = False
+        self._logics: dict = {}
+        self._vtype_cache: dict[str, tuple[float, float]] = {}
 
     # ---- session -----------------------------------------------------------------------------
     def __enter__(self) -> "SumoPlant":
@@ -138,6 +143,40 @@ class SumoPlant:
             progs[tid] = SignalProgram(tid, float(shape[-1][0]), durs, states, float(start0))
         return progs
 
+    def link_program(self, tls_id: str, link_index: int) -> SignalProgram:
+        """The program of one signal link (a vehicle's own movement at the light), anchored on the phase
+        running now: its states per phase and the absolute start of phase 0 [s].
+
+        The running phase ends at ``getNextSwitch``: exact for a static program; for an actuated one it
+        is the earliest end (J2735 ``minEndTime``), so the coming windows are a forecast that is
+        re-anchored whenever the phase or its switch time changes. ``stop_line_m`` is not known here
+        (it depends on the vehicle's route) and is NaN."""
+        logic = self._logic(tls_id)
+        durs = tuple(float(p.duration) for p in logic.phases)
+        states = tuple(_simple_state(p.state[link_index]) for p in logic.phases)
+        phase = ls.trafficlight.getPhase(tls_id)
+        end = ls.trafficlight.getNextSwitch(tls_id)
+        return SignalProgram(tls_id, math.nan, durs, states, float(end - sum(durs[: phase + 1])))
+
+    def _logic(self, tls_id: str):
+        program = ls.trafficlight.getProgram(tls_id)
+        key = (tls_id, program)
+        logic = self._logics.get(key)
+        if logic is None:
+            logic = next((lg for lg in ls.trafficlight.getAllProgramLogics(tls_id) if lg.programID == program),
+                         ls.trafficlight.getAllProgramLogics(tls_id)[0])
+            self._logics[key] = logic
+        return logic
+
+    def phase_key(self, tls_id: str) -> tuple[int, float]:
+        """(running phase index, its switch time [s]): changes exactly when a link program must be
+        re-anchored."""
+        return ls.trafficlight.getPhase(tls_id), ls.trafficlight.getNextSwitch(tls_id)
+
+    def link_state(self, tls_id: str, link_index: int) -> str:
+        """Simple state ('r', 'y', 'g') of one link now."""
+        return _simple_state(ls.trafficlight.getRedYellowGreenState(tls_id)[link_index])
+
     def signal_state(self, tls_id: str) -> tuple[str, float]:
         """Current simple state ('r', 'y', 'g') and time to the next switch [s]."""
         st = _simple_state(ls.trafficlight.getRedYellowGreenState(tls_id))
@@ -151,6 +190,35 @@ class SumoPlant:
         """Front-bumper x [m], speed [m/s] and fuel rate [mg/s] of ``ids``."""
         gp, gs, gf = ls.vehicle.getPosition, ls.vehicle.getSpeed, ls.vehicle.getFuelConsumption
         return [gp(v)[0] for v in ids], [gs(v) for v in ids], [gf(v) for v in ids]
+
+    def route_read(self, vid: str) -> tuple[float, tuple, tuple | None, float, float, str]:
+        """What one vehicle's own route tells: odometer [m] (distance driven since insertion), the
+        lights ahead on its route ``((tls_id, link_index, distance_m, state), ...)`` nearest first, the
+        leader on its lane ``(leader_id, gap_m)`` within ``LEADER_RANGE_M`` or None (the gap is
+        bumper to bumper: SUMO's value excludes the follower's minGap, added back here), the speed
+        limit of its lane [m/s], its length [m] and its vType id."""
+        vt = ls.vehicle.getTypeID(vid)
+        lengths = self._vtype_cache.get(vt)
+        if lengths is None:
+            lengths = self._vtype_cache[vt] = (ls.vehicletype.getLength(vt), ls.vehicletype.getMinGap(vt))
+        lead = ls.vehicle.getLeader(vid, LEADER_RANGE_M)
+        if lead is not None and (not lead[0]):
+            lead = None
+        elif lead is not None:
+            lead = (lead[0], lead[1] + lengths[1])
+        return (ls.vehicle.getDistance(vid), tuple(ls.vehicle.getNextTLS(vid)), lead,
+                ls.lane.getMaxSpeed(ls.vehicle.getLaneID(vid)), lengths[0], vt)
+
+    def vehicle_type(self, vid: str) -> str:
+        return ls.vehicle.getTypeID(vid)
+
+    def arrived_ids(self) -> tuple[str, ...]:
+        """Vehicles that left the network in the last step (arrived or removed)."""
+        return tuple(ls.simulation.getArrivedIDList())
+
+    def teleported_ids(self) -> tuple[str, ...]:
+        """Vehicles that started a teleport in the last step (SUMO's jam resolution)."""
+        return tuple(ls.simulation.getStartingTeleportIDList())
 
     def take_control(self, vid: str, speed_mode: int = SPEED_MODE_SAFETY_NET) -> None:
         ls.vehicle.setSpeedMode(vid, speed_mode)

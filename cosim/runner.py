@@ -19,10 +19,10 @@ from pathlib import Path
 import pandas as pd
 
 from cosim.config import Scenario
-from cosim.loop import LOG_COLUMNS, add_power_demand, run_loop
+from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, add_power_demand, run_loop
 from cosim.metrics import summary, vehicle_metrics
 from cosim.plant import SumoPlant
-from cosim.planner.registry import controller_spec, make_controller
+from cosim.planner.registry import controller_spec, make_fleet
 from sumo_net.build import build
 
 MANIFEST = "manifest.json"
@@ -112,15 +112,15 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
         order = {vid: i for i, vid in enumerate(ids)}
         n_conn = sc.platoon.vehicles if sc.platoon.connected < 0 else sc.platoon.connected
         connected = set(ids[:n_conn])
-        controllers = {vid: make_controller(controller, sc, i) for i, vid in enumerate(ids)
-                       if spec.commands_speed and vid in connected}
+        fleet = make_fleet(controller, sc) if spec.commands_speed else None
         t_loop = time.perf_counter()
         with SumoPlant(files, sc.sim.step_s, tmp, spec.sumo_options, write_outputs=keep_sumo_outputs) as plant:
-            res = run_loop(plant, sc, spec, controllers, order, connected)
+            res = run_loop(plant, sc, spec, fleet, order, connected)
         loop_s = time.perf_counter() - t_loop
         df = pd.DataFrame(res.rows, columns=list(LOG_COLUMNS))
         add_power_demand(df, sc)
         df.to_parquet(tmp / "steps.parquet", index=False)
+        pd.DataFrame(res.crossings, columns=list(CROSSING_COLUMNS)).to_csv(tmp / "crossings.csv", index=False)
         veh = vehicle_metrics(df, sc, res.corridor, controller, res.collisions,
                               dict(zip(ids, init.position_m)), dict(zip(ids, init.speed_mps)))
         veh.to_csv(tmp / "vehicles.csv", index=False)

@@ -2,6 +2,14 @@
 
 Pure functions of arrays and :class:`~cosim.plant.SignalProgram` objects read back from SUMO; no
 simulator import, so they are tested with hand-made data.
+
+Route frame. Every vehicle sees the road along its own route: a position is the distance driven
+(SUMO's odometer) plus a per-vehicle offset chosen so that the first observation equals the vehicle's
+geometric x (on a straight corridor along +x the frame *is* x; elsewhere the origin is arbitrary and
+only differences matter). A stop line's position is fixed when the light first appears on the
+vehicle's route (position + distance from ``getNextTLS``), so it is the same number every step. The
+leader's V2V plan is shifted into the follower's frame through the measured gap
+(:func:`leader_view_route`).
 """
 
 from __future__ import annotations
@@ -83,3 +91,51 @@ def make_observation(*, t_s: float, step_s: float, vid: str, index: int, x_m: fl
     return Observation(t_s, step_s, vid, index, x_m, v_mps, a_mps2, veh.length_m, cor.speed_limit_mps,
                        cor.min_speed_mps, veh.max_accel_mps2, veh.max_decel_mps2, sc.segment_end_m,
                        signal, leader, lights_ahead)
+
+
+@dataclass
+class RouteFrame:
+    """One vehicle's route frame: ``position = odometer + offset_m``; stop lines by (tls, link) [m]."""
+
+    offset_m: float
+    stop_lines_m: dict = None
+    last_light_m: float = float("inf")      # stop line of the last light on the route seen so far
+
+    def __post_init__(self) -> None:
+        if self.stop_lines_m is None:
+            self.stop_lines_m = {}
+
+    def stop_line(self, tls_id: str, link: int, position_m: float, distance_m: float) -> float:
+        key = (tls_id, link)
+        line = self.stop_lines_m.get(key)
+        if line is None:
+            line = self.stop_lines_m[key] = position_m + distance_m
+        return line
+
+
+def route_lights(frame: RouteFrame, position_m: float, next_tls: tuple, windows_of) -> tuple[LightSpat, ...]:
+    """SPaT of every light ahead on the route, nearest first, in the vehicle's frame.
+
+    ``next_tls`` is libsumo's ``getNextTLS`` ((tls_id, link_index, distance_m, state), ...);
+    ``windows_of(tls_id, link)`` gives that link's green windows now."""
+    out = []
+    for tls_id, link, dist, _state in next_tls:
+        out.append(LightSpat(tls_id, frame.stop_line(tls_id, link, position_m, dist), windows_of(tls_id, link)))
+    if out:
+        frame.last_light_m = out[-1].stop_line_m
+    return tuple(out)
+
+
+def leader_view_route(vid: str, gap_m: float, speed_mps: float, accel_mps2: float, connected: bool,
+                      plan: tuple[float, tuple[float, ...], tuple[float, ...]] | None,
+                      leader_position_m: float, own_position_m: float, own_length_m: float) -> LeaderView:
+    """The leader as the follower sees it. A V2V plan (absolute front positions in the *leader's* frame)
+    is shifted into the follower's frame so that the leader's front now sits at
+    ``own_position + gap + own_length`` (the planners place it there: one vType length for both)."""
+    if plan is None or not connected:
+        return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected)
+    t0, pos, spd = plan
+    shift = own_position_m + gap_m + own_length_m - leader_position_m
+    if shift != 0.0:
+        pos = tuple(p + shift for p in pos)
+    return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd)

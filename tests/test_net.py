@@ -86,14 +86,13 @@ def test_observations_carry_spat_of_every_light_ahead(tmp_path, corridor8):
     seen = []
 
     class Recorder:
-        def make_step(self, obs):
-            seen.append(obs)
-            return Command(speed_mps=min(obs.speed_mps + 1.0, 12.0))
+        def make_steps(self, observations):
+            seen.extend(observations.values())
+            return {vid: Command(speed_mps=min(obs.speed_mps + 1.0, 12.0)) for vid, obs in observations.items()}
 
     files, _ = build(sc, tmp_path / "sumo")
-    ctrls = {"v0": Recorder(), "v1": Recorder()}
     with SumoPlant(files, sc.sim.step_s, tmp_path, write_outputs=False) as plant:
-        run_loop(plant, sc, ControllerSpec("rec"), ctrls, {"v0": 0, "v1": 1}, {"v0", "v1"})
+        run_loop(plant, sc, ControllerSpec("rec"), Recorder(), {"v0": 0, "v1": 1}, {"v0", "v1"})
     assert len(seen) > 200
     for obs in seen[::7]:
         ahead = obs.lights_ahead

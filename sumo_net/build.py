@@ -160,8 +160,7 @@ def write_routes(sc: Scenario, path: Path) -> InitialState:
     platoon = [RouteVehicle(f"v{i}", VTYPE_ID, 0.0) for i in range(len(init.position_m))]
     departs = arrival_times_s(sc)
     candidates = platoon + [RouteVehicle(vid, HUMAN_VTYPE, t) for vid, t in zip(demand_ids(len(departs)), departs)]
-    connected = scenario_connected(sc, [(v.vehicle_id, v.vtype) for v in candidates],
-                                   [v.vehicle_id for v in platoon])
+    connected = scenario_connected(sc, candidates, [v.vehicle_id for v in platoon])
     demand = [RouteVehicle(v.vehicle_id, CONNECTED_VTYPE if v.vehicle_id in connected else HUMAN_VTYPE, v.depart_s)
               for v in candidates[len(platoon):]]
     lines += [vehicle_xml(v) for v in demand]

@@ -21,7 +21,7 @@ which no controller touches.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,9 +33,9 @@ CONNECTED_VTYPE = "connected"
 DEMAND_STREAM = 0xDE3A          # second word of the demand RNG's seed ([seed, DEMAND_STREAM])
 
 
-@dataclass(frozen=True)
-class RouteVehicle:
-    """One vehicle as written to the route file."""
+class RouteVehicle(NamedTuple):
+    """One vehicle as written to the route file: ``(vehicle_id, vtype, depart_s)``, the tuple
+    :func:`cosim.equipment.choose_connected` takes (as :class:`sumo_net.routes_xml.ExternalVehicle`)."""
 
     vehicle_id: str
     vtype: str

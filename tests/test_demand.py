@@ -62,7 +62,7 @@ def test_generated_vehicles_and_rate(paired):
     assert abs(len(departs) - 100) < 35
     assert {v.vtype for v in init.vehicles} == {"human", "connected"}
     assert {v.vehicle_id for v in init.vehicles if v.vtype == "connected"} == init.connected
-    assert init.connected == scenario_connected(sc, [(v.vehicle_id, v.vtype) for v in init.vehicles])
+    assert init.connected == scenario_connected(sc, init.vehicles)     # what the runner may recompute
     assert 0.3 < len(init.connected) / len(departs) < 0.7
     text = files.routes.read_text()
     assert text.count("<vehicle ") == len(departs) and 'insertionChecks' not in text

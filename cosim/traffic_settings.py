@@ -19,9 +19,10 @@ paper's setting. Demand vehicles use the chassis of Table II (``vehicle.*``) so 
 
 Capacity (:func:`insertion_capacity_vph`, :func:`signal_capacity_vph`): one lane cannot take more
 vehicles than the car-following headway allows, ``3600 / (tau + (length + minGap) / v)`` [veh/h]
-(about 2,000-2,700 veh/h at 20 m/s; SUMO inserts 1,200-2,200 in practice), and a fixed-time light
-serves ``saturation_flow * green / cycle`` (1,800 veh/h of green, HCM's base saturation flow: about
-600 veh/h at a 15/45 s split).
+(2,667 veh/h at 20 m/s, tau 1 s, 5 m + 2 m: noise-free drivers reach it; a flow above it is an error).
+SUMO's default noisy drivers insert about 1,900 veh/h, so above 1,800 veh/h (HCM's base saturation
+flow) cosim warns; a fixed-time light serves ``saturation_flow * green / cycle`` (about 600 veh/h at
+a 15/45 s split; above it cosim warns too). Measurements: :func:`sumo_net.demand.capacity_warnings`.
 """
 
 from __future__ import annotations

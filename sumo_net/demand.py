@@ -90,13 +90,22 @@ def vehicle_xml(veh: RouteVehicle) -> str:
 
 
 def capacity_warnings(sc: Scenario) -> tuple[str, ...]:
-    """One-line warnings (for the CLI to print) when the demand exceeds what the lights can serve.
+    """One-line warnings (for the CLI to print) when the demand exceeds what the lane or the lights carry.
 
-    Insertion capacity itself is an error (:func:`cosim.config._traffic_checks`)."""
+    Above the noise-free insertion capacity (:func:`insertion_capacity_of`, 2,667 veh/h at 20 m/s) the
+    scenario is an error (:func:`cosim.config._traffic_checks`). Noisy drivers insert less: on the
+    corridor without lights, uniform arrivals, SUMO 1.28 inserted of 2,600 veh/h: 2,599 with sigma 0 and
+    speedFactor 1, 2,454 with speedFactor dev 0.1, 1,910 with sigma 0.5, and with SUMO's defaults (sigma
+    0.5, dev 0.1) 1,868 (1,919 of 2,400; all of 1,800); so above 1,800 veh/h (HCM's saturation flow)
+    this warns."""
     d, s = sc.demand, sc.signals
     if d.flow_vph <= 0:
         return ()
     out = []
+    if d.flow_vph > SATURATION_FLOW_VPH:
+        out.append(f"demand.flow_vph = {d.flow_vph:g} exceeds a lane's saturation flow ({SATURATION_FLOW_VPH:g} veh/h; "
+                   f"SUMO's default drivers insert about 1,900 veh/h at most on this corridor): vehicles wait "
+                   f"at the entry")
     served = signal_capacity_vph(s.green_s, sc.cycle_s)
     if d.flow_vph > served:
         out.append(f"demand.flow_vph = {d.flow_vph:g} exceeds what a light with {s.green_s:g} s of green in a "

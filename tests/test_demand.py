@@ -199,6 +199,8 @@ def test_capacity_warning_above_what_a_light_serves():
     assert capacity_warnings(load_scenario(DEMAND)) == ()
     (warn,) = capacity_warnings(load_scenario(DEMAND, {"demand.flow_vph": 900.0}))
     assert "demand.flow_vph = 900" in warn and "about 600 veh/h" in warn and "\n" not in warn
+    lane, lights = capacity_warnings(load_scenario(DEMAND, {"demand.flow_vph": 2000.0}))
+    assert "saturation flow (1800 veh/h" in lane and "about 600 veh/h" in lights
 
 
 def test_shipped_sweep_and_scenario_load():

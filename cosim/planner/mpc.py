@@ -118,17 +118,26 @@ class MPCController:
 
     # ---- public ------------------------------------------------------------------------------
     def make_step(self, obs: Observation) -> Command:
+        """The reference path (``mpc.backend = "fatrop"``): prepare, one solver call, finish."""
         t0 = time.perf_counter()
-        status, iters, ok, ref = "not solved", 0, False, None
+        prep = self.prepare(obs)
+        if isinstance(prep, str):
+            return self.finish(obs, None, None, None, prep, 0, False, (time.perf_counter() - t0) * 1e3)
+        return self.solve_prepared(obs, prep)
+
+    def solve_prepared(self, obs: Observation, prep: tuple, prefix: str = "", iters0: int = 0,
+                       ms0: float = 0.0) -> Command:
+        """Solve the prepared step with this vehicle's own NLP solver (fatrop/IPOPT) and finish it.
+        ``prefix``, ``iters0`` and ``ms0`` carry an earlier attempt (the batch) into the record."""
+        ref, lead, w0 = prep
+        t_solve = time.perf_counter()
+        lam = None
         try:
-            ref = self.planner.reference(obs, self.n)
-            lead = self._fill(obs, ref)
-            w0 = self._warm_start(obs)
-            t_solve = time.perf_counter()
             if self.engine.duals:
                 w, lam_x, lam_g = self.engine.step(w0, self.p, self.lam_x, self.lam_g)
+                lam = np.asarray(lam_x).ravel(), np.asarray(lam_g).ravel()
             else:
-                w, lam_x, lam_g = self.engine.step(w0, self.p), self.lam_x, self.lam_g
+                w = self.engine.step(w0, self.p)
             solve_ms = (time.perf_counter() - t_solve) * 1e3
             st = self.engine.step.stats()
             raw = st.get("return_status", "")
@@ -136,17 +145,38 @@ class MPCController:
             status = str(st.get("unified_return_status", raw)) if isinstance(raw, int) else str(raw)
             iters = int(st.get("iter_count", 0))
             w = np.asarray(w, dtype=float).ravel()
-            s, v, u = self.layout.split(w)
-            ok = bool(st.get("success", False)) and bool(np.isfinite(w).all())
-            if ok and not self._first_move_safe(obs, ref, lead, float(v[0])):
-                ok, status = False, f"{status}|unsafe first move"
+            ok = bool(st.get("success", False))
         except Exception as exc:                      # never crash the loop; report instead
-            solve_ms = (time.perf_counter() - t0) * 1e3
-            status = f"error: {type(exc).__name__}: {exc}"[:200]
+            solve_ms = (time.perf_counter() - t_solve) * 1e3
+            w, status, iters, ok = None, f"error: {type(exc).__name__}: {exc}"[:200], 0, False
+        cmd = self.finish(obs, ref, lead, w, prefix + status, iters0 + iters, ok, ms0 + solve_ms)
+        if lam is not None and cmd.solve.success:
+            self.lam_x, self.lam_g = lam
+        return cmd
+
+    def prepare(self, obs: Observation):
+        """Reference, parameters and warm start of this step: (ref, lead, w0), or an error status."""
+        try:
+            ref = self.planner.reference(obs, self.n)
+            lead = self._fill(obs, ref)
+            return ref, lead, self._warm_start(obs)
+        except Exception as exc:                      # never crash the loop; report instead
+            return f"error: {type(exc).__name__}: {exc}"[:200]
+
+    def finish(self, obs: Observation, ref: Reference | None, lead, w: np.ndarray | None, status: str,
+               iters: int, ok: bool, solve_ms: float) -> Command:
+        """The command from a solution ``w`` (checked here), else the fallback."""
+        try:
+            ok = ok and w is not None and bool(np.isfinite(w).all())
+            if ok:
+                s, v, u = self.layout.split(w)
+                if not self._first_move_safe(obs, ref, lead, float(v[0])):
+                    ok, status = False, f"{status}|unsafe first move"
+        except Exception as exc:
+            ok, status = False, f"error: {type(exc).__name__}: {exc}"[:200]
         self.solves += 1
         if ok:
             self.w_prev = w
-            self.lam_x, self.lam_g = np.asarray(lam_x).ravel(), np.asarray(lam_g).ravel()
             self._store_plan(obs, obs.position_m + s, v)
             info = SolveInfo(status, True, iters, solve_ms)
             return self._command(float(v[0]), info, ref)

@@ -21,6 +21,11 @@ from cosim.schema import spec
 class MPCConfig:
     # ---- horizon and solver -----------------------------------------------------------------
     horizon_steps: int = spec(20, 3, 200, "prediction horizon T of eq. 7 [steps]")
+    backend: str = spec("batch", doc="batch (default): all connected vehicles of a step in one call of the "
+                                     "batched interior-point method (cosim/planner/mpc_fleet.py, ~3-6x less "
+                                     "cost per vehicle-step, bench/bench_mpc_scaling.py); fatrop: one "
+                                     "solver call per vehicle with mpc.solver (the reference)",
+                        choices=("batch", "fatrop"))
     solver: str = spec("fatrop", doc="NLP solver: fatrop (structure-exploiting IP, default) or ipopt",
                        choices=("fatrop", "ipopt"))
     jit: bool = spec(True, doc="compile the NLP functions to C once and cache them (see cache_dir)")

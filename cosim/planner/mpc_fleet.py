@@ -1,0 +1,95 @@
+"""All connected vehicles of a step planned together (``mpc.backend = "batch"``, the default).
+
+Per step, :meth:`BatchFleet.make_steps`:
+
+1. prepares every vehicle as :class:`cosim.planner.mpc.MPCController` does (reference from SPaT,
+   leader prediction, parameter vector, shifted warm start), with the SPaT-derived light programs
+   shared by all vehicles of the step (:mod:`cosim.planner.spat_shared`);
+2. solves all K problems in one call of the batched interior-point method
+   (:class:`cosim.planner.mpc_batch.CBatch`: the same NLP, exact to ~1e-6 m/s, no per-call
+   Python or ``stats()``; CasADi/fatrop is not involved);
+3. finishes every vehicle exactly like the reference path (first-move safety check, plan for the
+   follower, fallback). A vehicle whose batched solve did not converge is re-solved by the
+   per-vehicle fatrop path before any fallback, and its status says so.
+
+Per-vehicle status and iterations come from the batch; the batch's wall time is split over its
+vehicles in proportion to their iterations (each vehicle's ``solve_ms``).
+
+Why this is the default (bench/bench_mpc_scaling.py, same run): one fatrop call costs ~0.2 ms of
+interface plus ~0.09 ms per iteration (~7 iterations), and Python around each call; the batched
+method costs ~15 us per iteration and vehicle in C and converges in ~9 iterations. Worker processes
+are not used: one step of 200 vehicles solves in ~30 ms in one process, less than what shipping the
+controllers' state (plans, warm starts, schedules) to a second process and back would cost per
+step, and the 2 cores of these machines are shared with SUMO and other runs.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from cosim.config import Scenario
+from cosim.observation import Command
+from cosim.planner.mpc import MPCController
+from cosim.planner.mpc_batch import BatchIPM, CBatch
+
+
+class BatchFleet:
+    """The ``make_steps`` / ``remove`` fleet of :class:`cosim.planner.registry.PerVehicleFleet`,
+    with one batched solve per step."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        self.controllers: dict[str, MPCController] = {}
+        self.solver = None
+        self.batch_sizes: list[int] = []
+
+    def _solver(self, ctl: MPCController):
+        if self.solver is None:
+            args = (ctl.layout, ctl.vmin, ctl.vmax, ctl.decel, ctl.accel)
+            cfg = self.scenario.mpc
+            try:
+                self.solver = CBatch(*args, cache_dir=cfg.cache_dir)
+            except (RuntimeError, OSError):          # no C compiler: the same method in numpy
+                self.solver = BatchIPM(*args)
+        return self.solver
+
+    def make_steps(self, observations: dict) -> dict:
+        """Commands for every vehicle of ``observations`` (vehicle id -> Observation), same keys."""
+        out: dict[str, Command] = {}
+        todo = []
+        for vid, obs in observations.items():
+            ctl = self.controllers.get(vid)
+            if ctl is None:
+                ctl = self.controllers[vid] = MPCController(self.scenario, obs.index)
+            prep = ctl.prepare(obs)
+            if isinstance(prep, str):
+                out[vid] = ctl.finish(obs, None, None, None, prep, 0, False, 0.0)
+            else:
+                todo.append((vid, obs, ctl, prep))
+        if todo:
+            solver = self._solver(todo[0][2])
+            P = np.stack([c.p for _, _, c, _ in todo])
+            W0 = np.stack([prep[2] for _, _, _, prep in todo])
+            t0 = time.perf_counter()
+            try:
+                W, ok, iters, status = solver.solve(P, W0)
+            except Exception as exc:                 # never crash the loop: every vehicle re-solves alone
+                W, ok = np.full_like(W0, np.nan), np.zeros(len(todo), dtype=bool)
+                iters, status = np.zeros(len(todo), dtype=int), [f"error: {type(exc).__name__}"] * len(todo)
+            total_ms = (time.perf_counter() - t0) * 1e3
+            share = (iters + 1) / float(np.sum(iters + 1))
+            self.batch_sizes.append(len(todo))
+            for i, (vid, obs, ctl, (ref, lead, w0)) in enumerate(todo):
+                if ok[i]:
+                    out[vid] = ctl.finish(obs, ref, lead, W[i], status[i], int(iters[i]), True,
+                                          total_ms * share[i])
+                else:                                # rescue: the reference solver for this vehicle
+                    out[vid] = ctl.solve_prepared(obs, (ref, lead, w0), f"batch {status[i]} -> ", int(iters[i]),
+                                                  total_ms * share[i])
+        return {vid: out[vid] for vid in observations}
+
+    def remove(self, vehicle_id: str) -> None:
+        """Forget a vehicle that has left the network."""
+        self.controllers.pop(vehicle_id, None)

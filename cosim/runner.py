@@ -19,11 +19,13 @@ from pathlib import Path
 import pandas as pd
 
 from cosim.config import Scenario
+from cosim.classes import add_classes, class_summary
+from cosim.equipment import glosa_device_options
 from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, add_power_demand, run_loop
 from cosim.metrics import summary, vehicle_metrics
 from cosim.plant import SumoPlant
 from cosim.planner.registry import controller_spec, make_fleet
-from sumo_net.build import build
+from sumo_net import build_any
 
 MANIFEST = "manifest.json"
 
@@ -107,14 +109,14 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
     tmp = out_dir.parent / f".{out_dir.name}.tmp-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     try:
-        files, init = build(sc, tmp / "sumo")
-        ids = [f"v{i}" for i in range(sc.platoon.vehicles)]
+        files, init = build_any(sc, tmp / "sumo")  # corridor: InitialState; [network] sumocfg: RouteDemand
+        ids = [v[0] for v in init.vehicles]              # every vehicle of the route files, depart order
         order = {vid: i for i, vid in enumerate(ids)}
-        n_conn = sc.platoon.vehicles if sc.platoon.connected < 0 else sc.platoon.connected
-        connected = set(ids[:n_conn])
+        connected = set(init.connected)                   # cosim.equipment: one rule for every network
+        options = spec.sumo_options + (glosa_device_options(connected) if spec.name == "glosa" else ())
         fleet = make_fleet(controller, sc) if spec.commands_speed else None
         t_loop = time.perf_counter()
-        with SumoPlant(files, sc.sim.step_s, tmp, spec.sumo_options, write_outputs=keep_sumo_outputs) as plant:
+        with SumoPlant(files, sc.sim.step_s, tmp, options, write_outputs=keep_sumo_outputs) as plant:
             res = run_loop(plant, sc, spec, fleet, order, connected)
         loop_s = time.perf_counter() - t_loop
         df = pd.DataFrame(res.rows, columns=list(LOG_COLUMNS))
@@ -123,11 +125,14 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
         pd.DataFrame(res.crossings, columns=list(CROSSING_COLUMNS)).to_csv(tmp / "crossings.csv", index=False)
         veh = vehicle_metrics(df, sc, res.corridor, controller, res.collisions,
                               dict(zip(ids, init.position_m)), dict(zip(ids, init.speed_mps)))
+        veh = add_classes(veh, df, connected)
         veh.to_csv(tmp / "vehicles.csv", index=False)
         wall = time.perf_counter() - t_start
         summ = summary(veh, sc, controller, {"controller_options": spec.options, "steps": res.steps,
                                              "loop_s": loop_s, "controller_s": res.controller_s,
                                              "wall_s": wall})
+        last_tls = res.corridor.programs[-1].tls_id if res.corridor and res.corridor.programs else ""
+        summ.update(class_summary(veh, pd.DataFrame(res.crossings, columns=list(CROSSING_COLUMNS)), last_tls))
         (tmp / "summary.json").write_text(json.dumps(summ, indent=2))
         manifest = {"scenario": sc.to_dict(), "scenario_digest": sc.digest(), "controller": controller,
                     "controller_options": spec.options, "seed": sc.seed, "versions": dict(versions()),

@@ -101,8 +101,11 @@ class Planner:
                                             self.cfg.spacing_buffer_m, self.v_cross)
         # groups sized at the headway plus the measured follower lag, as chain_gates keeps room
         sizing = self.headway_s + self.cfg.follow_lag_s
-        self.slots = [slot(i, sc.platoon.vehicles, green, self.headway_s, self.cfg.onset_delay_s,
-                           self.cfg.end_margin_s, self.cfg.group_fill, sizing) for i in range(sc.platoon.vehicles)]
+        # A chain of connected vehicles in traffic (index = place behind the nearest human or none) can
+        # be longer than the scenario's platoon: size the chain to at least this vehicle's place.
+        n = max(sc.platoon.vehicles, self.index + 1)
+        self.slots = [slot(i, n, green, self.headway_s, self.cfg.onset_delay_s,
+                           self.cfg.end_margin_s, self.cfg.group_fill, sizing) for i in range(n)]
         self.slot = self.slots[self.index]
         self.kin = Kinematics(self.vmax, self.amax, self.decel, sc.sim.step_s, self.cfg.stop_margin_m,
                               self.cfg.onset_delay_s, self.cfg.end_margin_s, self.cfg.gate_flex_s,

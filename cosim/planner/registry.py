@@ -12,7 +12,9 @@ def controller_spec(name: str, scenario: Scenario, glosa_range_m: float | None =
         return ControllerSpec("sumo", commands_speed=False)
     if name == "glosa":
         rng = scenario.glosa.range_m if glosa_range_m is None else glosa_range_m
-        opts = ("--device.glosa.probability", "1", "--device.glosa.range", f"{rng:g}")
+        # Which vehicles carry the device is decided per run (cosim.equipment.glosa_device_options on
+        # the connected ids), so GLOSA and the commanding controllers compare on the same vehicles.
+        opts = ("--device.glosa.range", f"{rng:g}")
         if scenario.glosa.ignore_cfmodel:
             opts += ("--device.glosa.ignore-cfmodel", "true")
         return ControllerSpec("glosa", sumo_options=opts, commands_speed=False, options={"range_m": rng})
@@ -66,4 +68,7 @@ def make_fleet(name: str, scenario: Scenario):
     """The fleet object the loop drives for controller family ``name`` (ccc, mpc)."""
     if name not in ("ccc", "mpc"):
         raise ValueError(f"controller {name!r} is driven by SUMO, not by cosim")
+    if name == "mpc" and getattr(scenario.mpc, "backend", "fatrop") == "batch":
+        from cosim.planner.mpc_fleet import BatchFleet
+        return BatchFleet(scenario)
     return PerVehicleFleet(name, scenario)

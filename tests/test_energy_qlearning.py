@@ -15,7 +15,7 @@ from cosim.energy.settings import EnergyConfig
 from cosim.energy.tpm import DemandGrid, estimate_tpm
 from tests.test_energy_synth import synthetic_steps
 
-SMALL = dict(rl_soc_points=9, p_dem_bins=6, speed_bins=3, throttle_points=5)
+SMALL = dict(rl_soc_points=9, p_dem_bins=6, speed_bins=3, throttle_points=5, rl_charge_weight=100.0)
 
 
 def _mdp(design: str, **over):

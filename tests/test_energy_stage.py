@@ -12,6 +12,7 @@ import pytest
 from cosim.cli import main
 from cosim.energy.demand import read_run
 from cosim.energy.dp import solve_dp
+from cosim.energy.engine import EngineModes, count_starts
 from cosim.energy.powertrain import Powertrain
 from cosim.energy.rollout import Drives
 from cosim.energy.stage import STRATEGIES, evaluate, run_energy
@@ -20,7 +21,7 @@ from tests.test_energy_synth import synthetic_steps, write_run
 
 STEP_COLUMNS = ["time_s", "vehicle_id", "strategy", "soc", "p_dem_w", "p_en_w", "p_b_w", "throttle",
                 "engine_speed_radps", "engine_torque_nm", "motor_speed_radps", "motor_torque_nm", "fuel_rate_gps",
-                "brake_w"]
+                "brake_w", "engine_on"]
 
 
 @pytest.fixture(scope="module")
@@ -70,8 +71,13 @@ def test_per_step_table_balances_power_and_fuel(run):
     assert np.allclose(steps.p_en_w, steps.engine_torque_nm * steps.engine_speed_radps, atol=1e-6)
     assert (steps.loc[steps.throttle == 0, "fuel_rate_gps"] == 0).all()
     fuel = steps.groupby(["vehicle_id", "strategy"]).fuel_rate_gps.sum() * 0.5
-    merged = table.set_index(["vehicle_id", "strategy"]).fuel_g
-    np.testing.assert_allclose(fuel.loc[merged.index].to_numpy(), merged.to_numpy(), rtol=1e-12)
+    # engine starts: off -> on switches of the throttle, each at engine_start_g (1.2 g by default)
+    starts = steps.groupby(["vehicle_id", "strategy"]).apply(lambda g: count_starts(g.throttle.to_numpy()))
+    merged = table.set_index(["vehicle_id", "strategy"])
+    assert (steps.engine_on == (steps.throttle > 0)).all()
+    np.testing.assert_array_equal(starts.loc[merged.index].to_numpy(), merged.engine_starts.to_numpy())
+    np.testing.assert_allclose(fuel.loc[merged.index].to_numpy() + 1.2 * merged.engine_starts.to_numpy(),
+                               merged.fuel_g.to_numpy(), rtol=1e-12)
     # the paper's reproduction and the demand: P_dem matches the in-segment log exactly
     assert steps.p_dem_w.max() < 1e5
 
@@ -95,7 +101,9 @@ def test_correction_keeps_the_dp_below_a_strategy_that_ends_elsewhere(run):
     sol = solve_dp(pt, drives, 0.6, 201, 0.03, refine_points=0)
     low, mid, high = sol.optimum_g
     lam = table[(table.vehicle_id == "v0") & (table.strategy == "dp")].lambda_g_per_soc.item()
-    assert low + lam * 0.03 >= mid - 1e-6 and high - lam * 0.03 >= mid - 1e-6
+    # with a start cost, J* is convex only up to about the fuel of one start (starts are discrete)
+    slack = sc.energy.engine_start_g if sc.energy.engine_cost == "start" else 0.0
+    assert low + lam * 0.03 >= mid - slack - 1e-6 and high - lam * 0.03 >= mid - slack - 1e-6
     assert low < mid < high
 
 

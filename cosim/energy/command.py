@@ -35,7 +35,8 @@ def _run(args) -> int:
 
     from cosim.cli import console
     from cosim.energy.stage import STRATEGIES, run_energy
-    from cosim.energy.tables import LABELS, write_tables
+    from cosim.energy.names import LABELS
+    from cosim.energy.tables import write_tables
 
     con = console()
     run_dir = Path(args.run_dir)
@@ -51,15 +52,17 @@ def _run(args) -> int:
     mean = table.groupby("strategy").agg(m_fuel=("fuel_g", "mean"), m_soc=("soc_final", "mean"),
                                          m_corr=("fuel_corrected_g", "mean"), m_gap=("gap_to_dp_pct", "mean"),
                                          m_gap_max=("gap_to_dp_pct", "max"), m_comp=("compute_s", "mean"),
-                                         m_bad=("infeasible_steps", "sum"), m_ok=("dp_bound_ok", "all"))
+                                         m_bad=("infeasible_steps", "sum"), m_ok=("dp_bound_ok", "all"),
+                                         m_starts=("engine_starts_per_km", "mean"))
     summ = Table(title="means over vehicles")
     for head in ("strategy", "raw fuel [g]", "final SOC", "corrected [g]", "gap to DP [%]", "max gap [%]",
-                 "compute [s]", "infeasible steps", "DP <= it"):
+                 "starts/km", "compute [s]", "infeasible steps", "DP <= it"):
         summ.add_column(escape(head), justify="left" if head == "strategy" else "right")
     for s in STRATEGIES:
         r = mean.loc[s]
         summ.add_row(LABELS.get(s, s), f"{r.m_fuel:.1f}", f"{r.m_soc:.3f}", f"{r.m_corr:.1f}", f"{r.m_gap:.2f}",
-                     f"{r.m_gap_max:.2f}", f"{r.m_comp:.3f}", f"{int(r.m_bad)}", "yes" if r.m_ok else "[red]NO[/]")
+                     f"{r.m_gap_max:.2f}", f"{r.m_starts:.2f}", f"{r.m_comp:.3f}", f"{int(r.m_bad)}",
+                     "yes" if r.m_ok else "[red]NO[/]")
     con.print(summ)
     con.print(f"[dim]wrote {run_dir / 'energy'}[/]")
     if not bool(table["dp_bound_ok"].all()):

@@ -7,7 +7,9 @@ SOC on that vehicle's trace,
 where J*(x) is the DP's minimum fuel to end the trace at SOC x (d = ``dp_marginal_delta_soc``,
 :mod:`cosim.energy.dp`). J* is convex in x (measured: the slope rises from ~430 to ~530 g per unit SOC
 between x = 0.5 and 0.7 on corridor traces), so J*(x) >= J*(SOC0) + lambda_v (x - SOC0) and the rule
-keeps the DP a true lower bound for strategies ending at any SOC -- a fixed efficiency cannot: a
+keeps the DP a true lower bound for strategies ending at any SOC (with an engine start cost J* is convex
+only up to about one start's fuel, starts being discrete: the stage checks the bound on every vehicle,
+``dp_bound_ok``) -- a fixed efficiency cannot: a
 strategy that ends low is under-charged whenever the fixed price is below lambda_v. The implied
 fuel-to-battery efficiency, eta_v = E_per_SOC / (lambda_v LHV), is reported.
 

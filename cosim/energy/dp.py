@@ -25,6 +25,12 @@ actions that only leave the SOC window (or band) cost the same penalty per unit 
 for the interpolation), so that the cost-to-go stays finite and smooth at the edges instead of letting
 BIG leak through the interpolation. The forward pass (:func:`dp_score` in a rollout) starts from SOC0
 at the exact continuous SOC and only ever takes strictly feasible actions.
+
+Engine state (:mod:`cosim.energy.engine`): the state is (engine mode, SOC), the cost of an off -> on
+switch is the start fuel, and the minimum on/off times restrict the mode transitions exactly as in the
+rollout, so the DP is the optimum of the problem every strategy faces. With two modes (no minimum
+times) a step costs what it cost without the engine state: the on actions read V of the on mode, th = 0
+reads V of the off mode, and the off mode adds the start fuel to its on branch.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cosim.energy.engine import EngineModes
 from cosim.energy.grid import grid_position
 from cosim.energy.powertrain import Drive, Powertrain
 from cosim.energy.rollout import Drives, Rollout, rollout
@@ -45,26 +52,27 @@ CHUNK = 16
 
 @dataclass(frozen=True, eq=False)
 class ValueTable:
-    """Cost-to-go V_k on the per-step uniform grids lo_k + i ds, i < n [g]."""
+    """Cost-to-go V_k(mode, SOC) on the per-step uniform grids lo_k + i ds, i < n [g]."""
 
     lo: np.ndarray        # (N + 1,)
     ds: float
-    value_g: np.ndarray   # (N + 1, n)
-    index: np.ndarray = field(init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "index", np.arange(self.value_g.shape[1], dtype=float))
+    value_g: np.ndarray   # (N + 1, M, n)
 
     @property
     def n(self) -> int:
-        return self.value_g.shape[1]
+        return self.value_g.shape[-1]
 
-    def at(self, k: int, soc) -> np.ndarray:
-        """V_k at ``soc`` by linear interpolation, plus the exact penalty for lying outside the grid."""
-        x = (soc - self.lo[k]) / self.ds
+    def at(self, k: int, mode, soc) -> np.ndarray:
+        """V_k at (``mode``, ``soc``) (broadcast together) by linear interpolation, plus the exact penalty
+        for lying outside the grid."""
+        x = (np.asarray(soc, dtype=float) - self.lo[k]) / self.ds
         top = self.n - 1.0
-        return np.interp(x, self.index, self.value_g[k]) + (WINDOW_PENALTY_G_PER_SOC * self.ds) * (
-            np.maximum(-x, 0.0) + np.maximum(x - top, 0.0))
+        xc = np.clip(x, 0.0, top)
+        j = np.minimum(xc.astype(np.int64), self.n - 2)
+        w = xc - j
+        row = self.value_g[k]
+        val = row[mode, j] * (1.0 - w) + row[mode, j + 1] * w
+        return val + (WINDOW_PENALTY_G_PER_SOC * self.ds) * (np.maximum(-x, 0.0) + np.maximum(x - top, 0.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,6 +81,7 @@ class DPSolution:
     optimum_g: tuple[float, float, float]   # coarse J* at SOC0 for targets SOC0 - d, SOC0, SOC0 + d [g]
     delta_soc: float
     candidates: tuple = ()                  # the last two passes' tables (roll out both, keep the better)
+    modes: EngineModes = field(default_factory=lambda: EngineModes.build(0.0))
 
     @property
     def lambda_g_per_soc(self) -> float:
@@ -81,19 +90,23 @@ class DPSolution:
 
 
 def _backward(pt: Powertrain, drives: Drives, lo: np.ndarray, ds: float, n: int, terminal: np.ndarray,
-              track: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+              modes: EngineModes, track: bool = False):
     """Backward recursion on per-step grids lo_k + i ds for T terminal costs (T, n) at once.
-    Returns (history (N + 1, n) of the middle target, V_0 (T, n), and with ``track`` the SOC change
-    (N, n) of the middle target's best action at each grid point)."""
+    Returns (history (N + 1, M, n) of the middle target, V_0 (T, M, n), and with ``track`` the SOC change
+    and the next mode (N, M, n) of the middle target's best action at each grid point)."""
     n_steps = drives.n_steps
     offs = np.arange(n) * ds
     n_t = terminal.shape[0]
+    n_m = modes.n
     mid = n_t // 2
-    hist = np.empty((n_steps + 1, n))
-    dsoc = np.empty((n_steps, n)) if track else None
-    v = terminal.copy()
+    hist = np.empty((n_steps + 1, n_m, n))
+    dsoc = np.empty((n_steps, n_m, n)) if track else None
+    nmode = np.empty((n_steps, n_m, n), dtype=np.int64) if track else None
+    v = np.repeat(terminal[:, None, :], n_m, axis=1)                       # (T, M, n)
     hist[n_steps] = v[mid]
     fuel = drives.drive.fuel_gps * pt.dt_s                                  # (N, n_a)
+    on_all = np.asarray(pt.throttle) > 0
+    on_t, off_t = modes.targets()
     for end in range(n_steps, 0, -CHUNK):
         start = max(0, end - CHUNK)
         soc = (lo[start:end, None] + offs[None, :])[:, :, None]             # (C, n, 1)
@@ -108,40 +121,57 @@ def _backward(pt: Powertrain, drives: Drives, lo: np.ndarray, ds: float, n: int,
         over = np.maximum(lo_next - soc_next, 0.0) + np.maximum(soc_next - (lo_next + offs[-1]), 0.0)
         add = np.where(relaxed, WINDOW_PENALTY_G_PER_SOC * over, BIG_G) + fuel[start:end, None, cols]
         w0 = 1.0 - w
-        best = np.empty((end - start, n), dtype=np.int64) if track else None
+        groups = [(True, np.flatnonzero(on_all[cols])), (False, np.flatnonzero(~on_all[cols]))]
+        if track:
+            best_d = np.empty((end - start, n_m, n))
+            best_m = np.empty((end - start, n_m, n), dtype=np.int64)
         for k in range(end - 1, start - 1, -1):
             i = k - start
-            if n_t == 1:
-                vk = v[0]
-                q = vk[j[i]]
-                q *= w0[i]
-                q2 = vk[j[i] + 1]
-                q2 *= w[i]
-                q += q2
-                q += add[i]
-                if track:
-                    best[i] = q.argmin(-1)
-                v = np.minimum(q.min(-1), BIG_G)[None, :]
-            else:
-                q = np.take(v, j[i], axis=1)                                   # (T, n, n_a)
-                q *= w0[i]
-                q2 = np.take(v, j[i] + 1, axis=1)
-                q2 *= w[i]
-                q += q2
-                q += add[i]
-                if track:
-                    best[i] = q[mid].argmin(-1)
-                v = np.minimum(q.min(-1), BIG_G)
+            vals, args = {True: {}, False: {}}, {True: {}, False: {}}
+            for is_on, idx in groups:
+                for t in (on_t if is_on else off_t):
+                    if idx.size == 0:
+                        vals[is_on][t] = np.full((n_t, n), BIG_G)
+                        args[is_on][t] = None
+                        continue
+                    ji, wi, w0i = j[i][:, idx], w[i][:, idx], w0[i][:, idx]
+                    vt = v[:, t]                                               # (T, n)
+                    q = np.take(vt, ji, axis=1)                                # (T, n, n_g)
+                    q *= w0i
+                    q2 = np.take(vt, ji + 1, axis=1)
+                    q2 *= wi
+                    q += q2
+                    q += add[i][:, idx]
+                    vals[is_on][t] = q.min(-1)
+                    args[is_on][t] = q[mid].argmin(-1) if track else None
+            res = modes.combine(vals[True], vals[False], BIG_G)
+            v = np.stack([r[0] for r in res], axis=1)                          # (T, M, n)
             hist[k] = v[mid]
+            if track:
+                rows = np.arange(n)
+                for mm, (_, took_on, t_on, t_off) in enumerate(res):
+                    d = np.zeros(n)
+                    for is_on, idx in groups:
+                        a = args[is_on][t_on if is_on else t_off]
+                        if a is None:
+                            continue
+                        sel = took_on[mid] if is_on else ~took_on[mid]
+                        d = np.where(sel, soc_next[i][rows, idx[a]] - soc[i, :, 0], d)
+                    best_d[i, mm] = d
+                    best_m[i, mm] = np.where(took_on[mid], t_on, t_off)
         if track:
-            dsoc[start:end] = np.take_along_axis(soc_next, best[..., None], -1)[..., 0] - soc[..., 0]
-    return hist, v, dsoc
+            dsoc[start:end] = best_d
+            nmode[start:end] = best_m
+    return hist, v, (dsoc, nmode) if track else None
 
 
 def solve_dp(pt: Powertrain, drives: Drives, soc0: float, n_soc: int, delta_soc: float = 0.01,
-             refine_points: int = 201, refine_half_width: float = 0.02, refine_passes: int = 2) -> DPSolution:
+             refine_points: int = 201, refine_half_width: float = 0.02, refine_passes: int = 2,
+             modes: EngineModes | None = None) -> DPSolution:
     """All passes (module doc) over ``drives`` (the trace's SOC-independent step data); ``refine_points = 0``
-    or ``refine_passes = 0`` keeps the coarse pass only."""
+    or ``refine_passes = 0`` keeps the coarse pass only. ``modes``: the engine model (default: two modes,
+    no start cost)."""
+    modes = EngineModes.build(0.0) if modes is None else modes
     n_steps = drives.n_steps
     ds = (pt.soc_max - pt.soc_min) / (n_soc - 1)
     grid = pt.soc_min + np.arange(n_soc) * ds
@@ -149,44 +179,50 @@ def solve_dp(pt: Powertrain, drives: Drives, soc0: float, n_soc: int, delta_soc:
     terminal = WINDOW_PENALTY_G_PER_SOC * np.maximum(targets[:, None] - grid[None, :], 0.0)
     lo = np.full(n_steps + 1, pt.soc_min)
     passes = refine_passes if refine_points > 0 else 0
-    hist, v0, dsoc = _backward(pt, drives, lo, ds, n_soc, terminal, track=passes > 0)
-    opt = tuple(float(np.interp(soc0, grid, v0[t])) for t in range(3))
+    hist, v0, path = _backward(pt, drives, lo, ds, n_soc, terminal, modes, track=passes > 0)
+    opt = tuple(float(np.interp(soc0, grid, v0[t, modes.initial])) for t in range(3))
     tables = [ValueTable(lo, ds, hist)]
     for p in range(passes):
-        centre = _grid_path(tables[-1], dsoc, soc0)
+        centre = _grid_path(tables[-1], path, soc0, modes.initial)
         hw = min(refine_half_width / 4 ** p, 0.5 * (pt.soc_max - pt.soc_min))
         lo_b = np.clip(centre - hw, pt.soc_min, pt.soc_max - 2.0 * hw)
         ds_b = 2.0 * hw / (refine_points - 1)
         term_b = WINDOW_PENALTY_G_PER_SOC * np.maximum(soc0 - (lo_b[-1] + np.arange(refine_points) * ds_b), 0.0)
-        hist_b, _, dsoc = _backward(pt, drives, lo_b, ds_b, refine_points, term_b[None, :], track=p < passes - 1)
+        hist_b, _, path = _backward(pt, drives, lo_b, ds_b, refine_points, term_b[None, :], modes,
+                                    track=p < passes - 1)
         tables.append(ValueTable(lo_b, ds_b, hist_b))
-    return DPSolution(tables[-1], opt, float(delta_soc), tuple(tables[-2:]))
+    return DPSolution(tables[-1], opt, float(delta_soc), tuple(tables[-2:]), modes)
 
 
-def _grid_path(table: ValueTable, dsoc: np.ndarray, soc0: float) -> np.ndarray:
-    """Approximate optimal SOC path of a pass: at each step the SOC change of the best action at the
-    nearest grid point (the band of the next pass only needs to contain the optimum)."""
+def _grid_path(table: ValueTable, path, soc0: float, mode0: int) -> np.ndarray:
+    """Approximate optimal SOC path of a pass: at each step the SOC change (and next mode) of the best
+    action at the nearest grid point (the band of the next pass only needs to contain the optimum)."""
+    dsoc, nmode = path
     ds, top = table.ds, table.n - 1
-    rows, los = dsoc.tolist(), table.lo.tolist()
-    path = [soc0]
-    s = soc0
-    for k, row in enumerate(rows):
-        s = s + row[min(max(int(round((s - los[k]) / ds)), 0), top)]
-        path.append(s)
-    return np.asarray(path)
+    los = table.lo.tolist()
+    out = [soc0]
+    s, m = soc0, mode0
+    for k in range(dsoc.shape[0]):
+        i = min(max(int(round((s - los[k]) / ds)), 0), top)
+        s, m = s + float(dsoc[k, m, i]), int(nmode[k, m, i])
+        out.append(s)
+    return np.asarray(out)
 
 
 def dp_score(pt: Powertrain, drives: Drives, sol: DPSolution):
-    """Score of the DP's forward pass: fuel dt + V_{k+1}(SOC_next)."""
+    """Score of the DP's forward pass: fuel dt + start fuel + V_{k+1}(mode', SOC_next)."""
     fuel = drives.drive.fuel_gps * pt.dt_s
-    table = sol.table
+    table, modes = sol.table, sol.modes
+    on_a = np.asarray(pt.throttle) > 0
 
-    def score(k: int, soc_now: float, soc_next: np.ndarray) -> np.ndarray:
-        return fuel[k] + table.at(k + 1, soc_next)
+    def score(k: int, soc_now: float, soc_next: np.ndarray, mode: int = 0) -> np.ndarray:
+        nxt = modes.next_modes(mode, on_a)
+        nxt = np.where(nxt >= 0, nxt, modes.next_modes(mode, on_a, forced=True))
+        return fuel[k] + modes.action_cost_g(mode, on_a) + table.at(k + 1, nxt, soc_next)
 
     return score
 
 
 def dp_rollout(pt: Powertrain, drives: Drives, sol: DPSolution, soc0: float) -> Rollout:
     """Forward pass at the exact SOC with the DP's cost-to-go."""
-    return rollout(pt, drives, soc0, dp_score(pt, drives, sol))
+    return rollout(pt, drives, soc0, dp_score(pt, drives, sol), sol.modes)

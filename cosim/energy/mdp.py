@@ -20,6 +20,11 @@ the paper's MDP is still 3.5-6 % above the DP on corridor8 mpc traces; the rl de
 Next state: the SOC update of eq. 10 lands between grid points j_lo and j_lo + 1 with weight w on the
 upper one; as a finite MDP this is P(j_lo) = 1 - w, P(j_lo + 1) = w (so value iteration interpolates
 linearly); the next cell is drawn from the TPM row of c.
+Engine state (:mod:`cosim.energy.engine`): the ``rl`` design adds the engine mode to the state; the
+mode index is folded into the SOC axis of every table (row m * n_soc + j is mode m, SOC point j), so
+the next "SOC row" of an action is next_mode * n_soc + j_lo and the learning code is unchanged. An
+engine start costs the start fuel; a switch the minimum on/off times forbid is not allowed unless no
+allowed action remains (it yields, as in the rollout). ``rl_paper`` keeps the paper's state (one mode).
 Allowed actions are the feasible ones (masked, eq. 8 limits). Where none is feasible, the actions that
 only break the SOC window are allowed at ``infeasible_penalty_g`` extra (next SOC clamped to the grid),
 and failing those, th = 0 -- so every state has an action and values stay finite.
@@ -33,6 +38,7 @@ import numpy as np
 from scipy import sparse
 
 from cosim.energy.correction import step_equivalent_fuel_g
+from cosim.energy.engine import EngineModes
 from cosim.energy.grid import grid_position
 from cosim.energy.powertrain import Powertrain
 from cosim.energy.settings import EnergyConfig
@@ -47,12 +53,13 @@ class Design:
     speed_state: bool
     charge_weight: float          # chi [g/s]
     equivalent_fuel: bool
+    engine_state: bool = True     # the engine mode is part of the state (cosim.energy.engine)
 
 
 def designs(cfg: EnergyConfig) -> dict[str, Design]:
     """``rl`` (the design that reaches the DP) and ``rl_paper`` (the paper's state and reward)."""
     return {"rl": Design("rl", cfg.rl_speed_state, cfg.rl_charge_weight, cfg.rl_equivalent_fuel),
-            "rl_paper": Design("rl_paper", False, cfg.charge_weight, False)}
+            "rl_paper": Design("rl_paper", False, cfg.charge_weight, False, False)}
 
 
 def stage_cost_g(pt: Powertrain, cfg: EnergyConfig, design: Design, soc, soc_next, fuel_gps):
@@ -65,7 +72,7 @@ def stage_cost_g(pt: Powertrain, cfg: EnergyConfig, design: Design, soc, soc_nex
 
 @dataclass(frozen=True, eq=False)
 class MDP:
-    soc_grid: np.ndarray     # (n_s,)
+    soc_grid: np.ndarray     # (n_soc,); the first table axis is n_s = n_modes * n_soc (module doc)
     p_w: np.ndarray          # (n_c,) representative demand of each kept cell
     v_mps: np.ndarray        # (n_c,)
     cells: np.ndarray        # (n_c,) grid cell (speed design) or power bin (paper design) of each kept cell
@@ -77,6 +84,7 @@ class MDP:
     discount: float
     speed_state: bool
     tpm: TPM
+    modes: EngineModes = EngineModes.stateless()
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -131,8 +139,11 @@ def _observed_chain(matrix: np.ndarray, occupancy: np.ndarray, centres: tuple[np
     return cells, trans / trans.sum(1, keepdims=True)
 
 
-def build_mdp(pt: Powertrain, tpm: TPM, cfg: EnergyConfig, design: Design) -> MDP:
-    """The finite MDP on the ``rl_soc_points`` SOC grid (module doc)."""
+def build_mdp(pt: Powertrain, tpm: TPM, cfg: EnergyConfig, design: Design,
+              modes: EngineModes | None = None) -> MDP:
+    """The finite MDP on the ``rl_soc_points`` SOC grid (module doc); ``modes`` is the run's engine model
+    (used when ``design.engine_state``)."""
+    modes = modes if (modes is not None and design.engine_state) else EngineModes.stateless()
     speed_state = design.speed_state
     g = tpm.grid
     dp_w, dv = float(g.p_edges_w[1] - g.p_edges_w[0]), float(g.v_edges_mps[1] - g.v_edges_mps[0])
@@ -156,7 +167,19 @@ def build_mdp(pt: Powertrain, tpm: TPM, cfg: EnergyConfig, design: Design) -> MD
     allowed = strict | relaxed_only | (none & th0)
     cost = np.where(allowed, base + np.where(strict, 0.0, cfg.infeasible_penalty_g), np.inf)
     j_lo, w_hi = grid_position(st.soc_next, soc[0], soc[1] - soc[0], soc.size)
-    return MDP(soc, p_w, v_mps, cells, trans, cost, allowed, j_lo, w_hi, float(cfg.discount), speed_state, tpm)
+    on_a = np.asarray(pt.throttle) > 0
+    blocks = []
+    for m in range(modes.n):
+        nxt = modes.next_modes(m, on_a)
+        ok = allowed & (nxt >= 0)
+        forced = ~ok.any(-1, keepdims=True)
+        ok = np.where(forced, allowed, ok)
+        nm = np.where(forced, modes.next_modes(m, on_a, forced=True), nxt)
+        blocks.append((np.where(ok, cost + modes.action_cost_g(m, on_a), np.inf), ok, nm * soc.size + j_lo))
+    cost, allowed, j_lo = (np.concatenate([b[i] for b in blocks], axis=0) for i in range(3))
+    w_hi = np.concatenate([w_hi] * modes.n, axis=0)
+    return MDP(soc, p_w, v_mps, cells, trans, cost, allowed, j_lo, w_hi, float(cfg.discount), speed_state, tpm,
+               modes)
 
 
 BIG_G = 1.0e9      # finite stand-in for a disallowed action inside the iterations (inf arithmetic is slow)

@@ -1,8 +1,10 @@
 """Run a strategy along a trace at the exact (continuous) SOC, step by step.
 
-A strategy is a ``score(k, soc, soc_next) -> (n_a,)`` function: at step k it sees the current SOC
-and the next SOC of every throttle of the grid (eq. 10 at the exact SOC) and returns a score per
-action; the rollout applies the lowest-scoring *feasible* action. If no action is feasible, it takes
+A strategy is a ``score(k, soc, soc_next, mode) -> (n_a,)`` function: at step k it sees the current SOC,
+the next SOC of every throttle of the grid (eq. 10 at the exact SOC) and the engine mode
+(:mod:`cosim.energy.engine`), and returns a score per action; the rollout applies the lowest-scoring
+*feasible* action that the engine's minimum on/off times allow (they yield when no such action is
+feasible). Each engine start adds the modes' ``start_g`` to the strategy's fuel. If no action is feasible, it takes
 the best action that only violates the SOC window (or th = 0) and counts the step in
 ``infeasible_steps`` -- reported, never hidden. The SOC then follows eq. 10.
 """
@@ -17,10 +19,12 @@ from typing import Callable
 import numpy as np
 
 from cosim.energy.demand import Trace
+from cosim.energy.engine import EngineModes
 from cosim.energy.powertrain import Drive, Gearing, Powertrain
 
 STEP_COLUMNS = ("soc", "p_dem_w", "p_en_w", "p_b_w", "throttle", "engine_speed_radps", "engine_torque_nm",
-                "motor_speed_radps", "motor_torque_nm", "fuel_rate_gps", "brake_w", "battery_current_a", "gear")
+                "motor_speed_radps", "motor_torque_nm", "fuel_rate_gps", "brake_w", "battery_current_a", "gear",
+                "engine_on", "engine_start")
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,7 +64,7 @@ class Drives:
         return [Drive(**{k: v[i] for k, v in full.items()}) for i in range(self.n_steps)]
 
 
-Score = Callable[[int, float, np.ndarray], np.ndarray]
+Score = Callable[[int, float, np.ndarray, int], np.ndarray]
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,18 +74,32 @@ class Rollout:
     infeasible_steps: int
     dt_s: float
     compute_s: float = 0.0         # this strategy's share of the rollout time [s]
+    start_g: float = 0.0           # fuel of one engine start [g]
+
+    @property
+    def starts(self) -> int:
+        return int(self.steps["engine_start"].sum())
+
+    @property
+    def running_fuel_g(self) -> float:
+        """Fuel burnt while running (eq. 9), without the starts [g]."""
+        return float(self.steps["fuel_rate_gps"].sum() * self.dt_s)
 
     @property
     def fuel_g(self) -> float:
-        return float(self.steps["fuel_rate_gps"].sum() * self.dt_s)
+        """Running fuel plus ``start_g`` per engine start [g]."""
+        return self.running_fuel_g + self.start_g * self.starts
 
 
-def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, Score]) -> dict[str, Rollout]:
+def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, Score],
+                 modes: EngineModes | None = None) -> dict[str, Rollout]:
     """Run several strategies in lockstep on one trace (one battery evaluation per step for all).
 
     ``scores[name](k, soc, soc_next)`` gets the step index, the strategy's current SOC and the next SOC of
-    every throttle (NaN-free where feasible); it returns one score per action (lower is better). Other
-    step data (fuel, engine power, ...) is in ``drives.drive`` at row k."""
+    every throttle (NaN-free where feasible) and the engine mode; it returns one score per action (lower is
+    better). Other step data (fuel, engine power, ...) is in ``drives.drive`` at row k. ``modes`` (default:
+    two modes, no start cost) is the engine model every strategy obeys."""
+    modes = EngineModes.build(0.0) if modes is None else modes
     names = list(scores)
     fns = [scores[n] for n in names]
     m, n = len(names), drives.n_steps
@@ -95,17 +113,26 @@ def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, 
     spent = np.zeros(m)
     n_a = first.size
     scored = np.empty((m, n_a))
+    on_a = np.asarray(pt.throttle) > 0
+    mode = np.full(m, modes.initial, dtype=np.int64)
+    nxt_mode = np.where(on_a[None, :], modes.next_on[:, None], modes.next_off[:, None])     # (M, n_a)
+    yld_mode = np.where(on_a[None, :], modes.yield_on[:, None], modes.yield_off[:, None])
     clock = time.perf_counter
     t_all = clock()
     for k, dk in enumerate(drives.rows()):
         st = pt.battery(soc[:, None], dk, broadcast=False)
         soc_l = soc.tolist()
+        mode_l = mode.tolist()
         nxt_all = np.broadcast_to(st.soc_next, (m, n_a))
         for i, fn in enumerate(fns):
             t0 = clock()
-            scored[i] = fn(k, soc_l[i], nxt_all[i])
+            scored[i] = fn(k, soc_l[i], nxt_all[i], mode_l[i])
             spent[i] += clock() - t0
-        ok = np.broadcast_to(st.feasible, (m, n_a))
+        feas = np.broadcast_to(st.feasible, (m, n_a))
+        ok = feas & (nxt_mode[mode] >= 0)
+        forced = ~ok.any(1) & feas.any(1)           # the minimum on/off time yields
+        if forced.any():
+            ok = np.where(forced[:, None], feas, ok)
         none = ~ok.any(1)
         if none.any():                 # rare: fall back to SOC-violating actions, then th = 0, and count it
             ok = ok.copy()
@@ -123,19 +150,23 @@ def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, 
             return a[act] if a.ndim == 1 else a[rows, act]
 
         th = pick(st.throttle)
+        new_mode = np.where(forced | none, yld_mode[mode, act], nxt_mode[mode, act])
+        was_on = modes.on[mode]
         w = pick(st.omega_radps)
         rec[:, :, k] = np.stack([soc, pick(st.p_dem_w), pick(st.p_en_w), pick(st.p_b_w), th, np.where(th > 0, w, 0.0),
                                  pick(st.t_en_nm), w, pick(st.t_m_nm), pick(st.fuel_gps), pick(st.brake_w),
-                                 pick(st.i_a), np.full(m, gear[k] + 1.0)], axis=1)
+                                 pick(st.i_a), np.full(m, gear[k] + 1.0), (th > 0).astype(float),
+                                 ((th > 0) & ~was_on).astype(float)], axis=1)
+        mode = np.where(new_mode >= 0, new_mode, yld_mode[mode, act])
         nxt = pick(st.soc_next).astype(float)
         # a feasible step may leave the window by rounding only (<= 1e-12): clip it; a counted infeasible one not
         soc = np.where(pick(st.feasible), np.clip(nxt, pt.soc_min, pt.soc_max), nxt)
     t_end = clock()
     shared = (t_end - t_all - spent.sum()) / m      # model evaluation, shared evenly
     return {name: Rollout(dict(zip(STEP_COLUMNS, rec[i])), float(soc[i]), int(bad[i]), pt.dt_s,
-                          float(spent[i] + shared)) for i, name in enumerate(names)}
+                          float(spent[i] + shared), modes.start_g) for i, name in enumerate(names)}
 
 
-def rollout(pt: Powertrain, drives: Drives, soc0: float, score: Score) -> Rollout:
+def rollout(pt: Powertrain, drives: Drives, soc0: float, score: Score, modes: EngineModes | None = None) -> Rollout:
     """One strategy (see :func:`rollout_many`)."""
-    return rollout_many(pt, drives, soc0, {"_": score})["_"]
+    return rollout_many(pt, drives, soc0, {"_": score}, modes)["_"]

@@ -27,6 +27,16 @@ class EnergyConfig:
                                                "gear rule: highest gear whose engine speed is >= this [rad/s]")
     charge_weight: float = spec(1000.0, 0.0, 1.0e6, "chi of eq. 8 (rl_paper): cost = fuel rate [g/s] + "
                                 "chi (SOC - SOC0)^2, per second [g/s]")
+    # ---- engine on/off state (cosim.energy.engine) ----------------------------------------------------
+    engine_cost: str = spec("start", doc="'start': every strategy and the DP pay engine_start_g per engine start and "
+                            "keep the minimum on/off times; 'paper': the paper's cost (fuel and SOC only, starts "
+                            "free; starts are still counted)", choices=("start", "paper"))
+    engine_start_g: float = spec(1.2, 0.0, 50.0, "fuel of one (warm) engine start [g]: ~10 s of this engine's idle "
+                                 "fuel (0.124 g/s at 100 rad/s); Argonne (Gaines, Rask & Keller, 'Which is greener: "
+                                 "idle, or stop and restart?', TRB 2013): a warm restart uses less fuel than ~10 s "
+                                 "of idling")
+    engine_min_on_s: float = spec(0.0, 0.0, 60.0, "minimum time the engine stays on once started; 0 = none [s]")
+    engine_min_off_s: float = spec(0.0, 0.0, 60.0, "minimum time the engine stays off once stopped; 0 = none [s]")
     # ---- power-demand transition matrix (eq. 13) -----------------------------------------------------
     p_dem_min_kw: float = spec(-40.0, -500.0, 0.0, "lower edge of the power-demand grid; below it -> first bin [kW]")
     p_dem_max_kw: float = spec(50.0, 1.0, 500.0, "upper edge of the power-demand grid; above it -> last bin [kW]")
@@ -45,7 +55,7 @@ class EnergyConfig:
     rl_soc_points: int = spec(41, 3, 401, "SOC grid of the Q table on [soc_min, soc_max] [-]")
     rl_speed_state: bool = spec(True, doc="rl design: the speed bin is part of the state (paper design: SOC and "
                                 "demand)")
-    rl_charge_weight: float = spec(100.0, 0.0, 1.0e6, "rl design and MPC-EMS: chi of the charge-sustaining term [g/s]")
+    rl_charge_weight: float = spec(30.0, 0.0, 1.0e6, "rl design and MPC-EMS: chi of the charge-sustaining term [g/s]")
     rl_equivalent_fuel: bool = spec(True, doc="rl design and MPC-EMS: add the fuel equivalent of each step's battery "
                                     "energy (at equivalence_efficiency) to the cost")
     rl_policy: str = spec("lookahead", doc="rl design: apply the learned table by a one-step lookahead on its value "
@@ -74,6 +84,8 @@ class EnergyConfig:
     rule_soc_high: float = spec(0.63, 0.0, 1.0, "thermostat: stop charging above this SOC [-]")
     rule_ev_max_kw: float = spec(6.0, 0.0, 200.0, "thermostat: electric-only below this transmission-input power [kW]")
     rule_charge_kw: float = spec(8.0, 0.0, 200.0, "thermostat: extra engine power while charging [kW]")
+    rule_ev_off_kw: float = spec(3.0, 0.0, 200.0, "thermostat: with engine_cost = 'start', a running engine stops "
+                                 "only below this transmission-input power (hysteresis under rule_ev_max_kw) [kW]")
     # ---- pricing battery energy as fuel ---------------------------------------------------------------
     equivalence_efficiency: float = spec(0.26, 0.05, 1.0, "fuel-to-battery efficiency that prices open-circuit "
                                          "battery energy as fuel (engine 0.35 x generator 0.85 x charging 0.87): the "

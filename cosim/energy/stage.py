@@ -9,6 +9,11 @@ RUN_DIR/energy/ atomically:
                  value error, greedy loss) and, per vehicle, the corrected fuel of the exact
                  (value-iteration) policy of each design: how far the paper's design could get if
                  its 10 000 transitions had converged.
+Every strategy faces the same engine model (:mod:`cosim.energy.engine`, ``engine_cost``): with the
+default 'start' each engine start costs ``engine_start_g``, counted in ``fuel_g`` (``start_fuel_g`` is
+that part) and reported as ``engine_starts`` and ``engine_starts_per_km``; 'paper' is the paper's cost.
+``soc_lowest``/``soc_highest`` are the extreme SOC the strategy reached on the trace. The folder gets
+the run folder's permissions.
 Strategies: ``rl`` (the design that reaches the DP: :mod:`cosim.energy.mdp`), ``rl_paper`` (the
 paper's state, reward and schedule), ``mpc_ems`` (:mod:`cosim.energy.mpc_ems`), ``dp`` (the optimum)
 and ``rule`` (the thermostat). ``compute_s`` is each strategy's own time on this machine: learning or
@@ -33,6 +38,7 @@ import pandas as pd
 from cosim.energy.correction import corrected_fuel_g, equivalent_fuel_g, implied_efficiency
 from cosim.energy.demand import Trace, read_run
 from cosim.energy.dp import DPSolution, dp_score, solve_dp
+from cosim.energy.engine import EngineModes
 from cosim.energy.mdp import build_mdp, designs, value_iteration
 from cosim.energy.mpc_ems import mpc_ems_score, tpm_tails
 from cosim.energy.powertrain import Powertrain
@@ -65,12 +71,13 @@ class _Learned:
     prep_s: dict          # strategy -> seconds of learning/tabulation
 
 
-def _learn(pt: Powertrain, cfg: EnergyConfig, traces: list[Trace], seed_key: list[int]) -> _Learned:
+def _learn(pt: Powertrain, cfg: EnergyConfig, traces: list[Trace], seed_key: list[int],
+           modes: EngineModes) -> _Learned:
     tpm = estimate_tpm(traces, DemandGrid.from_config(cfg))
     mdps, q, q_exact, chk, prep = {}, {}, {}, {}, {}
     for name, design in designs(cfg).items():
         t0 = time.perf_counter()
-        mdp = build_mdp(pt, tpm, cfg, design)
+        mdp = build_mdp(pt, tpm, cfg, design, modes)
         t1 = time.perf_counter()
         if name == "rl":
             res = q_learning_sync(mdp, np.random.default_rng(seed_key + [2]), cfg.rl_sweeps)
@@ -87,7 +94,7 @@ def _learn(pt: Powertrain, cfg: EnergyConfig, traces: list[Trace], seed_key: lis
                      **compare_with_vi(res.q, q_star, occ)}
         mdps[name], q[name], q_exact[name] = mdp, res.q, q_star
     t0 = time.perf_counter()
-    tails = tpm_tails(pt, cfg, designs(cfg)["rl"], mdps["rl"]) if cfg.mpc_ems_prediction == "tpm" else None
+    tails = tpm_tails(pt, cfg, designs(cfg)["rl"], mdps["rl"], modes) if cfg.mpc_ems_prediction == "tpm" else None
     prep["mpc_ems"] = time.perf_counter() - t0
     return _Learned(mdps, q, q_exact, tails, chk, prep)
 
@@ -96,14 +103,15 @@ def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> 
     """Every strategy on every trace (module doc); no files."""
     check(cfg)
     pt = Powertrain.from_config(cfg, dt_s)
+    modes = EngineModes.from_config(cfg, dt_s)
     soc0 = cfg.soc_initial
     learned: dict[int, _Learned] = {}
     if cfg.tpm_scope == "run":
-        shared = _learn(pt, cfg, traces, [seed, 0])
+        shared = _learn(pt, cfg, traces, [seed, 0], modes)
         learned = {i: shared for i in range(len(traces))}
         share = 1.0 / max(len(traces), 1)
     else:
-        learned = {i: _learn(pt, cfg, [tr], [seed, i + 1]) for i, tr in enumerate(traces)}
+        learned = {i: _learn(pt, cfg, [tr], [seed, i + 1], modes) for i, tr in enumerate(traces)}
         share = 1.0
     rows, step_frames, diag = [], [], {}
     for i, tr in enumerate(traces):
@@ -111,7 +119,7 @@ def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> 
         drives = Drives.of_trace(pt, tr)
         t0 = time.perf_counter()
         sol = solve_dp(pt, drives, soc0, cfg.dp_soc_points, cfg.dp_marginal_delta_soc, cfg.dp_refine_points,
-                       cfg.dp_refine_half_width, cfg.dp_refine_passes)
+                       cfg.dp_refine_half_width, cfg.dp_refine_passes, modes)
         dp_s = time.perf_counter() - t0
         rl_design = designs(cfg)["rl"]
         rl = (lookahead_score(pt, cfg, rl_design, lr.mdps["rl"], lr.q["rl"], tr, drives) if cfg.rl_policy == "lookahead"
@@ -119,15 +127,17 @@ def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> 
         scores = {"rl": rl,
                   "rl_paper": q_policy_score(lr.mdps["rl_paper"], lr.q["rl_paper"], tr),
                   "mpc_ems": mpc_ems_score(pt, cfg, rl_design, drives,
-                                           lr.mdps["rl"].cell_of(tr.p_dem_w, tr.speed_mps), lr.mdps["rl"], lr.tails),
+                                           lr.mdps["rl"].cell_of(tr.p_dem_w, tr.speed_mps), lr.mdps["rl"], lr.tails,
+                                           modes),
                   "dp": dp_score(pt, drives, sol),
-                  "dp_alt": dp_score(pt, drives, DPSolution(sol.candidates[0], sol.optimum_g, sol.delta_soc)),
-                  "rule": rule_score(pt, cfg, drives),
+                  "dp_alt": dp_score(pt, drives, DPSolution(sol.candidates[0], sol.optimum_g, sol.delta_soc,
+                                                            modes=modes)),
+                  "rule": rule_score(pt, cfg, drives, modes),
                   # diagnostics: the exact optimum (value iteration) of each design's MDP, applied the same way
                   "rl_vi": (lookahead_score(pt, cfg, rl_design, lr.mdps["rl"], lr.q_star["rl"], tr, drives)
                             if cfg.rl_policy == "lookahead" else q_policy_score(lr.mdps["rl"], lr.q_star["rl"], tr)),
                   "rl_paper_vi": q_policy_score(lr.mdps["rl_paper"], lr.q_star["rl_paper"], tr)}
-        outs = rollout_many(pt, drives, soc0, scores)
+        outs = rollout_many(pt, drives, soc0, scores, modes)
         lam = sol.lambda_g_per_soc
         alt = outs.pop("dp_alt")          # the previous DP pass: keep whichever realised path is better
         if corrected_fuel_g(alt.fuel_g, soc0, alt.soc_final, lam) < corrected_fuel_g(outs["dp"].fuel_g, soc0,
@@ -150,6 +160,8 @@ def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> 
     table["gap_to_dp_pct"] = 100.0 * (table["fuel_corrected_g"] / table["vehicle_id"].map(dp_corr) - 1.0)
     table["dp_bound_ok"] = table["fuel_corrected_g"] >= table["vehicle_id"].map(dp_corr) - 1e-9
     summary = {"settings": asdict(cfg), "dt_s": dt_s, "seed": seed, "strategies": list(STRATEGIES),
+               "engine": {"cost": cfg.engine_cost, "start_g": modes.start_g, "min_on_steps": modes.min_on_steps,
+                          "min_off_steps": modes.min_off_steps, "modes": modes.n},
                "powertrain_file": pt.comp.source,
                "learning": {str(k): v.check
                             for k, v in ({0: learned[0]} if cfg.tpm_scope == "run" else learned).items()},
@@ -163,15 +175,20 @@ def _row(pt: Powertrain, cfg: EnergyConfig, tr: Trace, name: str, ro: Rollout, l
     on = s["throttle"] > 0
     fuel_on = s["fuel_rate_gps"][on].sum()
     soc0 = cfg.soc_initial
+    km = float(np.sum(tr.speed_mps) * tr.dt_s) / 1000.0
     return {"vehicle_id": tr.vehicle_id, "strategy": name, "fuel_g": ro.fuel_g, "soc_final": ro.soc_final,
             "fuel_corrected_g": corrected_fuel_g(ro.fuel_g, soc0, ro.soc_final, lam),
             "compute_s": compute_s,
             "fuel_corrected_fixed_g": ro.fuel_g + float(equivalent_fuel_g(pt.comp, soc0, ro.soc_final,
                                                                           cfg.equivalence_efficiency)),
             "lambda_g_per_soc": lam, "implied_efficiency": implied_efficiency(pt.comp, soc0, lam),
-            "soc_min": float(s["soc"].min()), "soc_max": float(max(s["soc"].max(), ro.soc_final)),
+            "soc_lowest": float(min(s["soc"].min(), ro.soc_final)),
+            "soc_highest": float(max(s["soc"].max(), ro.soc_final)),
             "infeasible_steps": ro.infeasible_steps, "steps": int(s["soc"].size),
             "engine_on_frac": float(on.mean()),
+            "running_fuel_g": ro.running_fuel_g, "start_fuel_g": ro.fuel_g - ro.running_fuel_g,
+            "engine_starts": ro.starts, "distance_km": km,
+            "engine_starts_per_km": ro.starts / km if km > 0 else float("nan"),
             "engine_efficiency": float(s["p_en_w"][on].sum() / (fuel_on / 1000.0 * pt.comp.lhv_j_per_kg))
             if fuel_on > 0 else float("nan"),
             "battery_out_kj": float(s["p_b_w"][s["p_b_w"] > 0].sum() * ro.dt_s / 1000.0),
@@ -184,6 +201,8 @@ def _steps_frame(tr: Trace, name: str, ro: Rollout) -> pd.DataFrame:
     for c in STEP_COLUMNS:
         df[c] = ro.steps[c]
     df["gear"] = df["gear"].astype(np.int8)
+    df["engine_on"] = df["engine_on"] > 0
+    df["engine_start"] = df["engine_start"] > 0
     return df
 
 
@@ -197,6 +216,7 @@ def run_energy(run_dir: str | Path) -> pd.DataFrame:
     res.summary["run_dir"] = str(run_dir)
     tmp = Path(tempfile.mkdtemp(prefix=".energy-", dir=run_dir))
     try:
+        os.chmod(tmp, run_dir.stat().st_mode & 0o7777)        # mkdtemp makes it 0700: use the run's mode
         res.table.to_csv(tmp / "energy.csv", index=False)
         res.steps.to_parquet(tmp / "steps.parquet", index=False)
         (tmp / "summary.json").write_text(json.dumps(res.summary, indent=1, default=_json_default))

@@ -4,7 +4,8 @@ Table III -- fuel and travel time per vehicle. Systems are (higher level, lower 
 is ``ccc`` + MPC-EMS (the paper's Table III baseline: the baseline speed planner of Section IV.A with
 the benchmark lower level of Section IV.B); the proposed system is ``mpc`` + RL; ``mpc`` + MPC-EMS is
 the benchmark of Section IV.B; DP is the optimum and ``rule`` the thermostat. Fuel is the SOC-corrected
-fuel of :mod:`cosim.energy.correction`; travel time comes from each run's vehicles.csv. Savings are
+fuel of :mod:`cosim.energy.correction` (engine starts included at ``engine_start_g``); engine starts
+per km come from energy.csv; travel time comes from each run's vehicles.csv. Savings are
 relative to the baseline of the same vehicle. ``table3.csv`` holds every (higher, lower) pair.
 
 Table IV -- computation time per vehicle: the higher level's MPC solve time (sum of ``solve_ms`` of
@@ -20,10 +21,10 @@ from pathlib import Path
 
 import pandas as pd
 
+from cosim.energy.names import LABELS
 from cosim.energy.stage import ENERGY_DIR, run_energy
 
-LABELS = {"rl": "RL", "rl_paper": "RL (paper schedule)", "mpc_ems": "MPC-EMS", "dp": "DP (optimum)",
-          "rule": "rule (thermostat)"}
+
 PAPER_III = {"v1": [("Baseline", 137.1, None, 685.9, None), ("RL", 118.8, 13.3, 479.3, 30.1)],
              "v6": [("Baseline", 145.5, None, 707.4, None), ("RL", 126.4, 13.1, 496.5, 29.8)]}
 PAPER_IV = {"v1": [("Benchmark", 106.8, None), ("MPC+RL", 43.5, 59.3)],
@@ -55,7 +56,8 @@ def table3(mpc_run: Path, ccc_run: Path) -> pd.DataFrame:
     t["fuel_saving_pct"] = 100.0 * (1.0 - t["fuel_corrected_g"] / t["vehicle_id"].map(base["fuel_corrected_g"]))
     t["travel_time_saving_pct"] = 100.0 * (1.0 - t["travel_time_s"] / t["vehicle_id"].map(base["travel_time_s"]))
     cols = ["vehicle_id", "higher", "lower", "fuel_g", "soc_final", "fuel_corrected_g", "fuel_saving_pct",
-            "gap_to_dp_pct", "travel_time_s", "travel_time_saving_pct"]
+            "gap_to_dp_pct", "engine_starts", "engine_starts_per_km", "travel_time_s", "travel_time_saving_pct"]
+    cols = [c for c in cols if c in t.columns]
     cols += [c for c in ("travel_time_lb_s",) if c in t.columns] + ["compute_s"]
     return t[cols]
 
@@ -84,12 +86,14 @@ def _fmt(x, nd: int = 1) -> str:
 
 
 def _md_table3(t: pd.DataFrame) -> str:
-    systems = [("ccc", "mpc_ems", "Baseline: ccc + MPC-EMS"), ("mpc", "rl", "mpc + RL (proposed)"),
-               ("mpc", "mpc_ems", "mpc + MPC-EMS (benchmark)"), ("mpc", "rl_paper", "mpc + RL, paper schedule"),
-               ("mpc", "dp", "mpc + DP (optimum)"), ("mpc", "rule", "mpc + rule")]
+    systems = [("ccc", "mpc_ems", f"Baseline: ccc + {LABELS['mpc_ems']}"),
+               ("mpc", "rl", f"mpc + {LABELS['rl']} (proposed)"),
+               ("mpc", "mpc_ems", f"mpc + {LABELS['mpc_ems']} (benchmark)"),
+               ("mpc", "rl_paper", f"mpc + {LABELS['rl_paper']}"),
+               ("mpc", "dp", f"mpc + {LABELS['dp']} (optimum)"), ("mpc", "rule", f"mpc + {LABELS['rule']}")]
     out = ["# Table III: fuel consumption (SOC-corrected) and travel time", "",
-           "| Vehicle | System | Fuel (g) | Saving (%) | Final SOC | Travel time (s) | Saving (%) |",
-           "|---|---|---|---|---|---|---|"]
+           "| Vehicle | System | Fuel (g) | Saving (%) | Final SOC | Engine starts/km | Travel time (s) | Saving (%) |",
+           "|---|---|---|---|---|---|---|---|"]
     for vid in t["vehicle_id"].unique():
         first = True
         for higher, lower, label in systems:
@@ -99,21 +103,25 @@ def _md_table3(t: pd.DataFrame) -> str:
             r = r.iloc[0]
             base = higher == "ccc" and lower == "mpc_ems"
             out.append(f"| {vid if first else ''} | {label} | {_fmt(r.fuel_corrected_g)} | "
-                       f"{'—' if base else _fmt(r.fuel_saving_pct)} | {r.soc_final:.3f} | {_fmt(r.travel_time_s)} | "
+                       f"{'—' if base else _fmt(r.fuel_saving_pct)} | {r.soc_final:.3f} | "
+                       f"{_fmt(r.get('engine_starts_per_km'), 2)} | {_fmt(r.travel_time_s)} | "
                        f"{'—' if base else _fmt(r.travel_time_saving_pct)} |")
             first = False
         for name, fuel, fs, tt, ts in PAPER_III.get(vid, []):
-            out.append(f"| | *paper (its vehicle {int(vid[1:]) + 1}): {name}* | *{fuel}* | *{_fmt(fs)}* | | *{tt}* | "
+            out.append(f"| | *paper (its vehicle {int(vid[1:]) + 1}): {name}* | *{fuel}* | *{_fmt(fs)}* | | | *{tt}* | "
                        f"*{_fmt(ts)}* |")
+    if "engine_starts_per_km" not in t.columns:
+        t = t.assign(engine_starts_per_km=float("nan"))
     mean = t.groupby(["higher", "lower"])[["fuel_g", "soc_final", "fuel_corrected_g", "gap_to_dp_pct",
-                                            "travel_time_s", "compute_s"]].mean().reset_index()
+                                            "engine_starts_per_km", "travel_time_s", "compute_s"]].mean().reset_index()
     out += ["", "Platoon means per (higher level, lower level); gap = corrected fuel above the DP optimum of the "
             "same run.", "",
-            "| Higher | Lower | Raw fuel (g) | Final SOC | Corrected fuel (g) | Gap to DP (%) | Travel time (s) | "
-            "Lower-level compute (s) |", "|---|---|---|---|---|---|---|---|"]
+            "| Higher | Lower | Raw fuel (g) | Final SOC | Corrected fuel (g) | Gap to DP (%) | Engine starts/km | "
+            "Travel time (s) | Lower-level compute (s) |", "|---|---|---|---|---|---|---|---|---|"]
     for r in mean.itertuples():
         out.append(f"| {r.higher} | {LABELS.get(r.lower, r.lower)} | {r.fuel_g:.1f} | {r.soc_final:.3f} | "
-                   f"{r.fuel_corrected_g:.1f} | {r.gap_to_dp_pct:.2f} | {r.travel_time_s:.1f} | {r.compute_s:.3f} |")
+                   f"{r.fuel_corrected_g:.1f} | {r.gap_to_dp_pct:.2f} | {_fmt(r.engine_starts_per_km, 2)} | "
+                   f"{r.travel_time_s:.1f} | {r.compute_s:.3f} |")
     return "\n".join(out) + "\n"
 
 

@@ -222,3 +222,28 @@ def test_flow_departures_follow_sumos_rules():
     assert flow_departures_s({"begin": "0", "end": "60", "probability": "0.1"}) is None
     assert flow_departures_s({"begin": "0", "end": "60", "period": "exp(0.1)"}) is None
     assert parse_time_s("1:02:03") == 3723.0 and parse_time_s("90.5") == 90.5
+
+
+# ---- end to end: the CLI on a user's scenario ------------------------------------------------------
+def _cosim(*args, cwd: Path):
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          env={"COLUMNS": "200", "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT)})
+
+
+def test_cli_runs_the_arterial_from_another_folder_and_names_a_bad_sumocfg(tmp_path):
+    import json
+    out = tmp_path / "run"
+    proc = _cosim("run", str(ARTERIAL), "-c", "sumo", "--out", str(out), "--set", "sim.end_s=40",
+                  "--set", "sim.duration_s=40", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    manifest = json.loads((out / "manifest.json").read_text())
+    _, demand = build_external(load_scenario(ARTERIAL, {"sim.end_s": 40.0, "sim.duration_s": 40.0}), tmp_path / "b")
+    assert set(manifest["connected"]) == demand.connected and demand.connected
+    assert (out / "sumo" / "run.sumocfg").is_file() and (out / "sumo" / "net.net.xml").is_file()
+    toml = tmp_path / "mine.toml"
+    toml.write_text('[network]\nsumocfg = "city/missing.sumocfg"\n')
+    proc = _cosim("run", str(toml), "-c", "sumo", "--out", str(tmp_path / "bad"), cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"cosim: error: network.sumocfg = '{tmp_path / 'city' / 'missing.sumocfg'}': no such file"

@@ -68,11 +68,13 @@ def print_vehicles(veh, title: str, summ: dict) -> None:
         tab.add_column(escape(head), justify="right")
     for r in veh.to_dict("records"):
         tab.add_row(str(r["vehicle_id"]), *[fmt.format(r[c]) for c, _, fmt in COMPARE_COLUMNS])
-    lb = summ["lower_bound"]
+    lb = summ.get("lower_bound") or {"travel_time_s": float("nan")}     # none on a user's network
     con = console()
     con.print(tab)
+    mean_t, mean_f = summ["mean_travel_time_s"], summ["mean_fuel_sumo_g"]
     con.print(f"lower bound: travel {lb['travel_time_s']:.1f} s (front vehicle), mean travel "
-              f"{summ['mean_travel_time_s']:.1f} s, mean fuel {summ['mean_fuel_sumo_g']:.1f} g, "
+              f"{float('nan') if mean_t is None else mean_t:.1f} s, "
+              f"mean fuel {float('nan') if mean_f is None else mean_f:.1f} g, "
               f"stops {summ['total_stops']}, red-light violations {summ['total_red_light_violations']}, "
               f"collisions {summ['total_collisions']}, overrides {summ['total_overrides']}")
 

@@ -31,6 +31,7 @@ LOG_COLUMNS = ("time_s", "vehicle_id", "index", "x_m", "speed_mps", "accel_mps2"
                "leader_id", "tls_id", "signal_state", "signal_distance_m", "fuel_sumo_mg",
                "target_speed_mps", "window_lo_mps", "window_hi_mps", "solve_ms", "solve_status",
                "solve_iterations", "fallback", "overridden", "route_m", "connected")
+# state: SUMO's own character for the vehicle's link at the label of the crossing ('r'/'u' = red)
 CROSSING_COLUMNS = ("time_s", "vehicle_id", "tls_id", "link_index", "state", "connected")
 
 _NO_CMD = (math.nan, math.nan, math.nan, math.nan, math.nan, "", 0, "")
@@ -109,8 +110,9 @@ class CoSimLoop:
     are shared over V2V; ``order`` numbers vehicles for the log (route-file order), others get -1."""
 
     def __init__(self, plant: SumoPlant, sc: Scenario, spec: ControllerSpec, fleet, connected: set[str],
-                 order: dict[str, int] | None = None):
+                 order: dict[str, int] | None = None, end_s: float | None = None):
         self.plant, self.sc, self.spec, self.fleet = plant, sc, spec, fleet
+        self.end_s = sc.sim.duration_s if end_s is None else end_s
         self.connected, self.order = set(connected), dict(order or {})
         self.dt = sc.sim.step_s
         self.res = LoopResult()
@@ -135,7 +137,7 @@ class CoSimLoop:
 
     @property
     def finished(self) -> bool:
-        return self.plant.expected_vehicles() <= 0 or self.plant.time_s > self.sc.sim.duration_s + 1e-9
+        return self.plant.expected_vehicles() <= 0 or self.plant.time_s > self.end_s + 1e-9
 
     def observe(self) -> dict[str, Observation]:
         """Read every vehicle; return the observations of the commanded ones (vehicle id -> obs)."""
@@ -159,7 +161,7 @@ class CoSimLoop:
             last = self._last_cmd.get(vid)
             seen[vid] = _Seen(xs[j], v, fuels[j], a, odo + frame.offset_m, tls, lead, vlim, length,
                               last is not None and abs(v - last) > OVERRIDE_TOL_MPS)
-            self._check_crossings(vid, tls, t)
+            self._check_crossings(vid, tls, odo, t)
         obs = {}
         if self.spec.commands_speed:
             chain: dict[str, int] = {}
@@ -251,17 +253,22 @@ class CoSimLoop:
             chain[p] = chain[self._seen[p].leader[0]] + 1
         return chain[vid]
 
-    def _check_crossings(self, vid: str, next_tls: tuple, t: float) -> None:
-        """A light that was ahead at the previous label and is not now was crossed during the move into
-        this label: log it with the state of the vehicle's own link at this label."""
-        now = frozenset((e[0], e[1]) for e in next_tls)
+    def _check_crossings(self, vid: str, next_tls: tuple, odometer_m: float, t: float) -> None:
+        """Lights crossed during the move into this label, logged with the state of the vehicle's own
+        link (its lane's link at the previous label) at this label.
+
+        The lights ahead on a route only ever drop off the front, so when the list is shorter than at
+        the previous label its first entries were crossed. A lane change changes the link index, not
+        the count; a light counts as crossed only if it was within the distance driven (+ 1 m)."""
         prev = self._prev_tls.get(vid)
-        self._prev_tls[vid] = now
-        if prev is None:
+        self._prev_tls[vid] = (odometer_m, next_tls)
+        if prev is None or len(next_tls) >= len(prev[1]):
             return
-        for tls_id, link in prev - now:
-            state = self.plant.link_state(tls_id, link)
-            self.res.crossings.append((t, vid, tls_id, link, state, vid in self.connected))
+        moved = odometer_m - prev[0]
+        for tls_id, link, dist, _state in prev[1][: len(prev[1]) - len(next_tls)]:
+            if dist <= moved + 1.0:
+                state = self.plant.link_state(tls_id, link)
+                self.res.crossings.append((t, vid, tls_id, link, state, vid in self.connected))
 
     def _log(self) -> None:
         rows, t, nan, dt = self.res.rows, self.t_s, math.nan, self.dt
@@ -291,9 +298,10 @@ def _simple(ch: str) -> str:
 
 
 def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, fleet, order: dict[str, int] | None,
-             connected: set[str]) -> LoopResult:
-    """Drive ``plant`` until every vehicle has left or ``sim.duration_s``; return the step log."""
-    loop = CoSimLoop(plant, sc, spec, fleet, connected, order)
+             connected: set[str], end_s: float | None = None) -> LoopResult:
+    """Drive ``plant`` until every vehicle has left or ``end_s`` (default ``sim.duration_s``); return the
+    step log."""
+    loop = CoSimLoop(plant, sc, spec, fleet, connected, order, end_s)
     loop.start()
     clock = time.perf_counter
     while not loop.finished:

@@ -99,8 +99,8 @@ class SumoPlant:
             cmd += ["--fcd-output", str(self.out_dir / "fcd.xml"), "--fcd-output.acceleration", "true",
                     "--tripinfo-output", str(self.out_dir / "tripinfo.xml")]
         else:
-            # Replace the config's outputs by nothing: a throwaway tripinfo and no fcd.
-            cmd += ["--fcd-output", os.devnull, "--tripinfo-output", os.devnull]
+            # No fcd; tripinfo is small and the metrics of a user's network read it, so it is kept.
+            cmd += ["--fcd-output", os.devnull, "--tripinfo-output", str(self.out_dir / "tripinfo.xml")]
         ls.start(cmd + list(self.extra_options))
         self._open = True
         self.tls_ids: tuple[str, ...] = tuple(ls.trafficlight.getIDList())
@@ -174,8 +174,8 @@ class SumoPlant:
         return ls.trafficlight.getPhase(tls_id), ls.trafficlight.getNextSwitch(tls_id)
 
     def link_state(self, tls_id: str, link_index: int) -> str:
-        """Simple state ('r', 'y', 'g') of one link now."""
-        return _simple_state(ls.trafficlight.getRedYellowGreenState(tls_id)[link_index])
+        """SUMO's own state character of one link now ('r', 'u', 'y', 'Y', 'G', 'g', 's', 'o', 'O')."""
+        return ls.trafficlight.getRedYellowGreenState(tls_id)[link_index]
 
     def signal_state(self, tls_id: str) -> tuple[str, float]:
         """Current simple state ('r', 'y', 'g') and time to the next switch [s]."""

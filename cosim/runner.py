@@ -21,6 +21,7 @@ import pandas as pd
 from cosim.config import Scenario
 from cosim.classes import add_classes, class_summary
 from cosim.equipment import glosa_device_options
+from cosim.network_metrics import network_summary, network_vehicle_metrics, read_tripinfo
 from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, add_power_demand, run_loop
 from cosim.metrics import summary, vehicle_metrics
 from cosim.plant import SumoPlant
@@ -117,22 +118,30 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
         fleet = make_fleet(controller, sc) if spec.commands_speed else None
         t_loop = time.perf_counter()
         with SumoPlant(files, sc.sim.step_s, tmp, options, write_outputs=keep_sumo_outputs) as plant:
-            res = run_loop(plant, sc, spec, fleet, order, connected)
+            res = run_loop(plant, sc, spec, fleet, order, connected, getattr(init, "end_s", None))
         loop_s = time.perf_counter() - t_loop
         df = pd.DataFrame(res.rows, columns=list(LOG_COLUMNS))
         add_power_demand(df, sc)
         df.to_parquet(tmp / "steps.parquet", index=False)
-        pd.DataFrame(res.crossings, columns=list(CROSSING_COLUMNS)).to_csv(tmp / "crossings.csv", index=False)
-        veh = vehicle_metrics(df, sc, res.corridor, controller, res.collisions,
-                              dict(zip(ids, init.position_m)), dict(zip(ids, init.speed_mps)))
+        crossings = pd.DataFrame(res.crossings, columns=list(CROSSING_COLUMNS))
+        crossings.to_csv(tmp / "crossings.csv", index=False)
+        if sc.network.external:       # the whole trip is the measured segment (cosim.network_metrics)
+            veh = network_vehicle_metrics(df, read_tripinfo(tmp / "tripinfo.xml"), crossings, res.collisions,
+                                          controller)
+        else:
+            veh = vehicle_metrics(df, sc, res.corridor, controller, res.collisions,
+                                  dict(zip(ids, init.position_m)), dict(zip(ids, init.speed_mps)))
         veh = add_classes(veh, df, connected)
         veh.to_csv(tmp / "vehicles.csv", index=False)
         wall = time.perf_counter() - t_start
-        summ = summary(veh, sc, controller, {"controller_options": spec.options, "steps": res.steps,
-                                             "loop_s": loop_s, "controller_s": res.controller_s,
-                                             "wall_s": wall})
+        extra = {"controller_options": spec.options, "steps": res.steps, "teleports": len(res.teleports),
+                 "loop_s": loop_s, "controller_s": res.controller_s, "wall_s": wall}
+        if sc.network.external:
+            summ = network_summary(veh, sc, controller, extra)
+        else:
+            summ = summary(veh, sc, controller, extra)
         last_tls = res.corridor.programs[-1].tls_id if res.corridor and res.corridor.programs else ""
-        summ.update(class_summary(veh, pd.DataFrame(res.crossings, columns=list(CROSSING_COLUMNS)), last_tls))
+        summ.update(class_summary(veh, crossings, "" if sc.network.external else last_tls))
         (tmp / "summary.json").write_text(json.dumps(summ, indent=2))
         manifest = {"scenario": sc.to_dict(), "scenario_digest": sc.digest(), "controller": controller,
                     "controller_options": spec.options, "seed": sc.seed, "versions": dict(versions()),

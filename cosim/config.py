@@ -59,10 +59,10 @@ class SignalsConfig:
 
 @dataclass(frozen=True)
 class PlatoonConfig:
-    vehicles: int = spec(8, 0, 64, "number of vehicles; 0 = no platoon (needs demand.flow_vph > 0)")
+    vehicles: int = spec(8, 0, 500, "number of vehicles; 0 = no platoon (needs demand.flow_vph > 0)")
     gap_m: tuple[float, float] = pair_spec((10.0, 20.0), 0.5, 500.0, "bumper-to-bumper gap drawn from U(min, max) [m]")
     speed_mps: tuple[float, float] = pair_spec((10.0, 15.0), 0.0, 60.0, "initial speed drawn from U(min, max) [m/s]")
-    connected: int = spec(-1, -1, 64, "how many vehicles (from the front) are connected; -1 = all")
+    connected: int = spec(-1, -1, 500, "how many vehicles (from the front) are connected; -1 = all")
 
 
 @dataclass(frozen=True)

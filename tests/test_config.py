@@ -40,7 +40,7 @@ def test_overrides_by_dotted_path():
 
 @pytest.mark.parametrize("key,value,needle", [
     ("signals.red", 3, "unknown key 'signals.red'"),
-    ("platoon.vehicles", -1, "platoon.vehicles = -1 (out of range): allowed a int in [0, 64]"),
+    ("platoon.vehicles", -1, "platoon.vehicles = -1 (out of range): allowed a int in [0, 500]"),
     ("signals.red_s", -5, "signals.red_s = -5 (out of range)"),
     ("signals.green_s", "long", "signals.green_s = 'long' (wrong type)"),
     ("platoon.gap_m", [20, 10], "platoon.gap_m = [20, 10] (min > max)"),

@@ -91,6 +91,41 @@ class Rollout:
         return self.running_fuel_g + self.start_g * self.starts
 
 
+def mode_tables(modes: EngineModes, throttle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(next mode, yielding next mode) of every (mode, action): (M, n_a) each; -1 = forbidden."""
+    on_a = np.asarray(throttle) > 0
+    return (np.where(on_a[None, :], modes.next_on[:, None], modes.next_off[:, None]),
+            np.where(on_a[None, :], modes.yield_on[:, None], modes.yield_off[:, None]))
+
+
+def allowed_actions(modes: EngineModes, feasible: np.ndarray, relaxed: np.ndarray, mode: np.ndarray,
+                    nxt_mode: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The actions a strategy in engine ``mode`` (m,) may take given the step's ``feasible`` and ``relaxed``
+    masks (m, n_a) (module doc): (mask (m, n_a), the minimum on/off time yielded (m,), no feasible action at
+    all (m,): then the SOC-violating actions are allowed, failing those th = 0, and the step is counted)."""
+    ok = feasible & (nxt_mode[mode] >= 0)
+    forced = ~ok.any(1) & feasible.any(1)          # the minimum on/off time yields
+    if forced.any():
+        ok = np.where(forced[:, None], feasible, ok)
+    none = ~ok.any(1)
+    if none.any():                 # rare: fall back to SOC-violating actions, then th = 0
+        ok = ok.copy()
+        for i in np.flatnonzero(none):
+            if relaxed[i].any():
+                ok[i] = relaxed[i]
+            else:
+                ok[i] = False
+                ok[i, 0] = True
+    return ok, forced, none
+
+
+def next_mode(modes: EngineModes, mode: np.ndarray, act: np.ndarray, yielded: np.ndarray, nxt_mode: np.ndarray,
+              yld_mode: np.ndarray) -> np.ndarray:
+    """Engine mode after action ``act`` from ``mode`` (both (m,)); ``yielded``: the constraint gave way."""
+    new = np.where(yielded, yld_mode[mode, act], nxt_mode[mode, act])
+    return np.where(new >= 0, new, yld_mode[mode, act])
+
+
 def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, Score],
                  modes: EngineModes | None = None) -> dict[str, Rollout]:
     """Run several strategies in lockstep on one trace (one battery evaluation per step for all).
@@ -108,15 +143,11 @@ def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, 
     bad = np.zeros(m, dtype=int)
     gear = drives.gearing.gear
     rows = np.arange(m)
-    first = np.zeros(drives.drive.fuel_gps.shape[1], dtype=bool)
-    first[0] = True
     spent = np.zeros(m)
-    n_a = first.size
+    n_a = drives.drive.fuel_gps.shape[1]
     scored = np.empty((m, n_a))
-    on_a = np.asarray(pt.throttle) > 0
     mode = np.full(m, modes.initial, dtype=np.int64)
-    nxt_mode = np.where(on_a[None, :], modes.next_on[:, None], modes.next_off[:, None])     # (M, n_a)
-    yld_mode = np.where(on_a[None, :], modes.yield_on[:, None], modes.yield_off[:, None])
+    nxt_mode, yld_mode = mode_tables(modes, pt.throttle)
     clock = time.perf_counter
     t_all = clock()
     for k, dk in enumerate(drives.rows()):
@@ -128,18 +159,9 @@ def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, 
             t0 = clock()
             scored[i] = fn(k, soc_l[i], nxt_all[i], mode_l[i])
             spent[i] += clock() - t0
-        feas = np.broadcast_to(st.feasible, (m, n_a))
-        ok = feas & (nxt_mode[mode] >= 0)
-        forced = ~ok.any(1) & feas.any(1)           # the minimum on/off time yields
-        if forced.any():
-            ok = np.where(forced[:, None], feas, ok)
-        none = ~ok.any(1)
-        if none.any():                 # rare: fall back to SOC-violating actions, then th = 0, and count it
-            ok = ok.copy()
-            relaxed = np.broadcast_to(st.relaxed, (m, n_a))
-            for i in np.flatnonzero(none):
-                bad[i] += 1
-                ok[i] = relaxed[i] if relaxed[i].any() else first
+        ok, forced, none = allowed_actions(modes, np.broadcast_to(st.feasible, (m, n_a)),
+                                           np.broadcast_to(st.relaxed, (m, n_a)), mode, nxt_mode)
+        bad += none
         masked = np.where(ok, scored, np.inf)
         act = masked.argmin(1)
         stuck = ~np.isfinite(masked[rows, act])
@@ -150,14 +172,13 @@ def rollout_many(pt: Powertrain, drives: Drives, soc0: float, scores: dict[str, 
             return a[act] if a.ndim == 1 else a[rows, act]
 
         th = pick(st.throttle)
-        new_mode = np.where(forced | none, yld_mode[mode, act], nxt_mode[mode, act])
         was_on = modes.on[mode]
         w = pick(st.omega_radps)
         rec[:, :, k] = np.stack([soc, pick(st.p_dem_w), pick(st.p_en_w), pick(st.p_b_w), th, np.where(th > 0, w, 0.0),
                                  pick(st.t_en_nm), w, pick(st.t_m_nm), pick(st.fuel_gps), pick(st.brake_w),
                                  pick(st.i_a), np.full(m, gear[k] + 1.0), (th > 0).astype(float),
                                  ((th > 0) & ~was_on).astype(float)], axis=1)
-        mode = np.where(new_mode >= 0, new_mode, yld_mode[mode, act])
+        mode = next_mode(modes, mode, act, forced | none, nxt_mode, yld_mode)
         nxt = pick(st.soc_next).astype(float)
         # a feasible step may leave the window by rounding only (<= 1e-12): clip it; a counted infeasible one not
         soc = np.where(pick(st.feasible), np.clip(nxt, pt.soc_min, pt.soc_max), nxt)

@@ -99,6 +99,25 @@ def _learn(pt: Powertrain, cfg: EnergyConfig, traces: list[Trace], seed_key: lis
     return _Learned(mdps, q, q_exact, tails, chk, prep)
 
 
+def dp_optimum(pt: Powertrain, cfg: EnergyConfig, drives: Drives, modes: EngineModes) -> tuple[DPSolution, Rollout]:
+    """The DP of one trace as :func:`evaluate` runs it: solve, roll out the last two passes, keep the
+    better corrected fuel (its rollout carries the two rollouts' time)."""
+    t0 = time.perf_counter()
+    sol = solve_dp(pt, drives, cfg.soc_initial, cfg.dp_soc_points, cfg.dp_marginal_delta_soc, cfg.dp_refine_points,
+                   cfg.dp_refine_half_width, cfg.dp_refine_passes, modes)
+    dp_s = time.perf_counter() - t0
+    outs = rollout_many(pt, drives, cfg.soc_initial,
+                        {"dp": dp_score(pt, drives, sol),
+                         "dp_alt": dp_score(pt, drives, DPSolution(sol.candidates[0], sol.optimum_g, sol.delta_soc,
+                                                                   modes=modes))}, modes)
+    lam, soc0 = sol.lambda_g_per_soc, cfg.soc_initial
+    best, other = outs["dp"], outs["dp_alt"]
+    if corrected_fuel_g(other.fuel_g, soc0, other.soc_final, lam) < corrected_fuel_g(best.fuel_g, soc0,
+                                                                                     best.soc_final, lam):
+        best, other = other, best
+    return sol, dataclasses.replace(best, compute_s=dp_s + best.compute_s + other.compute_s)
+
+
 def evaluate(traces: list[Trace], cfg: EnergyConfig, dt_s: float, seed: int) -> EnergyResult:
     """Every strategy on every trace (module doc); no files."""
     check(cfg)

@@ -32,28 +32,14 @@ REFERENCE_SOLVES = 150          # Opti solves per horizon (its ~10-30 ms each do
 
 
 def _record(sc, out: Path) -> tuple[dict, object]:
-    """One closed-loop corridor8 run; every observation handed to each controller, in order."""
-    import cosim.runner as runner
+    """One closed-loop corridor8 run (reference backend); every observation of each vehicle, in order."""
+    from bench.bench_mpc_scaling import record_steps
 
+    steps, res = record_steps(sc.with_overrides({"mpc.backend": "fatrop"}), out)
     rec: dict[str, list] = {}
-    make = runner.make_controller
-
-    def recording(name, scenario, index):
-        ctl = make(name, scenario, index)
-        step = ctl.make_step
-
-        def make_step(obs):
-            rec.setdefault(obs.vehicle_id, []).append(obs)
-            return step(obs)
-
-        ctl.make_step = make_step
-        return ctl
-
-    runner.make_controller = recording
-    try:
-        res = run_once(sc, "mpc", out, reuse=False, keep_sumo_outputs=False)
-    finally:
-        runner.make_controller = make
+    for obs in steps:
+        for vid, o in obs.items():
+            rec.setdefault(vid, []).append(o)
     return rec, res
 
 
@@ -66,7 +52,7 @@ def _replay(sc, rec: dict, n: int, solver: str, reference_every: int) -> dict:
     opti, w_ref = None, {}
     count = 0
     for vid, seq in rec.items():
-        ctl = MPCController(sc, int(vid[1:]))
+        ctl = MPCController(sc, seq[0].index)
         for obs in seq:
             cmd = ctl.make_step(obs)
             ms.append(cmd.solve.solve_ms)

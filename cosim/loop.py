@@ -71,6 +71,7 @@ class _Seen:
     leader: tuple | None     # (leader_id, gap_m)
     speed_limit_mps: float
     length_m: float
+    vtype: str
     overridden: bool         # SUMO's speed differs from the command sent at the previous label
 
 
@@ -159,7 +160,7 @@ class CoSimLoop:
             a = (v - prev) / self.dt if prev is not None else 0.0
             self._prev_speed[vid] = v
             last = self._last_cmd.get(vid)
-            seen[vid] = _Seen(xs[j], v, fuels[j], a, odo + frame.offset_m, tls, lead, vlim, length,
+            seen[vid] = _Seen(xs[j], v, fuels[j], a, odo + frame.offset_m, tls, lead, vlim, length, _vt,
                               last is not None and abs(v - last) > OVERRIDE_TOL_MPS)
             self._check_crossings(vid, tls, odo, t)
         obs = {}
@@ -223,8 +224,11 @@ class CoSimLoop:
             ls_ = self._seen.get(lid)
             if ls_ is not None:
                 conn = lid in self.connected
+                decel, emergency = self.plant.vtype_brakes(ls_.vtype)
+                commanded = conn and self.spec.commands_speed
                 leader = leader_view_route(lid, gap, ls_.speed_mps, ls_.accel_mps2, conn, self._plans.get(lid),
-                                           ls_.position_m, s.position_m, s.length_m)
+                                           ls_.position_m, s.position_m, s.length_m,
+                                           decel if commanded else emergency)
         index = self._chain_index(vid, chain)
         veh = sc.vehicle
         end = frame.last_light_m if math.isfinite(frame.last_light_m) else s.position_m + 1e9

@@ -59,6 +59,10 @@ class LeaderView:
     plan_t0_s: float = 0.0
     plan_position_m: tuple[float, ...] = ()
     plan_speed_mps: tuple[float, ...] = ()
+    # The hardest braking the follower must assume of this leader [m/s^2], positive: SUMO may brake a
+    # human driver up to its vType's emergencyDecel; a commanded (connected) vehicle never brakes
+    # harder than its decel. NaN = unknown (planners then assume their own braking capability).
+    max_brake_mps2: float = float("nan")
 
 
 @dataclass(frozen=True)

@@ -89,7 +89,7 @@ class SumoPlant:
         self.collisions: list[tuple[float, str, str]] = []
         self._open = False
         self._logics: dict = {}
-        self._vtype_cache: dict[str, tuple[float, float]] = {}
+        self._vtype_cache: dict[str, tuple[float, float, float, float]] = {}
 
     # ---- session -----------------------------------------------------------------------------
     def __enter__(self) -> "SumoPlant":
@@ -200,7 +200,8 @@ class SumoPlant:
         vt = ls.vehicle.getTypeID(vid)
         lengths = self._vtype_cache.get(vt)
         if lengths is None:
-            lengths = self._vtype_cache[vt] = (ls.vehicletype.getLength(vt), ls.vehicletype.getMinGap(vt))
+            lengths = self._vtype_cache[vt] = (ls.vehicletype.getLength(vt), ls.vehicletype.getMinGap(vt),
+                                               ls.vehicletype.getDecel(vt), ls.vehicletype.getEmergencyDecel(vt))
         lead = ls.vehicle.getLeader(vid, LEADER_RANGE_M)
         if lead is not None and (not lead[0]):
             lead = None
@@ -208,6 +209,13 @@ class SumoPlant:
             lead = (lead[0], lead[1] + lengths[1])
         return (ls.vehicle.getDistance(vid), tuple(ls.vehicle.getNextTLS(vid)), lead,
                 ls.lane.getMaxSpeed(ls.vehicle.getLaneID(vid)), lengths[0], vt)
+
+    def vtype_brakes(self, vtype: str) -> tuple[float, float]:
+        """(decel, emergencyDecel) of a vType [m/s^2] (after a ``route_read`` of one of its vehicles)."""
+        c = self._vtype_cache.get(vtype)
+        if c is None:
+            return ls.vehicletype.getDecel(vtype), ls.vehicletype.getEmergencyDecel(vtype)
+        return c[2], c[3]
 
     def vehicle_type(self, vid: str) -> str:
         return ls.vehicle.getTypeID(vid)

@@ -128,14 +128,15 @@ def route_lights(frame: RouteFrame, position_m: float, next_tls: tuple, windows_
 
 def leader_view_route(vid: str, gap_m: float, speed_mps: float, accel_mps2: float, connected: bool,
                       plan: tuple[float, tuple[float, ...], tuple[float, ...]] | None,
-                      leader_position_m: float, own_position_m: float, own_length_m: float) -> LeaderView:
+                      leader_position_m: float, own_position_m: float, own_length_m: float,
+                      max_brake_mps2: float = float("nan")) -> LeaderView:
     """The leader as the follower sees it. A V2V plan (absolute front positions in the *leader's* frame)
     is shifted into the follower's frame so that the leader's front now sits at
     ``own_position + gap + own_length`` (the planners place it there: one vType length for both)."""
     if plan is None or not connected:
-        return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected)
+        return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, max_brake_mps2=max_brake_mps2)
     t0, pos, spd = plan
     shift = own_position_m + gap_m + own_length_m - leader_position_m
     if shift != 0.0:
         pos = tuple(p + shift for p in pos)
-    return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd)
+    return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd, max_brake_mps2)

@@ -87,23 +87,19 @@ def write_replay_cfg(dest: Path, step_s: float, end_s: float) -> Path:
 
 
 def _write_gui_settings(dest: Path, sc) -> Path:
-    """sumo-gui view: 50 ms per step, about 400 m of road around the first light."""
-    c = sc.corridor
-    road_m = c.lead_in_m + c.signal_spacing_m * c.signal_count + c.runout_m
+    """sumo-gui view (:func:`cosim.replay_view.gui_settings_xml`), opening on light 1's approach."""
+    from cosim.replay_view import gui_settings_xml
+
     path = dest / GUI_SETTINGS
-    path.write_text(f"""<viewsettings>
-  <delay value="50"/>
-  <viewport zoom="{100.0 * road_m / 400.0:.0f}" x="{c.signal_spacing_m:g}" y="0"/>
-</viewsettings>
-""")
+    path.write_text(gui_settings_xml(sc.corridor.speed_limit_mps, sc.corridor.signal_spacing_m / 2))
     return path
 
 
-def _add_options(cfg: Path, options: dict[str, str]) -> None:
+def _add_options(cfg: Path, options: dict[str, str], section: str = "controller") -> None:
     if not options:
         return
     lines = "".join(f"    <{k} value={quoteattr(v)}/>\n" for k, v in options.items())
-    text = cfg.read_text().replace("</configuration>", f"  <controller>\n{lines}  </controller>\n</configuration>")
+    text = cfg.read_text().replace("</configuration>", f"  <{section}>\n{lines}  </{section}>\n</configuration>")
     cfg.write_text(text)
 
 
@@ -117,6 +113,7 @@ def _namespace(d):
 
 def export_run(run_dir: Path, dest: Path) -> Path:
     """Write the self-contained SUMO folder of ``run_dir`` into ``dest`` (created); return ``dest``."""
+    from cosim.replay_view import gui_only_options
     from sumo_net.build import SumoFiles, write_sumocfg
 
     run_dir, dest = Path(run_dir), Path(dest)
@@ -134,12 +131,15 @@ def export_run(run_dir: Path, dest: Path) -> Path:
         _add_options(files.config, opts)
     write_replay_cfg(dest, sc.sim.step_s, sc.sim.duration_s)
     _write_gui_settings(dest, sc)
+    for cfg in (files.config, dest / REPLAY_CFG):        # the same view for both (sumo ignores gui_only)
+        _add_options(cfg, gui_only_options(GUI_SETTINGS), "gui_only")
     (dest / "README.txt").write_text(
         f"Run {run_dir.name}: scenario {sc.name}, controller {m['controller']}, seed {m['seed']}.\n"
-        f"  sumo-gui -c {REPLAY_CFG} --gui-settings-file {GUI_SETTINGS}   replay what cosim recorded\n"
-        f"  sumo-gui -c {PLAIN_CFG}                                        plain SUMO on the same inputs"
+        f"  sumo-gui -c {REPLAY_CFG}   replay what cosim recorded (view: {GUI_SETTINGS}, vehicles coloured by speed)\n"
+        f"  sumo-gui -c {PLAIN_CFG}      plain SUMO on the same inputs"
         + (" (= this run)\n" if m["controller"] in ("sumo", "glosa") else
-           " (SUMO's Krauss driver, not the cosim controller)\n"))
+           " (SUMO's Krauss driver, not the cosim controller)\n")
+        + f"  cosim replay {run_dir}   the replay with light heads and the view following the front vehicle\n")
     return dest
 
 
@@ -200,28 +200,20 @@ def replay_deviation(run_dir: Path, export_dir: Path) -> dict:
             "max_abs_dx_m": float(err.max()) if err.notna().any() else float("nan")}
 
 
-def open_gui(export_dir: Path, delay_ms: float = 50.0, quit_on_end: bool = False) -> None:
-    """Open the replay in sumo-gui through traci and step it to the end; returns when the user closes
-    the window (or at the end with ``quit_on_end``)."""
+def open_gui(export_dir: Path, delay_ms: float = 50.0, quit_on_end: bool = False, track: str | None = None) -> None:
+    """Open the replay in sumo-gui (light heads, view on the front or ``track`` vehicle, see
+    :class:`cosim.replay_view.Camera`) and step it to the end; returns when the user closes the window
+    (or at the end with ``quit_on_end``)."""
     import traci
 
-    from sumo_net.build import sumo_binary
+    from cosim.replay_view import Camera
 
-    cmd = [sumo_binary("sumo-gui"), "-c", str(export_dir / REPLAY_CFG), "--gui-settings-file",
-           str(export_dir / GUI_SETTINGS), "--start", "--delay", f"{delay_ms:g}"]
-    if quit_on_end:
-        cmd.append("--quit-on-end")
-    conn = _connect(cmd, f"gui-{os.getpid()}")
     try:
-        while conn.simulation.getMinExpectedNumber() > 0:
-            conn.simulationStep()
+        with Camera(export_dir, track=track, delay_ms=delay_ms, quit_on_end=quit_on_end) as cam:
+            while not cam.finished:
+                cam.step()
     except traci.exceptions.FatalTraCIError:
         return                       # the user closed the window
-    finally:
-        try:
-            conn.close()
-        except Exception:            # already gone with the window
-            pass
 
 
 # ---- CLI ----------------------------------------------------------------------------------------
@@ -235,28 +227,74 @@ def _cmd_export(args) -> int:
     return 0
 
 
-def _cmd_replay(args) -> int:
-    run_dir = Path(args.run_dir)
-    dest = Path(args.dest) if args.dest else run_dir / "export"
+def _run_label(run_dir: Path) -> str:
+    m = json.loads((run_dir / "manifest.json").read_text())
+    rng = (m.get("controller_options") or {}).get("range_m")
+    return f"{m['controller']}{f' {rng:g} m' if rng else ''}, seed {m['seed']}"
+
+
+def _cmd_media(args, run_dirs: list[Path], dests: list[Path]) -> int:
+    """``--snapshot`` / ``--movie``: images through sumo-gui (under xvfb-run without a display)."""
+    from cosim import replay_media
+    from cosim.replay_view import NoDisplay, display_prefix
+
     try:
-        export_run(run_dir, dest)
+        display_prefix()
+    except NoDisplay as exc:
+        print(f"cosim replay: {exc}")
+        return 2
+    labels = [_run_label(r) for r in run_dirs]
+    if args.snapshot:
+        out = Path(args.out) if args.out else dests[0] / "snapshots"
+        for path in replay_media.snapshots(dests, labels, args.snapshot, out, args.track):
+            print(f"wrote {path}")
+    if args.movie:
+        try:
+            path = replay_media.movie(dests, labels, Path(args.movie), fps=args.fps, every_s=args.every,
+                                      track=args.track, start_s=args.start, end_s=args.end, scale=args.scale)
+        except replay_media.MediaError as exc:
+            print(f"cosim replay: error: {exc}")
+            return 2
+        print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
+    return 0
+
+
+def _cmd_replay(args) -> int:
+    run_dirs = [Path(r) for r in args.run_dir]
+    if args.dest and len(run_dirs) > 1:
+        print("cosim replay: error: --dest takes one run folder; several runs export to RUN_DIR/export each")
+        return 2
+    dests = [Path(args.dest)] if args.dest else [r / "export" for r in run_dirs]
+    try:
+        for run_dir, dest in zip(run_dirs, dests):
+            export_run(run_dir, dest)
     except ExportError as exc:
         print(f"cosim replay: error: {exc}")
         return 2
     if args.headless:
-        dev = replay_deviation(run_dir, dest)
-        ok = dev["replayed_rows"] == dev["recorded_rows"] and dev["max_abs_dx_m"] <= 0.05
-        print(f"headless replay of {run_dir}: {dev['replayed_rows']}/{dev['recorded_rows']} recorded positions "
-              f"reproduced, max |dx| = {dev['max_abs_dx_m']:.4f} m -> {'OK' if ok else 'MISMATCH'}")
-        return 0 if ok else 1
+        worst = 0
+        for run_dir, dest in zip(run_dirs, dests):
+            dev = replay_deviation(run_dir, dest)
+            ok = dev["replayed_rows"] == dev["recorded_rows"] and dev["max_abs_dx_m"] <= 0.05
+            print(f"headless replay of {run_dir}: {dev['replayed_rows']}/{dev['recorded_rows']} recorded positions "
+                  f"reproduced, max |dx| = {dev['max_abs_dx_m']:.4f} m -> {'OK' if ok else 'MISMATCH'}")
+            worst = max(worst, 0 if ok else 1)
+        return worst
+    if args.snapshot or args.movie:
+        return _cmd_media(args, run_dirs, dests)
+    if len(run_dirs) > 1:
+        print("cosim replay: error: sumo-gui opens one run at a time; several runs go with --snapshot or --movie")
+        return 2
+    run_dir, dest = run_dirs[0], dests[0]
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         print(f"cosim replay: no display (DISPLAY is not set), so sumo-gui cannot open here.\n"
               f"  The replay folder is ready: {dest}\n"
               f"  On a machine with a display: sumo-gui -c {dest / REPLAY_CFG}\n"
+              f"  Images without a display (xvfb-run): cosim replay {run_dir} --snapshot 60 or --movie replay.gif\n"
               f"  To check the replay headless: cosim replay {run_dir} --headless")
         return 2
     print(f"opening sumo-gui on {dest / REPLAY_CFG} (close its window to return)")
-    open_gui(dest, args.delay, args.quit_on_end)
+    open_gui(dest, args.delay, args.quit_on_end, args.track)
     return 0
 
 
@@ -267,10 +305,20 @@ def register(subparsers) -> None:
     e.add_argument("dest", help="folder to write (created)")
     e.set_defaults(func=_cmd_export)
     r = subparsers.add_parser("replay", help="replay a run in sumo-gui (via traci and SUMO's fcd-replay device)")
-    r.add_argument("run_dir", help="a run folder")
+    r.add_argument("run_dir", nargs="+", help="a run folder (several: one image row each, with --snapshot/--movie)")
     r.add_argument("--dest", help="where to export first (default RUN_DIR/export)")
     r.add_argument("--headless", action="store_true",
                    help="replay with `sumo` instead and check every recorded position (within 0.05 m)")
     r.add_argument("--delay", type=float, default=50.0, help="sumo-gui delay per step [ms] (default 50)")
     r.add_argument("--quit-on-end", action="store_true", help="close sumo-gui when the replay ends")
+    r.add_argument("--track", metavar="VEH", help="follow this vehicle (default: the front vehicle at each moment)")
+    r.add_argument("--snapshot", nargs="+", type=float, metavar="T",
+                   help="write PNGs of the view at these times [s] (sumo-gui's own rendering; xvfb-run without a display)")
+    r.add_argument("--out", metavar="DIR", help="folder for --snapshot PNGs (default RUN_DIR/export/snapshots)")
+    r.add_argument("--movie", metavar="FILE", help="write an animation of the replay (.gif, or .mp4 with imageio-ffmpeg)")
+    r.add_argument("--fps", type=float, default=10.0, help="movie frames per second (default 10)")
+    r.add_argument("--every", type=float, default=2.0, help="simulated time between movie frames [s] (default 2)")
+    r.add_argument("--start", type=float, default=0.0, help="movie start [s] (default 0)")
+    r.add_argument("--end", type=float, help="movie end [s] (default: when the last vehicle has left)")
+    r.add_argument("--scale", type=float, default=1.0, help="movie frame scale (default 1: ~1270 px wide)")
     r.set_defaults(func=_cmd_replay)

@@ -1,0 +1,151 @@
+"""Snapshots and animations of exported replays, rendered by sumo-gui itself (:mod:`cosim.replay_view`).
+
+Several runs (e.g. ``mpc`` and ``sumo`` on the same scenario and seed) can be shown together: each is
+replayed in its own sumo-gui, captured at the same fcd labels, and the images are stacked one row per
+run, each row with a caption (run label, time, the vehicle followed). GIFs are written with Pillow;
+MP4 with ``imageio-ffmpeg`` (optional: ``pip install imageio-ffmpeg``), which ships its own ffmpeg.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from cosim.replay_view import Camera, Frame
+
+CAPTION_PX = 24
+
+
+class MediaError(ValueError):
+    """A movie that cannot be written (unknown format, missing encoder); the message says what to do."""
+
+
+def _capture(export_dir: Path, labels_s: list[float], folder: Path, track: str | None) -> list[Frame | None]:
+    """One sumo-gui session: the images at the given fcd labels [s] (None where no vehicle is left)."""
+    frames: list[Frame | None] = []
+    with Camera(export_dir, track=track) as cam:
+        for k, t in enumerate(labels_s):
+            cam.run_to(t)
+            frames.append(None if cam.finished else cam.step(folder / f"f{k:05d}.png"))
+        if not cam.finished:
+            cam.step()               # sumo-gui writes a requested image during the next step
+    return [f if f is not None and f.path.is_file() else None for f in frames]
+
+
+def _caption(image, text: str):
+    from PIL import Image, ImageDraw, ImageFont
+
+    out = Image.new("RGB", (image.width, image.height + CAPTION_PX), "white")
+    out.paste(image.convert("RGB"), (0, CAPTION_PX))
+    draw = ImageDraw.Draw(out)
+    draw.text((8, 3), text, fill="black", font=ImageFont.load_default(size=16))
+    return out
+
+
+def _row(frame: Frame | None, label: str, t_s: float, size: tuple[int, int]):
+    from PIL import Image
+
+    if frame is None:
+        return _caption(Image.new("RGB", size, "white"), f"{label}   t = {t_s:6.1f} s   (every vehicle has left)")
+    with Image.open(frame.path) as im:
+        return _caption(im, f"{label}   t = {t_s:6.1f} s   following {frame.vehicle_id}   "
+                            f"road x {frame.x_left_m:.0f}-{frame.x_right_m:.0f} m   colour: speed [m/s]")
+
+
+def _stack(rows):
+    from PIL import Image
+
+    out = Image.new("RGB", (max(r.width for r in rows), sum(r.height for r in rows)), "white")
+    y = 0
+    for r in rows:
+        out.paste(r, (0, y))
+        y += r.height
+    return out
+
+
+def _composed(export_dirs: list[Path], labels: list[str], times_s: list[float], tmp: Path,
+              track: str | None, scale: float = 1.0):
+    """Yield one stacked image per time [s] (one captioned row per run)."""
+    per_run = []
+    for k, d in enumerate(export_dirs):
+        folder = tmp / f"run{k}"
+        folder.mkdir()
+        per_run.append(_capture(Path(d), times_s, folder, track))
+    size = next(((f.path and _size(f.path)) for frames in per_run for f in frames if f is not None), (1270, 200))
+    for i, t in enumerate(times_s):
+        img = _stack([_row(frames[i], lab, t, size) for frames, lab in zip(per_run, labels)])
+        if scale != 1.0:
+            img = img.resize((round(img.width * scale), round(img.height * scale)))
+        yield img
+
+
+def _size(path: Path) -> tuple[int, int]:
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return im.size
+
+
+def snapshots(export_dirs: list[Path], labels: list[str], times_s: list[float], out_dir: Path,
+              track: str | None = None, stem: str = "replay") -> list[Path]:
+    """PNGs of the replays at the fcd labels ``times_s`` [s]: ``out_dir/<stem>_t<T>s.png``, one per
+    time, one row per run."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    times_s = sorted(float(t) for t in times_s)
+    paths = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for t, img in zip(times_s, _composed(export_dirs, labels, times_s, Path(tmp), track)):
+            path = out_dir / f"{stem}_t{t:g}s.png"
+            img.save(path, optimize=True)
+            paths.append(path)
+    return paths
+
+
+def replay_end_s(export_dir: Path) -> float:
+    """Last fcd label with a vehicle in it [s]."""
+    from cosim.replay_view import fcd_front
+
+    return max(fcd_front(Path(export_dir) / "fcd.xml")) / 1000.0
+
+
+def movie(export_dirs: list[Path], labels: list[str], out_file: Path, fps: float = 10.0, every_s: float = 2.0,
+          track: str | None = None, start_s: float = 0.0, end_s: float | None = None, scale: float = 1.0) -> Path:
+    """An animation (``.gif`` with Pillow, ``.mp4`` with imageio-ffmpeg) of the replays from ``start_s``
+    to ``end_s`` (default: until the last vehicle of any run has left) [s], one frame every ``every_s``
+    of simulated time [s], played at ``fps`` frames per second; ``scale`` resizes the frames."""
+    out_file = Path(out_file)
+    fmt = out_file.suffix.lower()
+    if fmt not in (".gif", ".mp4"):
+        raise MediaError(f"{out_file}: movie format {fmt or '(none)'} not supported: use .gif or .mp4")
+    writer = None
+    if fmt == ".mp4":
+        try:
+            import imageio_ffmpeg
+        except ImportError:
+            raise MediaError(f"{out_file}: MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg), or write a .gif") from None
+    if end_s is None:
+        end_s = max(replay_end_s(d) for d in export_dirs)
+    n = int((end_s - start_s) / every_s + 1e-9) + 1
+    times_s = [start_s + k * every_s for k in range(n)]
+    out_file.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        images = _composed(export_dirs, labels, times_s, Path(tmp), track, scale)
+        if fmt == ".gif":
+            first = next(images)
+            rest = [im.quantize(colors=64) for im in images]
+            first.quantize(colors=64).save(out_file, save_all=True, append_images=rest, loop=0,
+                                           duration=round(1000.0 / fps), optimize=True)
+        else:
+            import numpy as np
+
+            for im in images:
+                if writer is None:
+                    w, h = im.width // 2 * 2, im.height // 2 * 2      # yuv420p needs even sizes
+                    writer = imageio_ffmpeg.write_frames(str(out_file), (w, h), fps=fps, quality=7,
+                                                         macro_block_size=2)
+                    writer.send(None)
+                writer.send(np.ascontiguousarray(np.asarray(im)[:h, :w]))
+            if writer is not None:
+                writer.close()
+    return out_file

@@ -1,0 +1,214 @@
+"""The sumo-gui view of a replay: settings file, light heads, a camera on the front vehicle, snapshots
+and animations, all through sumo-gui's own rendering (driven by ``traci``; libsumo has no GUI).
+
+The view (``gui-settings.xml``, shared by ``run.sumocfg`` and ``replay.sumocfg`` through their
+``gui_only`` section, so a plain ``sumo-gui -c`` lands on it too):
+
+- vehicles coloured by speed (red 0 -> orange -> yellow -> green -> blue at v_max, with SUMO's colour
+  legend) and drawn 2.5x (length and width) as boxes, so that a 5 m car is ~25 px at the window's
+  600 m of road;
+- lanes 2x wide, dark grey on white, SUMO's link rules at each stop line;
+- a ``WINDOW_PX`` window, 50 ms per step.
+
+On top of that, when cosim drives the GUI (``cosim replay``, snapshots, movies) a ``HEAD_M`` square
+"light head" stands just above the road at every stop line, coloured each step with the light's state
+(red / yellow / green; SUMO's own link rule is a 0.5 m bar, one pixel at this scale), and the camera
+follows the front vehicle (largest x at that time) or a chosen one, which sits ``FRONT_AT`` of the view
+width from the left. The camera reads the recorded positions from ``fcd.xml`` so that it is placed for
+the very step that sumo-gui renders.
+
+Time labels: a screenshot requested through traci is saved after the *next* ``simulationStep``; with
+the fcd-replay device the positions drawn then are the fcd's at label T = clock - step (see
+:mod:`cosim.export`). ``Camera.frame_at`` returns the label each saved image shows.
+
+Without a display, sumo-gui runs under ``xvfb-run`` (Debian package ``xvfb``) when it exists; otherwise
+:class:`NoDisplay` says how to get it.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+WINDOW_PX = (1280, 420)           # sumo-gui window [px]; the drawing canvas is ~1270 x 200 of it
+VIEW_WIDTH_M = 600.0              # road shown across the canvas [m]
+FRONT_AT = 0.65                   # tracked vehicle's place across the canvas (0 left, 1 right)
+VEHICLE_EXAGGERATION = 2.5        # vehicle drawn 2.5x its length and width
+LANE_EXAGGERATION = 2.0
+HEAD_M = 16.0                     # side of a light head [m]
+LIGHT_RGBA = {"r": (220, 0, 0, 255), "y": (240, 190, 0, 255), "G": (0, 160, 0, 255),
+              "g": (0, 160, 0, 255), "o": (128, 128, 128, 255)}
+SPEED_COLOURS = ("red", "orange", "yellow", "green", "blue")   # at 0, 1/4, 1/2, 3/4, 1 x v_max
+XVFB_HINT = "install Debian's xvfb (apt-get install xvfb xauth) or run where DISPLAY is set"
+
+
+class NoDisplay(RuntimeError):
+    """No X display and no xvfb-run: the message says how to get one."""
+
+
+# ---- the settings file --------------------------------------------------------------------------
+def gui_settings_xml(speed_limit_mps: float, center_x_m: float, delay_ms: float = 50.0) -> str:
+    """The ``gui-settings.xml`` text: speed colours up to ``speed_limit_mps`` [m/s], the start view
+    centred at ``center_x_m`` [m] (zoom: about ``VIEW_WIDTH_M`` across the canvas)."""
+    stops = "".join(f'        <entry color="{c}" threshold="{speed_limit_mps * k / 4:.2f}"/>\n'
+                    for k, c in enumerate(SPEED_COLOURS))
+    # sumo-gui's zoom 100 shows the whole net's boundary; the canvas is ~1270 px wide.
+    return f"""<viewsettings>
+  <!-- cosim: vehicles coloured by speed [m/s] (legend on the left), drawn {VEHICLE_EXAGGERATION:g}x. -->
+  <scheme name="cosim">
+    <opengl antialiase="1"/>
+    <background backgroundColor="white" showGrid="0"/>
+    <edges laneEdgeMode="0" widthExaggeration="{LANE_EXAGGERATION:g}" showLinkRules="1" laneShowBorders="0">
+      <colorScheme name="uniform">
+        <entry color="110,110,110" name="road"/>
+      </colorScheme>
+    </edges>
+    <vehicles vehicleMode="8" vehicleQuality="1" vehicle_exaggeration="{VEHICLE_EXAGGERATION:g}" vehicle_constantSize="0">
+      <colorScheme name="by speed" interpolated="1">
+{stops}      </colorScheme>
+    </vehicles>
+    <legend showSizeLegend="0" showColorLegend="0" showVehicleColorLegend="1"/>
+  </scheme>
+  <viewport zoom="{_zoom_for(VIEW_WIDTH_M):.0f}" x="{center_x_m:g}" y="0"/>
+  <delay value="{delay_ms:g}"/>
+</viewsettings>
+"""
+
+
+def _zoom_for(width_m: float, net_width_m: float = 5800.0) -> float:
+    """sumo-gui zoom that shows ``width_m`` of a net ``net_width_m`` wide (zoom 100 = whole net)."""
+    return 100.0 * net_width_m / width_m
+
+
+def gui_only_options(settings_name: str) -> dict[str, str]:
+    """The ``gui_only`` options both exported configurations carry (sumo ignores them)."""
+    return {"gui-settings-file": settings_name, "window-size": f"{WINDOW_PX[0]},{WINDOW_PX[1]}"}
+
+
+# ---- display ------------------------------------------------------------------------------------
+def display_prefix() -> list[str]:
+    """Command prefix that gives sumo-gui a display: none when DISPLAY is set, else ``xvfb-run``
+    (a virtual screen larger than the window); raises :class:`NoDisplay` when neither exists."""
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return []
+    xvfb = shutil.which("xvfb-run")
+    if xvfb is None:
+        raise NoDisplay(f"no display (DISPLAY is not set) and no xvfb-run: {XVFB_HINT}")
+    return [xvfb, "-a", "-s", f"-screen 0 {WINDOW_PX[0] + 320}x{WINDOW_PX[1] + 400}x24"]
+
+
+# ---- the recorded front vehicle -----------------------------------------------------------------
+def fcd_front(fcd_path: Path, track: str | None = None) -> dict[int, tuple[str, float, float]]:
+    """Per fcd label [ms]: (vehicle id, x, y [m]) of the tracked vehicle, or of the front vehicle (the
+    largest x) when ``track`` is None or not in the network at that time."""
+    out: dict[int, tuple[str, float, float]] = {}
+    for ts in ET.parse(fcd_path).getroot().iter("timestep"):
+        vs = [(v.get("id"), float(v.get("x")), float(v.get("y"))) for v in ts.iter("vehicle")]
+        if not vs:
+            continue
+        chosen = [v for v in vs if v[0] == track] or [max(vs, key=lambda v: v[1])]
+        out[round(float(ts.get("time")) * 1000)] = chosen[0]
+    return out
+
+
+# ---- driving sumo-gui ---------------------------------------------------------------------------
+@dataclass
+class Frame:
+    """One saved image: the fcd label it shows [s], the vehicle followed, and the view's x range [m]."""
+    path: Path
+    time_s: float
+    vehicle_id: str
+    x_left_m: float
+    x_right_m: float
+
+
+class Camera:
+    """sumo-gui on an exported folder, driven step by step through traci: light heads coloured by
+    state, the view on the front (or tracked) vehicle. Use as a context manager."""
+
+    def __init__(self, export_dir: Path, cfg: str = "replay.sumocfg", track: str | None = None,
+                 delay_ms: float = 0.0, quit_on_end: bool = True):
+        self.export_dir = Path(export_dir)
+        self.cfg, self.track, self.delay_ms, self.quit_on_end = cfg, track, delay_ms, quit_on_end
+        self.front = fcd_front(self.export_dir / "fcd.xml", track)
+        self.conn = None
+        self.view = "View #0"
+
+    def __enter__(self) -> Camera:
+        from cosim.export import _connect
+        from sumo_net.build import sumo_binary
+
+        cmd = [*display_prefix(), sumo_binary("sumo-gui"), "-c", str(self.export_dir / self.cfg),
+               "--start", "--delay", f"{self.delay_ms:g}", "--no-warnings", "true",
+               *(["--quit-on-end"] if self.quit_on_end else [])]
+        self.conn = _connect(cmd, f"camera-{os.getpid()}-{id(self)}")
+        self.step_s = self.conn.simulation.getDeltaT()
+        self.tls = self.conn.trafficlight.getIDList()
+        for tl in self.tls:
+            x, y = self.conn.junction.getPosition(tl)
+            y0 = y + 2.0 * LANE_EXAGGERATION
+            self.conn.polygon.add(f"head {tl}", [(x - HEAD_M, y0), (x, y0), (x, y0 + HEAD_M), (x - HEAD_M, y0 + HEAD_M)],
+                                  LIGHT_RGBA["o"], fill=True, layer=10)
+        (x0, _), (x1, _) = self.conn.gui.getBoundary(self.view)
+        self.conn.gui.setZoom(self.view, self.conn.gui.getZoom(self.view) * (x1 - x0) / VIEW_WIDTH_M)
+        self._paint_lights()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            self.conn.close()
+        except Exception:             # sumo-gui already gone (window closed)
+            pass
+
+    @property
+    def time_s(self) -> float:
+        """SUMO's clock [s]; the positions shown are the fcd's at label time_s - step_s."""
+        return self.conn.simulation.getTime()
+
+    @property
+    def finished(self) -> bool:
+        return self.conn.simulation.getMinExpectedNumber() <= 0
+
+    def _paint_lights(self) -> None:
+        for tl in self.tls:
+            state = self.conn.trafficlight.getRedYellowGreenState(tl)[:1]
+            self.conn.polygon.setColor(f"head {tl}", LIGHT_RGBA.get(state, LIGHT_RGBA["o"]))
+
+    def _aim(self, label_ms: int) -> tuple[str, float, float] | None:
+        """Centre the view for the frame that shows fcd label ``label_ms``; return the (vehicle, left,
+        right) it will show, or None when no vehicle is recorded then."""
+        f = self.front.get(label_ms)
+        if f is None:
+            return None
+        vid, x, y = f
+        (x0, _), (x1, _) = self.conn.gui.getBoundary(self.view)
+        width = x1 - x0
+        cx = x + (0.5 - FRONT_AT) * width
+        self.conn.gui.setOffset(self.view, cx, y)
+        return vid, cx - width / 2, cx + width / 2
+
+    def step(self, shot: Path | None = None) -> Frame | None:
+        """One simulation step with the view aimed at the vehicle of the step's label; with ``shot``,
+        sumo-gui saves that step's image there (returned as a Frame)."""
+        label_ms = round(self.time_s * 1000)           # after this step the fcd label is the old clock
+        aim = self._aim(label_ms)
+        if shot is not None and aim is not None:
+            self.conn.gui.screenshot(self.view, str(shot))
+        self.conn.simulationStep()
+        self._paint_lights()
+        if shot is None or aim is None:
+            return None
+        return Frame(Path(shot), label_ms / 1000.0, *aim)
+
+    def run_to(self, label_s: float) -> None:
+        """Step until the next step's image shows fcd label ``label_s`` [s]."""
+        while self.time_s < label_s - 1e-9 and not self.finished:
+            self.step()
+
+    def finish(self) -> None:
+        """The rest of the replay (after a snapshot, so that sumo-gui has written it)."""
+        while not self.finished:
+            self.conn.simulationStep()

@@ -134,3 +134,29 @@ def test_media_without_any_display_say_how_to_get_one(run, tmp_path, monkeypatch
     out = capsys.readouterr().out.strip()
     assert code == 2
     assert len(out.splitlines()) == 1 and "xvfb" in out and "DISPLAY" in out
+
+
+def test_both_configurations_open_on_the_same_view(export):
+    import xml.etree.ElementTree as ET
+
+    for cfg in ("replay.sumocfg", "run.sumocfg"):
+        gui = ET.parse(export / cfg).getroot().find("gui_only")
+        assert gui.find("gui-settings-file").get("value") == "gui-settings.xml", cfg
+        assert gui.find("window-size").get("value") == "1280,420", cfg
+    view = ET.parse(export / "gui-settings.xml").getroot()
+    vehicles = view.find("scheme/vehicles")
+    assert vehicles.get("vehicleMode") == "8"                                   # sumo-gui's "by speed"
+    stops = [float(e.get("threshold")) for e in vehicles.find("colorScheme")]
+    assert stops == [0.0, 5.0, 10.0, 15.0, 20.0]                                # up to v_max = 20 m/s
+
+
+@needs_gui
+def test_mp4_has_one_frame_per_step_of_the_chosen_interval(run, tmp_path):
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="MP4 needs the optional imageio-ffmpeg "
+                                         "(pip install imageio-ffmpeg); GIFs are tested without it")
+    from cosim.replay_media import movie
+
+    path = movie([export_run(run, tmp_path / "e")], ["sumo"], tmp_path / "m.mp4", fps=5, every_s=4.0,
+                 start_s=0.0, end_s=20.0, scale=0.5)
+    frames, secs = imageio_ffmpeg.count_frames_and_secs(str(path))
+    assert frames == 6 and abs(secs - 6 / 5) < 0.25

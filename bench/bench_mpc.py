@@ -139,7 +139,7 @@ def run() -> dict:
             t0 = time.perf_counter()
             r = run_once(sc, "mpc", base / f"mpc-{i}", reuse=False, keep_sumo_outputs=False)
             walls.append(time.perf_counter() - t0)
-            ctrl.append(r.summary["controller_s"])
+            ctrl.append(r.timing["controller_s"])
         refs = [run_once(sc, "sumo", base / f"sumo-{i}", reuse=False, keep_sumo_outputs=False).wall_s
                 for i in range(3)]
         mpc_wall, sumo_wall = statistics.median(walls), statistics.median(refs)

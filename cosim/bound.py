@@ -69,6 +69,51 @@ def exit_time_lb(x0_m: float, v0_mps: float, lights: Sequence[Light], segment_en
     return t, crossings
 
 
+def not_red_windows(durations_s: Sequence[float], states: Sequence[str], phase0_start_s: float, t_from_s: float,
+                    t_to_s: float) -> tuple[tuple[float, float], ...]:
+    """Intervals [start, end) in which a signal program ('r', 'y', 'g' per phase) is not red [s]: a
+    vehicle may cross on yellow, so the per-vehicle bound must let it."""
+    cycle = float(sum(durations_s))
+    out: list[tuple[float, float]] = []
+    base = phase0_start_s + math.floor((t_from_s - phase0_start_s) / cycle) * cycle
+    while base <= t_to_s:
+        acc = base
+        for dur, st in zip(durations_s, states):
+            if st != "r":
+                if out and abs(out[-1][1] - acc) < 1e-9:
+                    out[-1] = (out[-1][0], acc + dur)
+                else:
+                    out.append((acc, acc + dur))
+            acc += dur
+        base += cycle
+    return tuple(out)
+
+
+def own_exit_time_lb(entry_time_s: float, entry_speed_mps: float, lights: Sequence[Light], segment_end_m: float,
+                     vmax_mps: float, amax_mps2: float, step_s: float) -> float:
+    """A vehicle's own earliest exit [s] from its state where it enters the measured segment (x = 0 at
+    ``entry_time_s`` with ``entry_speed_mps``), whatever its controller and however it entered
+    (platoon or demand flow). ``lights`` carry the windows in which a crossing is allowed (not red).
+
+    Exact for SUMO's discrete motion (step ``step_s``, Euler: each step moves at its end speed, and the
+    log's crossing times interpolate linearly between steps), hence two relaxations of the continuous
+    bound of :func:`exit_time_lb`:
+
+    - speed: a step raises the speed by at most a_max dt, so after the entry v(t) <= v_entry + a_max dt
+      + a_max (t - t_entry); the bound starts from min(v_entry + a_max dt, v_max);
+    - signals: a row past a stop line labelled green or yellow at time t crossed somewhere in (t - dt,
+      t], so a crossing may be interpolated up to dt before the window opens: windows start dt early.
+    """
+    widened = [Light(L.stop_line_m, tuple((a - step_s, b) for a, b in L.green_windows)) for L in lights]
+    v0 = min(entry_speed_mps + amax_mps2 * step_s, vmax_mps)
+    return exit_time_lb(0.0, v0, widened, segment_end_m, vmax_mps, amax_mps2, entry_time_s)[0]
+
+
+def beats_bound(exit_time_s: float, exit_lb_s: float, tol_s: float = 1e-6) -> bool:
+    """Whether an exit is earlier than its bound (a bug in the bound or the simulation)."""
+    return math.isfinite(exit_time_s) and math.isfinite(exit_lb_s) and exit_time_s < exit_lb_s - tol_s
+
+
 def entry_time_lb(x0_m: float, v0_mps: float, vmax_mps: float, amax_mps2: float) -> float:
     """Earliest time the front bumper reaches x = 0 from x0 <= 0 [s]."""
     return free_flow(-x0_m, v0_mps, vmax_mps, amax_mps2)[0] if x0_m < 0 else 0.0

@@ -12,92 +12,84 @@ import sys
 from pathlib import Path
 
 from cosim.config import CONTROLLER_NAMES, ScenarioError
+from cosim.console import COMPARE_COLUMNS, compare_table, console, escape, fmt, front_bound_s, parse_sets
 
-COMPARE_COLUMNS = (("travel_time_s", "travel [s]", "{:.1f}"), ("exit_time_s", "exit [s]", "{:.1f}"),
-                   ("stops", "stops", "{:.2f}"), ("stopped_time_s", "stopped [s]", "{:.1f}"),
-                   ("fuel_sumo_g", "fuel HBEFA4 [g]", "{:.1f}"), ("min_gap_m", "min gap [m]", "{:.2f}"),
-                   ("max_decel_mps2", "max decel [m/s2]", "{:.2f}"),
-                   ("red_light_violations", "red viol.", "{:.0f}"), ("collisions", "coll.", "{:.0f}"),
-                   ("overrides", "overrides", "{:.0f}"))
+__all__ = ["main", "build_parser", "console", "escape", "parse_sets", "compare_table", "print_vehicles"]
 
 
-def parse_sets(items: list[str] | None) -> dict:
-    from cosim.config import parse_override
+def default_run_dir(sc, controller: str, glosa_range_m: float | None, overrides: dict) -> Path:
+    """``runs/<scenario>/<controller>-seed<k>``; GLOSA as ``glosa-<R>m-seed<k>`` (as `cosim scenario`
+    names it), and ``-set-<digest>`` when --set overrides other than the seed are given, so that runs of
+    different inputs never share a default folder."""
+    import hashlib
+    import json
 
-    return dict(parse_override(s) for s in (items or []))
+    label = controller
+    if controller == "glosa":
+        label = f"glosa-{(sc.glosa.range_m if glosa_range_m is None else glosa_range_m):g}m"
+    name = f"{label}-seed{sc.seed}"
+    rest = {k: v for k, v in overrides.items() if k != "seed"}
+    if rest:
+        digest = hashlib.sha256(json.dumps(rest, sort_keys=True, default=str).encode()).hexdigest()[:8]
+        name += f"-set-{digest}"
+    return Path("runs") / sc.name / name
 
 
-def console():
-    """A rich console; when output is not a terminal (make, CI, pipes) it is 160 columns wide, so that
-    tables are never truncated."""
-    import shutil
+def check_glosa_range(controller: str, glosa_range_m: float | None) -> None:
+    """One rule for the GLOSA range, the same as a sweep's ``glosa@R`` and ``glosa.range_m``."""
+    if glosa_range_m is None:
+        return
+    from cosim.sweep.spec import GLOSA_RANGE_M
 
-    from rich.console import Console
-
-    con = Console()
-    if not con.is_terminal:
-        con = Console(width=max(160, shutil.get_terminal_size((160, 24)).columns))
-    return con
+    lo, hi = GLOSA_RANGE_M
+    if controller != "glosa":
+        raise ScenarioError(f"--glosa-range {glosa_range_m:g}: only for --controller glosa (got {controller})")
+    if not lo <= glosa_range_m <= hi:
+        raise ScenarioError(f"--glosa-range {glosa_range_m:g}: allowed {lo:g} <= R <= {hi:g} m")
 
 
 def _cmd_run(args) -> int:
     from cosim.config import load_scenario
+    from cosim.metrics import bound_violations, unfinished_warning
     from cosim.runner import run_once
 
-    sc = load_scenario(args.file, parse_sets(args.set))
-    out = Path(args.out) if args.out else Path("runs") / sc.name / f"{args.controller}-seed{sc.seed}"
-    res = run_once(sc, args.controller, out, glosa_range_m=args.glosa_range, reuse=not args.force)
+    sets = parse_sets(args.set)
+    sc = load_scenario(args.file, sets)
+    check_glosa_range(args.controller, args.glosa_range)
+    out = Path(args.out) if args.out else default_run_dir(sc, args.controller, args.glosa_range, sets)
+    res = run_once(sc, args.controller, out, glosa_range_m=args.glosa_range, reuse=not args.force,
+                   replace=args.force)
+    con = console()
+    for p in res.removed_tmp:
+        con.print(f"removed {escape(str(p))}: a temporary folder left by a run that was killed", highlight=False)
     print_vehicles(res.vehicles, f"{sc.name} · {args.controller} · seed {sc.seed}", res.summary)
-    console().print(f"[dim]{'reused' if res.reused else 'wrote'} {res.out_dir} ({res.wall_s:.2f} s)[/]")
-    return 0
-
-
-def escape(text: str) -> str:
-    """Keep unit brackets such as "[s]" from being read as rich markup."""
-    from rich.markup import escape as _escape
-
-    return _escape(text)
+    warn = unfinished_warning(res.summary, sc)
+    if warn:
+        con.print(f"[yellow]warning:[/] {escape(warn)}", highlight=False)
+    bad = bound_violations(res.vehicles)
+    if bad:
+        con.print(f"[red]error:[/] {len(bad)} vehicles beat their own lower bound ({escape('; '.join(bad[:3]))}): "
+                  f"a bug in cosim.bound or the simulation", highlight=False)
+    con.print(f"[dim]{'reused' if res.reused else 'wrote'} {escape(str(res.out_dir))} ({res.wall_s:.2f} s)[/]")
+    return 1 if bad else 0
 
 
 def print_vehicles(veh, title: str, summ: dict) -> None:
     from rich.table import Table
 
-    tab = Table(title=title)
+    tab = Table(title=escape(title))
     tab.add_column("vehicle")
     for _, head, _ in COMPARE_COLUMNS:
         tab.add_column(escape(head), justify="right")
     for r in veh.to_dict("records"):
-        tab.add_row(str(r["vehicle_id"]), *[fmt.format(r[c]) for c, _, fmt in COMPARE_COLUMNS])
-    lb = summ.get("lower_bound") or {"travel_time_s": float("nan")}     # none on a user's network
+        tab.add_row(str(r["vehicle_id"]), *[fmt(r.get(c), f) for c, _, f in COMPARE_COLUMNS])
     con = console()
     con.print(tab)
-    mean_t, mean_f = summ["mean_travel_time_s"], summ["mean_fuel_sumo_g"]
-    con.print(f"lower bound: travel {lb['travel_time_s']:.1f} s (front vehicle), mean travel "
-              f"{float('nan') if mean_t is None else mean_t:.1f} s, "
-              f"mean fuel {float('nan') if mean_f is None else mean_f:.1f} g, "
+    con.print(f"front vehicle's travel-time bound {fmt(front_bound_s(summ), '{:.1f}')} s, mean travel "
+              f"{fmt(summ['mean_travel_time_s'], '{:.1f}')} s, mean fuel {fmt(summ['mean_fuel_sumo_g'], '{:.1f}')} g, "
               f"stops {summ['total_stops']}, red-light violations {summ['total_red_light_violations']}, "
-              f"collisions {summ['total_collisions']}, overrides {summ['total_overrides']}")
-
-
-def compare_table(dirs: list[Path]):
-    """Mean metrics per run folder (one row each) as a DataFrame."""
-    import json
-
-    import pandas as pd
-
-    rows = []
-    for d in dirs:
-        veh = pd.read_csv(d / "vehicles.csv")
-        summ = json.loads((d / "summary.json").read_text())
-        opts = summ.get("controller_options") or {}
-        label = summ["controller"] + (f"@{opts['range_m']:g}m" if "range_m" in opts else "")
-        row = {"run": str(d), "controller": label, "seed": summ["seed"],
-               "lower_bound_s": summ["lower_bound"]["travel_time_s"]}
-        for c, _, _ in COMPARE_COLUMNS:
-            row[c] = float(veh[c].mean()) if c not in ("red_light_violations", "collisions", "overrides") \
-                else float(veh[c].sum())
-        rows.append(row)
-    return pd.DataFrame(rows)
+              f"collisions {summ['total_collisions']}, overrides {summ['total_overrides']}, finished "
+              f"{summ['completed_vehicles']} of {summ['vehicles']}", highlight=False)
 
 
 def _cmd_compare(args) -> int:
@@ -112,12 +104,12 @@ def _cmd_compare(args) -> int:
     tab.add_column("run")
     tab.add_column("controller")
     tab.add_column("seed", justify="right")
-    tab.add_column(escape("bound [s]"), justify="right")
+    tab.add_column(escape("front bound [s]"), justify="right")
     for _, head, _ in COMPARE_COLUMNS:
         tab.add_column(escape(head), justify="right")
     for r in df.to_dict("records"):
-        tab.add_row(Path(r["run"]).name, r["controller"], str(r["seed"]), f"{r['lower_bound_s']:.1f}",
-                    *[fmt.format(r[c]) for c, _, fmt in COMPARE_COLUMNS])
+        tab.add_row(escape(Path(r["run"]).name), r["controller"], str(r["seed"]), fmt(r["lower_bound_s"], "{:.1f}"),
+                    *[fmt(r[c], f) for c, _, f in COMPARE_COLUMNS])
     console().print(tab)
     return 0
 
@@ -131,21 +123,28 @@ def _cmd_keys(args) -> int:
     for head in ("key", "default", "allowed", "meaning"):
         tab.add_column(head)
     for row in schema_rows():
-        tab.add_row(*row)
+        tab.add_row(*(escape(str(cell)) for cell in row))
     console().print(tab)
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cosim", description="Co-simulate connected HEVs on SUMO (Liu et al.)")
+    p.add_argument("--version", action="version", version=f"cosim {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run one controller on one scenario")
     r.add_argument("file", help="scenario TOML file")
-    r.add_argument("--controller", "-c", default="sumo", choices=CONTROLLER_NAMES)
-    r.add_argument("--out", "-o", help="run folder (default runs/<scenario>/<controller>-seed<seed>)")
+    r.add_argument("--controller", "-c", default="sumo", choices=CONTROLLER_NAMES,
+                   help="higher-level controller: sumo (Krauss, no V2X), glosa (SUMO's device.glosa), ccc "
+                        "(eq. 3 + connected cruise control), mpc (the paper's planner); default: %(default)s")
+    r.add_argument("--out", "-o", help="run folder (default runs/<scenario>/<controller>-seed<seed>, plus "
+                                       "-set-<digest> with --set overrides; GLOSA as glosa-<R>m-seed<seed>). "
+                                       "Only a run folder that cosim wrote is ever replaced")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (repeatable)")
-    r.add_argument("--glosa-range", type=float, help="device.glosa.range [m] for --controller glosa")
-    r.add_argument("--force", action="store_true", help="recompute even if a matching run exists")
+    r.add_argument("--glosa-range", type=float, metavar="R",
+                   help="device.glosa.range [m] for --controller glosa, 10 <= R <= 5000 (default glosa.range_m)")
+    r.add_argument("--force", action="store_true", help="recompute even if a matching run exists, and replace "
+                                                        "a run of other inputs in --out")
     r.set_defaults(func=_cmd_run)
     c = sub.add_parser("compare", help="side-by-side table of run folders")
     c.add_argument("dirs", nargs="+")
@@ -166,7 +165,19 @@ def _registrars():
     return [scenario_cmd.register, energy_command.register, sweep_command.register, export.register]
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("cosim")
+    except PackageNotFoundError:
+        return "unknown"
+
+
 def main(argv: list[str] | None = None) -> int:
+    from cosim import interrupts
+
+    interrupts.install()
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
@@ -176,6 +187,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("cosim: interrupted; finished runs are kept, unfinished ones were discarded", file=sys.stderr)
         return 130
+    except OSError as exc:
+        # a file system that refuses (read-only, full, a path under a file): one line, not a traceback
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"cosim: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -272,6 +272,9 @@ def _build(cls: type, data: Any, prefix: str, source: str) -> Any:
 
 
 def _cross_checks(sc: Scenario, source: str) -> None:
+    from cosim.outdir import check_name
+
+    check_name(sc.name, source)      # it becomes a folder name: one plain path component
     p, c, v = sc.platoon, sc.corridor, sc.vehicle
     if sc.signals.yellow_s >= sc.signals.green_s:
         raise ScenarioError(f"{source}: signals.yellow_s = {sc.signals.yellow_s}: allowed < signals.green_s "

@@ -119,7 +119,11 @@ def export_run(run_dir: Path, dest: Path) -> Path:
     run_dir, dest = Path(run_dir), Path(dest)
     m = _manifest(run_dir)
     sc = _namespace(m["scenario"])
-    dest.mkdir(parents=True, exist_ok=True)
+    from cosim.outdir import allow_names, check_output_folder, make_dirs    # never write over a user's files
+
+    check_output_folder(dest, allow_names({*COPIED, PLAIN_CFG, REPLAY_CFG, GUI_SETTINGS, "README.txt", "snapshots"}),
+                        "a cosim export")
+    make_dirs(dest)
     for name, src in COPIED.items():
         shutil.copyfile(run_dir / src, dest / name)
     files = SumoFiles(dest, dest / "net.net.xml", dest / "routes.rou.xml", dest / "vtypes.add.xml", dest / PLAIN_CFG)

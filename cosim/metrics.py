@@ -14,9 +14,18 @@ output time (see :mod:`cosim.plant`). Definitions:
 - ``min_time_gap_s``: min of gap / speed over rows with speed > 1 m/s; ``min_time_gap_settled_s`` the
   same from t = SETTLE_S on, after the random initial gaps (often inside any safe gap) are recovered;
 - ``fuel_sumo_g``: SUMO HBEFA4 fuel of the rows inside the measured segment [g];
-- ``exit_time_lb_s``: the vehicle's own earliest exit from its start state (:mod:`cosim.bound`);
-  ``travel_time_lb_s``: the scenario's travel-time bound, that of the front vehicle, which is at
-  x = 0 at t = 0 (so its exit bound is its travel-time bound), repeated on every row.
+- ``max_decel_mps2``: largest deceleration over the rows inside the measured segment (the insertion
+  transient before x = 0, where SUMO corrects the random start gaps, is ``max_decel_trip_mps2``);
+- ``entry_speed_mps``: speed during the step in which the vehicle crosses x = 0 [m/s];
+- ``exit_time_lb_s``: the vehicle's own earliest exit from its own state at x = 0 (entry time and
+  speed, :func:`cosim.bound.own_exit_time_lb`), so no vehicle under any controller beats it;
+  ``travel_time_lb_s`` = ``exit_time_lb_s`` - ``entry_time_s``, its own travel-time bound;
+- ``summary.json``'s ``lower_bound.front_travel_time_lb_s``: the scenario-level bound, that of the
+  front vehicle (at x = 0 at t = 0) in continuous time (:func:`cosim.bound.exit_time_lb`).
+
+Wall-clock figures (solve times, loop time) are not here but in the run's ``timing.json``
+(:func:`solver_timing`), so that two runs of one seed give byte-identical files. Every column is
+documented in docs/outputs.md.
 """
 
 from __future__ import annotations
@@ -26,7 +35,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from cosim.bound import Light, exit_time_lb
+from cosim.bound import Light, beats_bound, exit_time_lb, not_red_windows, own_exit_time_lb
 from cosim.config import Scenario
 from cosim.v2x import Corridor
 
@@ -53,21 +62,40 @@ def count_stops(speed: np.ndarray) -> int:
 
 
 def lights_of(corridor: Corridor, horizon_s: float) -> list[Light]:
+    """Every light with its green windows (the plan the controllers aim at)."""
     return [Light(p.stop_line_m, tuple(p.green_windows(-p.cycle_s, horizon_s + 2 * p.cycle_s)))
             for p in corridor.programs]
 
 
+def passable_lights(corridor: Corridor, horizon_s: float) -> list[Light]:
+    """Every light with the windows in which it is not red (green or yellow): what a bound must allow."""
+    return [Light(p.stop_line_m, not_red_windows(p.durations_s, p.states, p.phase0_start_s, -p.cycle_s,
+                                                 horizon_s + 2 * p.cycle_s)) for p in corridor.programs]
+
+
+def entry_state(t: np.ndarray, x: np.ndarray, v: np.ndarray) -> tuple[float, float]:
+    """Crossing time of x = 0 [s] and the speed of the step in which it happens [m/s] (NaN, NaN if never)."""
+    idx = np.flatnonzero(x >= 0.0)
+    if idx.size == 0:
+        return math.nan, math.nan
+    return crossing_time(t, x, 0.0), float(v[int(idx[0])])
+
+
 def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controller: str,
-                    collisions: list[tuple[float, str, str]], init_x: dict[str, float],
-                    init_v: dict[str, float]) -> pd.DataFrame:
+                    collisions: list[tuple[float, str, str]], init_x: dict | None = None,
+                    init_v: dict | None = None) -> pd.DataFrame:
+    """One row per vehicle (see the module docstring; ``init_x``/``init_v`` are not needed any more:
+    each bound comes from the vehicle's own entry state in the log)."""
     dt, end = sc.sim.step_s, sc.segment_end_m
-    lights = lights_of(corridor, sc.sim.duration_s + 1000.0)
+    horizon = sc.sim.duration_s + 1000.0
+    passable = passable_lights(corridor, horizon)
     vmax, amax = sc.corridor.speed_limit_mps, sc.vehicle.max_accel_mps2
     rows = []
     for vid, g in df.groupby("vehicle_id", sort=False):
         t, x, v = g["time_s"].to_numpy(), g["x_m"].to_numpy(), g["speed_mps"].to_numpy()
         a, gap = g["accel_mps2"].to_numpy(), g["gap_m"].to_numpy()
-        t0, t1 = crossing_time(t, x, 0.0), crossing_time(t, x, end)
+        t0, v_entry = entry_state(t, x, v)
+        t1 = crossing_time(t, x, end)
         red = 0
         for p in corridor.programs:
             past = np.flatnonzero(x > p.stop_line_m)
@@ -80,58 +108,109 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
         settled = tg[(t[fast] >= SETTLE_S) & np.isfinite(tg)]
         tg = tg[np.isfinite(tg)]
         seg = g["in_segment"].to_numpy()
-        exit_lb, _ = exit_time_lb(init_x[vid], init_v[vid], lights, end, vmax, amax)
+        exit_lb = (own_exit_time_lb(t0, v_entry, passable, end, vmax, amax, dt) if math.isfinite(t0)
+                   else math.nan)
         row = {
             "vehicle_id": vid, "controller": controller, "index": int(g["index"].iloc[0]),
-            "travel_time_s": t1 - t0, "entry_time_s": t0, "exit_time_s": t1,
-            "exit_time_lb_s": exit_lb,
+            "travel_time_s": t1 - t0, "travel_time_lb_s": exit_lb - t0, "entry_time_s": t0,
+            "entry_speed_mps": v_entry, "exit_time_s": t1, "exit_time_lb_s": exit_lb,
             "stops": count_stops(v), "stopped_time_s": float((v < HALTING_SPEED_MPS).sum() * dt),
             "red_light_violations": red, "collisions": coll,
             "min_gap_m": float(np.nanmin(gap)) if np.isfinite(gap).any() else math.nan,
             "min_time_gap_s": float(tg.min()) if tg.size else math.nan,
             "min_time_gap_settled_s": float(settled.min()) if settled.size else math.nan,
-            "max_decel_mps2": float(max(0.0, -a.min())),
+            "max_decel_mps2": float(max(0.0, -a[seg].min())) if seg.any() else math.nan,
+            "max_decel_trip_mps2": float(max(0.0, -a.min())),
             "max_accel_mps2": float(max(0.0, a.max())),
             "fuel_sumo_g": float(g["fuel_sumo_mg"].to_numpy()[seg].sum() / 1000.0),
             "fuel_trip_g": float(g["fuel_sumo_mg"].sum() / 1000.0),
             "overrides": int(g["overridden"].sum()),
         }
+        if np.isfinite(g["solve_ms"].to_numpy()).any():
+            status, fb = g["solve_status"].to_numpy(), g["fallback"].to_numpy()
+            row["solver_failures"] = int(((fb != "") & (status != "")).sum())
+        rows.append(row)
+    return pd.DataFrame(rows).sort_values("index").reset_index(drop=True)
+
+
+def solver_timing(df: pd.DataFrame) -> dict[str, dict[str, float]]:
+    """Per vehicle: median and 95th percentile of the solve wall time [ms] (for ``timing.json``)."""
+    out = {}
+    for vid, g in df.groupby("vehicle_id", sort=False):
         ms = g["solve_ms"].to_numpy()
         ms = ms[np.isfinite(ms)]
         if ms.size:
-            status = g["solve_status"].to_numpy()
-            fb = g["fallback"].to_numpy()
-            row["solver_failures"] = int(((fb != "") & (status != "")).sum())
-            row["solve_ms_p50"] = float(np.percentile(ms, 50))
-            row["solve_ms_p95"] = float(np.percentile(ms, 95))
-        rows.append(row)
-    veh = pd.DataFrame(rows).sort_values("index").reset_index(drop=True)
-    # The scenario's travel-time bound (the front vehicle's, which enters at t = 0), beside every row.
-    veh.insert(veh.columns.get_loc("travel_time_s") + 1, "travel_time_lb_s", float(veh["exit_time_lb_s"].iloc[0]))
-    return veh
+            out[str(vid)] = {"solve_ms_p50": float(np.percentile(ms, 50)), "solve_ms_p95": float(np.percentile(ms, 95))}
+    return out
 
 
-def summary(veh: pd.DataFrame, sc: Scenario, controller: str, extra: dict) -> dict:
-    """Platoon aggregates with the scenario's lower bound beside them."""
+def bound_violations(veh: pd.DataFrame, tol_s: float = 1e-6) -> list[str]:
+    """Vehicles whose exit is earlier than their own bound, as "v3 exit 120.00 s < bound 120.50 s" (a
+    correct run has none: a violation means the bound or the simulation is wrong)."""
+    if "exit_time_lb_s" not in veh:      # a user's network has no corridor bound
+        return []
+    return [f"{r.vehicle_id} exit {r.exit_time_s:.2f} s < bound {r.exit_time_lb_s:.2f} s"
+            for r in veh.itertuples() if beats_bound(r.exit_time_s, r.exit_time_lb_s, tol_s)]
+
+
+def front_bound(veh: pd.DataFrame, sc: Scenario, corridor: Corridor) -> tuple[float, float]:
+    """The scenario-level bound: the front vehicle's earliest exit and travel time [s] from its state at
+    x = 0, in continuous time over the green windows (the plan's bound, e.g. 435 s on corridor8)."""
     front = veh.iloc[0]
-    lb = {"exit_time_s": float(front["exit_time_lb_s"]),
-          "travel_time_s": float(front["travel_time_lb_s"]),
-          "per_vehicle": [{"vehicle_id": r.vehicle_id, "exit_time_lb_s": float(r.exit_time_lb_s)}
-                          for r in veh.itertuples()]}
+    if not math.isfinite(front["entry_time_s"]):
+        return math.nan, math.nan
+    lights = lights_of(corridor, sc.sim.duration_s + 1000.0)
+    exit_lb, _ = exit_time_lb(0.0, float(front["entry_speed_mps"]), lights, sc.segment_end_m,
+                              sc.corridor.speed_limit_mps, sc.vehicle.max_accel_mps2, float(front["entry_time_s"]))
+    return exit_lb, exit_lb - float(front["entry_time_s"])
+
+
+def json_safe(obj):
+    """``obj`` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
+def summary(veh: pd.DataFrame, sc: Scenario, controller: str, extra: dict,
+            corridor: Corridor | None = None) -> dict:
+    """Platoon aggregates with the bounds beside them. Means are over the vehicles that finished;
+    ``unfinished_vehicles`` counts the others. Non-finite values are None (``null`` in JSON)."""
+    front_exit, front_travel = front_bound(veh, sc, corridor) if corridor is not None else (math.nan, math.nan)
+    lb = {"front_exit_time_lb_s": front_exit, "front_travel_time_lb_s": front_travel,
+          "mean_travel_time_lb_s": float(veh["travel_time_lb_s"].mean()),
+          "per_vehicle": [{"vehicle_id": r.vehicle_id, "exit_time_lb_s": float(r.exit_time_lb_s),
+                           "travel_time_lb_s": float(r.travel_time_lb_s)} for r in veh.itertuples()],
+          "vehicles_beating_their_bound": len(bound_violations(veh))}
     agg = {}
+    done = np.isfinite(veh["exit_time_s"].to_numpy(dtype=float))
     for col in ("travel_time_s", "exit_time_s", "fuel_sumo_g", "stops", "stopped_time_s", "max_decel_mps2"):
-        agg[f"mean_{col}"] = float(veh[col].mean())
-    agg["max_exit_time_s"] = float(veh["exit_time_s"].max())
+        vals = veh[col].to_numpy(dtype=float)[done]
+        agg[f"mean_{col}"] = float(vals.mean()) if vals.size else math.nan
+    agg["max_exit_time_s"] = float(veh["exit_time_s"].max()) if done.all() else math.nan
     for col in ("stops", "red_light_violations", "collisions", "overrides"):
         agg[f"total_{col}"] = int(veh[col].sum())
     agg["min_gap_m"] = float(veh["min_gap_m"].min())
     agg["min_time_gap_s"] = float(veh["min_time_gap_s"].min())
     agg["min_time_gap_settled_s"] = float(veh["min_time_gap_settled_s"].min())
-    agg["completed_vehicles"] = int(np.isfinite(veh["exit_time_s"]).sum())
+    agg["completed_vehicles"] = int(done.sum())
+    agg["unfinished_vehicles"] = int((~done).sum())
     if "solver_failures" in veh:
         agg["total_solver_failures"] = int(veh["solver_failures"].sum())
-        agg["solve_ms_p50"] = float(veh["solve_ms_p50"].median())
-        agg["solve_ms_p95"] = float(veh["solve_ms_p95"].max())
     out = {"scenario": sc.name, "controller": controller, "seed": sc.seed, "vehicles": len(veh),
            "lower_bound": lb, **agg, **extra}
-    return out
+    return json_safe(out)
+
+
+def unfinished_warning(summ: dict, sc: Scenario) -> str | None:
+    """One line when some vehicles did not reach the end of the measured segment, else None."""
+    n = summ.get("unfinished_vehicles") or 0
+    if not n:
+        return None
+    return (f"{n} of {summ['vehicles']} vehicles did not reach the end of the measured segment "
+            f"({sc.segment_end_m:g} m) within sim.duration_s = {sc.sim.duration_s:g} s; means are over the "
+            f"{summ['completed_vehicles']} that did")

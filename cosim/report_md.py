@@ -13,8 +13,8 @@ from pathlib import Path
 import pandas as pd
 
 SUMMARY_COLUMNS = (  # (column, header, format)
-    ("travel_time_s", "travel [s]", "{:.1f}"), ("travel_lb_s", "bound [s]", "{:.1f}"),
-    ("travel_over_lb", "travel/bound", "{:.3f}"), ("stops", "stops", "{:.2f}"),
+    ("travel_time_s", "travel [s]", "{:.1f}"), ("travel_lb_s", "front bound [s]", "{:.1f}"),
+    ("travel_over_lb", "travel/front bound", "{:.3f}"), ("travel_time_lb_s", "own bound [s]", "{:.1f}"), ("stops", "stops", "{:.2f}"),
     ("stopped_time_s", "stopped [s]", "{:.1f}"), ("fuel_sumo_g", "fuel HBEFA4 [g]", "{:.1f}"),
     ("fuel_hev_g", "fuel HEV [g]", "{:.1f}"), ("min_gap_m", "min gap [m]", "{:.2f}"),
     ("red_light_violations", "red viol.", "{:.0f}"), ("collisions", "coll.", "{:.0f}"),
@@ -23,14 +23,14 @@ SUMMARY_COLUMNS = (  # (column, header, format)
 PAPER_MAP = (
     ("Fig. 6", "fig06_mpc", "distance-time, proposed MPC"),
     ("Fig. 7", "fig07_ccc (and fig07_sumo, fig07_glosa)", "distance-time, baselines"),
-    ("Fig. 8", "fig08_speed_profiles", "speed profiles of vehicles 1, 3, 5, 6"),
-    ("Fig. 9", "fig09_speed_tracking", "speed tracking, vehicles 2 and 7"),
+    ("Fig. 8", "fig08_speed_profiles", "speed profiles of v0, v2, v4, v5 (the paper's vehicles 1, 3, 5, 6)"),
+    ("Fig. 9", "fig09_speed_tracking", "speed tracking, v1 and v6 (the paper's vehicles 2 and 7)"),
     ("Fig. 10", "fig10_soc", "SOC per strategy"),
     ("Fig. 11", "fig11_power_split", "engine/battery power split"),
     ("Fig. 12", "fig12_engine_points", "engine operating points on the fuel map"),
-    ("Table III", "tables/ (energy stage)", "fuel (SOC-corrected) and travel time, vehicles 2 and 7"),
+    ("Table III", "tables/ (energy stage)", "fuel (SOC-corrected) and travel time, v1 and v6 (paper: 2 and 7)"),
     ("Table IV", "tables/ (energy stage)", "computation time"),
-    ("(new)", "fig13_fuel_travel_vs_bound", "every controller against the travel-time lower bound"),
+    ("(new)", "fig13_fuel_travel_vs_bound", "every controller against the front vehicle's travel-time bound"),
 )
 
 
@@ -59,23 +59,34 @@ def energy_fuel_g(run_dir: Path, strategy: str = "rl") -> float | None:
 
 
 def per_run_table(run_dirs: dict[tuple[str, int], Path]) -> pd.DataFrame:
-    """One row per run folder: the means of :func:`cosim.cli.compare_table` plus travel_lb_s (the
-    scenario's travel-time lower bound, summary.json), travel_over_lb, fuel_hev_g (energy stage, RL)
-    and run_wall_s."""
-    from cosim.cli import compare_table
+    """One row per run folder: the means of :func:`cosim.console.compare_table` (with travel_time_lb_s,
+    the mean of every vehicle's own travel-time bound) plus travel_lb_s (the scenario-level bound of the
+    front vehicle, summary.json ``lower_bound.front_travel_time_lb_s``), travel_over_lb, fuel_hev_g
+    (energy stage, RL) and run_wall_s (the run's wall time, timing.json)."""
+    from cosim.console import compare_table
 
     keys = list(run_dirs)
     df = compare_table([run_dirs[k] for k in keys])
     df["controller"] = [k[0] for k in keys]
     walls, hev = [], []
     for k in keys:
-        walls.append(json.loads((run_dirs[k] / "manifest.json").read_text())["wall_s"])
+        walls.append(_run_wall_s(run_dirs[k]))
         hev.append(energy_fuel_g(run_dirs[k]))
     df["travel_lb_s"] = df.lower_bound_s
     df["travel_over_lb"] = df.travel_time_s / df.travel_lb_s
     df["run_wall_s"] = walls
     df["fuel_hev_g"] = pd.array(hev, dtype="Float64").astype(float)
     return df
+
+
+def _run_wall_s(run_dir: Path) -> float:
+    """A run's wall time [s]: timing.json, else the manifest (runs made before timing.json existed)."""
+    for name in ("timing.json", "manifest.json"):
+        try:
+            return float(json.loads((Path(run_dir) / name).read_text())["wall_s"])
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return float("nan")
 
 
 def pick_glosa(per_run: pd.DataFrame) -> tuple[str | None, pd.DataFrame]:
@@ -133,8 +144,8 @@ def controller_table(per_run: pd.DataFrame, labels: list[str]) -> pd.DataFrame:
 
 
 # the terminal's short version (80 columns)
-TERMINAL_COLUMNS = (("travel_time_s", "travel", "{:.1f}"), ("travel_lb_s", "bound", "{:.1f}"),
-                    ("travel_over_lb", "ratio", "{:.3f}"), ("stops", "stops", "{:.2f}"),
+TERMINAL_COLUMNS = (("travel_time_s", "travel", "{:.1f}"), ("travel_lb_s", "front bound", "{:.1f}"),
+                    ("travel_over_lb", "ratio", "{:.3f}"), ("travel_time_lb_s", "own bound", "{:.1f}"), ("stops", "stops", "{:.2f}"),
                     ("fuel_sumo_g", "HBEFA", "{:.1f}"), ("fuel_hev_g", "HEV", "{:.1f}"),
                     ("red_light_violations", "red", "{:.0f}"), ("collisions", "coll", "{:.0f}"),
                     ("overrides", "ovr", "{:.0f}"))

@@ -2,7 +2,9 @@
 
 ``run_once`` builds the SUMO inputs, drives the loop, computes the metrics and writes everything into
 a temporary sibling folder that is renamed into place at the end. A complete folder whose
-``input_hash`` matches is reused instead of recomputed.
+``input_hash`` matches is reused instead of recomputed. Only a folder that cosim wrote itself is ever
+replaced (:mod:`cosim.outdir`); temporary folders left by a killed run of the same target are removed.
+Wall-clock figures go to ``timing.json``; ``vehicles.csv`` and ``summary.json`` depend only on the inputs.
 """
 
 from __future__ import annotations
@@ -18,17 +20,20 @@ from pathlib import Path
 
 import pandas as pd
 
-from cosim.config import Scenario
+from cosim import interrupts
+from cosim.config import Scenario, ScenarioError
 from cosim.classes import add_classes, class_summary
 from cosim.equipment import glosa_device_options
 from cosim.network_metrics import network_summary, network_vehicle_metrics, read_tripinfo
 from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, add_power_demand, run_loop
-from cosim.metrics import summary, vehicle_metrics
+from cosim.metrics import json_safe, solver_timing, summary, vehicle_metrics
+from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifest, tmp_name, unwritable
 from cosim.plant import SumoPlant
 from cosim.planner.registry import controller_spec, make_fleet
 from sumo_net import build_any
 
 MANIFEST = "manifest.json"
+TIMING = "timing.json"
 
 
 @dataclass(frozen=True)
@@ -38,6 +43,8 @@ class RunResult:
     summary: dict
     wall_s: float
     reused: bool = False
+    timing: dict | None = None                  # timing.json: wall-clock figures of the run
+    removed_tmp: tuple[Path, ...] = ()          # stale temporary folders of this target that were removed
 
 
 # The sources a co-simulation run depends on; editing figures, reports, sweeps or the energy stage
@@ -85,8 +92,41 @@ def input_hash(sc: Scenario, controller: str, options: dict) -> str:
 
 def load_run(out_dir: Path) -> RunResult:
     m = json.loads((out_dir / MANIFEST).read_text())
+    try:
+        timing = json.loads((out_dir / TIMING).read_text())
+    except (OSError, ValueError):
+        timing = None
     return RunResult(out_dir, pd.read_csv(out_dir / "vehicles.csv"),
-                     json.loads((out_dir / "summary.json").read_text()), m["wall_s"], reused=True)
+                     json.loads((out_dir / "summary.json").read_text()), m["wall_s"], reused=True, timing=timing)
+
+
+def run_inputs(sc: Scenario, controller: str, options: dict) -> dict:
+    """What the user chose for a run (scenario keys that affect it, controller, options), without the
+    code: two runs with equal inputs differ only by the version of cosim that made them."""
+    return {"scenario": {k: v for k, v in sc.to_dict().items() if k not in NON_RUN_KEYS},
+            "controller": controller, "options": options}
+
+
+def check_replace(out_dir: Path, sc: Scenario, controller: str, options: dict) -> None:
+    """Raise if ``out_dir`` holds a run made from other inputs (pass ``replace=True`` to replace it)."""
+    prev = read_manifest(out_dir)
+    if prev is None:
+        return
+    old = {"scenario": {k: v for k, v in prev.get("scenario", {}).items() if k not in NON_RUN_KEYS},
+           "controller": prev.get("controller"), "options": prev.get("controller_options")}
+    new = json.loads(json.dumps(run_inputs(sc, controller, options)))
+    if old != new:
+        diff = _first_difference(old, new)
+        raise ScenarioError(f"{out_dir}: holds a run with other inputs ({diff}); use --force to replace it, or "
+                            f"--out for another folder")
+
+
+def _first_difference(old, new, prefix: str = "") -> str:
+    if isinstance(old, dict) and isinstance(new, dict):
+        for k in sorted(set(old) | set(new), key=str):
+            if old.get(k) != new.get(k):
+                return _first_difference(old.get(k), new.get(k), f"{prefix}{k}.")
+    return f"{prefix.rstrip('.')} was {json.dumps(old)}, now {json.dumps(new)}"
 
 
 def is_complete(out_dir: Path, ihash: str | None = None) -> bool:
@@ -98,18 +138,31 @@ def is_complete(out_dir: Path, ihash: str | None = None) -> bool:
 
 
 def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float | None = None,
-             reuse: bool = True, keep_sumo_outputs: bool = True) -> RunResult:
-    """Run ``controller`` on ``sc`` into ``out_dir`` and return its metrics."""
+             reuse: bool = True, keep_sumo_outputs: bool = True, replace: bool = True) -> RunResult:
+    """Run ``controller`` on ``sc`` into ``out_dir`` and return its metrics.
+
+    ``reuse``: return a complete folder of the same inputs and code as it is. ``replace``: replace a run
+    folder of other inputs (else that is a :class:`ScenarioError`). A folder that cosim did not write is
+    never replaced (:func:`cosim.outdir.check_run_dir`)."""
+    interrupts.ensure_installed()
     out_dir = Path(out_dir)
     spec = controller_spec(controller, sc, glosa_range_m)
     ihash = input_hash(sc, controller, spec.options)
     if reuse and is_complete(out_dir, ihash):
         return load_run(out_dir)
+    check_run_dir(out_dir)
+    if not replace:
+        check_replace(out_dir, sc, controller, spec.options)
     t_start = time.perf_counter()
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_dir.parent / f".{out_dir.name}.tmp-{os.getpid()}"
+    make_dirs(out_dir.parent, out_dir)
+    removed = tuple(clean_stale_tmp(out_dir))
+    tmp = tmp_name(out_dir)
     shutil.rmtree(tmp, ignore_errors=True)
     try:
+        try:
+            tmp.mkdir()
+        except OSError as exc:
+            raise unwritable(out_dir, exc) from None
         files, init = build_any(sc, tmp / "sumo")  # corridor: InitialState; [network] sumocfg: RouteDemand
         ids = [v[0] for v in init.vehicles]              # every vehicle of the route files, depart order
         order = {vid: i for i, vid in enumerate(ids)}
@@ -133,26 +186,37 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
                                   dict(zip(ids, init.position_m)), dict(zip(ids, init.speed_mps)))
         veh = add_classes(veh, df, connected)
         veh.to_csv(tmp / "vehicles.csv", index=False)
+        interrupts.check()
         wall = time.perf_counter() - t_start
-        extra = {"controller_options": spec.options, "steps": res.steps, "teleports": len(res.teleports),
-                 "loop_s": loop_s, "controller_s": res.controller_s, "wall_s": wall}
+        extra = {"controller_options": spec.options, "steps": res.steps, "teleports": len(res.teleports)}
         if sc.network.external:
             summ = network_summary(veh, sc, controller, extra)
         else:
-            summ = summary(veh, sc, controller, extra)
+            summ = summary(veh, sc, controller, extra, res.corridor)
         last_tls = res.corridor.programs[-1].tls_id if res.corridor and res.corridor.programs else ""
         summ.update(class_summary(veh, crossings, "" if sc.network.external else last_tls))
-        (tmp / "summary.json").write_text(json.dumps(summ, indent=2))
-        manifest = {"scenario": sc.to_dict(), "scenario_digest": sc.digest(), "controller": controller,
-                    "controller_options": spec.options, "seed": sc.seed, "versions": dict(versions()),
-                    "code_hash": code_hash(), "input_hash": ihash, "wall_s": wall, "steps": res.steps,
-                    "connected": sorted(connected, key=order.__getitem__), "complete": True,
-                    "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        summ = json_safe(summ)                              # NaN -> null: summary.json is strict JSON
+        (tmp / "summary.json").write_text(json.dumps(summ, indent=2, allow_nan=False))
+        timing = {"wall_s": wall, "loop_s": loop_s, "controller_s": res.controller_s,
+                  "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "solver_per_vehicle": solver_timing(df)}
+        per = list(timing["solver_per_vehicle"].values())
+        if per:
+            timing["solve_ms_p50"] = float(pd.Series([p["solve_ms_p50"] for p in per]).median())
+            timing["solve_ms_p95"] = max(p["solve_ms_p95"] for p in per)
+        (tmp / TIMING).write_text(json.dumps(timing, indent=2))
+        manifest = {"tool": "cosim", "scenario": sc.to_dict(), "scenario_digest": sc.digest(),
+                    "controller": controller, "controller_options": spec.options, "seed": sc.seed,
+                    "versions": dict(versions()), "code_hash": code_hash(), "input_hash": ihash, "wall_s": wall,
+                    "steps": res.steps, "connected": sorted(connected, key=order.__getitem__), "complete": True,
+                    "created": timing["created"], "files": sorted([p.name for p in tmp.iterdir()] + [MANIFEST])}
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
+        check_run_dir(out_dir)            # again: someone may have put files there during the run
+        old = tmp_name(out_dir, kind="old")
         if out_dir.exists():
-            shutil.rmtree(out_dir)
+            os.replace(out_dir, old)
         os.replace(tmp, out_dir)
+        shutil.rmtree(old, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return RunResult(out_dir, veh, summ, wall)
+    return RunResult(out_dir, veh, summ, wall, timing=timing, removed_tmp=removed)

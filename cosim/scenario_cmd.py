@@ -26,8 +26,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cosim.config import ScenarioError
+from cosim.outdir import allow_names, check_output_folder, is_run_folder, make_dirs
 
 EXIT_INCOMPLETE = 1
+# What `cosim scenario` writes into its output folder: only such a folder (or an empty one) is used.
+SCENARIO_ENTRIES = allow_names(("runs.csv", "summary.csv", "timing.json", "report.md", "tables", "figures"),
+                               is_run_folder)
 
 
 @dataclass(frozen=True)
@@ -88,13 +92,16 @@ def make_jobs(sc, out: Path, seeds: list[int], available: set[str]) -> list[Job]
 # ---- work done in the pool's processes --------------------------------------------------------------
 def run_job(sc, job: Job, force: bool) -> dict:
     """One co-simulation run (in a worker process): returns its timing and reuse flag."""
+    from cosim.metrics import bound_violations
     from cosim.runner import run_once
 
     t0 = time.perf_counter()
     res = run_once(sc.with_overrides({"seed": job.seed}), job.controller, job.out_dir,
                    glosa_range_m=job.glosa_range_m, reuse=not force)
     return {"kind": "run", "label": job.label, "seed": job.seed, "out_dir": str(res.out_dir), "reused": res.reused,
-            "run_wall_s": res.wall_s, "job_s": time.perf_counter() - t0}
+            "run_wall_s": res.wall_s, "job_s": time.perf_counter() - t0,
+            "beats_bound": bound_violations(res.vehicles), "unfinished": res.summary.get("unfinished_vehicles") or 0,
+            "removed_tmp": [str(p) for p in res.removed_tmp]}
 
 
 def find_function(package: str, func: str, preferred: tuple[str, ...] = ()):
@@ -164,14 +171,28 @@ def run_all(sc, jobs: list[Job], workers: int, force: bool, energy_labels: set[s
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
+    from cosim import interrupts
+
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
     results, failures = [], []
     total = len(jobs) + sum(1 for j in jobs if j.label in energy_labels)
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs) or 1)), mp_context=ctx) as pool:
-        pending = {pool.submit(run_job, sc, j, force): j for j in jobs}     # forks the workers
+    pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs) or 1)), mp_context=ctx,
+                               initializer=interrupts.install_for_worker)
+    pending: dict = {}
+    try:
+        pending.update({pool.submit(interrupts.task, run_job, sc, j, force): j for j in jobs})   # forks
         with display(total) as progress:
             _collect(pool, pending, force, energy_labels, total, progress, results, failures, t0)
+    except BaseException:
+        # Ctrl-C (or a crash here): drop what has not started, interrupt what runs (each run cleans
+        # up its temporary folder), and wait for the workers, which then end at once.
+        for fut in pending:
+            fut.cancel()
+        interrupts.interrupt_processes(list(getattr(pool, "_processes", {}) or {}))
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
     return {"results": results, "failures": failures, "pool_wall_s": time.perf_counter() - t0}
 
 
@@ -179,6 +200,8 @@ def _collect(pool, pending: dict, force: bool, energy_labels: set[str], total: i
              results: list, failures: list, t0: float) -> None:
     """Harvest finished jobs, queue each energy job as its run finishes, record failures."""
     from concurrent.futures import FIRST_COMPLETED, wait
+
+    from cosim import interrupts
 
     done = 0
     while pending:
@@ -202,7 +225,7 @@ def _collect(pool, pending: dict, force: bool, energy_labels: set[str], total: i
                 how = "reused" if res["reused"] else f"{res['run_wall_s']:.1f} s"
                 progress(done, total, f"{res['label']} seed {res['seed']} ({how})")
                 if res["label"] in energy_labels:
-                    pending[pool.submit(energy_job, res["out_dir"], force)] = res["out_dir"]
+                    pending[pool.submit(interrupts.task, energy_job, res["out_dir"], force)] = res["out_dir"]
             else:
                 progress(done, total, f"energy {Path(res['out_dir']).name}{' (reused)' if res['reused'] else ''}")
 
@@ -272,8 +295,8 @@ def finish(sc, out: Path, seeds: list[int], results: list[dict], notes: list[str
 def _cmd_scenario(args) -> int:
     from rich.console import Console
 
-    from cosim.cli import parse_sets
     from cosim.config import load_scenario
+    from cosim.console import escape, parse_sets
 
     t_enter = time.perf_counter()
     startup_s = process_age_s()
@@ -281,12 +304,13 @@ def _cmd_scenario(args) -> int:
     sc = load_scenario(resolve_file(args.file), parse_sets(args.set))
     seeds = list(args.seeds or sc.run.seeds)
     out = Path(args.out) if args.out else Path("runs") / sc.name
-    out.mkdir(parents=True, exist_ok=True)
+    check_output_folder(out, SCENARIO_ENTRIES, "what `cosim scenario` writes")
+    make_dirs(out)
     notes: list[str] = []          # stages that are unavailable or failed: loud, in the terminal and the report
 
-    def loud(text: str) -> None:
+    def loud(text: str, tag: str = "stage unavailable") -> None:
         notes.append(text)
-        con.print(f"[bold red]\\[stage unavailable][/] {text}")
+        con.print(f"[bold red]\\[{tag}][/] {escape(text)}", highlight=False)
 
     missing = controller_availability(sc.run.controllers)
     for ctrl, why in missing.items():
@@ -304,7 +328,16 @@ def _cmd_scenario(args) -> int:
     pool = _run_with_progress(con, sc, jobs, args.workers, args.force, energy_labels)
     for f in pool["failures"]:
         notes.append(f"FAILED {f['what']} seed {f['seed']}: {f['error']}")
-        con.print(f"[bold red]FAILED[/] {f['what']} seed {f['seed']}: {f['error']}")
+        con.print(f"[bold red]FAILED[/] {f['what']} seed {f['seed']}: {escape(f['error'])}", highlight=False)
+    for r in pool["results"]:
+        for p in r.get("removed_tmp", []):
+            con.print(f"removed {escape(p)}: a temporary folder left by a run that was killed", highlight=False)
+        if r.get("beats_bound"):
+            loud(f"{r['label']} seed {r['seed']}: {len(r['beats_bound'])} vehicles beat their own lower bound "
+                 f"({'; '.join(r['beats_bound'][:3])}): a bug in cosim.bound or the simulation", "wrong number")
+        if r.get("unfinished"):
+            loud(f"{r['label']} seed {r['seed']}: {r['unfinished']} vehicles did not finish within sim.duration_s; "
+                 f"their means are over the others", "unfinished")
     timing = {"startup_s": startup_s, "pool_wall_s": pool["pool_wall_s"],
               "run_jobs_s": sum(r["job_s"] for r in pool["results"] if r["kind"] == "run"),
               "energy_jobs_s": sum(r["job_s"] for r in pool["results"] if r["kind"] == "energy"),
@@ -350,7 +383,8 @@ def _print_summary(con, rep: dict) -> None:
 
     tab = Table(title=f"{rep['scenario']}: means per vehicle over seeds {rep['seeds']}", box=None, header_style="bold",
                 padding=(0, 1), pad_edge=False, show_edge=False,
-                caption="travel, bound (travel-time lower bound) in s; ratio = travel/bound; fuel in g: HBEFA = "
+                caption="travel, front bound (the front vehicle's travel-time lower bound), own bound (mean of every "
+                        "vehicle's own bound) in s; ratio = travel/front bound; fuel in g: HBEFA = "
                         "SUMO's HBEFA4, HEV = energy stage (RL, SOC-corrected); red/coll/ovr = red-light "
                         "violations, collisions, SUMO overrides (sums)", caption_justify="left")
     for head in rep["summary_columns"]:

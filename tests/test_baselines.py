@@ -77,7 +77,7 @@ def test_every_vehicle_respects_the_lower_bound(runs):
         v = res.vehicles
         # Nobody can leave before its own bound (small slack: SUMO positions are sampled each step).
         assert (v["exit_time_s"] >= v["exit_time_lb_s"] - 1e-6).all(), key
-        assert res.summary["lower_bound"]["travel_time_s"] == pytest.approx(435.0)
+        assert res.summary["lower_bound"]["front_travel_time_lb_s"] == pytest.approx(435.0)
 
 
 def test_sumo_baseline_stops_and_glosa_reduces_them(runs):

@@ -58,12 +58,13 @@ def test_corridor8_travel_time_on_the_lower_bound(runs, corridor8):
     h = nominal_headway_s(corridor8)
     for seed in SEEDS:
         res = runs[("mpc", seed)]
-        lb = res.summary["lower_bound"]["travel_time_s"]
+        lb = res.summary["lower_bound"]["front_travel_time_lb_s"]
         v = res.vehicles
         assert (v["travel_time_s"] <= 1.01 * lb).all(), (seed, v["travel_time_s"].tolist())
         assert (v["exit_time_s"] >= v["exit_time_lb_s"] - 1e-6).all()
         # a compact platoon: each vehicle exits within one crossing headway per vehicle ahead
-        assert (v["exit_time_s"] <= v["exit_time_lb_s"].iloc[0] + 1.0 + v["index"] * (h + 0.1)).all()
+        front_exit_lb = res.summary["lower_bound"]["front_exit_time_lb_s"]
+        assert (v["exit_time_s"] <= front_exit_lb + 1.0 + v["index"] * (h + 0.1)).all()
         assert v["exit_time_s"].mean() <= runs[("sumo", seed)].vehicles["exit_time_s"].mean()
 
 
@@ -115,7 +116,9 @@ def test_corridor8_solver_bookkeeping(runs):
         v = res.vehicles
         assert (v["solver_failures"] == (solved.groupby("vehicle_id")["fallback"]
                                          .apply(lambda f: (f != "").sum()).reindex(v["vehicle_id"]).to_numpy())).all()
-        assert (v["solve_ms_p50"] > 0).all() and (v["solve_ms_p95"] >= v["solve_ms_p50"]).all()
+        ms = res.timing["solver_per_vehicle"]                       # wall-clock figures: timing.json
+        assert set(ms) == set(v["vehicle_id"])
+        assert all(m["solve_ms_p50"] > 0 and m["solve_ms_p95"] >= m["solve_ms_p50"] for m in ms.values())
 
 
 # Signal plans nobody tuned for, on the full 10-light corridor, against the baselines on the same
@@ -154,7 +157,7 @@ def test_untuned_signal_plans(name, corridor8, tmp_path):
         assert (v[col] == 0).all(), (col, v[col].tolist())
     # S0 + t_hw v, measured +0.001 m (4 vehicles) to +0.18 m; 2 cm for the solver's last digits
     assert _safe_gap_margin(res, sc) >= -0.02
-    lb = res.summary["lower_bound"]["travel_time_s"]
+    lb = res.summary["lower_bound"]["front_travel_time_lb_s"]
     assert (v["travel_time_s"] <= 1.01 * lb).all(), (v["travel_time_s"].max(), lb)
     assert (v["exit_time_s"] >= v["exit_time_lb_s"] - 1e-6).all()
     sumo = run_once(sc, "sumo", tmp_path / "sumo", keep_sumo_outputs=False).vehicles
@@ -181,7 +184,7 @@ def test_long_green_takes_the_earliest_window_at_every_light(corridor8, tmp_path
     for col in ("stops", "red_light_violations", "collisions", "overrides"):
         assert (v[col] == 0).all(), (col, v[col].tolist())
     assert _safe_gap_margin(res, sc) >= -0.05
-    lb = res.summary["lower_bound"]["travel_time_s"]
+    lb = res.summary["lower_bound"]["front_travel_time_lb_s"]
     cycle = sc.signals.red_s + sc.signals.green_s
     tt = v["travel_time_s"]
     assert tt.iloc[0] <= 1.02 * lb, (tt.iloc[0], lb)                       # measured 86.0 s at 85 s

@@ -50,9 +50,12 @@ def make_all(sc, runs: dict[str, Path], per_run, out_dir: Path, best_glosa: str 
         notes.append("Fig. 6 (mpc distance-time): no mpc run")
     if runs:
         paths = trajectories.speed_profiles(runs, out_dir, n_vehicles=sc.platoon.vehicles)
-        picks = ", ".join(str(i + 1) for i in trajectories.pick_vehicles(sc.platoon.vehicles))
-        figs.append(Figure("fig08_speed_profiles", "Fig. 8", f"Speed profiles of vehicles {picks} under each "
-                           f"controller (same seed).", paths))
+        chosen = trajectories.pick_vehicles(sc.platoon.vehicles)
+        picks = ", ".join(f"v{i}" for i in chosen)
+        paper = ", ".join(str(i + 1) for i in chosen)
+        figs.append(Figure("fig08_speed_profiles", "Fig. 8", f"Speed profiles of vehicles {picks} (the paper's "
+                           f"vehicles {paper}, counted from 1) under each controller (same seed; runs "
+                           f"{', '.join(Path(d).name for d in runs.values())}).", paths))
     energy_run = runs.get("mpc")
     if energy_run is None or not energy.has_energy(energy_run):
         alt = runs.get("ccc")
@@ -70,7 +73,9 @@ def make_all(sc, runs: dict[str, Path], per_run, out_dir: Path, best_glosa: str 
     if per_run is not None and len(per_run):
         paths = summary.fuel_travel_vs_bound(per_run, out_dir, best_glosa)
         figs.append(Figure("fig13_fuel_travel_vs_bound", "new", "Fuel and travel time of every controller and "
-                           "seed (small dots; large marker = mean over seeds) against the scenario's travel-time "
-                           "lower bound (dashed; mean over seeds). Hollow diamonds: GLOSA ranges not selected; "
+                           "seed (small dots; large marker = mean over seeds) against the front vehicle's "
+                           "travel-time lower bound (dashed; mean over seeds). Followers enter x = 0 later and "
+                           "faster than the front, so a mean may lie below it; each vehicle's own bound is in "
+                           "vehicles.csv. Hollow diamonds: GLOSA ranges not selected; "
                            "* = the selected range.", paths))
     return figs, notes

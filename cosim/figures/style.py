@@ -23,8 +23,11 @@ RC = {
     "axes.spines.top": False, "axes.spines.right": False,
 }
 
-# Okabe-Ito palette: distinguishable in colour-blind vision and in greyscale print.
-CONTROLLER_COLORS = {"sumo": "#7f7f7f", "glosa": "#E69F00", "ccc": "#0072B2", "mpc": "#D55E00"}
+# Okabe-Ito palette (Okabe & Ito 2008): distinguishable in every common colour-vision deficiency, and
+# each controller has its own line style too, so that the lines stay apart in greyscale print.
+CONTROLLER_COLORS = {"sumo": "#000000", "glosa": "#56B4E9", "ccc": "#009E73", "mpc": "#D55E00"}
+CONTROLLER_LINESTYLES = {"sumo": ":", "glosa": "-.", "ccc": "--", "mpc": "-"}
+CONTROLLER_MARKERS = {"sumo": "s", "glosa": "^", "ccc": "v", "mpc": "o"}
 STRATEGY_COLORS = {"rl": "#D55E00", "rl_paper": "#CC79A7", "mpc_ems": "#0072B2", "dp": "#009E73",
                    "rule": "#7f7f7f"}
 STRATEGY_LABELS = {"rl": "RL", "rl_paper": "RL, paper's state", "mpc_ems": "MPC-EMS", "dp": "DP (optimum)",
@@ -41,6 +44,21 @@ def color(name: str) -> str:
     """Colour of a controller label ('glosa@300m' -> glosa) or an energy strategy."""
     base = name.split("@")[0]
     return CONTROLLER_COLORS.get(base) or STRATEGY_COLORS.get(base, "#333333")
+
+
+def linestyle(name: str) -> str:
+    """Line style of a controller label ('glosa@300m' -> glosa); solid for anything else."""
+    return CONTROLLER_LINESTYLES.get(name.split("@")[0], "-")
+
+
+def marker(name: str) -> str:
+    """Scatter marker of a controller label, so that points differ by shape as well as colour."""
+    return CONTROLLER_MARKERS.get(name.split("@")[0], "o")
+
+
+def caption(fig, text: str) -> None:
+    """A small caption line under the axes naming what the figure shows (run folder, vehicles)."""
+    fig.text(0.0, 0.0, text, ha="left", va="top", fontsize=6, color="0.3", transform=fig.transFigure)
 
 
 def label(name: str) -> str:

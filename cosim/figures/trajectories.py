@@ -1,5 +1,8 @@
 """Figs. 6/7 (distance-time trajectories with each light's red and green intervals) and Fig. 8 (speed
-profiles of selected vehicles under each controller), from a run folder's steps.parquet."""
+profiles of selected vehicles under each controller), from a run folder's steps.parquet.
+
+Vehicles are named as in every CSV (``v0`` = the front vehicle); each figure carries a caption line
+naming the run folder(s) it shows."""
 
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ import pandas as pd
 from cosim.figures import style
 from cosim.figures.signals import read_lights
 
-PAPER_FIG8_VEHICLES = (1, 3, 5, 6)   # 1-based order of Fig. 8 (of 8 vehicles)
+PAPER_FIG8_VEHICLES = (1, 3, 5, 6)   # the paper's Fig. 8 vehicles, counted from 1 (cosim: v0, v2, v4, v5)
 BAR_FRACTION = 0.012                 # bar thickness as a fraction of the distance axis
 
 
@@ -49,8 +52,14 @@ def _lines(ax, steps: pd.DataFrame, ids: list[str], y_hi: float, legend: bool) -
         shade = 0.95 - 0.5 * k / max(len(ids) - 1, 1)
         lab = None
         if legend:
-            lab = "vehicle 1 (front)" if k == 0 else (f"vehicle {len(ids)}" if k == len(ids) - 1 else None)
+            lab = f"{vid} (front)" if k == 0 else (f"{vid}" if k == len(ids) - 1 else None)
         ax.plot(g.time_s.to_numpy(), g.x_m.to_numpy(), color=cmap(shade), lw=0.7, zorder=3, label=lab)
+
+
+def run_caption(run_dir: Path) -> str:
+    """"run <scenario>/<folder>, seed k" for a figure's caption line."""
+    run_dir = Path(run_dir)
+    return f"run {run_dir.parent.name}/{run_dir.name}"
 
 
 def zoom_window(steps: pd.DataFrame, lights) -> tuple[float, float, float, float, object]:
@@ -106,6 +115,8 @@ def distance_time(run_dir: Path, out_dir: Path, stem: str, title: str, segment_e
              fontsize=6.5)
     ins.grid(False)
     ax.indicate_inset_zoom(ins, edgecolor="0.4", lw=0.5)
+    ax.text(0.0, -0.16, f"{run_caption(run_dir)}; vehicles {ids[0]}-{ids[-1]}", transform=ax.transAxes,
+            ha="left", va="top", fontsize=6, color="0.3")
     return style.save(fig, out_dir, stem)
 
 
@@ -117,15 +128,24 @@ def speed_profiles(runs: dict[str, Path], out_dir: Path, stem: str = "fig08_spee
     picks = pick_vehicles(n)
     t_end = max(float(s.time_s.max()) for s in data.values())
     fig, axes = style.figure(0.85 * len(picks) + 0.5, len(picks), 1, sharex=True, squeeze=False)
+    names = []
     for ax, idx in zip(axes[:, 0], picks):
+        vid = f"v{idx}"
         for name, s in data.items():
             g = s[s["index"] == idx]
-            ax.plot(g.time_s.to_numpy(), g.speed_mps.to_numpy(), color=style.color(name), lw=0.7,
-                    label=style.label(name))
-        ax.set_ylabel(f"vehicle {idx + 1}\nv [m/s]")
+            if len(g):
+                vid = str(g["vehicle_id"].iloc[0])
+            ax.plot(g.time_s.to_numpy(), g.speed_mps.to_numpy(), color=style.color(name), lw=0.8,
+                    ls=style.linestyle(name), label=style.label(name))
+        names.append(vid)
+        ax.set_ylabel(f"{vid}\nv [m/s]")
         ax.set_ylim(-0.5, 21.5)
         ax.set_yticks([0, 10, 20])
     axes[-1, 0].set_xlim(0, t_end)
     axes[-1, 0].set_xlabel("time [s]")
     axes[0, 0].legend(loc="lower left", bbox_to_anchor=(0, 1.0), ncol=2)
+    runs_text = ", ".join(Path(d).name for d in runs.values())
+    first = Path(next(iter(runs.values())))
+    axes[-1, 0].text(0.0, -0.55, f"runs {first.parent.name}/{{{runs_text}}}; vehicles {', '.join(names)}",
+                     transform=axes[-1, 0].transAxes, ha="left", va="top", fontsize=6, color="0.3", wrap=True)
     return style.save(fig, out_dir, stem)

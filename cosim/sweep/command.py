@@ -8,6 +8,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from cosim.outdir import allow_names, check_output_folder
+
+# What `cosim sweep` and `cosim sweep-report` write into a sweep's folder: only such a folder (or an
+# empty one) is used, so that --out never mixes a sweep into a folder of other files.
+SWEEP_ENTRIES = allow_names(("points", "runs", ".scratch", ".lock", "sweep.json", "results.parquet",
+                             "results.csv", "report"))
+
 
 def register(subparsers) -> None:
     s = subparsers.add_parser("sweep", help="run a parameter sweep (every core, or a Dask cluster)",
@@ -44,10 +51,9 @@ def _error(cmd: str, exc: Exception) -> int:
 
 def _console():
     """A rich console; wide when the output is a file or pipe (logs of `make sweep`)."""
-    from rich.console import Console
+    from cosim.console import console
 
-    con = Console()
-    return con if con.is_terminal else Console(width=160)
+    return console()
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -64,6 +70,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         return _error("sweep", exc)
     out_dir = Path(args.out) if args.out else spec.out_dir
+    try:
+        check_output_folder(out_dir, SWEEP_ENTRIES, "what `cosim sweep` writes")
+    except ScenarioError as exc:
+        return _error("sweep", exc)
     con.print(f"[bold]{spec.name}[/]: {len(spec.points)} points = "
               f"{len(spec.points) // (len(spec.seeds) * len(spec.controllers))} settings x "
               f"{len(spec.controllers)} controllers ({', '.join(c.label for c in spec.controllers)}) x "
@@ -95,11 +105,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                                 scheduler_file=args.scheduler_file, on_event=on_event)
     except ScenarioError as exc:
         return _error("sweep", exc)
-    _print_summary(con, spec, outcome)
-    return 0 if outcome.failed == 0 else 1
+    beating = _print_summary(con, spec, outcome)
+    return 0 if outcome.failed == 0 and not beating else 1
 
 
-def _print_summary(con, spec, outcome) -> None:
+def _print_summary(con, spec, outcome) -> int:
+    """Print the summary table; return the number of points in which a vehicle beat its own bound."""
     import pandas as pd
     from rich import box
     from rich.markup import escape
@@ -150,7 +161,17 @@ def _print_summary(con, spec, outcome) -> None:
         con.print(f"  ... and {len(groups) - 10} more kinds of failure (see the error column of the table)")
     if failed_total and not outcome.failures:
         con.print(f"{failed_total} points are recorded as failed")
+    beating = ok[ok["vehicles_beating_bound"].fillna(0) > 0] if "vehicles_beating_bound" in ok else ok.iloc[:0]
+    for r in beating.itertuples():
+        con.print(f"[red]wrong number:[/] point {r.point_id} ({r.controller}, seed {r.seed}): "
+                  f"{int(r.vehicles_beating_bound)} vehicles beat their own lower bound (a bug in cosim.bound "
+                  f"or the simulation)", highlight=False)
+    unfinished = int(ok["unfinished_vehicles"].fillna(0).sum()) if "unfinished_vehicles" in ok else 0
+    if unfinished:
+        con.print(f"[yellow]warning:[/] {unfinished} vehicles over the finished points did not reach the end "
+                  f"within sim.duration_s (column unfinished_vehicles); means are over the others", highlight=False)
     con.print(f"table: {outcome.table} (+ .csv)")
+    return len(beating)
 
 
 def _cmd_report(args: argparse.Namespace) -> int:

@@ -312,6 +312,9 @@ def run_local(tasks: list[dict], workers: int, finish: Callable[[str, dict], Non
                 if queue:
                     spawn()
     finally:                            # interrupted: a worker hit by the same Ctrl-C cleans up and exits
+        from cosim.interrupts import interrupt_processes      # (also when only this process got it)
+
+        interrupt_processes([proc.pid for proc, _ in live.values() if proc.is_alive()])
         deadline = time.monotonic() + 2.0
         for conn in list(live):
             proc, _ = live.pop(conn)

@@ -5,14 +5,18 @@ key), its status and error text, and the run's metrics. The metrics are platoon 
 (from the run's ``vehicles.csv`` / ``summary.json``) unless named ``total_`` (sums), ``min_``/``max_``
 (extremes over the platoon) or ``lb_`` (the front vehicle's lower bound, cosim.bound):
 
-- ``mean_travel_time_s`` / ``mean_exit_time_s`` / ``max_exit_time_s`` [s]; ``lb_travel_time_s``,
-  ``lb_exit_time_s`` [s] (front vehicle) and ``mean_travel_time_lb_s`` (mean of every vehicle's bound);
-  ``mean_excess_travel_time_s`` = mean travel time - mean bound [s];
+- ``mean_travel_time_s`` / ``mean_exit_time_s`` / ``max_exit_time_s`` [s] (means over the vehicles that
+  finished; ``unfinished_vehicles`` counts the others); ``lb_travel_time_s``, ``lb_exit_time_s`` [s]
+  (the front vehicle's scenario-level bound) and ``mean_travel_time_lb_s`` (mean of every vehicle's own
+  bound); ``mean_excess_travel_time_s`` = mean travel time - mean own bound [s];
+  ``vehicles_beating_bound``: vehicles whose exit is earlier than their own bound (always 0 unless the
+  bound or the simulation is wrong; `cosim sweep` reports such points);
 - ``mean_fuel_sumo_g`` (HBEFA4 fuel inside the measured segment), ``mean_fuel_trip_g`` (whole trip) [g];
 - ``mean_stops``, ``total_stops``, ``mean_stopped_time_s`` [s];
 - ``min_gap_m`` [m], ``min_time_gap_s`` [s], ``mean_max_decel_mps2`` [m/s^2];
 - ``total_red_light_violations``, ``total_collisions``, ``total_overrides``, ``completed_vehicles``;
-- ``total_solver_failures``, ``solve_ms_p50``, ``solve_ms_p95`` [ms] (NaN for controllers without a solver);
+- ``total_solver_failures``, ``solve_ms_p50``, ``solve_ms_p95`` [ms] (NaN for controllers without a solver;
+  the times come from the run's timing.json);
 - ``steps``, ``wall_s`` (the run, or a failed run up to its failure, [s]) and ``worker_s`` (the run plus the worker's bookkeeping, [s]).
 """
 
@@ -27,8 +31,10 @@ from typing import Any
 SUMMARY_KEYS = ("mean_travel_time_s", "mean_exit_time_s", "max_exit_time_s", "mean_fuel_sumo_g", "mean_stops",
                 "total_stops", "mean_stopped_time_s", "mean_max_decel_mps2", "min_gap_m", "min_time_gap_s",
                 "total_red_light_violations", "total_collisions", "total_overrides", "completed_vehicles",
-                "total_solver_failures", "solve_ms_p50", "solve_ms_p95", "steps")
-METRIC_COLUMNS = SUMMARY_KEYS + ("lb_travel_time_s", "lb_exit_time_s", "mean_travel_time_lb_s",
+                "unfinished_vehicles", "total_solver_failures", "steps")
+TIMING_KEYS = ("solve_ms_p50", "solve_ms_p95")
+METRIC_COLUMNS = SUMMARY_KEYS + TIMING_KEYS + ("vehicles_beating_bound", "lb_travel_time_s", "lb_exit_time_s",
+                                               "mean_travel_time_lb_s",
                                  "mean_excess_travel_time_s", "mean_fuel_trip_g", "vehicles", "wall_s", "worker_s")
 ID_COLUMNS = ("point_id", "index", "status", "controller", "controller_name", "glosa_range_m", "seed")
 TAIL_COLUMNS = ("error", "scenario_digest", "code_hash", "host", "pid", "started", "finished", "reused_run")
@@ -41,17 +47,21 @@ def _num(x: Any) -> float:
         return math.nan
 
 
-def metrics_from_run(summ: dict, veh) -> dict[str, float]:
-    """The metrics of one run from its summary dict and vehicles DataFrame (see the module doc)."""
+def metrics_from_run(summ: dict, veh, timing: dict | None = None) -> dict[str, float]:
+    """The metrics of one run from its summary dict, vehicles DataFrame and timing.json (see the module doc)."""
+    from cosim.metrics import bound_violations
+
     out = {k: _num(summ.get(k)) for k in SUMMARY_KEYS}
+    out.update({k: _num((timing or {}).get(k)) for k in TIMING_KEYS})
     lb = summ.get("lower_bound", {})
-    out["lb_travel_time_s"] = _num(lb.get("travel_time_s"))
-    out["lb_exit_time_s"] = _num(lb.get("exit_time_s"))
+    out["lb_travel_time_s"] = _num(lb.get("front_travel_time_lb_s"))
+    out["lb_exit_time_s"] = _num(lb.get("front_exit_time_lb_s"))
     per_lb = veh["travel_time_lb_s"] if "travel_time_lb_s" in veh else None
     out["mean_travel_time_lb_s"] = float(per_lb.mean()) if per_lb is not None else math.nan
     out["mean_excess_travel_time_s"] = out["mean_travel_time_s"] - out["mean_travel_time_lb_s"]
     out["mean_fuel_trip_g"] = float(veh["fuel_trip_g"].mean()) if "fuel_trip_g" in veh else math.nan
     out["vehicles"] = float(len(veh))
+    out["vehicles_beating_bound"] = float(len(bound_violations(veh))) if "exit_time_lb_s" in veh else math.nan
     return out
 
 

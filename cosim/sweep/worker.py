@@ -43,7 +43,7 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
         try:
             res = run_once(task["scenario"], task["controller"], run_dir, glosa_range_m=task["glosa_range_m"],
                            reuse=True, keep_sumo_outputs=task["keep_runs"])
-            row.update(metrics_from_run(res.summary, res.vehicles))
+            row.update(metrics_from_run(res.summary, res.vehicles, res.timing))
             # a reused run folder (finished before a kill, its point not yet recorded) costs only its reading
             row["wall_s"] = time.perf_counter() - t_run if res.reused else float(res.wall_s)
             row["reused_run"] = bool(res.reused)

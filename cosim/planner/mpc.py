@@ -307,8 +307,8 @@ class MPCController:
         v1 = min(max(v1, lo), self.vmax)
         target = ref.target_mps if ref is not None else None
         window = ref.window_mps if ref is not None else None
-        return Command(speed_mps=v1, plan_position_m=tuple(float(x) for x in self.plan_x),
-                       plan_speed_mps=tuple(float(v) for v in self.plan_v), solve=info,
+        return Command(speed_mps=v1, plan_position_m=tuple(self.plan_x.tolist()),
+                       plan_speed_mps=tuple(self.plan_v.tolist()), solve=info,
                        target_speed_mps=target, window_mps=window)
 
     def _fallback(self, obs: Observation, ref: Reference | None, info: SolveInfo) -> Command:

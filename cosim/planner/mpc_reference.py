@@ -45,6 +45,7 @@ import numpy as np
 
 from cosim.config import Scenario
 from cosim.observation import Observation
+from cosim.planner import spat_shared
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_problem import brake_distance
 from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, chain_gates, crossing_headway_s,
@@ -78,10 +79,9 @@ class Planner:
             v.max_decel_mps2
         self.kept: dict[float, int] = {}    # window number chosen for the next light last step
         self._head_window: dict[float, int] = {}   # a group front's first window estimate, by stop line
+        self.programs: dict[float, LightProgram] = {}   # by stop line: the programs last received
         self.sprint_accel = min(sc.mpc.exit_accel_mps2, self.amax)
         self.go_accel = min(sc.mpc.exit_go_accel_mps2, self.amax)
-        self.programs: dict[float, LightProgram] = {}   # by stop line, rebuilt when the SPaT changes
-        self._spat: dict[float, tuple] = {}
         self.v_cross = self.headway_s = math.nan
         self.slots: list[Slot] = []
         self.slot: Slot | None = None
@@ -115,19 +115,9 @@ class Planner:
     # ---- SPaT --------------------------------------------------------------------------------
     def lights_ahead(self, x_m: float, obs: Observation) -> list[LightProgram]:
         """Programs of the lights whose stop line is not yet passed, from the observation's SPaT."""
-        spat = [(ls.stop_line_m, ls.green_windows) for ls in obs.lights_ahead]
-        if not spat and obs.signal is not None:
-            spat = [(obs.signal.stop_line_m, obs.signal.green_windows)]
-        out = []
-        for line, wins in spat:
-            if line < x_m - 1e-9 or not wins:
-                continue
-            lp = self.programs.get(line)
-            key = (wins[0].start_s, wins[0].end_s, wins[1].start_s if len(wins) > 1 else None)
-            if lp is None or self._spat.get(line) != key:
-                lp = LightProgram.from_windows(line, [(w.start_s, w.end_s) for w in wins])
-                self.programs[line], self._spat[line] = lp, key
-            out.append(lp)
+        out = [lp for lp in spat_shared.programs(obs) if lp.stop_line_m >= x_m - 1e-9]
+        for lp in out:
+            self.programs[lp.stop_line_m] = lp
         if out and self.kin is None:
             self.configure(out)
         return out

@@ -33,6 +33,8 @@ LOG_COLUMNS = ("time_s", "vehicle_id", "index", "x_m", "speed_mps", "accel_mps2"
                "solve_iterations", "fallback", "overridden", "route_m", "connected")
 # state: SUMO's own character for the vehicle's link at the label of the crossing ('r'/'u' = red)
 CROSSING_COLUMNS = ("time_s", "vehicle_id", "tls_id", "link_index", "state", "connected")
+# Every change of a light's state string (one character per link), from the label it first shows
+SIGNAL_COLUMNS = ("time_s", "tls_id", "state")
 
 _NO_CMD = (math.nan, math.nan, math.nan, math.nan, math.nan, "", 0, "")
 
@@ -44,6 +46,7 @@ class LoopResult:
     collisions: list[tuple[float, str, str]] = field(default_factory=list)
     crossings: list[tuple] = field(default_factory=list)  # CROSSING_COLUMNS order
     teleports: list[tuple[float, str]] = field(default_factory=list)
+    signals: list[tuple[float, str, str]] = field(default_factory=list)   # SIGNAL_COLUMNS order
     steps: int = 0
     controller_s: float = 0.0       # wall time inside the fleet's make_steps [s]
 
@@ -126,6 +129,7 @@ class CoSimLoop:
         self._new_plans: dict[str, tuple] = {}
         self._taken: set[str] = set()
         self._seen: dict[str, _Seen] = {}
+        self._signal_now: dict[str, str] = {}
         self._ids: list[str] = []
         self._fields: dict[str, tuple] = {}
         self.t_s = math.nan
@@ -145,6 +149,10 @@ class CoSimLoop:
         plant, t = self.plant, self.plant.time_s
         self.t_s = t
         self.spat.new_step(t)
+        for tls_id, state in self.plant.signal_strings().items():
+            if self._signal_now.get(tls_id) != state:
+                self._signal_now[tls_id] = state
+                self.res.signals.append((t, tls_id, state))
         order = self.order
         ids = sorted(plant.vehicle_ids(), key=lambda v: (order.get(v, len(order)), v))
         self._ids = ids

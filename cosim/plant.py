@@ -173,6 +173,11 @@ class SumoPlant:
         re-anchored."""
         return ls.trafficlight.getPhase(tls_id), ls.trafficlight.getNextSwitch(tls_id)
 
+    def signal_strings(self) -> dict[str, str]:
+        """Every light's full state string now (one character per link)."""
+        g = ls.trafficlight.getRedYellowGreenState
+        return {tid: g(tid) for tid in self.tls_ids}
+
     def link_state(self, tls_id: str, link_index: int) -> str:
         """SUMO's own state character of one link now ('r', 'u', 'y', 'Y', 'G', 'g', 's', 'o', 'O')."""
         return ls.trafficlight.getRedYellowGreenState(tls_id)[link_index]

@@ -86,6 +86,29 @@ def _size(path: Path) -> tuple[int, int]:
         return im.size
 
 
+def _palette(first):
+    """A 64-colour palette from the first frame plus every speed colour (the gradient in 32 steps) and
+    every light state, so that colours that appear only later (green heads, blue cars) stay exact."""
+    from PIL import Image, ImageColor
+
+    from cosim.replay_view import LIGHT_RGBA, SPEED_COLOURS
+
+    stops = [ImageColor.getrgb(c) for c in SPEED_COLOURS]
+    swatch = []
+    for k in range(33):
+        u = k / 32 * (len(stops) - 1)
+        i = min(int(u), len(stops) - 2)
+        swatch.append(tuple(round(a + (b - a) * (u - i)) for a, b in zip(stops[i], stops[i + 1])))
+    swatch += [rgba[:3] for rgba in LIGHT_RGBA.values()]
+    strip = Image.new("RGB", (len(swatch) * 8, 40))
+    for k, rgb in enumerate(swatch):
+        strip.paste(rgb, (k * 8, 0, k * 8 + 8, 40))
+    both = Image.new("RGB", (max(first.width, strip.width), first.height + strip.height), "white")
+    both.paste(first, (0, 0))
+    both.paste(strip, (0, first.height))
+    return both.quantize(colors=64, dither=Image.Dither.NONE)
+
+
 def snapshots(export_dirs: list[Path], labels: list[str], times_s: list[float], out_dir: Path,
               track: str | None = None, stem: str = "replay") -> list[Path]:
     """PNGs of the replays at the fcd labels ``times_s`` [s]: ``out_dir/<stem>_t<T>s.png``, one per
@@ -132,10 +155,14 @@ def movie(export_dirs: list[Path], labels: list[str], out_file: Path, fps: float
     with tempfile.TemporaryDirectory() as tmp:
         images = _composed(export_dirs, labels, times_s, Path(tmp), track, scale)
         if fmt == ".gif":
+            from PIL import Image
+
+            # one palette for every frame, no dithering: flat areas stay flat and frames differ little
             first = next(images)
-            rest = [im.quantize(colors=64) for im in images]
-            first.quantize(colors=64).save(out_file, save_all=True, append_images=rest, loop=0,
-                                           duration=round(1000.0 / fps), optimize=True)
+            palette = _palette(first)
+            frames = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in (first, *images)]
+            frames[0].save(out_file, save_all=True, append_images=frames[1:], loop=0,
+                           duration=round(1000.0 / fps), optimize=True)
         else:
             import numpy as np
 

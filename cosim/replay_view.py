@@ -33,7 +33,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-WINDOW_PX = (1280, 420)           # sumo-gui window [px]; the drawing canvas is ~1270 x 200 of it
+WINDOW_PX = (1280, 380)           # sumo-gui window [px]; the drawing canvas is ~1270 x 160 of it
 VIEW_WIDTH_M = 600.0              # road shown across the canvas [m]
 FRONT_AT = 0.65                   # tracked vehicle's place across the canvas (0 left, 1 right)
 VEHICLE_EXAGGERATION = 2.5        # vehicle drawn 2.5x its length and width

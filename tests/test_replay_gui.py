@@ -120,7 +120,7 @@ def test_cli_writes_snapshots_and_a_gif_of_two_runs(run, tmp_path, capsys):
     pngs = sorted((tmp_path / "s").glob("*.png"))
     assert [p.name for p in pngs] == ["replay_t10s.png", "replay_t40s.png"]
     with Image.open(pngs[0]) as one, Image.open(gif) as anim:
-        assert one.height > 2 * 180                                             # two rows, one per run
+        assert one.height > 2 * 150                                             # two rows, one per run
         assert anim.n_frames == 5                                               # 10, 15, ..., 30 s
         assert anim.info["duration"] == 250                                     # 4 frames per second
         assert abs(anim.width - one.width / 2) <= 1
@@ -142,7 +142,7 @@ def test_both_configurations_open_on_the_same_view(export):
     for cfg in ("replay.sumocfg", "run.sumocfg"):
         gui = ET.parse(export / cfg).getroot().find("gui_only")
         assert gui.find("gui-settings-file").get("value") == "gui-settings.xml", cfg
-        assert gui.find("window-size").get("value") == "1280,420", cfg
+        assert gui.find("window-size").get("value") == "1280,380", cfg
     view = ET.parse(export / "gui-settings.xml").getroot()
     vehicles = view.find("scheme/vehicles")
     assert vehicles.get("vehicleMode") == "8"                                   # sumo-gui's "by speed"

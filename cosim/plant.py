@@ -93,6 +93,22 @@ class SumoPlant:
 
     # ---- session -----------------------------------------------------------------------------
     def __enter__(self) -> "SumoPlant":
+        ls.start(self._command())
+        self._open = True
+        self.tls_ids: tuple[str, ...] = tuple(ls.trafficlight.getIDList())
+        return self
+
+    def reload(self, files: SumoFiles, out_dir: Path | None = None, extra_options: tuple[str, ...] | None = None):
+        """Load another simulation into the open session (``libsumo.load``: one SUMO per process), e.g. a
+        gymnasium reset; the plant's per-run state is cleared."""
+        self.files = files
+        self.out_dir = self.out_dir if out_dir is None else out_dir
+        self.extra_options = self.extra_options if extra_options is None else extra_options
+        self.collisions, self._logics, self._vtype_cache = [], {}, {}
+        ls.load(self._command()[1:])
+        self.tls_ids = tuple(ls.trafficlight.getIDList())
+
+    def _command(self) -> list[str]:
         cmd = [sumo_binary("sumo"), "-c", str(self.files.config), "--no-warnings", "true",
                "--no-step-log", "true"]
         if self.write_outputs:
@@ -101,10 +117,7 @@ class SumoPlant:
         else:
             # No fcd; tripinfo is small and the metrics of a user's network read it, so it is kept.
             cmd += ["--fcd-output", os.devnull, "--tripinfo-output", str(self.out_dir / "tripinfo.xml")]
-        ls.start(cmd + list(self.extra_options))
-        self._open = True
-        self.tls_ids: tuple[str, ...] = tuple(ls.trafficlight.getIDList())
-        return self
+        return cmd + list(self.extra_options)
 
     def __exit__(self, *exc) -> None:
         if self._open:

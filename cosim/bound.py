@@ -13,6 +13,13 @@ is a true lower bound (never later than any feasible trajectory), and it is tigh
 vehicle has time to pre-position, which on signalised corridors is nearly always. Other vehicles
 are ignored: each vehicle's bound is its own. A crossing at the exact end of a green counts as
 missed, matching SUMO: state at the end instant is already red.
+
+Per-vehicle bound (``vehicles.csv``): :func:`own_exit_time_lb` starts from the vehicle's own state where
+it enters the measured segment (entry time and speed at x = 0) instead of the front vehicle's start,
+over the windows in which a light is not red, with the two allowances SUMO's discrete steps need. It is
+a function of (entry time, entry speed, green windows, limits) only, so it holds for a platoon member
+and for a vehicle of a demand flow alike. :func:`exit_time_lb` from the front vehicle's start state
+is the scenario-level bound (``front_travel_time_lb_s``).
 """
 
 from __future__ import annotations
@@ -89,6 +96,23 @@ def not_red_windows(durations_s: Sequence[float], states: Sequence[str], phase0_
     return tuple(out)
 
 
+def crossing_windows(windows: Sequence[tuple[float, float]], step_s: float) -> tuple[tuple[float, float], ...]:
+    """When a logged crossing of a stop line can fall, given the light's not-red windows [a, b) [s].
+
+    The log's rows are labelled on the grid k * step_s, and the first row past a stop line must be
+    labelled not red (the row's label is the state the step into it ran under, :mod:`cosim.plant`). A
+    crossing interpolated between rows therefore lies in [ga - dt, gb), with ga the first label >= a and
+    gb the last label < b (a crossing exactly at gb would leave the first row past the line at
+    gb + dt, red)."""
+    out = []
+    for a, b in windows:
+        ga = math.ceil(a / step_s - 1e-9) * step_s
+        gb = math.ceil(b / step_s - 1e-9) * step_s - step_s
+        if gb >= ga:
+            out.append((ga - step_s, gb))
+    return tuple(out)
+
+
 def own_exit_time_lb(entry_time_s: float, entry_speed_mps: float, lights: Sequence[Light], segment_end_m: float,
                      vmax_mps: float, amax_mps2: float, step_s: float) -> float:
     """A vehicle's own earliest exit [s] from its state where it enters the measured segment (x = 0 at
@@ -96,17 +120,17 @@ def own_exit_time_lb(entry_time_s: float, entry_speed_mps: float, lights: Sequen
     (platoon or demand flow). ``lights`` carry the windows in which a crossing is allowed (not red).
 
     Exact for SUMO's discrete motion (step ``step_s``, Euler: each step moves at its end speed, and the
-    log's crossing times interpolate linearly between steps), hence two relaxations of the continuous
-    bound of :func:`exit_time_lb`:
+    log's crossing times interpolate linearly between rows), hence two changes to the continuous bound
+    of :func:`exit_time_lb`:
 
     - speed: a step raises the speed by at most a_max dt, so after the entry v(t) <= v_entry + a_max dt
       + a_max (t - t_entry); the bound starts from min(v_entry + a_max dt, v_max);
-    - signals: a row past a stop line labelled green or yellow at time t crossed somewhere in (t - dt,
-      t], so a crossing may be interpolated up to dt before the window opens: windows start dt early.
+    - signals: a logged crossing lies in the windows of :func:`crossing_windows` (up to dt before the
+      light turns, and never in the last step before it turns red).
     """
-    widened = [Light(L.stop_line_m, tuple((a - step_s, b) for a, b in L.green_windows)) for L in lights]
+    aligned = [Light(L.stop_line_m, crossing_windows(L.green_windows, step_s)) for L in lights]
     v0 = min(entry_speed_mps + amax_mps2 * step_s, vmax_mps)
-    return exit_time_lb(0.0, v0, widened, segment_end_m, vmax_mps, amax_mps2, entry_time_s)[0]
+    return exit_time_lb(0.0, v0, aligned, segment_end_m, vmax_mps, amax_mps2, entry_time_s)[0]
 
 
 def beats_bound(exit_time_s: float, exit_lb_s: float, tol_s: float = 1e-6) -> bool:

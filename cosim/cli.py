@@ -85,7 +85,7 @@ def print_vehicles(veh, title: str, summ: dict) -> None:
         tab.add_row(str(r["vehicle_id"]), *[fmt(r.get(c), f) for c, _, f in COMPARE_COLUMNS])
     con = console()
     con.print(tab)
-    con.print(f"front vehicle's travel-time bound {fmt(front_bound_s(summ), '{:.1f}')} s, mean travel "
+    con.print(f"front vehicle's travel-time lower bound {fmt(front_bound_s(summ), '{:.1f}')} s, mean travel "
               f"{fmt(summ['mean_travel_time_s'], '{:.1f}')} s, mean fuel {fmt(summ['mean_fuel_sumo_g'], '{:.1f}')} g, "
               f"stops {summ['total_stops']}, red-light violations {summ['total_red_light_violations']}, "
               f"collisions {summ['total_collisions']}, overrides {summ['total_overrides']}, finished "

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.bound import Light, exit_time_lb, not_red_windows, own_exit_time_lb
+from cosim.bound import Light, crossing_windows, exit_time_lb, not_red_windows, own_exit_time_lb
 from cosim.cli import main
 from cosim.metrics import bound_violations
 from cosim.runner import run_once
@@ -45,6 +45,11 @@ def test_own_bound_by_hand():
     assert own_exit_time_lb(2.0, 10.0, light, 500.0, 20.0, 2.0, 0.5) == pytest.approx(29.5)
     # the continuous bound from the same state would be 30 s: the relaxations are what SUMO's steps allow
     assert exit_time_lb(0.0, 10.0, light, 500.0, 20.0, 2.0, 2.0)[0] == pytest.approx(30.0)
+    # arriving in the last step of a green (44.6 s in [30, 45)) leaves the first row past the line at
+    # 45 s, red: the crossing can only come in the next window, from 74.5 s
+    assert own_exit_time_lb(19.6, 20.0, light, 500.0, 20.0, 2.0, 0.5) == pytest.approx(74.5)
+    assert exit_time_lb(0.0, 20.0, light, 500.0, 20.0, 2.0, 19.6)[0] == pytest.approx(44.6)
+    assert crossing_windows(((30.0, 45.0), (75.2, 75.4), (90.2, 100.0)), 0.5) == ((29.5, 44.5), (90.0, 99.5))
     # a free run past the light: 11 -> 20 m/s, then the rest at 20 m/s to 900 m
     light = [Light(500.0, ((0.0, 100.0),))]
     t = own_exit_time_lb(1.0, 10.0, light, 900.0, 20.0, 2.0, 0.5)

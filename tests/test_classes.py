@@ -70,3 +70,22 @@ def test_mean_ci95_matches_the_t_table():
     assert h == pytest.approx(4.302653 * 1.0 / math.sqrt(3.0), rel=1e-5)   # t(0.975, 2) = 4.3027
     assert math.isnan(mean_ci95([5.0])[1]) and mean_ci95([5.0])[0] == 5.0
     assert math.isnan(mean_ci95([])[0])
+
+
+def test_class_table_aggregates_over_seeds_with_t_intervals():
+    from cosim.class_table import aggregate, cell, class_rows
+
+    def summ(seed, travel):
+        fig = {"vehicles": 10, "mean_travel_time_s": travel, "mean_delay_s": None, "stops_per_vehicle": 1.0,
+               "hard_brakings_per_vehicle": 0.0, "fuel_per_vehicle_g": 100.0, "fuel_per_100km_g": 2000.0,
+               "red_light_violations": 0, "collisions": 1}
+        return {"controller": "glosa", "controller_options": {"range_m": 300.0}, "seed": seed,
+                "classes": {"connected": fig}, "network": dict(fig, vehicles=30)}
+
+    agg = aggregate(class_rows([summ(1, 100.0), summ(2, 110.0), summ(3, 120.0)]))
+    assert list(agg["class"]) == ["connected", "network"] and set(agg["controller"]) == {"glosa@300m"}
+    con = agg.iloc[0]
+    assert con["runs"] == 3 and con["mean_travel_time_s"] == pytest.approx(110.0)
+    assert con["mean_travel_time_s_ci95"] == pytest.approx(4.302653 * 10.0 / math.sqrt(3.0), rel=1e-5)
+    assert con["collisions"] == 3.0 and math.isnan(con["mean_delay_s"])
+    assert cell(110.0, 24.84, "{:.1f}") == "110.0 ± 24.8" and cell(float("nan"), 1.0, "{:.1f}") == "-"

@@ -130,7 +130,7 @@ seeds = [1]
     assert o.done + o.failed == len(spec.points) == 6 and o.failed == 2
     table = pd.read_parquet(o.table).set_index("point_id")
     assert table.loc[bad, "status"] == "failed"
-    assert table.loc[bad, "error"].startswith("NotADirectoryError")
+    assert table.loc[bad, "error"].startswith("ScenarioError") and "is not a folder" in table.loc[bad, "error"]
     died = table[table["error"].str.contains("worker process died")]
     assert len(died) == 1 and died.index[0] != bad
     assert (table.drop(index=[bad, died.index[0]])["status"] == "done").all()

@@ -8,8 +8,9 @@ output time (see :mod:`cosim.plant`). Definitions:
 - ``travel_time_s``: crossing of x = segment end minus crossing of x = 0;
 - ``stops``: times the speed falls below 0.1 m/s after having been above it (SUMO's halting
   threshold, as tripinfo ``waitingCount``); ``stopped_time_s``: time spent below it;
-- ``red_light_violations``: stop lines whose first row past the line is labelled red in the
-  program read back from SUMO;
+- ``red_light_violations``: stop lines crossed while the vehicle's own link was red, from the loop's
+  crossing log (``crossings.csv``, :mod:`cosim.loop`: the same check on every network); without that
+  log, stop lines whose first row past the line is labelled red in the program read back from SUMO;
 - ``collisions``: SUMO collision events involving the vehicle, plus rows with a negative gap;
 - ``min_time_gap_s``: min of gap / speed over rows with speed > 1 m/s; ``min_time_gap_settled_s`` the
   same from t = SETTLE_S on, after the random initial gaps (often inside any safe gap) are recovered;
@@ -83,9 +84,10 @@ def entry_state(t: np.ndarray, x: np.ndarray, v: np.ndarray) -> tuple[float, flo
 
 def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controller: str,
                     collisions: list[tuple[float, str, str]], init_x: dict | None = None,
-                    init_v: dict | None = None) -> pd.DataFrame:
+                    init_v: dict | None = None, red_by_vehicle: dict[str, int] | None = None) -> pd.DataFrame:
     """One row per vehicle (see the module docstring; ``init_x``/``init_v`` are not needed any more:
-    each bound comes from the vehicle's own entry state in the log)."""
+    each bound comes from the vehicle's own entry state in the log). ``red_by_vehicle``: red-light
+    violations per vehicle from the crossing log (:func:`cosim.network_metrics.red_crossings`)."""
     dt, end = sc.sim.step_s, sc.segment_end_m
     horizon = sc.sim.duration_s + 1000.0
     passable = passable_lights(corridor, horizon)
@@ -96,11 +98,14 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
         a, gap = g["accel_mps2"].to_numpy(), g["gap_m"].to_numpy()
         t0, v_entry = entry_state(t, x, v)
         t1 = crossing_time(t, x, end)
-        red = 0
-        for p in corridor.programs:
-            past = np.flatnonzero(x > p.stop_line_m)
-            if past.size and p.state_at(float(t[past[0]])) == "r" and past[0] > 0:
-                red += 1
+        if red_by_vehicle is not None:
+            red = int(red_by_vehicle.get(vid, 0))
+        else:
+            red = 0
+            for p in corridor.programs:
+                past = np.flatnonzero(x > p.stop_line_m)
+                if past.size and p.state_at(float(t[past[0]])) == "r" and past[0] > 0:
+                    red += 1
         neg_gap = int(np.nansum(gap < 0.0)) if np.isfinite(gap).any() else 0
         coll = sum(1 for _, c, vic in collisions if vid in (c, vic)) + neg_gap
         fast = v > 1.0

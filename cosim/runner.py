@@ -24,7 +24,7 @@ from cosim import interrupts
 from cosim.config import Scenario, ScenarioError
 from cosim.classes import add_classes, class_summary
 from cosim.equipment import glosa_device_options
-from cosim.network_metrics import network_summary, network_vehicle_metrics, read_tripinfo
+from cosim.network_metrics import network_summary, network_vehicle_metrics, read_tripinfo, red_crossings
 from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, SIGNAL_COLUMNS, add_power_demand, run_loop
 from cosim.metrics import json_safe, solver_timing, summary, vehicle_metrics
 from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifest, tmp_name, unwritable
@@ -184,7 +184,7 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
                                           controller)
         else:
             veh = vehicle_metrics(df, sc, res.corridor, controller, res.collisions,
-                                  dict(zip(ids, init.position_m)), dict(zip(ids, init.speed_mps)))
+                                  red_by_vehicle=red_crossings(crossings))
         veh = add_classes(veh, df, connected)
         veh.to_csv(tmp / "vehicles.csv", index=False)
         interrupts.check()

@@ -74,3 +74,50 @@ def test_interrupt_check_raises_after_a_swallowed_signal():
         interrupts.reset()
         signal.signal(signal.SIGINT, old)
         interrupts._installed = False
+
+
+def _interrupt(cmd: list[str], cwd: Path, ready, timeout_s: float = 120.0) -> tuple[int, float, str]:
+    """Start ``cmd``, wait until ``ready()``, send SIGINT; return exit code, seconds to exit, stderr."""
+    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        assert _wait_for(lambda: ready() or proc.poll() is not None, timeout_s)
+        assert proc.poll() is None, "the command ended before the signal"
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=15)
+        return proc.returncode, time.monotonic() - t0, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def _hidden(folder: Path) -> list[str]:
+    """Temporary (dot) entries anywhere below ``folder``: what an interrupted writer would leave."""
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob(".*") if p.name != ".lock")
+
+
+def test_sigint_stops_a_scenario_in_its_pool(tmp_path):
+    if not COSIM.is_file():
+        pytest.skip("needs the .venv's cosim entry point")
+    out = tmp_path / "scen"
+    cmd = [str(COSIM), "scenario", str(CORRIDOR8), "--set", "corridor.signal_count=3", "--set", "platoon.vehicles=4",
+           "--set", 'run.controllers=["mpc","ccc"]', "--seeds", "1", "2", "--workers", "2", "--out", str(out)]
+    # once the first run is in place, the pool is busy with the other runs and the energy stage
+    rc, elapsed, err = _interrupt(cmd, tmp_path, lambda: any(out.glob("*-seed*/manifest.json")))
+    assert rc == 130 and elapsed < 2.0, (rc, elapsed, err)
+    assert _hidden(out) == [] and not (out / "report.md").exists()
+    for run in out.glob("*-seed*"):                          # what is there is complete
+        assert (run / "manifest.json").is_file() and (run / "vehicles.csv").is_file()
+
+
+def test_sigint_stops_a_sweep(tmp_path):
+    if not COSIM.is_file():
+        pytest.skip("needs the .venv's cosim entry point")
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(f'base = "{CORRIDOR8}"\ncontrollers = ["mpc"]\nseeds = [1, 2, 3, 4]\n[grid]\n'
+                     '"corridor.signal_count" = [4]\n"platoon.vehicles" = [4]\n')
+    out = tmp_path / "sw"
+    rc, elapsed, err = _interrupt([str(COSIM), "sweep", str(sweep), "--workers", "2", "--out", str(out)], tmp_path,
+                                  lambda: any((out / "runs").glob(".*.tmp-*")))
+    assert rc == 130 and elapsed < 2.0, (rc, elapsed, err)
+    assert _hidden(out) == []

@@ -148,22 +148,34 @@ def export_run(run_dir: Path, dest: Path) -> Path:
 
 
 # ---- running it ---------------------------------------------------------------------------------
-def _connect(cmd: list[str], label: str):
-    """Start ``cmd`` (a sumo or sumo-gui command line) on a free port and return its traci connection.
-
-    traci.start would wait a fixed 1 s before its first retry; polling every 20 ms saves that. traci
-    prints every failed attempt, so its chatter is swallowed here."""
-    import contextlib
-    import io
+def _launch(cmd: list[str], env: dict | None = None):
+    """Start ``cmd`` (a sumo or sumo-gui command line) as a TraCI server on a free port: (process, port)."""
     import subprocess
 
-    import traci
     from sumolib.miscutils import getFreeSocketPort
 
     port = getFreeSocketPort()
-    proc = subprocess.Popen([*cmd, "--remote-port", str(port)], stdout=subprocess.DEVNULL)
+    return subprocess.Popen([*cmd, "--remote-port", str(port)], stdout=subprocess.DEVNULL, env=env), port
+
+
+def _attach(proc, port: int, label: str):
+    """The traci connection to a server from :func:`_launch`, once it listens.
+
+    traci.start would wait a fixed 1 s before its first retry; polling every 20 ms saves that. traci
+    prints every failed attempt, so its chatter is swallowed here (sys.stdout is swapped: not from two
+    threads at once, see cosim.replay_view.Camera)."""
+    import contextlib
+    import io
+
+    import traci
+
     with contextlib.redirect_stdout(io.StringIO()):
         return traci.connect(port, numRetries=500, proc=proc, waitBetweenRetries=0.02, label=label)
+
+
+def _connect(cmd: list[str], label: str, env: dict | None = None):
+    """Start ``cmd`` on a free port and return its traci connection."""
+    return _attach(*_launch(cmd, env), label)
 
 
 def replay_positions(export_dir: Path, binary: str = "sumo", extra: tuple[str, ...] = ()):
@@ -238,15 +250,18 @@ def _run_label(run_dir: Path) -> str:
 
 
 def _cmd_media(args, run_dirs: list[Path], dests: list[Path]) -> int:
-    """``--snapshot`` / ``--movie``: images through sumo-gui (under xvfb-run without a display)."""
+    """``--snapshot`` / ``--movie``: images through sumo-gui (into a virtual X server without a display)."""
     from cosim import replay_media
-    from cosim.replay_view import NoDisplay, display_prefix
+    from cosim.replay_view import NoDisplay
 
     try:
-        display_prefix()
+        return _media(args, run_dirs, dests, replay_media)
     except NoDisplay as exc:
         print(f"cosim replay: {exc}")
         return 2
+
+
+def _media(args, run_dirs: list[Path], dests: list[Path], replay_media) -> int:
     labels = [_run_label(r) for r in run_dirs]
     if args.snapshot:
         out = Path(args.out) if args.out else dests[0] / "snapshots"
@@ -294,7 +309,7 @@ def _cmd_replay(args) -> int:
         print(f"cosim replay: no display (DISPLAY is not set), so sumo-gui cannot open here.\n"
               f"  The replay folder is ready: {dest}\n"
               f"  On a machine with a display: sumo-gui -c {dest / REPLAY_CFG}\n"
-              f"  Images without a display (xvfb-run): cosim replay {run_dir} --snapshot 60 or --movie replay.gif\n"
+              f"  Images without a display (Xvfb): cosim replay {run_dir} --snapshot 60 or --movie replay.gif\n"
               f"  To check the replay headless: cosim replay {run_dir} --headless")
         return 2
     print(f"opening sumo-gui on {dest / REPLAY_CFG} (close its window to return)")
@@ -317,7 +332,7 @@ def register(subparsers) -> None:
     r.add_argument("--quit-on-end", action="store_true", help="close sumo-gui when the replay ends")
     r.add_argument("--track", metavar="VEH", help="follow this vehicle (default: the front vehicle at each moment)")
     r.add_argument("--snapshot", nargs="+", type=float, metavar="T",
-                   help="write PNGs of the view at these times [s] (sumo-gui's own rendering; xvfb-run without a display)")
+                   help="write PNGs of the view at these times [s] (sumo-gui's own rendering; Xvfb without a display)")
     r.add_argument("--out", metavar="DIR", help="folder for --snapshot PNGs (default RUN_DIR/export/snapshots)")
     r.add_argument("--movie", metavar="FILE", help="write an animation of the replay (.gif, or .mp4 with imageio-ffmpeg)")
     r.add_argument("--fps", type=float, default=10.0, help="movie frames per second (default 10)")

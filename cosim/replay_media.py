@@ -8,10 +8,12 @@ MP4 with ``imageio-ffmpeg`` (optional: ``pip install imageio-ffmpeg``), which sh
 
 from __future__ import annotations
 
+import os
+import shutil
 import tempfile
 from pathlib import Path
 
-from cosim.replay_view import Camera, Frame
+from cosim.replay_view import XVFB_HINT, Camera, Frame
 
 CAPTION_PX = 24
 
@@ -20,10 +22,11 @@ class MediaError(ValueError):
     """A movie that cannot be written (unknown format, missing encoder); the message says what to do."""
 
 
-def _capture(export_dir: Path, labels_s: list[float], folder: Path, track: str | None) -> list[Frame | None]:
+def _capture(export_dir: Path, labels_s: list[float], folder: Path, track: str | None,
+             x_display: str) -> list[Frame | None]:
     """One sumo-gui session: the images at the given fcd labels [s] (None where no vehicle is left)."""
     frames: list[Frame | None] = []
-    with Camera(export_dir, track=track) as cam:
+    with Camera(export_dir, track=track, x_display=x_display) as cam:
         for k, t in enumerate(labels_s):
             cam.run_to(t)
             frames.append(None if cam.finished else cam.step(folder / f"f{k:05d}.png"))
@@ -65,12 +68,17 @@ def _stack(rows):
 
 def _composed(export_dirs: list[Path], labels: list[str], times_s: list[float], tmp: Path,
               track: str | None, scale: float = 1.0):
-    """Yield one stacked image per time [s] (one captioned row per run)."""
-    per_run = []
-    for k, d in enumerate(export_dirs):
-        folder = tmp / f"run{k}"
-        folder.mkdir()
-        per_run.append(_capture(Path(d), times_s, folder, track))
+    """Yield one stacked image per time [s] (one captioned row per run). The runs render at the same
+    time, each in its own sumo-gui on one X display (sumo-gui's start-up, ~1.4 s, dominates a snapshot)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from cosim.replay_view import display
+
+    folders = [tmp / f"run{k}" for k in range(len(export_dirs))]
+    for f in folders:
+        f.mkdir()
+    with display() as x_display, ThreadPoolExecutor(max_workers=len(export_dirs)) as pool:
+        per_run = list(pool.map(lambda d, f: _capture(Path(d), times_s, f, track, x_display), export_dirs, folders))
     size = next(((f.path and _size(f.path)) for frames in per_run for f in frames if f is not None), (1270, 200))
     for i, t in enumerate(times_s):
         img = _stack([_row(frames[i], lab, t, size) for frames, lab in zip(per_run, labels)])
@@ -176,3 +184,25 @@ def movie(export_dirs: list[Path], labels: list[str], out_file: Path, fps: float
             if writer is not None:
                 writer.close()
     return out_file
+
+
+def report_snapshot(runs: dict[str, Path], folder: Path, x_m: float) -> tuple[Path | None, str]:
+    """The scenario report's replay image: one row per run (``runs``: label -> run folder, the first is
+    the reference), all at the moment the reference run's front vehicle first reaches ``x_m`` [m].
+    Returns (the PNG, a caption), or (None, why it was skipped) without a display or Xvfb."""
+    import pandas as pd
+
+    from cosim.export import export_run
+    from cosim.replay_view import NoDisplay
+
+    if not os.environ.get("DISPLAY") and shutil.which("Xvfb") is None:
+        return None, f"replay snapshot skipped: {NoDisplay.__doc__.split(':')[0].lower()} ({XVFB_HINT})"
+    ref_label, ref = next(iter(runs.items()))
+    steps = pd.read_parquet(Path(ref) / "steps.parquet", columns=["time_s", "x_m"])
+    reached = steps[steps.x_m >= x_m]
+    t_s = float(reached.time_s.min() if len(reached) else steps.time_s.min())
+    with tempfile.TemporaryDirectory() as tmp:
+        dirs = [export_run(r, Path(tmp) / f"e{k}") for k, r in enumerate(runs.values())]
+        [path] = snapshots(dirs, list(runs), [t_s], folder, stem="replay")
+    return path, (f"sumo-gui replay at t = {t_s:g} s, when the {ref_label} front vehicle reaches x = {x_m:g} m; "
+                  "one row per controller, vehicles coloured by speed, light heads in the light's state")

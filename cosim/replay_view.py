@@ -21,14 +21,17 @@ Time labels: a screenshot requested through traci is saved after the *next* ``si
 the fcd-replay device the positions drawn then are the fcd's at label T = clock - step (see
 :mod:`cosim.export`). ``Camera.frame_at`` returns the label each saved image shows.
 
-Without a display, sumo-gui runs under ``xvfb-run`` (Debian package ``xvfb``) when it exists; otherwise
-:class:`NoDisplay` says how to get it.
+Without a display, sumo-gui renders into a virtual X server (``Xvfb``, Debian package ``xvfb``, the one
+``xvfb-run`` starts) when it exists; otherwise :class:`NoDisplay` says how to get it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
+import subprocess
+import threading
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,8 +48,11 @@ SPEED_COLOURS = ("red", "orange", "yellow", "green", "blue")   # at 0, 1/4, 1/2,
 XVFB_HINT = "install Debian's xvfb (apt-get install xvfb xauth) or run where DISPLAY is set"
 
 
+_ATTACH_LOCK = threading.Lock()
+
+
 class NoDisplay(RuntimeError):
-    """No X display and no xvfb-run: the message says how to get one."""
+    """No X display and no Xvfb: the message says how to get one."""
 
 
 # ---- the settings file --------------------------------------------------------------------------
@@ -89,15 +95,34 @@ def gui_only_options(settings_name: str) -> dict[str, str]:
 
 
 # ---- display ------------------------------------------------------------------------------------
-def display_prefix() -> list[str]:
-    """Command prefix that gives sumo-gui a display: none when DISPLAY is set, else ``xvfb-run``
-    (a virtual screen larger than the window); raises :class:`NoDisplay` when neither exists."""
-    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
-        return []
-    xvfb = shutil.which("xvfb-run")
+@contextlib.contextmanager
+def display():
+    """Yield the X display for sumo-gui: ``$DISPLAY`` when set, else a private ``Xvfb`` server (Debian
+    package ``xvfb``, the server behind ``xvfb-run``) started here and stopped on exit. One server
+    serves every sumo-gui of a snapshot or movie, so several can render at once. ``Xvfb -displayfd``
+    picks a free display number and reports it once it accepts clients (no polling, no race between
+    concurrent ``xvfb-run -a``). Raises :class:`NoDisplay` when neither exists."""
+    if os.environ.get("DISPLAY"):
+        yield os.environ["DISPLAY"]
+        return
+    xvfb = shutil.which("Xvfb")
     if xvfb is None:
-        raise NoDisplay(f"no display (DISPLAY is not set) and no xvfb-run: {XVFB_HINT}")
-    return [xvfb, "-a", "-s", f"-screen 0 {WINDOW_PX[0] + 320}x{WINDOW_PX[1] + 400}x24"]
+        raise NoDisplay(f"no display (DISPLAY is not set) and no Xvfb: {XVFB_HINT}")
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen([xvfb, "-displayfd", str(write_fd), "-nolisten", "tcp", "-screen", "0",
+                             f"{WINDOW_PX[0] + 320}x{WINDOW_PX[1] + 400}x24"], pass_fds=(write_fd,),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    os.close(write_fd)
+    with os.fdopen(read_fd) as pipe:
+        number = pipe.readline().strip()
+    try:
+        if not number:
+            raise NoDisplay(f"Xvfb did not start: {proc.communicate(timeout=10)[1].decode(errors='replace')[-300:]}")
+        yield f":{number}"
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(timeout=10)
 
 
 # ---- the recorded front vehicle -----------------------------------------------------------------
@@ -130,21 +155,25 @@ class Camera:
     state, the view on the front (or tracked) vehicle. Use as a context manager."""
 
     def __init__(self, export_dir: Path, cfg: str = "replay.sumocfg", track: str | None = None,
-                 delay_ms: float = 0.0, quit_on_end: bool = True):
+                 delay_ms: float = 0.0, quit_on_end: bool = True, x_display: str | None = None):
         self.export_dir = Path(export_dir)
+        self.x_display = x_display           # e.g. ":5" from display(); None: the inherited environment
         self.cfg, self.track, self.delay_ms, self.quit_on_end = cfg, track, delay_ms, quit_on_end
         self.front = fcd_front(self.export_dir / "fcd.xml", track)
         self.conn = None
         self.view = "View #0"
 
     def __enter__(self) -> Camera:
-        from cosim.export import _connect
+        from cosim.export import _attach, _launch
         from sumo_net.build import sumo_binary
 
-        cmd = [*display_prefix(), sumo_binary("sumo-gui"), "-c", str(self.export_dir / self.cfg),
+        cmd = [sumo_binary("sumo-gui"), "-c", str(self.export_dir / self.cfg),
                "--start", "--delay", f"{self.delay_ms:g}", "--no-warnings", "true",
                *(["--quit-on-end"] if self.quit_on_end else [])]
-        self.conn = _connect(cmd, f"camera-{os.getpid()}-{id(self)}")
+        env = None if self.x_display is None else {**os.environ, "DISPLAY": self.x_display}
+        proc, port = _launch(cmd, env)                 # sessions in several threads start together ...
+        with _ATTACH_LOCK:                              # ... and attach one by one (traci's stdout swap)
+            self.conn = _attach(proc, port, f"camera-{os.getpid()}-{id(self)}")
         self.step_s = self.conn.simulation.getDeltaT()
         self.tls = self.conn.trafficlight.getIDList()
         for tl in self.tls:
@@ -204,9 +233,11 @@ class Camera:
         return Frame(Path(shot), label_ms / 1000.0, *aim)
 
     def run_to(self, label_s: float) -> None:
-        """Step until the next step's image shows fcd label ``label_s`` [s]."""
-        while self.time_s < label_s - 1e-9 and not self.finished:
-            self.step()
+        """Advance (in one traci call, so sumo-gui need not draw every step) until the next step's image
+        shows fcd label ``label_s`` [s]."""
+        if self.time_s < label_s - 1e-9 and not self.finished:
+            self.conn.simulationStep(label_s)
+            self._paint_lights()
 
     def finish(self) -> None:
         """The rest of the replay (after a snapshot, so that sumo-gui has written it)."""

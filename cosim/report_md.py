@@ -40,7 +40,7 @@ TIMING_LABELS = {
     "energy_jobs_s": "energy jobs, summed over workers [s]", "tables_s": "Tables III/IV [s]",
     "figures_s": "figures [s]", "sumo_runs_wall_s": "reference: the bare `sumo` runs, summed [s]",
     "runs_reused": "runs reused", "runs_total": "runs", "workers": "worker processes", "seeds": "seeds",
-    "report_s": "report.md [s]",
+    "report_s": "report.md [s]", "replay_snapshot_s": "replay snapshot in sumo-gui [s]",
 }
 
 
@@ -202,9 +202,15 @@ def _scenario_block(sc) -> str:
     return "\n".join(lines)
 
 
+def _replay_block(out: Path, png: Path | None, caption: str) -> list[str]:
+    """The replay snapshot (cosim.replay_media.report_snapshot) or the note why it is missing."""
+    return ([f"![replay]({png.relative_to(out)})", "", caption, ""] if png is not None else [f"*{caption}*", ""])
+
+
 def write_report(out: Path, sc, *, summary: pd.DataFrame, glosa: pd.DataFrame | None, best_glosa: str | None,
                  figures: list, tables_md: list[tuple[str, str]], notes: list[str], timing: dict,
-                 rep_seed: int | None, rep_run: Path | None) -> Path:
+                 rep_seed: int | None, rep_run: Path | None,
+                 replay: tuple[Path | None, str] | None = None) -> Path:
     """Write ``out``/report.md and return its path."""
     heads, rows = format_rows(summary)
     md = [f"# {sc.name}: evaluation report", "",
@@ -235,6 +241,7 @@ def write_report(out: Path, sc, *, summary: pd.DataFrame, glosa: pd.DataFrame | 
     md += ["## Where the paper's results are", "", md_table(["paper", "here", "what"], [list(r) for r in PAPER_MAP]),
            "", "## Replay", "", f"`cosim replay {rep_run}` opens a run in sumo-gui; `cosim export RUN_DIR DEST` writes "
            "a self-contained SUMO folder (net, routes, vTypes, run.sumocfg, replay.sumocfg).", "",
+           *(_replay_block(out, *replay) if replay else []),
            "## Time", "", md_table(["phase", "value"], [[TIMING_LABELS.get(k, k), f"{v:.2f}" if isinstance(v, float)
                                                         else str(v)] for k, v in timing.items()]), "",
            "## Software", "", md_table(["package", "version"], [[k, v] for k, v in versions(rep_run).items()]), ""]

@@ -273,11 +273,13 @@ def finish(sc, out: Path, seeds: list[int], results: list[dict], notes: list[str
     for n in fig_notes:
         notes.append(n)
     t2 = time.perf_counter()
-    timing.update({"tables_s": t1 - t0, "figures_s": t2 - t1})
+    replay = _replay_snapshot(sc, rep_runs, out / "figures")
+    t3 = time.perf_counter()
+    timing.update({"tables_s": t1 - t0, "figures_s": t2 - t1, "replay_snapshot_s": t3 - t2})
     report_md.write_report(out, sc, summary=summary, glosa=glosa_tab, best_glosa=best_glosa, figures=figures,
                            tables_md=tables_md, notes=notes, timing=timing, rep_seed=rep_seed,
-                           rep_run=rep_runs.get("mpc") or next(iter(rep_runs.values()), None))
-    timing["report_s"] = time.perf_counter() - t2
+                           rep_run=rep_runs.get("mpc") or next(iter(rep_runs.values()), None), replay=replay)
+    timing["report_s"] = time.perf_counter() - t3
     (out / "timing.json").write_text(json.dumps(timing, indent=2))
     heads, rows = (report_md.format_rows(summary, report_md.TERMINAL_COLUMNS) if summary is not None
                    else ([], []))
@@ -289,6 +291,20 @@ def finish(sc, out: Path, seeds: list[int], results: list[dict], notes: list[str
             for k in g.index))
     return {"scenario": sc.name, "seeds": seeds, "summary_columns": heads, "summary_rows": rows,
             "glosa_note": glosa_note, "timing": timing, "figures": figures, "energy_lines": []}
+
+
+def _replay_snapshot(sc, rep_runs: dict[str, Path], folder: Path) -> tuple[Path | None, str]:
+    """One sumo-gui image of every shown controller (mpc first) as the mpc front reaches light 1
+    (cosim.replay_media.report_snapshot); skipped with its reason without a display or Xvfb."""
+    from cosim.replay_media import report_snapshot
+
+    if not rep_runs:
+        return None, "replay snapshot skipped: no runs"
+    runs = {lb: rep_runs[lb] for lb in sorted(rep_runs, key=lambda lb: lb != "mpc")}
+    try:
+        return report_snapshot(runs, folder, sc.corridor.signal_spacing_m - 20.0)
+    except Exception as exc:     # an image must not cost the report; the reason goes into it
+        return None, f"replay snapshot failed: {type(exc).__name__}: {exc}"
 
 
 # ---- CLI ---------------------------------------------------------------------------------------------

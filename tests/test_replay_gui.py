@@ -1,4 +1,4 @@
-"""The replay in a real sumo-gui (under xvfb-run without a display): the image it renders shows every
+"""The replay in a real sumo-gui (in a virtual X server, Xvfb, without a display): the image it renders shows every
 vehicle where fcd.xml puts it, coloured by its recorded speed, and the light heads in the light's state;
 `cosim replay --snapshot/--movie` write the files; without any display it says how to get one."""
 
@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from cosim.export import export_run, register
-from cosim.replay_view import LIGHT_RGBA, SPEED_COLOURS, VEHICLE_EXAGGERATION, Camera
+from cosim.replay_view import LIGHT_RGBA, SPEED_COLOURS, VEHICLE_EXAGGERATION, Camera, display
 from cosim.runner import run_once
 from tests.conftest import small
 
-HAVE_DISPLAY = bool(os.environ.get("DISPLAY") or shutil.which("xvfb-run"))
-needs_gui = pytest.mark.skipif(not HAVE_DISPLAY, reason="no DISPLAY and no xvfb-run: sumo-gui cannot render "
+HAVE_DISPLAY = bool(os.environ.get("DISPLAY") or shutil.which("Xvfb"))
+needs_gui = pytest.mark.skipif(not HAVE_DISPLAY, reason="no DISPLAY and no Xvfb: sumo-gui cannot render "
                                "here (install Debian's xvfb and xauth; .ci/run does)")
 NAMED_RGB = {"red": (255, 0, 0), "orange": (255, 165, 0), "yellow": (255, 255, 0), "green": (0, 255, 0),
              "blue": (0, 0, 255)}
@@ -63,7 +63,7 @@ def test_snapshot_shows_each_vehicle_where_the_fcd_says_in_its_speed_colour(expo
     from PIL import Image
 
     label_s = 26.0                          # light 1 red until 30 s: the front vehicles queue at it
-    with Camera(export, track="v1") as cam:
+    with display() as x_display, Camera(export, track="v1", x_display=x_display) as cam:
         cam.run_to(label_s)
         frame = cam.step(tmp_path / "shot.png")
         cam.step()
@@ -129,7 +129,7 @@ def test_cli_writes_snapshots_and_a_gif_of_two_runs(run, tmp_path, capsys):
 def test_media_without_any_display_say_how_to_get_one(run, tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setenv("PATH", str(tmp_path))                                  # no xvfb-run on it
+    monkeypatch.setenv("PATH", str(tmp_path))                                  # no Xvfb on it
     code = _cli(["replay", str(run), "--dest", str(tmp_path / "e"), "--snapshot", "10"])
     out = capsys.readouterr().out.strip()
     assert code == 2

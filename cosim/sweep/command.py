@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cosim.outdir import allow_names, check_output_folder
+from cosim.outdir import allow_names, check_output_folder, make_dirs
 
 # What `cosim sweep` and `cosim sweep-report` write into a sweep's folder: only such a folder (or an
 # empty one) is used, so that --out never mixes a sweep into a folder of other files.
@@ -84,6 +84,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                       + ", ".join(f"{k}={v}" for k, v in p.values), markup=False, highlight=False)
         return 0
 
+    try:
+        make_dirs(out_dir)
+    except ScenarioError as exc:
+        return _error("sweep", exc)
     progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                         TextColumn("[red]{task.fields[failed]} failed"), TimeElapsedColumn(),
                         TextColumn("ETA"), TimeRemainingColumn(), console=con, transient=False)

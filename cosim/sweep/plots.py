@@ -90,6 +90,9 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
                 with matplotlib.rc_context({"savefig.bbox": "standard"}):
                     fig.savefig(path, dpi=300)
                 files.append(path)
+    from cosim.sweep.class_plots import class_figures
+
+    files += class_figures(ok, spec.swept_keys, order, report)
     return files
 
 

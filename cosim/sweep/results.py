@@ -17,7 +17,12 @@ key), its status and error text, and the run's metrics. The metrics are platoon 
 - ``total_red_light_violations``, ``total_collisions``, ``total_overrides``, ``completed_vehicles``;
 - ``total_solver_failures``, ``solve_ms_p50``, ``solve_ms_p95`` [ms] (NaN for controllers without a solver;
   the times come from the run's timing.json);
-- ``steps``, ``wall_s`` (the run, or a failed run up to its failure, [s]) and ``worker_s`` (the run plus the worker's bookkeeping, [s]).
+- ``steps``, ``wall_s`` (the run, or a failed run up to its failure, [s]) and ``worker_s`` (the run plus the worker's bookkeeping, [s]);
+- mixed traffic, per class (``connected``, ``human_behind_connected``, ``human``) and over the ``network``
+  (:mod:`cosim.classes`): ``<class>_vehicles``, ``_mean_travel_time_s``, ``_mean_delay_s`` [s],
+  ``_stops_per_vehicle``, ``_hard_brakings_per_vehicle``, ``_fuel_per_vehicle_g`` [g],
+  ``_fuel_per_100km_g`` [g/100 km], ``_red_light_violations``, ``_collisions`` (NaN where a class has
+  no vehicle).
 """
 
 from __future__ import annotations
@@ -36,6 +41,12 @@ TIMING_KEYS = ("solve_ms_p50", "solve_ms_p95")
 METRIC_COLUMNS = SUMMARY_KEYS + TIMING_KEYS + ("vehicles_beating_bound", "lb_travel_time_s", "lb_exit_time_s",
                                                "mean_travel_time_lb_s",
                                  "mean_excess_travel_time_s", "mean_fuel_trip_g", "vehicles", "wall_s", "worker_s")
+# Mixed traffic (cosim.classes): per class and over the network, "<class>_<metric>", from summary.json
+CLASS_GROUPS = ("connected", "human_behind_connected", "human", "network")
+CLASS_METRICS = ("vehicles", "mean_travel_time_s", "mean_delay_s", "stops_per_vehicle", "hard_brakings_per_vehicle",
+                 "fuel_per_vehicle_g", "fuel_per_100km_g", "red_light_violations", "collisions")
+CLASS_COLUMNS = tuple(f"{g}_{m}" for g in CLASS_GROUPS for m in CLASS_METRICS)
+METRIC_COLUMNS = METRIC_COLUMNS + CLASS_COLUMNS
 ID_COLUMNS = ("point_id", "index", "status", "controller", "controller_name", "glosa_range_m", "seed")
 TAIL_COLUMNS = ("error", "scenario_digest", "code_hash", "host", "pid", "started", "finished", "reused_run")
 
@@ -62,6 +73,13 @@ def metrics_from_run(summ: dict, veh, timing: dict | None = None) -> dict[str, f
     out["mean_fuel_trip_g"] = float(veh["fuel_trip_g"].mean()) if "fuel_trip_g" in veh else math.nan
     out["vehicles"] = float(len(veh))
     out["vehicles_beating_bound"] = float(len(bound_violations(veh))) if "exit_time_lb_s" in veh else math.nan
+    groups = dict(summ.get("classes") or {})
+    if isinstance(summ.get("network"), dict):
+        groups["network"] = summ["network"]
+    for g in CLASS_GROUPS:
+        fig = groups.get(g, {})
+        for m in CLASS_METRICS:
+            out[f"{g}_{m}"] = _num(fig.get(m))
     return out
 
 

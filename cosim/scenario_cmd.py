@@ -73,6 +73,18 @@ def resolve_file(arg: str) -> Path:
                         f"(run e.g. `make scenario NAME={names[0] if names else 'corridor8'}`)")
 
 
+def default_out(name: str, sets: dict) -> Path:
+    """``runs/<name>``, plus ``-set-<digest>`` when --set overrides change what runs (keys other than
+    ``run.*``), so that an evaluation of other inputs never replaces the default one."""
+    import hashlib
+
+    rest = {k: v for k, v in sets.items() if not k.startswith("run.")}
+    if not rest:
+        return Path("runs") / name
+    digest = hashlib.sha256(json.dumps(rest, sort_keys=True, default=str).encode()).hexdigest()[:8]
+    return Path("runs") / f"{name}-set-{digest}"
+
+
 def make_jobs(sc, out: Path, seeds: list[int], available: set[str]) -> list[Job]:
     """Every (controller, seed) run, slowest controllers first so the pool ends evenly."""
     order = {"mpc": 0, "ccc": 1, "glosa": 2, "sumo": 3}
@@ -317,9 +329,10 @@ def _cmd_scenario(args) -> int:
     t_enter = time.perf_counter()
     startup_s = process_age_s()
     con = Console()
-    sc = load_scenario(resolve_file(args.file), parse_sets(args.set))
+    sets = parse_sets(args.set)
+    sc = load_scenario(resolve_file(args.file), sets)
     seeds = list(args.seeds or sc.run.seeds)
-    out = Path(args.out) if args.out else Path("runs") / sc.name
+    out = Path(args.out) if args.out else default_out(sc.name, sets)
     check_output_folder(out, SCENARIO_ENTRIES, "what `cosim scenario` writes")
     make_dirs(out)
     notes: list[str] = []          # stages that are unavailable or failed: loud, in the terminal and the report
@@ -422,6 +435,7 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1),
                    help="processes (one SUMO each; default: every core)")
     p.add_argument("--force", action="store_true", help="recompute runs and energy even if they are up to date")
-    p.add_argument("--out", help="output folder (default runs/<name>)")
+    p.add_argument("--out", help="output folder (default runs/<name>, runs/<name>-set-<digest> with --set "
+                                 "overrides other than run.*); only a folder of cosim's own outputs is used")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (repeatable)")
     p.set_defaults(func=_cmd_scenario)

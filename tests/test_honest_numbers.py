@@ -125,3 +125,18 @@ def test_unfinished_run_writes_null_counts_and_warns(tmp_path, monkeypatch, caps
     assert "nan" not in out.lower()
     veh = pd.read_csv(tmp_path / "short" / "vehicles.csv")
     assert veh["exit_time_s"].isna().all() and not math.isnan(veh["fuel_sumo_g"].iloc[0])
+
+
+def test_cli_says_what_it_means(capsys):
+    assert main(["keys"]) == 0
+    out = capsys.readouterr().out
+    assert "simulation and control step [s]" in out and out.count("[m/s]") >= 3   # rich used to eat "[...]"
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    assert stop.value.code == 0 and capsys.readouterr().out.startswith("cosim ")
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    helptext = " ".join(capsys.readouterr().out.split())
+    assert "default: sumo" in helptext and "10 <= R <= 5000" in helptext
+    assert main(["run", str(CORRIDOR8), "-c", "glosa", "--glosa-range", "5"]) == 2
+    assert capsys.readouterr().err.strip() == "cosim: error: --glosa-range 5: allowed 10 <= R <= 5000 m"

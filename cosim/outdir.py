@@ -96,7 +96,7 @@ def run_folder_entries(manifest: dict) -> set[str]:
     files = manifest.get("files")
     if files is None:     # manifests written before the list existed: the fixed layout of a run folder
         files = ["fcd.xml", "tripinfo.xml", "steps.parquet", "vehicles.csv", "summary.json", "sumo",
-                 "timing.json", MANIFEST]
+                 "timing.json", "crossings.csv", "signals.csv", MANIFEST]
     return set(files) | {MANIFEST, *RUN_DERIVED}
 
 

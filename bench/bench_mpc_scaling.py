@@ -5,8 +5,11 @@
   backend while every step's observations are recorded; then the recorded steps are replayed, in
   order, through two fresh fleets, ``mpc.backend = "batch"`` (the default) and ``"fatrop"`` (one
   NLP call per vehicle, the reference), interleaved step by step so that both see the same machine
-  load. Figure: wall time of ``make_steps`` (observation to command, the whole controller) per
-  connected vehicle-step, and the ratio fatrop / batch (target >= 3 at 50 and 200).
+  load. Figure: CPU time of ``make_steps`` (observation to command, the whole controller; this
+  process's ``time.process_time``) per connected vehicle-step, and the ratio fatrop / batch (target
+  >= 3 at 50 and 200). CPU time, because these 2 cores are shared: the wall time (reported too)
+  also counts whatever else runs on the machine; both backends plan in one thread, so on an idle
+  machine the two agree.
 - **Agreement** on a full corridor8 run: its observations (recorded from the ``fatrop`` run) replayed
   through both fleets: share of solves whose first-move speed differs by at most 1e-2 m/s (target
   >= 99 %).
@@ -62,17 +65,19 @@ def replay(sc, steps: list[dict], backends=("batch", "fatrop")) -> dict:
     """Both fleets on the same recorded steps, interleaved; wall time per vehicle-step and decisions."""
     fleets = {b: make_fleet("mpc", sc.with_overrides({"mpc.backend": b})) for b in backends}
     wall = dict.fromkeys(backends, 0.0)
+    cpu = dict.fromkeys(backends, 0.0)
     speeds = {b: [] for b in backends}
     iters = {b: [] for b in backends}
     fails = dict.fromkeys(backends, 0)
-    clock = time.perf_counter
+    clock, cpu_clock = time.perf_counter, time.process_time
     for obs in steps:
         if not obs:
             continue
         for b, fleet in fleets.items():
-            t0 = clock()
+            t0, c0 = clock(), cpu_clock()
             cmds = fleet.make_steps(obs)
             wall[b] += clock() - t0
+            cpu[b] += cpu_clock() - c0
             for vid in obs:
                 c = cmds[vid]
                 speeds[b].append(c.speed_mps)
@@ -82,12 +87,14 @@ def replay(sc, steps: list[dict], backends=("batch", "fatrop")) -> dict:
     out = {"vehicle_steps": n, "steps": sum(1 for o in steps if o),
            "mean_connected_per_step": n / max(1, sum(1 for o in steps if o))}
     for b in backends:
-        out[b] = {"ms_per_vehicle_step": wall[b] / n * 1e3, "wall_s": wall[b], "failed_solves": fails[b],
+        out[b] = {"ms_per_vehicle_step": cpu[b] / n * 1e3, "wall_ms_per_vehicle_step": wall[b] / n * 1e3,
+                  "cpu_s": cpu[b], "wall_s": wall[b], "failed_solves": fails[b],
                   "mean_iterations": float(np.mean(iters[b]))}
     if len(backends) == 2:
         a, r = (np.asarray(speeds[b], dtype=float) for b in backends)
         d = np.abs(a - r)
         out["ratio_fatrop_over_batch"] = out["fatrop"]["ms_per_vehicle_step"] / out["batch"]["ms_per_vehicle_step"]
+        out["ratio_wall_fatrop_over_batch"] = wall["fatrop"] / wall["batch"]
         out["first_move"] = {"share_within_1e-2_mps": float(np.mean(d <= 1e-2)), "max_abs_diff_mps": float(d.max()),
                              "median_abs_diff_mps": float(np.median(d))}
     return out
@@ -138,7 +145,8 @@ def run() -> dict:
         figures["scaling"] = curve
         figures["scaling_table"] = [{"connected": int(k), "batch_ms": v["batch"]["ms_per_vehicle_step"],
                                      "fatrop_ms": v["fatrop"]["ms_per_vehicle_step"],
-                                     "ratio": v["ratio_fatrop_over_batch"]} for k, v in curve.items()]
+                                     "ratio": v["ratio_fatrop_over_batch"],
+                                     "ratio_wall": v["ratio_wall_fatrop_over_batch"]} for k, v in curve.items()]
         steps, _ = record_steps(sc.with_overrides({"mpc.backend": "fatrop"}), base / "corridor8-record")
         figures["corridor8_agreement"] = replay(sc, steps)
         figures["corridor8_closed_loop"] = _closed(sc, base)

@@ -39,8 +39,8 @@ class BatchFleet:
     """The ``make_steps`` / ``remove`` fleet of :class:`cosim.planner.registry.PerVehicleFleet`,
     with one batched solve per step."""
 
-    def __init__(self, scenario: Scenario):
-        self.scenario = scenario
+    def __init__(self, scenario: Scenario, rescue: bool = True):
+        self.scenario, self.rescue = scenario, rescue
         self.controllers: dict[str, MPCController] = {}
         self.solver = None
         self.batch_sizes: list[int] = []
@@ -82,8 +82,8 @@ class BatchFleet:
             share = (iters + 1) / float(np.sum(iters + 1))
             self.batch_sizes.append(len(todo))
             for i, (vid, obs, ctl, (ref, lead, w0)) in enumerate(todo):
-                if ok[i]:
-                    out[vid] = ctl.finish(obs, ref, lead, W[i], status[i], int(iters[i]), True,
+                if ok[i] or not self.rescue:
+                    out[vid] = ctl.finish(obs, ref, lead, W[i], status[i], int(iters[i]), bool(ok[i]),
                                           total_ms * share[i])
                 else:                                # rescue: the reference solver for this vehicle
                     out[vid] = ctl.solve_prepared(obs, (ref, lead, w0), f"batch {status[i]} -> ", int(iters[i]),

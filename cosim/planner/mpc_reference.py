@@ -54,6 +54,7 @@ from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, ch
 from cosim.planner.window import speed_window
 
 _EPS = 1e-6
+_SLOTS: dict[tuple, list[Slot]] = {}     # group slots of a chain, by everything they depend on
 
 
 @dataclass(frozen=True)
@@ -104,8 +105,13 @@ class Planner:
         # A chain of connected vehicles in traffic (index = place behind the nearest human or none) can
         # be longer than the scenario's platoon: size the chain to at least this vehicle's place.
         n = max(sc.platoon.vehicles, self.index + 1)
-        self.slots = [slot(i, n, green, self.headway_s, self.cfg.onset_delay_s,
-                           self.cfg.end_margin_s, self.cfg.group_fill, sizing) for i in range(n)]
+        key = (n, green, self.headway_s, self.cfg.onset_delay_s, self.cfg.end_margin_s, self.cfg.group_fill, sizing)
+        if key not in _SLOTS:                # the same for every vehicle of the chain: built once
+            if len(_SLOTS) > 256:
+                _SLOTS.clear()
+            _SLOTS[key] = [slot(i, n, green, self.headway_s, self.cfg.onset_delay_s, self.cfg.end_margin_s,
+                                self.cfg.group_fill, sizing) for i in range(n)]
+        self.slots = _SLOTS[key]
         self.slot = self.slots[self.index]
         self.kin = Kinematics(self.vmax, self.amax, self.decel, sc.sim.step_s, self.cfg.stop_margin_m,
                               self.cfg.onset_delay_s, self.cfg.end_margin_s, self.cfg.gate_flex_s,

@@ -207,50 +207,78 @@ def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProg
     one light per cycle, mean travel 420.5 s against a 290 s bound). ``committed``: the vehicle can no
     longer stop before the first line, so the current green is used up to its real end. Like
     :func:`cosim.bound.exit_time_lb`, after waiting the vehicle is credited with v_max."""
+    # the loop below is the hot path of the reference planner (two calls per vehicle and step):
+    # free_flow, onset_delay_s, LightProgram.window and Kinematics.headway_s are inlined with the same
+    # arithmetic, and the room kept behind is computed once at the chosen window (it only decides the
+    # window when ``strict``)
     gates = []
+    vmax, amax, dec, step, stop_m = kin.vmax_mps, kin.amax_mps2, kin.decel_mps2, kin.step_s, kin.stop_margin_m
+    floor_s, half = kin.onset_floor_s, 0.5 * kin.decel_mps2 * kin.step_s
     tc, xc, vc = t_s, x_m, v_mps
+    n_al = len(aligned) if aligned is not None else 0
     for j, lp in enumerate(lights):
-        dt, v_arr = free_flow(max(lp.stop_line_m - xc, 0.0), vc, kin.vmax_mps, kin.amax_mps2)
+        line = lp.stop_line_m
+        d_m = max(line - xc, 0.0)
+        if d_m <= 0:                                   # free_flow
+            dt, v_arr = 0.0, vc
+        else:
+            v0 = min(vc, vmax)
+            d_acc = (vmax ** 2 - v0 ** 2) / (2 * amax)
+            if d_m >= d_acc:
+                dt, v_arr = (vmax - v0) / amax + (d_m - d_acc) / vmax, vmax
+            else:
+                v_arr = math.sqrt(v0 ** 2 + 2 * amax * d_m)
+                dt = (v_arr - v0) / amax
         arrive = tc + dt
-        n = lp.first_open_after(arrive)
-        al = aligned[j] if aligned is not None and j < len(aligned) else None
+        base, cycle, green = lp.offset_s + lp.red_s, lp.cycle_s, lp.green_s
+        n = math.floor((arrive - lp.offset_s - lp.red_s - green) / cycle) + 1
+        al = aligned[j] if j < n_al else None
         if al is not None:
             n = max(n, al[0])
         margin, room = (0.0, 0) if committed and j == 0 else (kin.end_margin_s, behind)
         for _ in range(1000):
-            a, b = lp.window(n)
+            a = base + n * cycle
+            b = a + green
             if al is not None and n == al[0] and al[1] is not None:
                 lo = max(arrive, al[1])
             else:
                 # approach speed = the leg's own speed d / (a + delay - t): a fixed point, since the
                 # delay depends on the speed; aiming at the bare onset instead would overestimate
                 # the speed near the line and let the plan drift late step after step
-                delay = kin.onset_floor_s
+                delay = floor_s
                 for _ in range(3 if j == 0 else 2):
                     left = a + delay - tc
-                    v_est = min(kin.vmax_mps, (lp.stop_line_m - xc) / left) if left > _EPS else vc
-                    delay = onset_delay_s(v_est, kin.decel_mps2, kin.step_s, kin.stop_margin_m,
-                                          kin.onset_floor_s)
+                    v_est = min(vmax, (line - xc) / left) if left > _EPS else vc
+                    v = max(v_est, 1.0)                # onset_delay_s
+                    delay = max(floor_s, ((v - half) ** 2 / (2.0 * dec) + stop_m) / v - step)
                 lo = max(arrive, a + delay + before_s)
-            # room for the group behind: one headway each at the approach speed, never more than at
-            # the nominal crossing speed the groups were sized with (a slow or waiting approach
-            # accelerates at the onset; sizing it at its crawl speed would never fit)
-            leg = lo - tc
-            v_leg = min(kin.vmax_mps, (lp.stop_line_m - xc) / leg) if leg > _EPS else vc
-            after = room * min(kin.headway_s(v_leg) + kin.follow_lag_s, kin.nominal_headway_s)
+            if strict:
+                after = _room_after(kin, room, lo, tc, line, xc, vc)
+                need = after
+            else:
+                need = 0.0
             # the window is taken while it can be reached before its effective end; the room kept
             # for the vehicles behind only shapes the gate, it never forces a whole cycle of delay
-            need = after if strict else 0.0
             if b - margin >= lo + need - _EPS:
                 break
             if j == 0 and keep == n and b - keep_margin_s >= lo - _EPS:
                 margin = keep_margin_s
                 break
             n += 1
+        after = _room_after(kin, room, lo, tc, line, xc, vc)
         hi = max(lo, min(b - margin - after, lo + kin.flex_s))
-        gates.append(Gate(lp.stop_line_m, lo, hi, a, b - margin, n))
-        tc, xc, vc = lo, lp.stop_line_m, (v_arr if lo <= arrive + _EPS else kin.vmax_mps)
+        gates.append(Gate(line, lo, hi, a, b - margin, n))
+        tc, xc, vc = lo, line, (v_arr if lo <= arrive + _EPS else vmax)
     return gates
+
+
+def _room_after(kin: Kinematics, room: int, lo: float, tc: float, line: float, xc: float, vc: float) -> float:
+    """Room kept behind the gate for ``room`` vehicles: one headway each at the approach speed, never
+    more than at the nominal crossing speed the groups were sized with (a slow or waiting approach
+    accelerates at the onset; sizing it at its crawl speed would never fit) [s]."""
+    leg = lo - tc
+    v_leg = min(kin.vmax_mps, (line - xc) / leg) if leg > _EPS else vc
+    return room * min(kin.headway_s(v_leg) + kin.follow_lag_s, kin.nominal_headway_s)
 
 
 def taut_string(t_s: float, x_m: float, gates: Sequence[Gate], vmax_mps: float) -> list[tuple[float, float]]:

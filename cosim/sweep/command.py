@@ -126,7 +126,7 @@ def _print_summary(con, spec, outcome) -> int:
     ok = df[df["status"] == "done"]
     keys = list(spec.swept_keys)
     tab = Table(title=f"{spec.name}: means over {len(spec.seeds)} seed(s)", box=box.SIMPLE_HEAD, pad_edge=False)
-    cols = (("mean_travel_time_s", "travel[s]", "{:.1f}"), ("lb_travel_time_s", "bound[s]", "{:.1f}"),
+    cols = (("mean_travel_time_s", "travel[s]", "{:.1f}"), ("lb_travel_time_s", "front bound[s]", "{:.1f}"),
             ("mean_fuel_sumo_g", "fuel[g]", "{:.1f}"), ("mean_stops", "stops", "{:.2f}"),
             ("min_gap_m", "gap[m]", "{:.2f}"), ("total_solver_failures", "solv.fail", "{:.0f}"),
             ("wall_s", "wall[s]", "{:.2f}"))

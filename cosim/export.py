@@ -334,7 +334,8 @@ def register(subparsers) -> None:
     r.add_argument("--snapshot", nargs="+", type=float, metavar="T",
                    help="write PNGs of the view at these times [s] (sumo-gui's own rendering; Xvfb without a display)")
     r.add_argument("--out", metavar="DIR", help="folder for --snapshot PNGs (default RUN_DIR/export/snapshots)")
-    r.add_argument("--movie", metavar="FILE", help="write an animation of the replay (.gif, or .mp4 with imageio-ffmpeg)")
+    r.add_argument("--movie", metavar="FILE",
+                   help="write an animation of the replay (.gif, or .mp4 with imageio-ffmpeg)")
     r.add_argument("--fps", type=float, default=10.0, help="movie frames per second (default 10)")
     r.add_argument("--every", type=float, default=2.0, help="simulated time between movie frames [s] (default 2)")
     r.add_argument("--start", type=float, default=0.0, help="movie start [s] (default 0)")

@@ -79,7 +79,7 @@ def _composed(export_dirs: list[Path], labels: list[str], times_s: list[float], 
         f.mkdir()
     with display() as x_display, ThreadPoolExecutor(max_workers=len(export_dirs)) as pool:
         per_run = list(pool.map(lambda d, f: _capture(Path(d), times_s, f, track, x_display), export_dirs, folders))
-    size = next(((f.path and _size(f.path)) for frames in per_run for f in frames if f is not None), (1270, 200))
+    size = max((_size(f.path) for frames in per_run for f in frames if f is not None), default=(1270, 160))
     for i, t in enumerate(times_s):
         img = _stack([_row(frames[i], lab, t, size) for frames, lab in zip(per_run, labels)])
         if scale != 1.0:
@@ -154,7 +154,8 @@ def movie(export_dirs: list[Path], labels: list[str], out_file: Path, fps: float
         try:
             import imageio_ffmpeg
         except ImportError:
-            raise MediaError(f"{out_file}: MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg), or write a .gif") from None
+            raise MediaError(f"{out_file}: MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg), "
+                             "or write a .gif") from None
     if end_s is None:
         end_s = max(replay_end_s(d) for d in export_dirs)
     n = int((end_s - start_s) / every_s + 1e-9) + 1

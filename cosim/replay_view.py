@@ -19,7 +19,9 @@ the very step that sumo-gui renders.
 
 Time labels: a screenshot requested through traci is saved after the *next* ``simulationStep``; with
 the fcd-replay device the positions drawn then are the fcd's at label T = clock - step (see
-:mod:`cosim.export`). ``Camera.frame_at`` returns the label each saved image shows.
+:mod:`cosim.export`). ``Camera.step`` aims the view for that label and returns it with the image
+(a :class:`Frame`). The light heads are painted after each step with the state SUMO reports then, one
+step before the image is drawn (0.5 s at most).
 
 Without a display, sumo-gui renders into a virtual X server (``Xvfb``, Debian package ``xvfb``, the one
 ``xvfb-run`` starts) when it exists; otherwise :class:`NoDisplay` says how to get it.
@@ -72,7 +74,8 @@ def gui_settings_xml(speed_limit_mps: float, center_x_m: float, delay_ms: float 
         <entry color="110,110,110" name="road"/>
       </colorScheme>
     </edges>
-    <vehicles vehicleMode="8" vehicleQuality="1" vehicle_exaggeration="{VEHICLE_EXAGGERATION:g}" vehicle_constantSize="0">
+    <vehicles vehicleMode="8" vehicleQuality="1" vehicle_exaggeration="{VEHICLE_EXAGGERATION:g}"
+              vehicle_constantSize="0">
       <colorScheme name="by speed" interpolated="1">
 {stops}      </colorScheme>
     </vehicles>
@@ -174,17 +177,31 @@ class Camera:
         proc, port = _launch(cmd, env)                 # sessions in several threads start together ...
         with _ATTACH_LOCK:                              # ... and attach one by one (traci's stdout swap)
             self.conn = _attach(proc, port, f"camera-{os.getpid()}-{id(self)}")
+        self._wait_for_canvas()
         self.step_s = self.conn.simulation.getDeltaT()
         self.tls = self.conn.trafficlight.getIDList()
         for tl in self.tls:
             x, y = self.conn.junction.getPosition(tl)
             y0 = y + 2.0 * LANE_EXAGGERATION
-            self.conn.polygon.add(f"head {tl}", [(x - HEAD_M, y0), (x, y0), (x, y0 + HEAD_M), (x - HEAD_M, y0 + HEAD_M)],
-                                  LIGHT_RGBA["o"], fill=True, layer=10)
+            square = [(x - HEAD_M, y0), (x, y0), (x, y0 + HEAD_M), (x - HEAD_M, y0 + HEAD_M)]
+            self.conn.polygon.add(f"head {tl}", square, LIGHT_RGBA["o"], fill=True, layer=10)
         (x0, _), (x1, _) = self.conn.gui.getBoundary(self.view)
         self.conn.gui.setZoom(self.view, self.conn.gui.getZoom(self.view) * (x1 - x0) / VIEW_WIDTH_M)
         self._paint_lights()
         return self
+
+    def _wait_for_canvas(self, timeout_s: float = 10.0) -> None:
+        """Return once sumo-gui has laid out its drawing canvas (its view boundary is about as wide
+        as the window, not the 1x1 px of a canvas not yet mapped: a screenshot then is 1x1 px).
+        There is no event for this over traci, so it polls every 20 ms (bounded by ``timeout_s``)."""
+        import time
+
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            (x0, y0), (x1, y1) = self.conn.gui.getBoundary(self.view)
+            if (x1 - x0) > 2.0 * (y1 - y0) > 0:
+                return
+            time.sleep(0.02)
 
     def __exit__(self, *exc) -> None:
         try:
@@ -238,8 +255,3 @@ class Camera:
         if self.time_s < label_s - 1e-9 and not self.finished:
             self.conn.simulationStep(label_s)
             self._paint_lights()
-
-    def finish(self) -> None:
-        """The rest of the replay (after a snapshot, so that sumo-gui has written it)."""
-        while not self.finished:
-            self.conn.simulationStep()

@@ -86,7 +86,7 @@ def print_class_table(agg: pd.DataFrame, title: str) -> None:
 
     tab = Table(title=escape(title))
     for head in ("controller", "class", "runs", "vehicles"):
-        tab.add_column(head, justify="right" if head in ("runs", "vehicles") else "left")
+        tab.add_column(head, justify="right" if head in ("runs", "vehicles") else "left", no_wrap=True)
     for _, head, _ in METRICS:
         tab.add_column(escape(head), justify="right")
     for r in agg.to_dict("records"):

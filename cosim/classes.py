@@ -5,11 +5,12 @@ Classes (column ``class`` of ``vehicles.csv``):
 - ``connected``: a vehicle cosim equips (it plans and commands its speed under ``ccc``/``mpc``, and it
   carries the GLOSA device under ``glosa``, so every comparison is paired on the same vehicles);
 - ``human_behind_connected``: a human vehicle whose leader when it enters the measured segment (its
-  first logged row at or past x = 0, else its first row) is connected;
+  first logged row inside it: x >= 0 on the corridor, insertion on a user's network) is connected;
 - ``human``: every other vehicle.
 
 Per-class figures of one run (``summary.json`` -> ``classes``): vehicles, completed vehicles, mean
-travel time [s], mean delay against each vehicle's own travel-time bound [s], stops per vehicle,
+travel time [s], mean delay [s] (against each vehicle's own travel-time bound on the corridor, SUMO's
+time loss on a user's network), stops per vehicle,
 hard brakings (decelerations above ``HARD_BRAKE_MPS2`` inside the measured segment, counted per
 braking episode) per vehicle, HBEFA4 fuel per vehicle [g] and per 100 km [g/100 km], red-light
 violations and collisions. ``network`` holds the same over all vehicles, plus the throughput at the
@@ -42,7 +43,7 @@ def vehicle_classes(steps: pd.DataFrame, connected: set[str]) -> pd.DataFrame:
     for vid, g in steps.groupby("vehicle_id", sort=False):
         x = g["x_m"].to_numpy()
         inside = g["in_segment"].to_numpy() if "in_segment" in g else np.ones(len(g), bool)
-        at = np.flatnonzero(x >= 0.0)
+        at = np.flatnonzero(inside)
         entry = int(at[0]) if at.size else 0
         lead = g["leader_id"].iloc[entry]
         lead = lead if isinstance(lead, str) else ""
@@ -69,10 +70,12 @@ def add_classes(veh: pd.DataFrame, steps: pd.DataFrame, connected: set[str]) -> 
 
 
 def _delay(veh: pd.DataFrame) -> pd.Series:
-    lb = "travel_time_lb_s" if "travel_time_lb_s" in veh else None
-    if lb is None:
-        return pd.Series(np.nan, index=veh.index)
-    return veh["travel_time_s"] - veh[lb]
+    """Travel time minus the vehicle's own bound (corridor), else SUMO's time loss (a user's network)."""
+    if "travel_time_lb_s" in veh:
+        return veh["travel_time_s"] - veh["travel_time_lb_s"]
+    if "time_loss_s" in veh:
+        return veh["time_loss_s"]
+    return pd.Series(np.nan, index=veh.index)
 
 
 def _figures(veh: pd.DataFrame) -> dict:

@@ -62,7 +62,17 @@ def _cmd_run(args) -> int:
     con = console()
     for p in res.removed_tmp:
         con.print(f"removed {escape(str(p))}: a temporary folder left by a run that was killed", highlight=False)
-    print_vehicles(res.vehicles, f"{sc.name} · {args.controller} · seed {sc.seed}", res.summary)
+    title = f"{sc.name} · {args.controller} · seed {sc.seed}"
+    if len(res.vehicles) > PER_VEHICLE_MAX:      # mixed traffic or a user's network: one row per class
+        from cosim.class_table import aggregate, class_rows, print_class_table
+
+        print_class_table(aggregate(class_rows([res.summary])), f"{title} · {len(res.vehicles)} vehicles "
+                          f"(per vehicle: {res.out_dir / 'vehicles.csv'})")
+        print_totals(res.summary)
+    else:
+        print_vehicles(res.vehicles, title, res.summary)
+    for line in res.summary.get("warnings", ()):
+        con.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
     warn = unfinished_warning(res.summary, sc)
     if warn:
         con.print(f"[yellow]warning:[/] {escape(warn)}", highlight=False)
@@ -74,6 +84,9 @@ def _cmd_run(args) -> int:
     return 1 if bad else 0
 
 
+PER_VEHICLE_MAX = 24     # runs with more vehicles print one row per vehicle class instead
+
+
 def print_vehicles(veh, title: str, summ: dict) -> None:
     from rich.table import Table
 
@@ -83,8 +96,21 @@ def print_vehicles(veh, title: str, summ: dict) -> None:
         tab.add_column(escape(head), justify="right")
     for r in veh.to_dict("records"):
         tab.add_row(str(r["vehicle_id"]), *[fmt(r.get(c), f) for c, _, f in COMPARE_COLUMNS])
+    console().print(tab)
+    print_totals(summ)
+
+
+def print_totals(summ: dict) -> None:
+    """The one-line summary of a run under its table."""
     con = console()
-    con.print(tab)
+    if summ.get("network") == "external" or "lower_bound" not in summ:
+        con.print(f"mean travel {fmt(summ.get('mean_travel_time_s'), '{:.1f}')} s, mean time loss "
+                  f"{fmt(summ.get('mean_time_loss_s'), '{:.1f}')} s, fuel {fmt(summ.get('fuel_per_km_g'), '{:.1f}')} "
+                  f"g/km, stops {summ['total_stops']}, red-light violations {summ['total_red_light_violations']}, "
+                  f"collisions {summ['total_collisions']}, overrides {summ['total_overrides']}, teleports "
+                  f"{summ.get('teleports', 0)}, finished {summ['completed_vehicles']} of {summ['vehicles']}",
+                  highlight=False)
+        return
     con.print(f"front vehicle's travel-time lower bound {fmt(front_bound_s(summ), '{:.1f}')} s, mean travel "
               f"{fmt(summ['mean_travel_time_s'], '{:.1f}')} s, mean fuel {fmt(summ['mean_fuel_sumo_g'], '{:.1f}')} g, "
               f"stops {summ['total_stops']}, red-light violations {summ['total_red_light_violations']}, "
@@ -111,6 +137,12 @@ def _cmd_compare(args) -> int:
         tab.add_row(escape(Path(r["run"]).name), r["controller"], str(r["seed"]), fmt(r["lower_bound_s"], "{:.1f}"),
                     *[fmt(r[c], f) for c, _, f in COMPARE_COLUMNS])
     console().print(tab)
+    from cosim.class_table import aggregate, read_class_rows, print_class_table
+
+    rows = read_class_rows(dirs)
+    if not rows.empty and rows["class"].nunique() > 2:     # mixed traffic: humans beside connected vehicles
+        print_class_table(aggregate(rows), "per vehicle class, over the runs of each controller "
+                                           "(mean ± 95 % CI half-width over seeds)")
     return 0
 
 

@@ -334,5 +334,6 @@ def add_power_demand(df, sc: Scenario) -> None:
                                           v.frontal_area_m2, v.drag_coefficient, v.rolling_resistance,
                                           v.air_density_kgpm3, v.mass_factor, v.road_grade_rad)
     x = df["x_m"].to_numpy()
-    df["in_segment"] = (x >= 0.0) & (x <= sc.segment_end_m)
+    # The measured segment: x in [0, last stop line] on the corridor, the whole trip on a user's network
+    df["in_segment"] = True if sc.network.external else (x >= 0.0) & (x <= sc.segment_end_m)
     df["power_demand_w"] = df["power_demand_w"].astype(np.float64)

@@ -216,6 +216,9 @@ def unfinished_warning(summ: dict, sc: Scenario) -> str | None:
     n = summ.get("unfinished_vehicles") or 0
     if not n:
         return None
+    if sc.network.external:
+        return (f"{n} of {summ['vehicles']} vehicles were still on their way when the run ended; means are over "
+                f"the {summ['completed_vehicles']} trips that finished")
     return (f"{n} of {summ['vehicles']} vehicles did not reach the end of the measured segment "
             f"({sc.segment_end_m:g} m) within sim.duration_s = {sc.sim.duration_s:g} s; means are over the "
             f"{summ['completed_vehicles']} that did")

@@ -196,6 +196,7 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
             summ = summary(veh, sc, controller, extra, res.corridor)
         last_tls = res.corridor.programs[-1].tls_id if res.corridor and res.corridor.programs else ""
         summ.update(class_summary(veh, crossings, "" if sc.network.external else last_tls))
+        summ["warnings"] = list(getattr(init, "warnings", ()))      # capacity, nothing to plan for, ...
         summ = json_safe(summ)                              # NaN -> null: summary.json is strict JSON
         (tmp / "summary.json").write_text(json.dumps(summ, indent=2, allow_nan=False))
         timing = {"wall_s": wall, "loop_s": loop_s, "controller_s": res.controller_s,

@@ -148,14 +148,16 @@ def export_run(run_dir: Path, dest: Path) -> Path:
 
 
 # ---- running it ---------------------------------------------------------------------------------
-def _launch(cmd: list[str], env: dict | None = None):
-    """Start ``cmd`` (a sumo or sumo-gui command line) as a TraCI server on a free port: (process, port)."""
+def _launch(cmd: list[str], env: dict | None = None, stderr=None):
+    """Start ``cmd`` (a sumo or sumo-gui command line) as a TraCI server on a free port: (process, port).
+    ``stderr``: where its stderr goes (default: inherited)."""
     import subprocess
 
     from sumolib.miscutils import getFreeSocketPort
 
     port = getFreeSocketPort()
-    return subprocess.Popen([*cmd, "--remote-port", str(port)], stdout=subprocess.DEVNULL, env=env), port
+    return subprocess.Popen([*cmd, "--remote-port", str(port)], stdout=subprocess.DEVNULL, stderr=stderr,
+                            env=env), port
 
 
 def _attach(proc, port: int, label: str):

@@ -33,6 +33,7 @@ import contextlib
 import os
 import shutil
 import subprocess
+import tempfile
 import threading
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -174,9 +175,17 @@ class Camera:
                "--start", "--delay", f"{self.delay_ms:g}", "--no-warnings", "true",
                *(["--quit-on-end"] if self.quit_on_end else [])]
         env = None if self.x_display is None else {**os.environ, "DISPLAY": self.x_display}
-        proc, port = _launch(cmd, env)                 # sessions in several threads start together ...
-        with _ATTACH_LOCK:                              # ... and attach one by one (traci's stdout swap)
-            self.conn = _attach(proc, port, f"camera-{os.getpid()}-{id(self)}")
+        # sumo-gui's stderr (font-configuration chatter from the wheel's own fontconfig) is kept and
+        # shown only if it fails to start
+        self._stderr = tempfile.TemporaryFile()
+        proc, port = _launch(cmd, env, self._stderr)    # sessions in several threads start together ...
+        try:
+            with _ATTACH_LOCK:                          # ... and attach one by one (traci's stdout swap)
+                self.conn = _attach(proc, port, f"camera-{os.getpid()}-{id(self)}")
+        except Exception as exc:
+            self._stderr.seek(0)
+            tail = self._stderr.read().decode(errors="replace").strip().splitlines()[-3:]
+            raise RuntimeError(f"sumo-gui did not start ({exc}): {' | '.join(tail)}") from None
         self._wait_for_canvas()
         self.step_s = self.conn.simulation.getDeltaT()
         self.tls = self.conn.trafficlight.getIDList()
@@ -208,6 +217,7 @@ class Camera:
             self.conn.close()
         except Exception:             # sumo-gui already gone (window closed)
             pass
+        self._stderr.close()
 
     @property
     def time_s(self) -> float:

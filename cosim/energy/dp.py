@@ -122,6 +122,9 @@ def _backward(pt: Powertrain, drives: Drives, lo: np.ndarray, ds: float, n: int,
         add = np.where(relaxed, WINDOW_PENALTY_G_PER_SOC * over, BIG_G) + fuel[start:end, None, cols]
         w0 = 1.0 - w
         groups = [(True, np.flatnonzero(on_all[cols])), (False, np.flatnonzero(~on_all[cols]))]
+        parts = {is_on: (np.ascontiguousarray(j[..., idx]), np.ascontiguousarray(w[..., idx]),
+                         np.ascontiguousarray(w0[..., idx]), np.ascontiguousarray(add[..., idx]))
+                 for is_on, idx in groups if idx.size}
         if track:
             best_d = np.empty((end - start, n_m, n))
             best_m = np.empty((end - start, n_m, n), dtype=np.int64)
@@ -134,14 +137,21 @@ def _backward(pt: Powertrain, drives: Drives, lo: np.ndarray, ds: float, n: int,
                         vals[is_on][t] = np.full((n_t, n), BIG_G)
                         args[is_on][t] = None
                         continue
-                    ji, wi, w0i = j[i][:, idx], w[i][:, idx], w0[i][:, idx]
-                    vt = v[:, t]                                               # (T, n)
-                    q = np.take(vt, ji, axis=1)                                # (T, n, n_g)
-                    q *= w0i
-                    q2 = np.take(vt, ji + 1, axis=1)
-                    q2 *= wi
+                    pj, pw, pw0, padd = parts[is_on]
+                    ji = pj[i]
+                    if n_t == 1:
+                        vt = v[0, t]                                           # (n,)
+                        q = vt[ji][None]                                       # (1, n, n_g)
+                        q *= pw0[i]
+                        q2 = vt[ji + 1][None]
+                    else:
+                        vt = v[:, t]                                           # (T, n)
+                        q = np.take(vt, ji, axis=1)                            # (T, n, n_g)
+                        q *= pw0[i]
+                        q2 = np.take(vt, ji + 1, axis=1)
+                    q2 *= pw[i]
                     q += q2
-                    q += add[i][:, idx]
+                    q += padd[i]
                     vals[is_on][t] = q.min(-1)
                     args[is_on][t] = q[mid].argmin(-1) if track else None
             res = modes.combine(vals[True], vals[False], BIG_G)

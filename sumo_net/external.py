@@ -47,7 +47,7 @@ from sumo_net.build import SumoFiles, sumo_binary
 from sumo_net.routes_xml import (ExternalVehicle, NetSummary, RouteFileContent, parse_time_s, read_net,
                                  read_route_files)
 
-RESOLVED_CFG = "user.resolved.sumocfg"      # SUMO's own resolution of the user's file (read only)
+RESOLVED_CFG = "user.resolved.sumocfg"      # SUMO's own resolution of the user's file (read, then removed)
 CONFIG = "run.sumocfg"                      # cosim's copy, the one the plant runs
 BUILT_NET = "net.net.xml"
 INPUT_LISTS = ("route-files", "additional-files")
@@ -104,7 +104,8 @@ def _sumo_error(stderr: str) -> str:
 
 
 def resolve_sumocfg(cfg: Path, dest: Path) -> dict[str, dict[str, str]]:
-    """Let SUMO read ``cfg`` and save it with absolute paths to ``dest``; return {section: {option: value}}."""
+    """Let SUMO read ``cfg`` and save it with absolute paths to ``dest`` (removed once read); return
+    {section: {option: value}}."""
     key = f"network.sumocfg = '{cfg}'"
     if not cfg.is_file():
         raise ScenarioError(f"{key}: no such file")
@@ -115,6 +116,7 @@ def resolve_sumocfg(cfg: Path, dest: Path) -> dict[str, dict[str, str]]:
     sections: dict[str, dict[str, str]] = {}
     for sec in ET.parse(dest).getroot():
         sections[sec.tag] = {opt.tag: opt.attrib.get("value", "") for opt in sec}
+    dest.unlink()   # it still names the user's outputs: running it would write into their folders
     return sections
 
 

@@ -247,3 +247,26 @@ def test_cli_runs_the_arterial_from_another_folder_and_names_a_bad_sumocfg(tmp_p
     proc = _cosim("run", str(toml), "-c", "sumo", "--out", str(tmp_path / "bad"), cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"cosim: error: network.sumocfg = '{tmp_path / 'city' / 'missing.sumocfg'}': no such file"
+
+
+def test_users_outputs_are_dropped_and_detector_outputs_land_in_the_run_folder(tmp_path, arterial_net):
+    user = tmp_path / "user"
+    user.mkdir()
+    (user / "det.add.xml").write_text('<additional><inductionLoop id="d0" lane="W_J1_0" pos="100" period="10" '
+                                      'file="e1.xml"/></additional>')
+    cfg = _write_cfg(user, str(arterial_net / "a.net.xml"), str(arterial_net / "a.rou.xml"),
+                     '<output><tripinfo-output value="mine.xml"/><summary-output value="sum.xml"/></output>'
+                     '<report><log value="log.txt"/><verbose value="true"/></report>'
+                     '<random_number><random value="true"/></random_number>')
+    cfg.write_text(cfg.read_text().replace("</input>", '<additional-files value="det.add.xml"/></input>'))
+    before = _tree_digest(user)
+    files, demand = build_external(_scenario(cfg, **{"sim.end_s": 30.0}), tmp_path / "run" / "sumo")
+    opts = {o.tag: o.get("value") for sec in ET.parse(files.config).getroot() for o in sec}
+    assert opts["tripinfo-output"] == "../tripinfo.xml"
+    assert not {"summary-output", "log", "verbose", "random"} & set(opts)
+    assert opts["additional-files"] == str(tmp_path / "run" / "sumo" / "additional" / "0_det.add.xml")
+    assert sorted(p.name for p in files.folder.iterdir()) == ["additional", "run.sumocfg"]
+    _run(files, demand, tmp_path / "run", (), frozenset())
+    assert (tmp_path / "run" / "sumo" / "additional" / "e1.xml").is_file()   # the detector wrote here
+    assert (tmp_path / "run" / "tripinfo.xml").is_file()
+    assert _tree_digest(user) == before                                     # and nothing into the user's folder

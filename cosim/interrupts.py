@@ -86,6 +86,18 @@ def task(fn, *args, **kwargs):
     _raising = True
     try:
         return fn(*args, **kwargs)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as exc:
+        # The error goes back to the parent process pickled; libsumo's exceptions carry SWIG objects that
+        # cannot be pickled, so any error that does not pickle travels as a RuntimeError with its text.
+        import pickle
+
+        try:
+            pickle.dumps(exc)
+        except Exception:
+            raise RuntimeError(f"{type(exc).__name__}: {exc}") from None
+        raise
     finally:
         _raising = False
 

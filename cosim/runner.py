@@ -163,7 +163,7 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
             tmp.mkdir()
         except OSError as exc:
             raise unwritable(out_dir, exc) from None
-        files, init = build_any(sc, tmp / "sumo")  # corridor: InitialState; [network] sumocfg: RouteDemand
+        files, init = build_any(sc, (tmp / "sumo").absolute())  # corridor: InitialState; [network] sumocfg: RouteDemand
         ids = [v[0] for v in init.vehicles]              # every vehicle of the route files, depart order
         order = {vid: i for i, vid in enumerate(ids)}
         connected = set(init.connected)                   # cosim.equipment: one rule for every network

@@ -30,7 +30,8 @@ from cosim.outdir import allow_names, check_output_folder, is_run_folder, make_d
 
 EXIT_INCOMPLETE = 1
 # What `cosim scenario` writes into its output folder: only such a folder (or an empty one) is used.
-SCENARIO_ENTRIES = allow_names(("runs.csv", "summary.csv", "timing.json", "report.md", "tables", "figures"),
+SCENARIO_ENTRIES = allow_names(("runs.csv", "summary.csv", "timing.json", "report.md", "tables", "figures",
+                                "classes.csv", "runs_classes.csv"),
                                is_run_folder)
 
 
@@ -325,6 +326,7 @@ def _cmd_scenario(args) -> int:
 
     from cosim.config import load_scenario
     from cosim.console import escape, parse_sets
+    from cosim.traffic_report import finish_traffic, is_traffic
 
     t_enter = time.perf_counter()
     startup_s = process_age_s()
@@ -350,6 +352,8 @@ def _cmd_scenario(args) -> int:
         loud("energy stage: no cosim.energy module defines run_energy(run_dir); Figs. 9-12 and Tables III/IV "
              "are skipped")
     energy_labels = {c for c in ("mpc", "ccc") if c in sc.run.controllers and c not in missing} if have_energy else set()
+    if is_traffic(sc):     # the energy stage is the paper's evaluation of one platoon
+        energy_labels = set()
     jobs = make_jobs(sc, out, seeds, set(sc.run.controllers) - set(missing))
     con.print(f"[bold]{sc.name}[/]: {len(jobs)} runs ({', '.join(sorted({j.label for j in jobs}))}) x seeds "
               f"{seeds}, energy stage on {', '.join(sorted(energy_labels)) or 'nothing'}, {args.workers} workers "
@@ -364,7 +368,10 @@ def _cmd_scenario(args) -> int:
         if r.get("beats_bound"):
             loud(f"{r['label']} seed {r['seed']}: {len(r['beats_bound'])} vehicles beat their own lower bound "
                  f"({'; '.join(r['beats_bound'][:3])}): a bug in cosim.bound or the simulation", "wrong number")
-        if r.get("unfinished"):
+        if r.get("unfinished") and is_traffic(sc):     # on a road network, trips in progress at the end
+            con.print(f"[dim]{r['label']} seed {r['seed']}: {r['unfinished']} trips still under way when the run "
+                      f"ended (means are over the finished ones)[/]", highlight=False)
+        elif r.get("unfinished"):
             loud(f"{r['label']} seed {r['seed']}: {r['unfinished']} vehicles did not finish within sim.duration_s; "
                  f"their means are over the others", "unfinished")
     timing = {"startup_s": startup_s, "pool_wall_s": pool["pool_wall_s"],
@@ -376,7 +383,10 @@ def _cmd_scenario(args) -> int:
               "runs_total": len(jobs), "workers": args.workers, "seeds": seeds,
               "before_pool_s": None}
     timing["before_pool_s"] = pool["started_s"] - t_enter
-    rep = finish(sc, out, seeds, pool["results"], notes, timing)
+    if is_traffic(sc):        # a user's network or demand without a platoon: per vehicle class
+        rep = finish_traffic(sc, out, seeds, pool["results"], notes, timing)
+    else:
+        rep = finish(sc, out, seeds, pool["results"], notes, timing)
     _print_summary(con, rep)
     timing_total = (startup_s or 0.0) + time.perf_counter() - t_enter
     con.print(f"[dim]total {timing_total:.1f} s: start-up {startup_s or 0:.1f} s, runs+energy pool "
@@ -412,10 +422,11 @@ def _print_summary(con, rep: dict) -> None:
 
     tab = Table(title=f"{rep['scenario']}: means per vehicle over seeds {rep['seeds']}", box=None, header_style="bold",
                 padding=(0, 1), pad_edge=False, show_edge=False,
-                caption="travel, front bound (the front vehicle's travel-time lower bound), own bound (mean of every "
-                        "vehicle's own bound) in s; ratio = travel/front bound; fuel in g: HBEFA = "
-                        "SUMO's HBEFA4, HEV = energy stage (RL, SOC-corrected); red/coll/ovr = red-light "
-                        "violations, collisions, SUMO overrides (sums)", caption_justify="left")
+                caption=rep.get("caption") or (
+                    "travel, front bound (the front vehicle's travel-time lower bound), own bound (mean of every "
+                    "vehicle's own bound) in s; ratio = travel/front bound; fuel in g: HBEFA = "
+                    "SUMO's HBEFA4, HEV = energy stage (RL, SOC-corrected); red/coll/ovr = red-light "
+                    "violations, collisions, SUMO overrides (sums)"), caption_justify="left")
     for head in rep["summary_columns"]:
         tab.add_column(head, justify="left" if head == "controller" else "right", no_wrap=True)
     for row in rep["summary_rows"]:

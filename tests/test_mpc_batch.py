@@ -14,7 +14,8 @@ import pytest
 from cosim.config import load_scenario
 from cosim.observation import LeaderView
 from cosim.planner.mpc import MPCController
-from cosim.planner.mpc_batch import BatchIPM, CBatch
+from cosim.planner.mpc_batch import BatchIPM
+from cosim.planner.mpc_batch_c import CBatch
 from cosim.planner.mpc_fleet import BatchFleet
 from cosim.planner.registry import PerVehicleFleet, make_fleet
 from cosim.runner import run_once

@@ -14,7 +14,10 @@ the Newton matrix J^T Sigma J + H is an N x N matrix assembled from O(N) vectors
 auxiliaries are eliminated per stage (they enter one stage each, with a diagonal Hessian). The
 problem is a convex QCQP, so Mehrotra's predictor-corrector converges in 8-15 iterations; every
 numpy operation acts on all K vehicles at once (arrays (K, N) and (K, N, N)), which is where the
-batch wins over K separate fatrop calls (each ~0.09 ms per iteration plus ~0.2 ms per call).
+batch wins over K separate fatrop calls (each ~0.09 ms per iteration plus ~0.2 ms per call). The
+production path runs the same method in C (:mod:`cosim.planner.mpc_batch_c`, one call per step,
+~15 us per iteration and vehicle); this numpy version is its executable specification (the tests
+check that both take the same iterates) and the fallback without a C compiler.
 
 Per vehicle the solver reports success, iterations and a status; a vehicle that has converged is
 frozen while the others iterate. Tolerances are tighter than fatrop's default 1e-4, so the result
@@ -23,17 +26,8 @@ is the exact optimum to ~1e-6 m/s (fatrop's sits up to ~1e-2 m/s from it).
 
 from __future__ import annotations
 
-import ctypes
-import hashlib
-import os
-import subprocess
-import tempfile
-import time
-from pathlib import Path
-
 import numpy as np
 
-from cosim.planner import mpc_cache
 from cosim.planner.mpc_problem import NU, Layout
 
 # constraint rows (index into the (K, R, N) arrays)
@@ -313,76 +307,3 @@ def _max_step(x: np.ndarray, dx: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore"):
         r = np.where(dx < 0.0, -x / dx, np.inf)
     return r.min(axis=(1, 2))
-
-
-# ---- the same method in C (mpc_batch.c), compiled once per machine ------------------------------
-_C_SOURCE = Path(__file__).with_name("mpc_batch.c")
-_LIBS: dict[tuple, object] = {}
-CFLAGS = ("-O3", "-fPIC", "-shared")
-
-
-def c_source(layout: Layout) -> str:
-    """mpc_batch.c with the layout's horizon and parameter offsets prepended as #defines."""
-    lines = [f"#define N {layout.n}", f"#define NP {layout.n_p}", f"#define NW {layout.n_w}"]
-    for name, idx in layout.index.items():
-        start = idx.start if isinstance(idx, slice) else idx
-        lines.append(f"#define I_{name.upper()} {start}")
-    return "\n".join(lines) + "\n" + _C_SOURCE.read_text()
-
-
-def library_key(layout: Layout) -> str:
-    return hashlib.sha256((c_source(layout) + " ".join(CFLAGS)).encode()).hexdigest()[:16]
-
-
-def compile_library(layout: Layout, cache_dir: str = "") -> tuple[Path, float]:
-    """Compile (or find in the cache) the C solver for this layout: (library, seconds spent)."""
-    folder = mpc_cache.cache_root(cache_dir)
-    folder.mkdir(parents=True, exist_ok=True)
-    lib = folder / f"mpc_batch_n{layout.n}_{library_key(layout)}.so"
-    if lib.is_file():
-        return lib, 0.0
-    t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
-        src = Path(tmp) / "mpc_batch.c"
-        src.write_text(c_source(layout))
-        out = Path(tmp) / "lib.so"
-        cmd = [mpc_cache._compiler(), *CFLAGS, str(src), "-o", str(out), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise RuntimeError(f"compiling the batch MPC failed: {' '.join(cmd)}\n{proc.stderr.strip()}")
-        os.replace(out, lib)
-    return lib, time.perf_counter() - t0
-
-
-class CBatch:
-    """:class:`BatchIPM`'s method in C: one ctypes call for all K vehicles of a step."""
-
-    def __init__(self, layout: Layout, vmin_mps: float, vmax_mps: float, decel_mps2: float, accel_mps2: float,
-                 tol: float = 1e-7, max_iter: int = 60, cache_dir: str = ""):
-        self.lay = layout
-        self.args = (vmin_mps, vmax_mps, decel_mps2, accel_mps2, tol, max_iter)
-        key = (library_key(layout), cache_dir)
-        if key not in _LIBS:
-            lib, secs = compile_library(layout, cache_dir)
-            dll = ctypes.CDLL(str(lib))
-            ptr = ctypes.POINTER(ctypes.c_double)
-            iptr = ctypes.POINTER(ctypes.c_int)
-            dll.mpc_batch_solve.argtypes = [ctypes.c_int, ptr, ptr, ptr, iptr, iptr] + [ctypes.c_double] * 5 + \
-                [ctypes.c_int]
-            dll.mpc_batch_solve.restype = None
-            _LIBS[key] = (dll, {"library": str(lib), "compile_s": secs})
-        self.dll, self.info = _LIBS[key]
-
-    def solve(self, P: np.ndarray, W0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-        P = np.ascontiguousarray(np.atleast_2d(P), dtype=float)
-        W0 = np.ascontiguousarray(np.atleast_2d(W0), dtype=float)
-        K = P.shape[0]
-        W = np.empty((K, self.lay.n_w))
-        ok = np.zeros(K, dtype=np.intc)
-        it = np.zeros(K, dtype=np.intc)
-        dp = ctypes.POINTER(ctypes.c_double)
-        ip = ctypes.POINTER(ctypes.c_int)
-        self.dll.mpc_batch_solve(K, P.ctypes.data_as(dp), W0.ctypes.data_as(dp), W.ctypes.data_as(dp),
-                                 ok.ctypes.data_as(ip), it.ctypes.data_as(ip), *self.args)
-        okb = ok.astype(bool)
-        return W, okb, it.astype(int), ["Solve_Succeeded" if o else "Maximum_Iterations_Exceeded" for o in okb]

@@ -32,7 +32,8 @@ import numpy as np
 from cosim.config import Scenario
 from cosim.observation import Command
 from cosim.planner.mpc import MPCController
-from cosim.planner.mpc_batch import BatchIPM, CBatch
+from cosim.planner.mpc_batch import BatchIPM
+from cosim.planner.mpc_batch_c import CBatch
 
 
 class BatchFleet:

@@ -43,7 +43,6 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from cosim.bound import free_flow
 
 _EPS = 1e-6
 LONE_CYCLE_S = 1.0e4   # cycle given to a light whose SPaT shows a single green window [s]

@@ -10,6 +10,12 @@ Each step, :meth:`MPCController.make_step`:
 4. returns the speed planned for the end of the step (SUMO's Euler update makes it the speed of the
    whole step) and the planned trajectory for the follower.
 
+:meth:`~MPCController.make_step` is :meth:`~MPCController.prepare` (steps 1-3 up to the solver call),
+one call of this vehicle's fatrop/IPOPT solver, and :meth:`~MPCController.finish` (checks, plan,
+fallback): the reference path, ``mpc.backend = "fatrop"``. The default fleet
+(:class:`cosim.planner.mpc_fleet.BatchFleet`) runs ``prepare`` for every vehicle of a step, solves all
+of them in one batched call, and ``finish``-es each with the same code.
+
 Weights (eq. 7 leaves them open; w = v_u - v_l is the width of the current eq. 4 window [m/s]):
 
 - phi1(w) = fuel_weight * w / (w + w0): a wide window leaves room to save fuel;

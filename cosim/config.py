@@ -24,6 +24,7 @@ from cosim.network_settings import NetworkConfig, resolve_paths
 from cosim.planner.settings import MPCConfig
 from cosim.schema import pair_spec, spec
 from cosim.traffic_settings import DemandConfig, TrafficConfig, insertion_capacity_vph
+from cosim.v2x_settings import SpatConfig, V2XConfig
 
 
 class ScenarioError(ValueError):
@@ -55,6 +56,11 @@ class SignalsConfig:
     yellow_s: float = spec(0.0, 0.0, 10.0, "yellow at the end of green, taken from the green (0 = none, as the paper) [s]")
     offset_s: float = spec(0.0, -3600.0, 3600.0, "phase-0 (red) start of the first light [s]")
     offset_step_s: float = spec(0.0, -3600.0, 3600.0, "added to the offset per following light [s]")
+    type: str = spec("static", doc="static: fixed-time program; actuated: SUMO's own actuated logic (the corridor "
+                     "green runs min_green_s..max_green_s, extended by its detectors; issue 12)",
+                     choices=("static", "actuated"))
+    min_green_s: float = spec(5.0, 1.0, 600.0, "actuated: shortest corridor green (minDur), yellow excluded [s]")
+    max_green_s: float = spec(40.0, 1.0, 600.0, "actuated: longest corridor green (maxDur), yellow excluded [s]")
 
 
 @dataclass(frozen=True)
@@ -124,6 +130,8 @@ class Scenario:
     energy: EnergyConfig = field(default_factory=EnergyConfig)
     demand: DemandConfig = field(default_factory=DemandConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    spat: SpatConfig = field(default_factory=SpatConfig)
+    v2x: V2XConfig = field(default_factory=V2XConfig)
     run: RunConfig = field(default_factory=RunConfig)
 
     # ---- derived quantities ---------------------------------------------------------------
@@ -276,6 +284,9 @@ def _cross_checks(sc: Scenario, source: str) -> None:
 
     check_name(sc.name, source)      # it becomes a folder name: one plain path component
     p, c, v = sc.platoon, sc.corridor, sc.vehicle
+    if sc.signals.min_green_s > sc.signals.max_green_s:
+        raise ScenarioError(f"{source}: signals.min_green_s = {sc.signals.min_green_s}: allowed <= signals.max_green_s "
+                            f"({sc.signals.max_green_s}); minDur > maxDur")
     if sc.signals.yellow_s >= sc.signals.green_s:
         raise ScenarioError(f"{source}: signals.yellow_s = {sc.signals.yellow_s}: allowed < signals.green_s "
                             f"({sc.signals.green_s}); the yellow is taken from the green")

@@ -26,6 +26,7 @@ from cosim.observation import Command, ControllerSpec, GreenWindow, Observation,
 from cosim.plant import OVERRIDE_TOL_MPS, SumoPlant
 from cosim.v2x import (WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w,
                        route_lights)
+from cosim.v2x_info import InfoLayer
 
 LOG_COLUMNS = ("time_s", "vehicle_id", "index", "x_m", "speed_mps", "accel_mps2", "command_mps", "gap_m",
                "leader_id", "tls_id", "signal_state", "signal_distance_m", "fuel_sumo_mg",
@@ -49,6 +50,9 @@ class LoopResult:
     signals: list[tuple[float, str, str]] = field(default_factory=list)   # SIGNAL_COLUMNS order
     steps: int = 0
     controller_s: float = 0.0       # wall time inside the fleet's make_steps [s]
+    spat: list[list] = field(default_factory=list)        # cosim.spat.SPAT_COLUMNS order (issue 12)
+    spat_model: dict = field(default_factory=dict)        # the statistical forecast's learned model
+    channel: dict = field(default_factory=dict)           # V2X channel counters (cosim.v2x_info)
 
 
 def _command_fields(cmd: Command) -> tuple:
@@ -133,12 +137,17 @@ class CoSimLoop:
         self._ids: list[str] = []
         self._fields: dict[str, tuple] = {}
         self.t_s = math.nan
+        self.info: InfoLayer | None = None      # SPaT forecasts + V2X channel (issue 12), built in start()
+        # cross-street vehicles of a generated corridor are SUMO's own business: not read or logged
+        self._skip = "xs" if (not sc.network.external and (sc.signals.type == "actuated"
+                                                             or sc.demand.cross_flow_vph > 0)) else None
 
     # ---- Fig. 1 -------------------------------------------------------------------------------
     def start(self) -> None:
         """First SUMO step: inserts the vehicles that depart at t = 0 (their state at label 0)."""
         self.plant.step()
         self.res.corridor = Corridor.from_programs(self.plant.signal_programs(), self.sc.segment_end_m)
+        self.info = InfoLayer(self.plant, self.sc)
 
     @property
     def finished(self) -> bool:
@@ -149,12 +158,15 @@ class CoSimLoop:
         plant, t = self.plant, self.plant.time_s
         self.t_s = t
         self.spat.new_step(t)
+        self.info.new_step(t)
         for tls_id, state in self.plant.signal_strings().items():
             if self._signal_now.get(tls_id) != state:
                 self._signal_now[tls_id] = state
                 self.res.signals.append((t, tls_id, state))
         order = self.order
         ids = sorted(plant.vehicle_ids(), key=lambda v: (order.get(v, len(order)), v))
+        if self._skip:
+            ids = [v for v in ids if not v.startswith(self._skip)]
         self._ids = ids
         xs, vs, fuels = plant.read(ids)
         seen = self._seen = {}
@@ -194,6 +206,7 @@ class CoSimLoop:
                 plant.set_speed(vid, cmd.speed_mps)
             if cmd.plan_position_m:
                 self._new_plans[vid] = (self.t_s, cmd.plan_position_m, cmd.plan_speed_mps)
+                self.info.put_plan(vid, self.t_s, self._new_plans[vid])
             self._fields[vid] = _command_fields(cmd)
 
     def advance(self) -> None:
@@ -213,13 +226,16 @@ class CoSimLoop:
 
     def result(self) -> LoopResult:
         self.res.collisions = list(self.plant.collisions)
+        if self.info is not None:
+            self.res.spat, self.res.channel = self.info.provider.rows, self.info.stats()
+            self.res.spat_model = self.info.provider.model() if self.sc.spat.forecast == "statistical" else {}
         return self.res
 
     # ---- parts --------------------------------------------------------------------------------
     def _observation(self, vid: str, t: float, chain: dict[str, int]) -> Observation:
         s, sc = self._seen[vid], self.sc
         frame = self._frames[vid]
-        lights = route_lights(frame, s.position_m, s.next_tls, self.spat.windows)
+        lights = self.info.lights(vid, frame, s.position_m, s.next_tls, self.spat.windows)
         signal = None
         if lights:
             tls_id, _link, dist, state = s.next_tls[0]
@@ -234,9 +250,12 @@ class CoSimLoop:
                 conn = lid in self.connected
                 decel, emergency = self.plant.vtype_brakes(ls_.vtype)
                 commanded = conn and self.spec.commands_speed
-                leader = leader_view_route(lid, gap, ls_.speed_mps, ls_.accel_mps2, conn, self._plans.get(lid),
+                plan, age = self.info.leader_plan(lid, vid, gap, self._plans.get(lid)) if conn else (None, 0.0)
+                heard = conn and (plan is not None or self.info.channel is None)   # V2V plan not lost/stale
+                leader = leader_view_route(lid, gap, ls_.speed_mps, ls_.accel_mps2, heard, plan,
                                            ls_.position_m, s.position_m, s.length_m,
                                            decel if commanded else emergency)
+                leader = self.info.with_age(leader, age)
         index = self._chain_index(vid, chain)
         veh = sc.vehicle
         end = frame.last_light_m if math.isfinite(frame.last_light_m) else s.position_m + 1e9
@@ -299,6 +318,8 @@ class CoSimLoop:
     def _forget(self, vid: str) -> None:
         for d in (self._frames, self._prev_speed, self._prev_tls, self._last_cmd, self._plans):
             d.pop(vid, None)
+        if self.info is not None:
+            self.info.forget(vid)
         self._taken.discard(vid)
         if hasattr(self.fleet, "remove"):
             self.fleet.remove(vid)

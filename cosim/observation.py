@@ -43,6 +43,16 @@ class LightSpat:
     tls_id: str
     stop_line_m: float
     green_windows: tuple[GreenWindow, ...]
+    # J2735-like fields of the vehicle's own signal group (issue 12, cosim.spat): its current state and
+    # when it ends (earliest, latest, likely; absolute [s]), the likely end's confidence [0-1], the age
+    # of the SPaT message these come from [s]; known = False: no valid SPaT (approach able to stop).
+    state: str = ""
+    min_end_s: float = float("nan")
+    max_end_s: float = float("nan")
+    likely_end_s: float = float("nan")
+    confidence: float = float("nan")
+    age_s: float = 0.0
+    known: bool = True
 
 
 @dataclass(frozen=True)
@@ -59,6 +69,7 @@ class LeaderView:
     plan_t0_s: float = 0.0
     plan_position_m: tuple[float, ...] = ()
     plan_speed_mps: tuple[float, ...] = ()
+    message_age_s: float = 0.0         # age of the last V2V message received from it [s] (issue 12)
     # The hardest braking the follower must assume of this leader [m/s^2], positive: SUMO may brake a
     # human driver up to its vType's emergencyDecel; a commanded (connected) vehicle never brakes
     # harder than its decel. NaN = unknown (planners then assume their own braking capability).

@@ -74,6 +74,18 @@ class SignalProgram:
         return out
 
 
+def _along_x_link(tls_id: str) -> int:
+    """The first link of a light whose incoming lane ends heading +x (the generated corridor's link at a
+    junction with a cross street); 0 when there is none (a plain corridor light has one link)."""
+    for i, links in enumerate(ls.trafficlight.getControlledLinks(tls_id)):
+        if links:
+            shape = ls.lane.getShape(links[0][0])
+            dx, dy = shape[-1][0] - shape[-2][0], shape[-1][1] - shape[-2][1]
+            if dx > abs(dy):
+                return i
+    return 0
+
+
 def _simple_state(s: str) -> str:
     ch = s[0]
     return "g" if ch in "Gg" else ("y" if ch in "yY" else "r")
@@ -145,13 +157,14 @@ class SumoPlant:
         for tid in self.tls_ids:
             logic = ls.trafficlight.getAllProgramLogics(tid)[0]
             durs = tuple(float(p.duration) for p in logic.phases)
-            states = tuple(_simple_state(p.state) for p in logic.phases)
+            link = _along_x_link(tid)
+            states = tuple(_simple_state(p.state[link]) for p in logic.phases)
             phase = ls.trafficlight.getPhase(tid)
             # The phase readable now ends at getNextSwitch, which is already in our label clock: the
             # switch at SUMO time T is applied before the vehicles move in the step labelled T.
             end = ls.trafficlight.getNextSwitch(tid)
             start0 = end - sum(durs[: phase + 1])
-            lane = ls.trafficlight.getControlledLanes(tid)[0]
+            lane = ls.trafficlight.getControlledLinks(tid)[link][0][0]
             shape = ls.lane.getShape(lane)
             progs[tid] = SignalProgram(tid, float(shape[-1][0]), durs, states, float(start0))
         return progs
@@ -255,3 +268,57 @@ class SumoPlant:
     def release(self, vid: str) -> None:
         """Hand the vehicle back to SUMO's car-following."""
         ls.vehicle.setSpeed(vid, -1.0)
+
+    # ---- what a roadside unit knows (SPaT provider, cosim.spat) ---------------------------------
+    def tls_logic(self, tls_id: str) -> tuple[tuple[str, float, float, float], ...]:
+        """The running program's phases: (state string, duration, minDur, maxDur) [s] each."""
+        return tuple((p.state, float(p.duration), float(p.minDur), float(p.maxDur))
+                     for p in self._logic(tls_id).phases)
+
+    def tls_is_actuated(self, tls_id: str) -> bool:
+        return self._logic(tls_id).type != 0     # libsumo: 0 = static, 3 = actuated, 4 = delay_based, ...
+
+    def tls_now(self, tls_id: str) -> tuple[int, float, float]:
+        """(running phase, getNextSwitch [s, label clock], time spent in the phase [s])."""
+        tl = ls.trafficlight
+        return tl.getPhase(tls_id), tl.getNextSwitch(tls_id), tl.getSpentDuration(tls_id)
+
+    def tls_max_gap_s(self, tls_id: str) -> float:
+        """The actuated logic's ``max-gap`` (SUMO default 3 s) [s]."""
+        raw = ls.trafficlight.getParameter(tls_id, "max-gap")
+        return float(raw) if raw else 3.0
+
+    def tls_lane_links(self, tls_id: str) -> tuple[tuple[int, str], ...]:
+        """(link index, incoming lane) of every link of a light."""
+        return tuple((i, links[0][0]) for i, links in enumerate(ls.trafficlight.getControlledLinks(tls_id))
+                     if links)
+
+    def loops_by_lane(self) -> dict[str, tuple[str, float]]:
+        """Every induction loop: lane -> (loop id, distance upstream of the lane's end [m])."""
+        il = ls.inductionloop
+        out = {}
+        for d in il.getIDList():
+            lane = il.getLaneID(d)
+            out.setdefault(lane, (d, ls.lane.getLength(lane) - il.getPosition(d)))
+        return out
+
+    def loop_reading(self, loop_id: str) -> tuple[float, int]:
+        """(time since the last detection [s], vehicles that passed in the last step)."""
+        il = ls.inductionloop
+        return il.getTimeSinceDetection(loop_id), il.getLastStepVehicleNumber(loop_id)
+
+    def approach_radar(self, lane_id: str, range_m: float) -> tuple[tuple[float, float], ...]:
+        """Vehicles on an incoming lane within ``range_m`` of its end: (distance to the end [m], speed
+        [m/s]), nearest first (a roadside radar; a lane-area detector on the lane's last metres)."""
+        length = ls.lane.getLength(lane_id)
+        v = ls.vehicle
+        out = []
+        for vid in ls.lane.getLastStepVehicleIDs(lane_id):
+            d = length - v.getLanePosition(vid)
+            if d <= range_m:
+                out.append((d, v.getSpeed(vid)))
+        out.sort()
+        return tuple(out)
+
+    def lane_speed_mps(self, lane_id: str) -> float:
+        return ls.lane.getMaxSpeed(lane_id)

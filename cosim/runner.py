@@ -25,6 +25,7 @@ from cosim.config import Scenario, ScenarioError
 from cosim.classes import add_classes, class_summary
 from cosim.equipment import glosa_device_options
 from cosim.network_metrics import network_summary, network_vehicle_metrics, read_tripinfo, red_crossings
+from cosim.spat import write_spat
 from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, SIGNAL_COLUMNS, add_power_demand, run_loop
 from cosim.metrics import json_safe, solver_timing, summary, vehicle_metrics
 from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifest, tmp_name, unwritable
@@ -178,6 +179,7 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
         df.to_parquet(tmp / "steps.parquet", index=False)
         crossings = pd.DataFrame(res.crossings, columns=list(CROSSING_COLUMNS))
         crossings.to_csv(tmp / "crossings.csv", index=False)
+        write_spat(res, sc, tmp)      # issue 12: forecasts beside the real switches, learned model
         pd.DataFrame(res.signals, columns=list(SIGNAL_COLUMNS)).to_csv(tmp / "signals.csv", index=False)
         if sc.network.external:       # the whole trip is the measured segment (cosim.network_metrics)
             veh = network_vehicle_metrics(df, read_tripinfo(tmp / "tripinfo.xml"), crossings, res.collisions,

@@ -47,6 +47,8 @@ class DemandConfig:
     duration_s: float = spec(3600.0, 0.0, 86400.0, "vehicles enter during [0, duration_s) [s]; at least one cycle")
     arrivals: str = spec("poisson", doc="poisson: exponential headways; uniform: one vehicle every 3600/flow s",
                          choices=ARRIVALS)
+    cross_flow_vph: float = spec(0.0, 0.0, 3000.0, "flow on the cross street of every light (one lane, north to "
+                                 "south, Poisson, SUMO's default human drivers) [veh/h]; 0 = none (issue 12)")
 
 
 @dataclass(frozen=True)

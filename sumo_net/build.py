@@ -24,6 +24,11 @@ from sumo_net.demand import (CONNECTED_VTYPE, HUMAN_VTYPE, RouteVehicle, arrival
                              demand_ids, vehicle_xml, vtypes_xml)
 
 VTYPE_ID = "hev"
+CROSS_VTYPE = "cross"          # SUMO's default passenger car: the cross streets' drivers
+CROSS_LENGTH_M = 200.0         # each arm of a cross street [m]
+CROSS_SPEED_MPS = 13.89        # 50 km/h
+CROSS_PREFIX = "xs"            # cross-street vehicles are xs{k}.{n}: not corridor traffic
+CORRIDOR_LINK = 3              # the corridor's straight link at a junction with a cross street
 
 
 class NetBuildError(RuntimeError):
@@ -88,6 +93,42 @@ def phases(sc: Scenario) -> list[tuple[float, str]]:
     return out
 
 
+def has_cross_streets(sc: Scenario) -> bool:
+    """Cross streets at every light: an actuated light needs conflicting demand (issue 12)."""
+    return sc.signals.type == "actuated" or sc.demand.cross_flow_vph > 0
+
+
+def cross_phases(sc: Scenario) -> list[tuple[float, str, float, float]]:
+    """(duration_s, state, minDur, maxDur) of a light with a cross street; state = corridor link then
+    cross link (netconvert's link order at these junctions). The cross street is green while the
+    corridor is red (its yellow taken from the corridor's red); the corridor's green is fixed
+    (static) or runs min_green_s..max_green_s (actuated), then its yellow. NaN min/max = fixed.
+
+    netconvert numbers the links of these junctions cross straight, cross left, corridor right,
+    corridor straight (:data:`CORRIDOR_LINK` = 3); a turn shares its approach's state."""
+    s, nan = sc.signals, float("nan")
+    y = s.yellow_s
+
+    def st(corridor: str, cross: str) -> str:
+        return 2 * cross + 2 * corridor
+
+    out = [(s.red_s - y, st("r", "G"), nan, nan)] + ([(y, st("r", "y"), nan, nan)] if y > 0 else [])
+    if s.type == "actuated":
+        out.append((s.green_s - y, st("G", "r"), s.min_green_s, s.max_green_s))
+    else:
+        out.append((s.green_s - y, st("G", "r"), nan, nan))
+    if y > 0:
+        out.append((y, st("y", "r"), nan, nan))
+    return out
+
+
+def _tl_phase_xml(dur: float, state: str, lo: float, hi: float) -> str:
+    if lo == lo:      # actuated phase
+        dur = min(max(dur, lo), hi)
+        return f'    <phase duration="{dur:.3f}" state="{state}" minDur="{lo:.3f}" maxDur="{hi:.3f}"/>'
+    return f'    <phase duration="{dur:.3f}" state="{state}"/>'
+
+
 def _write(path: Path, text: str) -> None:
     path.write_text(text, encoding="utf-8")
 
@@ -104,19 +145,33 @@ def write_plain_xml(sc: Scenario, folder: Path) -> tuple[Path, Path, Path]:
             nodes.append(f'  <node id="end" x="{x:.2f}" y="0.00" type="priority"/>')
         else:
             nodes.append(f'  <node id="J{i}" x="{x:.2f}" y="0.00" type="traffic_light" tl="J{i}"/>')
+    cross = has_cross_streets(sc)
+    for k, x in enumerate(sc.light_positions_m(), start=1):
+        if cross:
+            nodes.append(f'  <node id="N{k}" x="{x:.2f}" y="{CROSS_LENGTH_M:.2f}" type="priority"/>')
+            nodes.append(f'  <node id="S{k}" x="{x:.2f}" y="{-CROSS_LENGTH_M:.2f}" type="priority"/>')
     nodes.append('</nodes>\n')
     names = ["start"] + [f"J{k}" for k in range(1, c.signal_count + 1)] + ["end"]
     edges = ['<edges>']
     for i in range(len(names) - 1):
         edges.append(f'  <edge id="E{i}" from="{names[i]}" to="{names[i + 1]}" numLanes="1" '
                      f'speed="{c.speed_limit_mps:.3f}" priority="1"/>')
+    for k in range(1, c.signal_count + 1):
+        if cross:
+            for eid, a, b in ((f"C{k}n", f"N{k}", f"J{k}"), (f"C{k}s", f"J{k}", f"S{k}")):
+                edges.append(f'  <edge id="{eid}" from="{a}" to="{b}" numLanes="1" '
+                             f'speed="{CROSS_SPEED_MPS:.3f}" priority="1"/>')
     edges.append('</edges>\n')
     tll = ['<tlLogics>']
     for k, off in enumerate(sc.light_offsets_s(), start=1):
         # SUMO's offset shifts the program so that phase 0 starts at t = offset (mod cycle).
-        tll.append(f'  <tlLogic id="J{k}" type="static" programID="cosim" offset="{off:.3f}">')
-        for dur, state in phases(sc):
-            tll.append(f'    <phase duration="{dur:.3f}" state="{state}"/>')
+        kind = sc.signals.type if cross else "static"
+        tll.append(f'  <tlLogic id="J{k}" type="{kind}" programID="cosim" offset="{off:.3f}">')
+        if cross:
+            tll += [_tl_phase_xml(*ph) for ph in cross_phases(sc)]
+        else:
+            for dur, state in phases(sc):
+                tll.append(f'    <phase duration="{dur:.3f}" state="{state}"/>')
         tll.append('  </tlLogic>')
     tll.append('</tlLogics>\n')
     paths = folder / "corridor.nod.xml", folder / "corridor.edg.xml", folder / "corridor.tll.xml"
@@ -137,12 +192,14 @@ def run_netconvert(nod: Path, edg: Path, tll: Path, out: Path) -> None:
 def write_vtypes(sc: Scenario, path: Path) -> None:
     v = sc.vehicle
     demand = vtypes_xml(sc) if sc.demand.flow_vph > 0 else ""
+    cross = (f'  <vType id="{CROSS_VTYPE}" length="{v.length_m:.3f}" minGap="{v.min_gap_m:.3f}"/>\n'
+             if has_cross_streets(sc) else "")
     _write(path, f"""<additional>
   <!-- Table II chassis; kinematics shared by every controller. sigma=0: deterministic Krauss. -->
   <vType id="{VTYPE_ID}" length="{v.length_m:.3f}" minGap="{v.min_gap_m:.3f}" accel="{v.max_accel_mps2:.3f}"
          decel="{v.max_decel_mps2:.3f}" emergencyDecel="{v.emergency_decel_mps2:.3f}" sigma="0" tau="{v.tau_s:.3f}"
          maxSpeed="{sc.corridor.speed_limit_mps:.3f}" speedFactor="1" speedDev="0" mass="{v.mass_kg:.1f}"/>
-{demand}</additional>
+{demand}{cross}</additional>
 """)
 
 
@@ -164,9 +221,25 @@ def write_routes(sc: Scenario, path: Path) -> InitialState:
     demand = [RouteVehicle(v.vehicle_id, CONNECTED_VTYPE if v.vehicle_id in connected else HUMAN_VTYPE, v.depart_s)
               for v in candidates[len(platoon):]]
     lines += [vehicle_xml(v) for v in demand]
+    lines += cross_flows_xml(sc)
     lines.append('</routes>\n')
     _write(path, "\n".join(lines))
     return InitialState(init.position_m, init.speed_mps, tuple(platoon + demand), connected, capacity_warnings(sc))
+
+
+def cross_flows_xml(sc: Scenario) -> list[str]:
+    """Poisson flows (SUMO's ``period="exp(rate)"``, drawn from SUMO's seed) on every cross street during
+    the demand (``demand.duration_s`` if the corridor has demand, else the whole run)."""
+    q = sc.demand.cross_flow_vph
+    if not has_cross_streets(sc) or q <= 0:
+        return []
+    end = sc.demand.duration_s if sc.demand.flow_vph > 0 else sc.sim.duration_s
+    out = []
+    for k in range(1, sc.corridor.signal_count + 1):
+        out.append(f'  <route id="cross{k}" edges="C{k}n C{k}s"/>')
+        out.append(f'  <flow id="{CROSS_PREFIX}{k}" type="{CROSS_VTYPE}" route="cross{k}" begin="0" end="{end:g}" '
+                   f'period="exp({q / 3600.0:.6f})" departLane="best" departSpeed="max"/>')
+    return out
 
 
 def write_sumocfg(sc: Scenario, files: SumoFiles, fcd: str | None = "../fcd.xml",

@@ -1,0 +1,140 @@
+"""What each vehicle knows of the lights and of its leader's plan: SPaT forecasts through the V2X channel.
+
+The loop (:mod:`cosim.loop`) asks this layer for the lights ahead of a vehicle and for its leader's V2V
+plan. With the ideal channel (``v2x`` defaults) and the ``program`` forecast, the windows are the
+loop's own :class:`~cosim.loop.SpatBoard` windows and the plan is the leader's previous-step plan, so
+every ideal run keeps its numbers; the J2735 fields (state, min/max/likely end, confidence) are added.
+
+Otherwise each vehicle holds the newest SPaT message of each light that reached it (:mod:`cosim.channel`)
+and plans on that message's forecast at risk ``mpc.spat_risk`` (:mod:`cosim.spat`); the V2V plan is the
+one of the newest message from the leader. Rules:
+
+- a light whose newest message is older than ``v2x.spat_max_age_s`` (or that never reached it) is
+  **unknown**: it gets one green window :data:`UNKNOWN_ONSET_S` from now, so the MPC's hard stop-line
+  bound and the CCC's stop cap keep the vehicle able to stop before it (re-issued every step);
+- the **camera**: the vehicle sees its own signal head, so when its next light is not green but the
+  (stale) message says it is, the window that holds now is dropped (the light is treated as unknown
+  if no later window is left);
+- a V2V plan older than ``v2x.plan_max_age_s`` is dropped: the leader is treated as unconnected (the
+  radar still gives gap, speed and acceleration).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from cosim.channel import Channel, History
+from cosim.observation import GreenWindow, LightSpat
+from cosim.spat import SpatProvider, TlsForecast, load_model
+from cosim.v2x import WINDOW_HORIZON_S
+
+UNKNOWN_ONSET_S = 20.0     # an unknown light shows a green this far ahead, re-issued every step [s]
+UNKNOWN_GREEN_S = 30.0
+
+
+def spat_risk(sc) -> float:
+    """``mpc.spat_risk`` (alpha)."""
+    return float(getattr(sc.mpc, "spat_risk", 0.1))
+
+
+class InfoLayer:
+    """SPaT provider + channel of one run (built after the first SUMO step)."""
+
+    def __init__(self, plant, sc):
+        self.plant, self.sc = plant, sc
+        model = load_model(sc.spat.model_file) if sc.spat.model_file else None
+        cfg = sc.v2x
+        self.provider = SpatProvider(plant, sc.spat.forecast, spat_risk(sc), sc.spat.radar_range_m, sc.sim.step_s,
+                                     WINDOW_HORIZON_S, model, sc.spat.log)
+        self.channel = None if cfg.ideal else Channel(cfg, sc.seed, sc.sim.step_s)
+        self.direct = self.channel is None and sc.spat.forecast == "program"
+        keep = max(cfg.spat_max_age_s, cfg.plan_max_age_s) + 4.0 * max(cfg.latency_s, sc.sim.step_s) + 5.0
+        self.spat_hist, self.plan_hist = History(keep), History(keep)
+        self.now: dict[str, TlsForecast] = {}
+        self.t_s = math.nan
+        self.unknown = 0          # light-observations without a valid SPaT (for the run summary)
+        self.dropped_plans = 0
+
+    def new_step(self, t_s: float) -> None:
+        self.t_s = t_s
+        self.now = self.provider.snapshot(t_s)
+        if self.channel is not None:
+            for tid, f in self.now.items():
+                self.spat_hist.put(tid, t_s, f)
+
+    # ---- lights --------------------------------------------------------------------------------
+    def lights(self, vid: str, frame, position_m: float, next_tls: tuple, board_windows) -> tuple[LightSpat, ...]:
+        """SPaT of every light ahead on the route, nearest first, in the vehicle's frame (as
+        :func:`cosim.v2x.route_lights`, plus the J2735 fields and the channel)."""
+        t, out = self.t_s, []
+        for i, (tls_id, link, dist, state) in enumerate(next_tls):
+            line = frame.stop_line(tls_id, link, position_m, dist)
+            age = 0.0
+            if self.channel is None:
+                f = self.now[tls_id]
+            else:
+                sent = self.channel.receive(tls_id, vid, t, max(dist, 0.0))
+                f = self.spat_hist.at(tls_id, sent) if sent is not None else None
+                age = t - sent if sent is not None else math.inf
+                if age > self.sc.v2x.spat_max_age_s:
+                    f = None
+            if f is None:
+                out.append(self._unknown(tls_id, line, age))
+                continue
+            if self.direct:
+                wins = board_windows(tls_id, link)
+            else:
+                prog_cycle = sum(p[1] for p in f.logic) if f.logic else 0.0
+                wins = f.windows(link, t, WINDOW_HORIZON_S + 2.0 * prog_cycle)
+            st, lo, hi, likely = f.link_ends(link)
+            if self.channel is not None and i == 0 and state[:1] not in ("G", "g") and wins \
+                    and wins[0].start_s <= t:
+                wins = wins[1:]           # the camera sees red or yellow: that green is over
+                if not wins:
+                    out.append(self._unknown(tls_id, line, age))
+                    continue
+            out.append(LightSpat(tls_id, line, wins, st, lo, hi, likely, f.confidence, age, True))
+        if out:
+            frame.last_light_m = out[-1].stop_line_m
+        return tuple(out)
+
+    def _unknown(self, tls_id: str, line: float, age: float) -> LightSpat:
+        self.unknown += 1
+        a = self.t_s + UNKNOWN_ONSET_S
+        return LightSpat(tls_id, line, (GreenWindow(a, a + UNKNOWN_GREEN_S),), "", math.nan, math.nan, math.nan,
+                         0.0, age, False)
+
+    # ---- V2V -----------------------------------------------------------------------------------
+    def put_plan(self, vid: str, t_s: float, plan) -> None:
+        if self.channel is not None:
+            self.plan_hist.put(vid, t_s, plan)
+
+    def leader_plan(self, lid: str, vid: str, gap_m: float, plan_now):
+        """(plan or None, age of the newest message [s]) of a connected leader as the follower holds it."""
+        if self.channel is None:
+            return plan_now, (self.t_s - plan_now[0] if plan_now else 0.0)
+        t = self.t_s
+        sent = self.channel.receive(lid, vid, t, max(gap_m, 0.0))
+        if sent is None:
+            self.dropped_plans += 1
+            return None, math.inf
+        age = t - sent
+        plan = self.plan_hist.at(lid, sent, strict=True)
+        if plan is None or age > self.sc.v2x.plan_max_age_s:
+            self.dropped_plans += 1
+            return None, age
+        return plan, age
+
+    def with_age(self, leader, age_s: float):
+        return replace(leader, message_age_s=age_s) if leader is not None and age_s else leader
+
+    def forget(self, vid: str) -> None:
+        if self.channel is not None:
+            self.channel.forget(vid)
+            self.plan_hist.forget(vid)
+
+    def stats(self) -> dict:
+        ch = self.channel
+        return {"messages_sent": ch.sent if ch else 0, "messages_delivered": ch.delivered if ch else 0,
+                "unknown_light_observations": self.unknown, "dropped_plans": self.dropped_plans}

@@ -261,6 +261,9 @@ class SpatProvider:
         plant = self.plant
         logic = plant.tls_logic(tid)
         phase, nxt, spent = plant.tls_now(tid)
+        # getSpentDuration counts on SUMO's clock, one step ahead of the label clock of getNextSwitch
+        # and of every time here (cosim.plant): the running phase began at t + dt - spent
+        spent -= self.dt
         lr = self.learners[tid]
         self._learn(tid, lr, phase, t, spent)
         states = tuple(p[0] for p in logic)
@@ -419,10 +422,13 @@ def forecast_errors(spat_df, min_horizon_s: float = 0.0):
 
 def write_spat(res, sc, folder: Path) -> None:
     """``spat.parquet`` (every forecast of an actuated phase with the real switch; only when the run
-    has actuated lights and ``spat.log``) and ``spat_model.json`` (the statistical forecast's model)."""
+    has actuated lights and ``spat.log``), ``spat_model.json`` (the statistical forecast's model) and
+    ``channel.json`` (messages sent and delivered, unknown-light observations, dropped V2V plans)."""
     import pandas as pd
 
     if res.spat and sc.spat.log:
         pd.DataFrame(res.spat, columns=list(SPAT_COLUMNS)).to_parquet(folder / "spat.parquet", index=False)
     if res.spat_model:
         (folder / "spat_model.json").write_text(json.dumps(res.spat_model))
+    if res.channel and res.channel.get("messages_sent"):
+        (folder / "channel.json").write_text(json.dumps(res.channel, indent=1))

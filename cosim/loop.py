@@ -131,7 +131,7 @@ class CoSimLoop:
         self._last_cmd: dict[str, float] = {}
         self._plans: dict[str, tuple] = {}
         self._new_plans: dict[str, tuple] = {}
-        self._taken: set[str] = set()
+        self._mode: dict[str, int] = {}            # SUMO speed mode set on each commanded vehicle
         self._seen: dict[str, _Seen] = {}
         self._signal_now: dict[str, str] = {}
         self._ids: list[str] = []
@@ -187,7 +187,8 @@ class CoSimLoop:
         if self.spec.commands_speed:
             chain: dict[str, int] = {}
             for vid in ids:
-                if vid in self.connected:
+                # a vehicle on no lane (parked at a stop, teleporting) is SUMO's until it is back
+                if vid in self.connected and self._seen[vid].speed_limit_mps == self._seen[vid].speed_limit_mps:
                     obs[vid] = self._observation(vid, t, chain)
         return obs
 
@@ -196,9 +197,10 @@ class CoSimLoop:
         plant = self.plant
         self._fields = {}
         for vid, cmd in commands.items():
-            if vid not in self._taken:
-                plant.take_control(vid, self.spec.speed_mode)
-                self._taken.add(vid)
+            mode = self.spec.speed_mode if cmd.speed_mode is None else cmd.speed_mode
+            if self._mode.get(vid) != mode:
+                plant.take_control(vid, mode)
+                self._mode[vid] = mode
             if cmd.speed_mps is None:
                 plant.release(vid)
                 self._last_cmd.pop(vid, None)
@@ -257,11 +259,11 @@ class CoSimLoop:
                                            decel if commanded else emergency)
                 leader = self.info.with_age(leader, age)
         index = self._chain_index(vid, chain)
-        veh = sc.vehicle
         end = frame.last_light_m if math.isfinite(frame.last_light_m) else s.position_m + 1e9
+        _len, min_gap, accel, decel, emergency = self.plant.vtype_params(s.vtype)
         return Observation(t, self.dt, vid, index, s.position_m, s.speed_mps, s.accel_mps2, s.length_m,
-                           s.speed_limit_mps, sc.corridor.min_speed_mps, veh.max_accel_mps2, veh.max_decel_mps2,
-                           end, signal, leader, lights)
+                           s.speed_limit_mps, sc.corridor.min_speed_mps, accel, decel,
+                           end, signal, leader, lights, min_gap, emergency)
 
     def _chain_index(self, vid: str, chain: dict[str, int]) -> int:
         """Position in the chain of consecutive connected vehicles: 0 when the leader is human or none."""
@@ -320,7 +322,7 @@ class CoSimLoop:
             d.pop(vid, None)
         if self.info is not None:
             self.info.forget(vid)
-        self._taken.discard(vid)
+        self._mode.pop(vid, None)
         if hasattr(self.fleet, "remove"):
             self.fleet.remove(vid)
 

@@ -98,6 +98,10 @@ class Observation:
     # Every light not yet passed, the next one first (its windows are those of ``signal``): the SPaT a
     # roadside unit broadcasts, read from SUMO's programs.
     lights_ahead: tuple[LightSpat, ...] = ()
+    # The vehicle's own vType (SUMO): stand-still gap that SUMO's collision check demands (a gap below
+    # minGap is a collision by SUMO's default rule) [m], and the hardest braking SUMO allows it [m/s^2]
+    min_gap_m: float = float("nan")
+    emergency_decel_mps2: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -124,6 +128,9 @@ class Command:
     solve: SolveInfo | None = None
     target_speed_mps: float | None = None      # v_tar of eq. 3, for the log
     window_mps: tuple[float, float] | None = None  # [v_l, v_u] of eq. 4, for the log
+    # SUMO speed mode for this step (cosim.plant: 31 keeps SUMO's safe speed as a net, 30 relies on the
+    # controller's own gap); None = the controller family's default (ControllerSpec.speed_mode)
+    speed_mode: int | None = None
 
 
 class Controller(Protocol):

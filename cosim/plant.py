@@ -101,7 +101,7 @@ class SumoPlant:
         self.collisions: list[tuple[float, str, str]] = []
         self._open = False
         self._logics: dict = {}
-        self._vtype_cache: dict[str, tuple[float, float, float, float]] = {}
+        self._vtype_cache: dict[str, tuple[float, float, float, float, float]] = {}
 
     # ---- session -----------------------------------------------------------------------------
     def __enter__(self) -> "SumoPlant":
@@ -227,26 +227,32 @@ class SumoPlant:
         lights ahead on its route ``((tls_id, link_index, distance_m, state), ...)`` nearest first, the
         leader on its lane ``(leader_id, gap_m)`` within ``LEADER_RANGE_M`` or None (the gap is
         bumper to bumper: SUMO's value excludes the follower's minGap, added back here), the speed
-        limit of its lane [m/s], its length [m] and its vType id."""
+        limit of its lane [m/s] (NaN while the vehicle is on no lane: parked at a stop, teleporting),
+        its length [m] and its vType id."""
         vt = ls.vehicle.getTypeID(vid)
-        lengths = self._vtype_cache.get(vt)
-        if lengths is None:
-            lengths = self._vtype_cache[vt] = (ls.vehicletype.getLength(vt), ls.vehicletype.getMinGap(vt),
-                                               ls.vehicletype.getDecel(vt), ls.vehicletype.getEmergencyDecel(vt))
+        par = self.vtype_params(vt)
         lead = ls.vehicle.getLeader(vid, LEADER_RANGE_M)
         if lead is not None and (not lead[0]):
             lead = None
         elif lead is not None:
-            lead = (lead[0], lead[1] + lengths[1])
+            lead = (lead[0], lead[1] + par[1])
+        lane = ls.vehicle.getLaneID(vid)
         return (ls.vehicle.getDistance(vid), tuple(ls.vehicle.getNextTLS(vid)), lead,
-                ls.lane.getMaxSpeed(ls.vehicle.getLaneID(vid)), lengths[0], vt)
+                ls.lane.getMaxSpeed(lane) if lane else math.nan, par[0], vt)
 
-    def vtype_brakes(self, vtype: str) -> tuple[float, float]:
-        """(decel, emergencyDecel) of a vType [m/s^2] (after a ``route_read`` of one of its vehicles)."""
+    def vtype_params(self, vtype: str) -> tuple[float, float, float, float, float]:
+        """(length [m], minGap [m], accel, decel, emergencyDecel [m/s^2]) of a vType, read once."""
         c = self._vtype_cache.get(vtype)
         if c is None:
-            return ls.vehicletype.getDecel(vtype), ls.vehicletype.getEmergencyDecel(vtype)
-        return c[2], c[3]
+            vt = ls.vehicletype
+            c = self._vtype_cache[vtype] = (vt.getLength(vtype), vt.getMinGap(vtype), vt.getAccel(vtype),
+                                            vt.getDecel(vtype), vt.getEmergencyDecel(vtype))
+        return c
+
+    def vtype_brakes(self, vtype: str) -> tuple[float, float]:
+        """(decel, emergencyDecel) of a vType [m/s^2]."""
+        c = self.vtype_params(vtype)
+        return c[3], c[4]
 
     def vehicle_type(self, vid: str) -> str:
         return ls.vehicle.getTypeID(vid)

@@ -10,6 +10,8 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
+from cosim.energy.names import LABELS as ENERGY_LABELS  # noqa: E402
+
 COLUMN_W_IN = 3.5        # one IEEE column [in]
 DPI = 300
 
@@ -30,8 +32,7 @@ CONTROLLER_LINESTYLES = {"sumo": ":", "glosa": "-.", "ccc": "--", "mpc": "-"}
 CONTROLLER_MARKERS = {"sumo": "s", "glosa": "^", "ccc": "v", "mpc": "o"}
 STRATEGY_COLORS = {"rl": "#D55E00", "rl_paper": "#CC79A7", "mpc_ems": "#0072B2", "dp": "#009E73",
                    "rule": "#7f7f7f"}
-STRATEGY_LABELS = {"rl": "RL", "rl_paper": "RL, paper's state", "mpc_ems": "MPC-EMS", "dp": "DP (optimum)",
-                   "rule": "rule-based"}
+STRATEGY_LABELS = dict(ENERGY_LABELS)     # one name per energy strategy: cosim.energy.names
 CONTROLLER_LABELS = {"sumo": "SUMO Krauss", "glosa": "SUMO GLOSA", "ccc": "CCC baseline", "mpc": "MPC (proposed)"}
 RED, GREEN, YELLOW = "#d62728", "#2ca02c", "#f2c80f"
 

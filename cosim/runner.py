@@ -86,8 +86,16 @@ def versions() -> dict[str, str]:
 def input_hash(sc: Scenario, controller: str, options: dict) -> str:
     """What a run's results depend on: the scenario's run-relevant keys, controller, options, code."""
     scen = {k: v for k, v in sc.to_dict().items() if k not in NON_RUN_KEYS}
+    files = ""
+    if sc.network.external:         # a user's files may change while the Scenario does not
+        from sumo_net.external import input_digest
+
+        try:
+            files = input_digest(sc)
+        except (OSError, ValueError, SyntaxError):   # unreadable (ParseError): the build says why
+            files = "unreadable"
     blob = json.dumps({"scenario": scen, "controller": controller, "options": options,
-                       "code": code_hash()}, sort_keys=True)
+                       "code": code_hash(), "user_files": files}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -52,6 +52,7 @@ class InfoLayer:
         keep = max(cfg.spat_max_age_s, cfg.plan_max_age_s) + 4.0 * max(cfg.latency_s, sc.sim.step_s) + 5.0
         self.spat_hist, self.plan_hist = History(keep), History(keep)
         self.now: dict[str, TlsForecast] = {}
+        self._shared: dict[tuple, LightSpat] = {}
         self.t_s = math.nan
         self.unknown = 0          # light-observations without a valid SPaT (for the run summary)
         self.dropped_plans = 0
@@ -59,6 +60,7 @@ class InfoLayer:
     def new_step(self, t_s: float) -> None:
         self.t_s = t_s
         self.now = self.provider.snapshot(t_s)
+        self._shared: dict[tuple, LightSpat] = {}
         if self.channel is not None:
             for tid, f in self.now.items():
                 self.spat_hist.put(tid, t_s, f)
@@ -72,6 +74,12 @@ class InfoLayer:
             line = frame.stop_line(tls_id, link, position_m, dist)
             age = 0.0
             if self.channel is None:
+                # every vehicle heading to the same line gets the same object this step, so the MPC's
+                # per-step program lists are shared (cosim.planner.spat_shared)
+                hit = self._shared.get((tls_id, link, line))
+                if hit is not None:
+                    out.append(hit)
+                    continue
                 f = self.now[tls_id]
             else:
                 sent = self.channel.receive(tls_id, vid, t, max(dist, 0.0))
@@ -94,7 +102,10 @@ class InfoLayer:
                 if not wins:
                     out.append(self._unknown(tls_id, line, age))
                     continue
-            out.append(LightSpat(tls_id, line, wins, st, lo, hi, likely, f.confidence, age, True))
+            spat = LightSpat(tls_id, line, wins, st, lo, hi, likely, f.confidence, age, True)
+            if self.channel is None:
+                self._shared[(tls_id, link, line)] = spat
+            out.append(spat)
         if out:
             frame.last_light_m = out[-1].stop_line_m
         return tuple(out)

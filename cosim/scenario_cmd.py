@@ -322,15 +322,13 @@ def _replay_snapshot(sc, rep_runs: dict[str, Path], folder: Path) -> tuple[Path 
 
 # ---- CLI ---------------------------------------------------------------------------------------------
 def _cmd_scenario(args) -> int:
-    from rich.console import Console
-
     from cosim.config import load_scenario
-    from cosim.console import escape, parse_sets
+    from cosim.console import console, escape, parse_sets
     from cosim.traffic_report import finish_traffic, is_traffic
 
     t_enter = time.perf_counter()
     startup_s = process_age_s()
-    con = Console()
+    con = console()            # wide when the output is a file (make's log): tables are never cut
     sets = parse_sets(args.set)
     sc = load_scenario(resolve_file(args.file), sets)
     seeds = list(args.seeds or sc.run.seeds)

@@ -15,7 +15,8 @@
   >= 99 %).
 - **Closed loop**, corridor8, same run: travel, exit and fuel with both backends (target within
   0.1 %), stops, red-light violations and collisions (target 0 and equal), and the wall time of one
-  run with each backend beside the ``sumo`` run's (median of 3).
+  run with each backend beside the ``sumo`` run's (one run each: the bench already takes ~10 min of
+  CPU on these machines).
 """
 
 from __future__ import annotations
@@ -33,8 +34,8 @@ from cosim.planner.registry import make_fleet
 
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = (8, 50, 200)
-SCALING_DURATION_S = 150.0
-REPEATS = 3
+SCALING_DURATION_S = 100.0
+REPEATS = 1
 
 
 def record_steps(sc, out: Path, controller: str = "mpc"):
@@ -123,7 +124,9 @@ def _closed(sc, base: Path) -> dict:
                      "mean_exit_time_s": float(v["exit_time_s"].mean()),
                      "mean_fuel_sumo_g": float(v["fuel_sumo_g"].mean()),
                      "stops": int(v["stops"].sum()), "red_light_violations": int(v["red_light_violations"].sum()),
-                     "collisions": int(v["collisions"].sum()), "solver_failures": int(v["solver_failures"].sum())}
+                     "collisions": int(v["collisions"].sum())}
+        if "solver_failures" in v:
+            out[name]["solver_failures"] = int(v["solver_failures"].sum())
     f, b = out["fatrop"], out["batch"]
     out["batch_vs_fatrop_rel"] = {k: (b[k] - f[k]) / f[k] for k in
                                   ("mean_travel_time_s", "mean_exit_time_s", "mean_fuel_sumo_g")}
@@ -137,17 +140,28 @@ def run() -> dict:
     figures: dict = {"target": {"ratio_at_50_and_200": 3.0, "first_move_share": 0.99, "closed_loop_rel": 1e-3}}
     with tempfile.TemporaryDirectory() as d:
         base = Path(d)
+        # each part is kept even if a later one fails (a long bench on a shared machine)
+        try:
+            figures["corridor8_closed_loop"] = _closed(sc, base)
+        except Exception as exc:
+            figures["corridor8_closed_loop"] = {"error": f"{type(exc).__name__}: {exc}"}
+        try:
+            steps, _ = record_steps(sc.with_overrides({"mpc.backend": "fatrop"}), base / "corridor8-record")
+            figures["corridor8_agreement"] = replay(sc, steps)
+        except Exception as exc:
+            figures["corridor8_agreement"] = {"error": f"{type(exc).__name__}: {exc}"}
         curve = {}
         for n in SIZES:
-            s = _platoon(sc, n)
-            steps, _ = record_steps(s, base / f"platoon{n}")
-            curve[str(n)] = replay(s, steps)
+            try:
+                s = _platoon(sc, n)
+                steps, _ = record_steps(s, base / f"platoon{n}")
+                curve[str(n)] = replay(s, steps)
+            except Exception as exc:
+                curve[str(n)] = {"error": f"{type(exc).__name__}: {exc}"}
         figures["scaling"] = curve
         figures["scaling_table"] = [{"connected": int(k), "batch_ms": v["batch"]["ms_per_vehicle_step"],
                                      "fatrop_ms": v["fatrop"]["ms_per_vehicle_step"],
                                      "ratio": v["ratio_fatrop_over_batch"],
-                                     "ratio_wall": v["ratio_wall_fatrop_over_batch"]} for k, v in curve.items()]
-        steps, _ = record_steps(sc.with_overrides({"mpc.backend": "fatrop"}), base / "corridor8-record")
-        figures["corridor8_agreement"] = replay(sc, steps)
-        figures["corridor8_closed_loop"] = _closed(sc, base)
+                                     "ratio_wall": v["ratio_wall_fatrop_over_batch"]}
+                                    for k, v in curve.items() if "error" not in v]
     return figures

@@ -92,12 +92,23 @@ def read_manifest(folder: Path) -> dict | None:
 
 
 def run_folder_entries(manifest: dict) -> set[str]:
-    """Top-level names a run folder written by cosim may hold."""
-    files = manifest.get("files")
+    """Top-level names a run folder written by cosim may hold (its manifest's ``files`` lists every file
+    it wrote, as relative paths, and each top-level name)."""
+    files = [f for f in manifest.get("files") or () if "/" not in f] or None
     if files is None:     # manifests written before the list existed: the fixed layout of a run folder
         files = ["fcd.xml", "tripinfo.xml", "steps.parquet", "vehicles.csv", "summary.json", "sumo",
                  "timing.json", "crossings.csv", "signals.csv", MANIFEST]
     return set(files) | {MANIFEST, *RUN_DERIVED}
+
+
+def _relative_files(folder: Path) -> list[str]:
+    return [p.relative_to(folder).as_posix() for p in Path(folder).rglob("*") if not p.is_dir()]
+
+
+def run_files(folder: Path) -> list[str]:
+    """Every file below ``folder`` as a relative path, and each top-level name: a manifest's ``files``."""
+    folder = Path(folder)
+    return sorted(set(_relative_files(folder)) | {p.name for p in folder.iterdir()})
 
 
 def foreign_entries(folder: Path, allowed: Callable[[Path], bool]) -> list[str]:
@@ -127,6 +138,12 @@ def check_run_dir(out_dir: Path) -> None:
         raise _refuse(out_dir, "it is not empty and not a run folder written by cosim (no cosim manifest.json)")
     allowed = run_folder_entries(m)
     foreign = sorted(p.name for p in entries if p.name not in allowed and not p.name.startswith(ENERGY_TMP))
+    if not foreign and any("/" in f for f in m.get("files", ())):
+        # manifests that list every file: nothing of the user's may hide in a subfolder either
+        listed = set(m["files"])
+        foreign = sorted(rel for rel in _relative_files(out_dir)
+                         if rel not in listed and rel.split("/")[0] not in RUN_DERIVED
+                         and not rel.startswith(ENERGY_TMP))
     if foreign:
         raise _refuse(out_dir, f"it holds files cosim did not write ({', '.join(foreign[:3])}"
                                f"{', ...' if len(foreign) > 3 else ''})")

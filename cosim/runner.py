@@ -28,7 +28,7 @@ from cosim.network_metrics import network_summary, network_vehicle_metrics, read
 from cosim.spat import write_spat
 from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, SIGNAL_COLUMNS, add_power_demand, run_loop
 from cosim.metrics import json_safe, solver_timing, summary, vehicle_metrics
-from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifest, tmp_name, unwritable
+from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifest, run_files, tmp_name, unwritable
 from cosim.plant import SumoPlant
 from cosim.planner.registry import controller_spec, make_fleet
 from sumo_net import build_any
@@ -220,7 +220,7 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
                     "controller": controller, "controller_options": spec.options, "seed": sc.seed,
                     "versions": dict(versions()), "code_hash": code_hash(), "input_hash": ihash, "wall_s": wall,
                     "steps": res.steps, "connected": sorted(connected, key=order.__getitem__), "complete": True,
-                    "created": timing["created"], "files": sorted([p.name for p in tmp.iterdir()] + [MANIFEST])}
+                    "created": timing["created"], "files": sorted(run_files(tmp) + [MANIFEST])}
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
         check_run_dir(out_dir)            # again: someone may have put files there during the run
         old = tmp_name(out_dir, kind="old")

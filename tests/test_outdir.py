@@ -79,7 +79,8 @@ def test_run_folder_rules_force_files_and_default_names(tmp_path, monkeypatch, c
     rc, _, err = run(capsys, "--out", "r")
     assert rc == 0, err
     m = json.loads((tmp_path / "r" / "manifest.json").read_text())
-    assert set(m["files"]) == {p.name for p in (tmp_path / "r").iterdir()}
+    assert {f for f in m["files"] if "/" not in f} == {p.name for p in (tmp_path / "r").iterdir()}
+    assert "sumo/net.net.xml" in m["files"]
     # other inputs into the same folder: refused without --force, replaced with it
     rc, _, err = run(capsys, "--out", "r", "--set", "signals.red_s=20")
     refused(rc, err, "r")
@@ -93,6 +94,11 @@ def test_run_folder_rules_force_files_and_default_names(tmp_path, monkeypatch, c
     rc, _, err = run(capsys, "--out", "r", "--force")
     refused(rc, err, "r")
     assert "notes.txt" in err and snapshot(tmp_path / "r") == before
+    (tmp_path / "r" / "notes.txt").unlink()
+    (tmp_path / "r" / "sumo" / "my_edit.xml").write_text("<mine/>")            # nor in a subfolder
+    rc, _, err = run(capsys, "--out", "r", "--force")
+    refused(rc, err, "r")
+    assert "sumo/my_edit.xml" in err and (tmp_path / "r" / "sumo" / "my_edit.xml").is_file()
     # default folders: --set overrides and GLOSA ranges never share one
     for extra in ([], ["--set", "signals.red_s=20"], ["-c", "glosa", "--glosa-range", "500"]):
         rc, _, err = run(capsys, *extra)

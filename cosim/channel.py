@@ -132,16 +132,20 @@ class History:
     def __init__(self, keep_s: float):
         self.keep_s = keep_s
         self._h: dict[str, deque] = {}
+        self._first: dict[str, float] = {}
 
     def put(self, sender: str, t_s: float, content) -> None:
+        self._first.setdefault(sender, t_s)
         d = self._h.setdefault(sender, deque())
         d.append((t_s, content))
         while len(d) > 1 and d[1][0] < t_s - self.keep_s:
             d.popleft()
 
-    def at(self, sender: str, send_s: float, strict: bool = False):
+    def at(self, sender: str, send_s: float, strict: bool = False, before_first: bool = False):
         """Content of a message sent at ``send_s``: produced at or before it (``strict``: before it, for
-        a vehicle's plan, which is produced after the observation of its step)."""
+        a vehicle's plan, which is produced after the observation of its step). ``before_first``: a
+        message sent before the first content carries the first content (a roadside unit that was on
+        before the simulation began), else None."""
         d = self._h.get(sender)
         if not d:
             return None
@@ -149,7 +153,7 @@ class History:
         for t, c in reversed(d):
             if t <= lim:
                 return c
-        return None
+        return d[0][1] if before_first and len(d) and d[0][0] == self._first.get(sender) else None
 
     def forget(self, sender: str) -> None:
         self._h.pop(sender, None)

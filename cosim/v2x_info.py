@@ -83,7 +83,7 @@ class InfoLayer:
                 f = self.now[tls_id]
             else:
                 sent = self.channel.receive(tls_id, vid, t, max(dist, 0.0))
-                f = self.spat_hist.at(tls_id, sent) if sent is not None else None
+                f = self.spat_hist.at(tls_id, sent, before_first=True) if sent is not None else None
                 age = t - sent if sent is not None else math.inf
                 if age > self.sc.v2x.spat_max_age_s:
                     f = None

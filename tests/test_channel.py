@@ -115,6 +115,7 @@ def test_history_gives_the_content_of_a_message_by_its_send_time():
     assert h.at("v1", 1.5) == "plan@1.5"
     assert h.at("v1", 1.5, strict=True) == "plan@1"      # a plan is produced after its step's message
     assert h.at("v1", 0.5) is None
+    assert h.at("v1", 0.5, before_first=True) == "plan@1"   # a roadside unit on before the run began
 
 
 @pytest.mark.parametrize("key,value", [("loss", 1.2), ("loss", -0.1), ("latency_s", -0.05), ("range_m", -1.0),

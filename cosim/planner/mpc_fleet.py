@@ -15,12 +15,14 @@ Per step, :meth:`BatchFleet.make_steps`:
 Per-vehicle status and iterations come from the batch; the batch's wall time is split over its
 vehicles in proportion to their iterations (each vehicle's ``solve_ms``).
 
-Why this is the default (bench/bench_mpc_scaling.py, same run): one fatrop call costs ~0.2 ms of
-interface plus ~0.09 ms per iteration (~7 iterations), and Python around each call; the batched
-method costs ~15 us per iteration and vehicle in C and converges in ~9 iterations. Worker processes
-are not used: one step of 200 vehicles solves in ~30 ms in one process, less than what shipping the
-controllers' state (plans, warm starts, schedules) to a second process and back would cost per
-step, and the 2 cores of these machines are shared with SUMO and other runs.
+Why this is the default (bench/bench_mpc_scaling.py, same run, CPU per connected vehicle-step of the
+whole controller): 0.58 / 0.55 / 0.58 ms against fatrop's 1.69 / 2.02 / 2.61 ms at 8 / 50 / 200
+vehicles (2.9x / 3.7x / 4.5x). One fatrop call costs ~0.2 ms of interface plus ~0.09 ms per iteration
+(~7 iterations on corridor8, ~17 in a dense 200-vehicle platoon); the batched method costs ~15 us per
+iteration and vehicle in C. Worker processes are not used (not measured): one step of 200 vehicles
+plans in ~0.12 s of CPU in one process, the controllers' state would have to live in the workers and
+every step's observations and commands cross over, and the second core is shared with SUMO and
+other runs.
 """
 
 from __future__ import annotations

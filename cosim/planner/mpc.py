@@ -69,6 +69,7 @@ from cosim.planner import mpc_cache
 from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
 from cosim.planner.mpc_problem import NU
 from cosim.planner.mpc_reference import Planner, Reference
+from cosim.planner.mpc_traffic import SAFETY_NET_MODE, hold_line, keep_up, leader_brake_mps2, plan_less_leader
 
 FAR_M = 1.0e4            # "no constraint" distance in the relative frame [m]
 CHECK_TOL_M = 0.05       # slack of the first-move safety check [m]
@@ -121,6 +122,10 @@ class MPCController:
         self.failures = 0
         self.leader_source = ""
         self.weights: dict[str, float] = {}
+        self.s0_m = veh.min_gap_m                  # the vehicle's own vType minGap (from the observation)
+        self.mode: int | None = None               # speed mode of this step (None: the family's default)
+        self.holds = 0                             # steps held behind a green it would not clear (mpc_traffic)
+        self.held_now = False
 
     # ---- public ------------------------------------------------------------------------------
     def make_step(self, obs: Observation) -> Command:
@@ -163,7 +168,7 @@ class MPCController:
     def prepare(self, obs: Observation):
         """Reference, parameters and warm start of this step: (ref, lead, w0), or an error status."""
         try:
-            ref = self.planner.reference(obs, self.n)
+            ref = hold_line(self, obs, self.planner.reference(obs, self.n))
             lead = self._fill(obs, ref)
             return ref, lead, self._warm_start(obs)
         except Exception as exc:                      # never crash the loop; report instead
@@ -194,12 +199,20 @@ class MPCController:
         """Write this step's parameters; return the leader's (gap, brake gap) now, or None."""
         p, ix, n, x, v = self.p, self.ix, self.n, obs.position_m, obs.speed_mps
         p[ix["v0"]] = v
+        # the vehicle's own vType minGap (SUMO's collision rule), plus the V2V prediction margin
+        self.s0_m = obs.min_gap_m if math.isfinite(obs.min_gap_m) else self.sc.vehicle.min_gap_m
+        self.s0_plan_m = self.s0_m + self.cfg.gap_margin_m
+        p[ix["min_gap"]] = self.s0_plan_m
         lead = None
+        # behind a human or a leader without a plan, SUMO's safe speed is the net (cosim.planner.mpc_traffic)
+        human = obs.leader is not None and plan_less_leader(obs)
+        self.mode = SAFETY_NET_MODE if human else None
+        p[ix["tau"]] = self.sc.vehicle.tau_s if human else self.react_s
         if obs.leader is not None:
             xs, vs, self.leader_source = predict_leader(obs, n, self.cfg.use_leader_plan, self.vmax)
             p[ix["leader_s"]] = xs - x
             if self.cfg.sumo_follow_check:
-                p[ix["leader_brake"]] = brake_gap_lower_m(vs[:n], self.decel, self.dt)
+                p[ix["leader_brake"]] = brake_gap_lower_m(vs[:n], leader_brake_mps2(self, obs), self.dt)
             lead = (obs.leader.gap_m, float(p[ix["leader_brake"]][0]))
             # recovery tube: a start inside the safe gap is allowed to close it within N/2 stages
             viol = self.s0_plan_m + self.cfg.time_headway_s * v - obs.leader.gap_m
@@ -215,9 +228,13 @@ class MPCController:
         if obs.leader is not None:
             # a follower cannot hold a window or a target faster than its leader allows: cap both at
             # the leader's predicted speed plus the speed that closes any surplus gap (mpc.close_gap_s)
-            d_des = self.sc.vehicle.min_gap_m + self.cfg.time_headway_s * v + self.cfg.spacing_buffer_m
+            d_des = self.s0_m + self.cfg.time_headway_s * v + self.cfg.spacing_buffer_m
             cap = vs[1:] + max(obs.leader.gap_m - d_des, 0.0) / self.cfg.close_gap_s
             v_lo, v_ref = np.minimum(v_lo, cap), np.minimum(v_ref, np.maximum(cap, v_lo))
+            if keep_up(self, obs, ref):
+                # in traffic, through an open green behind a leader: keep up with it (queue discharge)
+                v_lo = np.maximum(v_lo, np.minimum(cap, v_hi))
+                v_ref = np.maximum(v_ref, v_lo)
             v_hi = np.maximum(v_hi, v_lo)
         p[ix["v_lo"]] = v_lo
         p[ix["v_hi"]] = v_hi
@@ -237,7 +254,7 @@ class MPCController:
         p[ix["w_track_end"]] = cfg.terminal_weight_factor * w_track
         w_space = cfg.spacing_weight
         if obs.leader is not None:
-            d_des = self.sc.vehicle.min_gap_m + cfg.time_headway_s * v + cfg.spacing_buffer_m
+            d_des = self.s0_m + cfg.time_headway_s * v + cfg.spacing_buffer_m
             w_space *= min(max((d_des / max(obs.leader.gap_m, 0.1)) ** 2, 1.0), 10.0)
         p[ix["w_space"]] = w_space
         self.weights = {"window_mps": width, "phi1": phi1, "phi2": w_space, "phi3": w_track,
@@ -284,8 +301,10 @@ class MPCController:
         """The checks for the move into the next label: braking condition (reaction react_s) and red-light stop."""
         return v1 <= self._safe_speed(obs, ref, lead) + 1e-3
 
-    def _safe_speed(self, obs: Observation, ref: Reference | None, lead) -> float:
-        """The largest next speed that passes the braking condition and SUMO's red-light check [m/s]."""
+    def _safe_speed(self, obs: Observation, ref: Reference | None, lead, gap_tol_m: float = CHECK_TOL_M) -> float:
+        """The largest next speed that passes the braking condition and SUMO's red-light check [m/s].
+        ``gap_tol_m``: slack on the gap (the first-move check of a solution that keeps S0 + margin
+        allows solver round-off; the fallback allows none: its gap stays >= minGap)."""
         b, dt = self.decel, self.dt
         c = 0.5 * b * dt
         cap = self.vmax
@@ -297,8 +316,8 @@ class MPCController:
 
         if lead is not None and self.cfg.sumo_follow_check:
             gap, brake_l = lead
-            room = gap - self.sc.vehicle.min_gap_m + brake_l + CHECK_TOL_M
-            cap = min(cap, solve(self.react_s, room))
+            room = gap - self.s0_m + brake_l + gap_tol_m
+            cap = min(cap, solve(float(self.p[self.ix["tau"]]), room))
         if ref is not None and ref.stop_env[0] > 0 and math.isfinite(ref.stop_ub[0]):
             room = ref.stop_ub[0] - obs.position_m + CHECK_TOL_M
             cap = min(cap, solve(dt, room))
@@ -308,22 +327,24 @@ class MPCController:
     def _store_plan(self, obs: Observation, xs: np.ndarray, vs: np.ndarray) -> None:
         self.plan_t0, self.plan_x, self.plan_v = obs.time_s, np.asarray(xs, float), np.asarray(vs, float)
 
-    def _command(self, v1: float, info: SolveInfo, ref: Reference | None) -> Command:
+    def _command(self, v1: float, info: SolveInfo, ref: Reference | None, mode: int | None = None) -> Command:
         lo = max(self.vmin, 0.0)
         v1 = min(max(v1, lo), self.vmax)
         target = ref.target_mps if ref is not None else None
         window = ref.window_mps if ref is not None else None
         return Command(speed_mps=v1, plan_position_m=tuple(self.plan_x.tolist()),
                        plan_speed_mps=tuple(self.plan_v.tolist()), solve=info,
-                       target_speed_mps=target, window_mps=window)
+                       target_speed_mps=target, window_mps=window,
+                       speed_mode=self.mode if mode is None else mode)
 
     def _fallback(self, obs: Observation, ref: Reference | None, info: SolveInfo) -> Command:
         """Previous plan shifted by one step if still safe, else the safe brake."""
         lead = None
         if obs.leader is not None:
-            brake_l = float(brake_gap_lower_m(np.array([obs.leader.speed_mps]), self.decel, self.dt)[0])
+            brake_l = float(brake_gap_lower_m(np.array([obs.leader.speed_mps]), leader_brake_mps2(self, obs),
+                                              self.dt)[0])
             lead = (obs.leader.gap_m, brake_l)
-        v_safe = self._safe_speed(obs, ref, lead)
+        v_safe = self._safe_speed(obs, ref, lead, gap_tol_m=0.0)
         shifted = self._shifted_speeds(obs)
         v_floor = max(obs.speed_mps - self.decel * self.dt, 0.0)
         if shifted is not None and shifted[0] <= v_safe + 1e-3 and shifted[0] >= v_floor - 1e-6:
@@ -341,5 +362,6 @@ class MPCController:
         self.w_prev = self.layout.pack(s_rel, vs, u)
         self.lam_x, self.lam_g = mpc_cache.zeros_like_duals(self.engine)
         info = SolveInfo(info.status, False, info.iterations, info.solve_ms, kind)
-        return self._command(v1, info, ref)
+        # a fallback step keeps SUMO's safe speed as the net whatever the leader (cosim.planner.mpc_traffic)
+        return self._command(v1, info, ref, mode=SAFETY_NET_MODE)
 

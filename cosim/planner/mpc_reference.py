@@ -87,6 +87,15 @@ class Planner:
         self.slots: list[Slot] = []
         self.slot: Slot | None = None
         self.kin: Kinematics | None = None
+        # in traffic (demand flows, a user's network) humans may queue behind the vehicle: the eq. 4
+        # window closes mpc.traffic_window_s after the gate instead of at the green's end
+        auto = sc.demand.flow_vph > 0 or sc.network.external
+        self.traffic = sc.mpc.traffic == "on" or (sc.mpc.traffic == "auto" and auto)
+        if self.traffic:
+            # no platoon groups in traffic: the chain index at creation goes stale as humans merge and
+            # leave (a follower kept a group-front slot and gave up the green its human leader used);
+            # every vehicle follows its leader's window, or takes the first it can reach
+            self.index = 0
 
     def configure(self, programs: list[LightProgram]) -> None:
         """Group sizing from the SPaT: the shortest usable green of the lights ahead and the nominal
@@ -273,7 +282,8 @@ class Planner:
             if d <= _EPS:
                 continue
             hi = min(max(d / (g.onset_s - t), self.vmin), self.vmax) if g.onset_s > t + _EPS else self.vmax
-            lo = d / (g.end_s - t) if g.end_s > t + _EPS else hi
+            end = min(g.end_s, g.hi_s + self.cfg.traffic_window_s) if self.traffic else g.end_s
+            lo = d / (end - t) if end > t + _EPS else hi
             return min(max(lo, self.vmin), hi), hi
         return self.vmin, self.vmax
 
@@ -283,6 +293,8 @@ class Planner:
         lines = np.array([g.stop_line_m for g in gates])
         onsets = np.array([g.onset_s for g in gates])
         ends = np.array([g.end_s for g in gates])
+        if self.traffic:
+            ends = np.minimum(ends, np.array([g.hi_s for g in gates]) + self.cfg.traffic_window_s)
         j = np.searchsorted(lines, xs + _EPS, side="right")
         past = j >= len(gates)
         j = np.minimum(j, len(gates) - 1)

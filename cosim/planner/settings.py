@@ -43,6 +43,17 @@ class MPCConfig:
                                            "false: speed mode 30 (accel/decel limits and red light stay) and "
                                            "the braking condition is the exact Euler stopping check with one "
                                            "step of reaction (the leader's braking is seen over V2V)")
+    traffic: str = spec("auto", doc="traffic mode: the eq. 4 window closes traffic_window_s after the vehicle's "
+                                    "gate instead of at the green's end, so humans queued behind still clear "
+                                    "the green; auto = on with demand flows or a user's network, off for a "
+                                    "platoon alone", choices=("auto", "on", "off"))
+    traffic_window_s: float = spec(3.0, 0.0, 120.0, "in traffic mode, the latest arrival after the gate that "
+                                                    "the eq. 4 window allows [s]")
+    human_leader_brake: str = spec("decel", doc="braking assumed of a human leader in the braking condition: "
+                                                "decel = the vehicle's own (what SUMO's safe speed assumes of "
+                                                "every leader; SUMO's safe speed stays on as the net behind a "
+                                                "human), emergency = the leader's vType emergencyDecel "
+                                                "(cosim/planner/mpc_traffic.py)", choices=("decel", "emergency"))
     gap_margin_m: float = spec(0.3, 0.0, 5.0, "added to S0 inside the NLP (hard gap, braking condition, "
                                               "spacing): the leader's V2V plan is one step old and its "
                                               "re-plan may deviate from it by ~0.25 m (exit-sprint launch), "

@@ -1,0 +1,131 @@
+"""Safety rules of the MPC among human drivers and at actuated lights (issues 11 and 13).
+
+Three rules, each a pure function of the observation (hand-checked in tests/test_mpc_traffic.py):
+
+1. **Leader without a plan** (a human, or a connected vehicle whose V2V plan is lost): the MPC cannot
+   see its braking over V2V, so the one-step reaction of the exact Euler stopping check does not hold.
+   The braking condition then uses SUMO's reaction time (``vehicle.tau_s``) and SUMO's Krauss safe
+   speed stays on as the net for that step (speed mode 31, :data:`SAFETY_NET_MODE`), which is the rule
+   every SUMO driver follows behind a human; where SUMO cuts the command the step log counts an
+   override. A fallback step (the solver failed) also runs under the net, whatever the leader.
+2. **The leader's braking** (:func:`leader_brake_mps2`): a connected leader never brakes harder than
+   its decel (the observation's ``max_brake_mps2``); behind a human, ``mpc.human_leader_brake``
+   chooses between the vehicle's own decel (``"decel"``, the default: the assumption SUMO's own
+   safe speed makes of every leader) and the human's emergencyDecel (``"emergency"``: a gap that
+   holds for SUMO's hardest braking, ~v^2/2 (1/b - 1/b_e) longer, 11 m at 14 m/s).
+3. **Dilemma zone** (:func:`hold_line`): while the next light is green and the vehicle can still stop
+   before its line at its decel, it goes only if it surely crosses before the green ends: its own
+   free-flow arrival at half its acceleration and, behind a leader, the leader's arrival (at half
+   that acceleration, none if the leader brakes) plus one step, both at least ``HOLD_MARGIN_S``
+   before the end. Otherwise the red-light bound of the NLP holds it behind the line for this step
+   (decided again every step: a queue that starts to move at a green's onset is released as soon as
+   its leader's arrival estimate allows). Without this, a follower held back by a slower human came to the line just after
+   the green ended and SUMO's red-light check stopped it from 13 m/s in one step (26 m/s^2), which
+   its own follower could not survive. An actuated light's forecast window ends at its earliest end
+   (getNextSwitch = minEndTime), so the rule errs on the side of stopping.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from cosim.observation import Observation
+
+SAFETY_NET_MODE = 31      # SUMO speed mode: safe speed, accel/decel limits, right of way, red light
+HOLD_MARGIN_S = 0.5       # a go decision must cross at least this long before the green's end [s]
+_EPS = 1e-9
+
+
+def plan_less_leader(obs: Observation) -> bool:
+    """True if the leader is human or a connected vehicle without a (received) plan."""
+    ld = obs.leader
+    return ld is not None and not (ld.connected and len(ld.plan_position_m) >= 2)
+
+
+def leader_brake_mps2(ctl, obs: Observation) -> float:
+    """The leader's braking to assume in the braking condition [m/s^2] (rule 2)."""
+    ld = obs.leader
+    own = ctl.decel
+    if ld is None or not math.isfinite(ld.max_brake_mps2) or ld.max_brake_mps2 <= 0:
+        return own
+    if ld.connected:
+        return ld.max_brake_mps2
+    return ld.max_brake_mps2 if ctl.cfg.human_leader_brake == "emergency" else own
+
+
+def arrival_s(t_s: float, d_m: float, v_mps: float, accel_mps2: float, vmax_mps: float) -> float:
+    """Time of reaching ``d_m`` ahead from speed v, accelerating at ``accel`` up to v_max [s]."""
+    if d_m <= 0:
+        return t_s
+    v0 = min(max(v_mps, 0.0), vmax_mps)
+    if accel_mps2 <= 0:
+        return t_s + d_m / v0 if v0 > _EPS else math.inf
+    d_acc = (vmax_mps ** 2 - v0 ** 2) / (2.0 * accel_mps2)
+    if d_m >= d_acc:
+        return t_s + (vmax_mps - v0) / accel_mps2 + (d_m - d_acc) / vmax_mps
+    return t_s + (math.sqrt(v0 ** 2 + 2.0 * accel_mps2 * d_m) - v0) / accel_mps2
+
+
+def can_stop(d_m: float, v_mps: float, decel_mps2: float, step_s: float, margin_m: float) -> bool:
+    """SUMO's Euler stop before ``d_m - margin``: one step at v, then the exact Euler braking distance."""
+    red = decel_mps2 * step_s
+    n = math.floor(max(v_mps, 0.0) / red + 1e-9)
+    brake = max(step_s * (n * v_mps - red * n * (n + 1.0) / 2.0), 0.0)
+    return v_mps * step_s + brake <= d_m - margin_m + 1e-9
+
+
+def go_decision(obs: Observation, decel_mps2: float, accel_mps2: float, vmax_mps: float, stop_margin_m: float,
+                end_s: float) -> bool:
+    """Rule 3 at one green that ends at ``end_s``: True = cross it, False = give it up (stop)."""
+    line_d = obs.signal.distance_m if obs.signal is not None else math.inf
+    t, v, dt = obs.time_s, obs.speed_mps, obs.step_s
+    if not can_stop(line_d, v, decel_mps2, dt, stop_margin_m):
+        return True                                     # committed: it can no longer stop
+    t_go = arrival_s(t, line_d, v, 0.5 * accel_mps2, vmax_mps)
+    ld = obs.leader
+    if ld is not None:
+        d_l = line_d - ld.gap_m - obs.length_m          # the leader's front to the line
+        if d_l > 0:                                     # a braking leader is credited no acceleration
+            a_l = 0.5 * accel_mps2 if ld.accel_mps2 > -0.5 else 0.0
+            t_go = max(t_go, arrival_s(t, d_l, ld.speed_mps, a_l, vmax_mps) + dt)
+    return t_go <= end_s - HOLD_MARGIN_S
+
+
+def hold_line(ctl, obs: Observation, ref):
+    """The reference with the next light's red-light bound over the green given up (rule 3)."""
+    lights = obs.lights_ahead
+    sig = obs.signal
+    ctl.held_now = False
+    if not lights or sig is None or sig.distance_m <= 0:
+        return ref
+    lp = lights[0]
+    line, t = lp.stop_line_m, obs.time_s
+    win = next((w for w in lp.green_windows if w.start_s <= t + _EPS < w.end_s), None)
+    if win is None or go_decision(obs, ctl.decel, ctl.accel, ctl.vmax, ctl.cfg.stop_margin_m, win.end_s):
+        return ref
+    ctl.holds += 1
+    ctl.held_now = True
+    end = win.end_s
+    nxt = next((w.start_s for w in lp.green_windows if w.start_s >= end - _EPS), math.inf)
+    taus = t + obs.step_s * np.arange(1, len(ref.stop_ub) + 1)
+    closed = taus < nxt - _EPS
+    bound = line - ctl.cfg.stop_margin_m
+    stop_ub = np.where(closed, np.minimum(ref.stop_ub, bound), ref.stop_ub)
+    stop_env = np.where(closed, 1.0, ref.stop_env)
+    v_ref = np.where(closed, np.minimum(ref.v_ref, max(obs.speed_mps, 0.0)), ref.v_ref)
+    return dataclasses.replace(ref, stop_ub=stop_ub, stop_env=stop_env, v_ref=v_ref)
+
+
+def keep_up(ctl, obs: Observation, ref) -> bool:
+    """Rule 4 (traffic mode): the window's lower bound keeps up with the leader (its predicted speed plus
+    the speed that closes any surplus gap in ``mpc.close_gap_s``) while the vehicle goes through the
+    open green of its next light: SUMO's drivers discharge a queue at ~1.9 s per vehicle, and a
+    connected vehicle that let its gap grow there (the fuel term favours a late arrival inside a
+    wide window) cost the humans behind it the end of the green (2.9 s per connected vehicle)."""
+    if not ctl.planner.traffic or obs.leader is None or ctl.held_now or not ref.gates:
+        return False
+    sig = obs.signal
+    return sig is not None and sig.state == "g" and ref.gates[0].onset_s <= obs.time_s + _EPS

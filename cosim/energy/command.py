@@ -33,7 +33,7 @@ def _run(args) -> int:
     from rich.markup import escape
     from rich.table import Table
 
-    from cosim.cli import console
+    from cosim.console import console
     from cosim.energy.stage import STRATEGIES, run_energy
     from cosim.energy.names import LABELS
     from cosim.energy.tables import write_tables

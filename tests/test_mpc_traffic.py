@@ -1,0 +1,150 @@
+"""The MPC (and ccc) among human drivers: safety rules by hand numbers, and closed loops on real SUMO
+(a short corridor_demand near saturation and the shipped arterial with actuated lights)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.config import load_scenario
+from cosim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView
+from cosim.planner import mpc_traffic as mt
+from cosim.runner import run_once
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _obs(v=10.0, d=40.0, t=100.0, green_end=103.0, leader=None, min_gap=2.0, state="g") -> Observation:
+    line = 500.0
+    win = (GreenWindow(t - 5.0, green_end), GreenWindow(green_end + 30.0, green_end + 45.0))
+    sig = SignalView("J1", line, d, state, green_end - t, win)
+    return Observation(t, 0.5, "c0", 0, line - d, v, 0.0, 5.0, 20.0, 0.0, 2.6, 4.5, 2000.0, sig, leader,
+                       (LightSpat("J1", line, win),), min_gap, 9.0)
+
+
+# ---- rules by hand --------------------------------------------------------------------------------
+def test_can_stop_is_one_step_plus_sumo_euler_braking():
+    # v = 10, b = 4.5, dt = 0.5: speeds 7.75, 5.5, 3.25, 1.0 held one step each -> 8.75 m, plus 5 m
+    assert mt.can_stop(13.75 + 1.1, 10.0, 4.5, 0.5, 1.1)
+    assert not mt.can_stop(13.70 + 1.1, 10.0, 4.5, 0.5, 1.1)
+
+
+def test_arrival_with_and_without_acceleration():
+    # d_acc = (20^2 - 10^2) / 2 = 150 m > 100 m: t = sqrt(10^2 + 2 * 100) - 10 = 7.3205 s
+    assert mt.arrival_s(0.0, 100.0, 10.0, 1.0, 20.0) == pytest.approx(math.sqrt(300.0) - 10.0)
+    # beyond d_acc: 10 s of ramp plus 50 m at 20 m/s
+    assert mt.arrival_s(0.0, 200.0, 10.0, 1.0, 20.0) == pytest.approx(10.0 + 2.5)
+    assert mt.arrival_s(0.0, 5.0, 0.0, 0.0, 20.0) == math.inf
+
+
+def test_dilemma_zone_go_or_hold():
+    # 40 m at 10 m/s, half of 2.6 m/s^2: (sqrt(100 + 2 * 1.3 * 40) - 10) / 1.3 = 3.295 s
+    t_arr = (math.sqrt(204.0) - 10.0) / 1.3
+    assert not mt.go_decision(_obs(green_end=100.0 + t_arr + mt.HOLD_MARGIN_S - 0.01), 4.5, 2.6, 20.0, 1.1,
+                              100.0 + t_arr + mt.HOLD_MARGIN_S - 0.01)
+    assert mt.go_decision(_obs(), 4.5, 2.6, 20.0, 1.1, 100.0 + t_arr + mt.HOLD_MARGIN_S + 0.01)
+    # too close to stop (13.75 m needed, 1.1 m margin): committed, it goes whatever the clock says
+    assert mt.go_decision(_obs(d=14.0), 4.5, 2.6, 20.0, 1.1, 100.0)
+    # a stopped leader 20 m before the line: its arrival decides (0 m/s, no credit -> never): hold
+    ld = LeaderView("h1", 15.0, 0.0, -1.0, False, max_brake_mps2=9.0)
+    assert not mt.go_decision(_obs(leader=ld), 4.5, 2.6, 20.0, 1.1, 110.0)
+
+
+def test_leader_braking_assumed():
+    class Ctl:
+        decel = 4.5
+
+        class cfg:
+            human_leader_brake = "decel"
+    human = _obs(leader=LeaderView("h1", 20.0, 10.0, 0.0, False, max_brake_mps2=9.0))
+    conn = _obs(leader=LeaderView("c1", 20.0, 10.0, 0.0, True, plan_position_m=(1.0, 2.0),
+                                  plan_speed_mps=(1.0, 1.0), max_brake_mps2=3.0))
+    assert mt.leader_brake_mps2(Ctl, human) == 4.5
+    assert mt.leader_brake_mps2(Ctl, conn) == 3.0
+    Ctl.cfg.human_leader_brake = "emergency"
+    assert mt.leader_brake_mps2(Ctl, human) == 9.0
+    assert mt.plan_less_leader(human) and not mt.plan_less_leader(conn)
+
+
+def test_fallback_keeps_min_gap_of_own_vtype(corridor_demand):
+    """Solver failure behind a stopped human 2.5 m + 0.5 m ahead (own minGap 2.5 m), at 1 m/s: the brake
+    fallback commands the largest v with tau v + D(v) <= gap - minGap (tau = 1 s behind a human, no
+    tolerance): b = 4.5, c = b dt / 2 = 1.125, room 0.5 m ->
+    v = -(4.5 - 1.125) + sqrt(3.375^2 - 1.125^2 + 9 * 0.5) = 0.4493 m/s, and SUMO's safe speed as net."""
+    from cosim.planner.mpc import MPCController
+    from cosim.observation import SolveInfo
+    ctl = MPCController(corridor_demand, 0)
+    ld = LeaderView("h1", 3.0, 0.0, 0.0, False, max_brake_mps2=9.0)
+    obs = _obs(v=1.0, d=300.0, leader=ld, min_gap=2.5)
+    ref = ctl.prepare(obs)[0]
+    cmd = ctl._fallback(obs, ref, SolveInfo("Maximum_Iterations_Exceeded", False, 60, 1.0))
+    v_hand = -3.375 + math.sqrt(3.375 ** 2 - 1.125 ** 2 + 9.0 * 0.5)
+    assert cmd.speed_mps == pytest.approx(v_hand, abs=1e-6)
+    assert 3.0 - cmd.speed_mps * 0.5 >= 2.5                       # the gap after the step keeps minGap
+    assert cmd.speed_mode == mt.SAFETY_NET_MODE and cmd.solve.fallback == "brake"
+
+
+def test_hold_line_puts_the_red_bound_over_the_given_up_green(corridor_demand):
+    from cosim.planner.mpc import MPCController
+    ctl = MPCController(corridor_demand, 0)
+    obs = _obs(green_end=102.5)                      # 3.295 s needed, 2.5 s left: hold
+    ref = ctl.prepare(obs)[0]
+    assert ctl.held_now
+    assert np.all(ref.stop_ub[:20] <= 500.0 - corridor_demand.mpc.stop_margin_m + 1e-9)
+    assert np.all(ref.stop_env == 1.0)               # the next green starts at 132.5 s, past the horizon
+    cmd = ctl.make_step(obs)
+    # the command can still stop before the bound: one step at v1, then SUMO's Euler braking
+    assert mt.can_stop(40.0, cmd.speed_mps, 4.5, 0.5, corridor_demand.mpc.stop_margin_m)
+
+
+# ---- closed loops -----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def corridor_demand():
+    return load_scenario(ROOT / "scenarios" / "corridor_demand.toml",
+                         {"corridor.signal_count": 3, "demand.duration_s": 300.0, "demand.flow_vph": 900.0,
+                          "sim.duration_s": 900.0, "traffic.connected_share": 0.5})
+
+
+@pytest.fixture(scope="module")
+def demand_runs(corridor_demand, tmp_path_factory):
+    base = tmp_path_factory.mktemp("mpc_traffic")
+    return {c: run_once(corridor_demand, c, base / c, keep_sumo_outputs=False).vehicles
+            for c in ("glosa", "mpc", "ccc")}
+
+
+def _delay(v):
+    c = v[v["connected"]]
+    return float((c["travel_time_s"] - c["travel_time_lb_s"]).mean())
+
+
+def test_mixed_traffic_no_collision_no_red(demand_runs):
+    for name in ("mpc", "ccc"):
+        v = demand_runs[name]
+        assert v["connected"].sum() > 25 and np.isfinite(v["travel_time_s"]).all(), name
+        assert int(v["collisions"].sum()) == 0, name
+        assert int(v["red_light_violations"].sum()) == 0, name
+        assert float(v.loc[v["connected"], "min_gap_m"].min()) >= 2.0 - 1e-6, name
+
+
+def test_mixed_traffic_mpc_delay_and_fuel_against_glosa(demand_runs):
+    """900 veh/h at a 15/45 s split is above what a light serves: queues grow, and the connected
+    vehicles must discharge them as fast as SUMO's drivers. Measured: mpc 81.9 s, glosa 88.7 s delay;
+    fuel 7,939 vs 9,226 g/100 km. Tolerance: delay within 3 % of glosa's, fuel below."""
+    m, g = demand_runs["mpc"], demand_runs["glosa"]
+    assert _delay(m) <= 1.03 * _delay(g), (_delay(m), _delay(g))
+
+    def per_km(v):
+        c = v[v["connected"]]
+        return float(c["fuel_sumo_g"].sum() / c["segment_distance_m"].sum())
+    assert per_km(m) < per_km(g)
+
+
+def test_arterial_mpc_two_minutes_safe(tmp_path):
+    sc = load_scenario(ROOT / "scenarios" / "arterial.toml", {"traffic.connected_share": 0.5, "sim.end_s": 120.0})
+    v = run_once(sc, "mpc", tmp_path / "mpc", keep_sumo_outputs=False).vehicles
+    c = v[v["connected"]]
+    assert len(c) >= 20
+    assert int(c["collisions"].sum()) == 0 and int(c["red_light_violations"].sum()) == 0

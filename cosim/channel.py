@@ -155,5 +155,8 @@ class History:
                 return c
         return d[0][1] if before_first and len(d) and d[0][0] == self._first.get(sender) else None
 
+    def has(self, sender: str) -> bool:
+        return bool(self._h.get(sender))
+
     def forget(self, sender: str) -> None:
         self._h.pop(sender, None)

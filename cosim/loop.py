@@ -253,7 +253,7 @@ class CoSimLoop:
                 decel, emergency = self.plant.vtype_brakes(ls_.vtype)
                 commanded = conn and self.spec.commands_speed
                 plan, age = self.info.leader_plan(lid, vid, gap, self._plans.get(lid)) if conn else (None, 0.0)
-                heard = conn and (plan is not None or self.info.channel is None)   # V2V plan not lost/stale
+                heard = conn and (plan is not None or not self.info.plan_lost(lid))   # V2V plan not lost/stale
                 leader = leader_view_route(lid, gap, ls_.speed_mps, ls_.accel_mps2, heard, plan,
                                            ls_.position_m, s.position_m, s.length_m,
                                            decel if commanded else emergency)

@@ -126,6 +126,8 @@ class InfoLayer:
         if self.channel is None:
             return plan_now, (self.t_s - plan_now[0] if plan_now else 0.0)
         t = self.t_s
+        if not self.plan_hist.has(lid):
+            return None, 0.0          # a leader that shares no plan (ccc): nothing to lose
         sent = self.channel.receive(lid, vid, t, max(gap_m, 0.0))
         if sent is None:
             self.dropped_plans += 1
@@ -136,6 +138,11 @@ class InfoLayer:
             self.dropped_plans += 1
             return None, age
         return plan, age
+
+    def plan_lost(self, lid: str) -> bool:
+        """True when the leader shares plans but none usable reached us (the loop then treats it as
+        unconnected); False on the ideal channel and for leaders that share no plan."""
+        return self.channel is not None and self.plan_hist.has(lid)
 
     def with_age(self, leader, age_s: float):
         return replace(leader, message_age_s=age_s) if leader is not None and age_s else leader

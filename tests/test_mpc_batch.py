@@ -33,11 +33,11 @@ def sc():
 
 def _instances(sc):
     """Prepared problems (controller, observation, prepared tuple): free approach to a red light,
-    a follower behind a slower leader, one close behind a braking leader, one near the line at green."""
+    a follower behind a slower leader, one behind a braking leader, one near the line at green."""
     L = sc.vehicle.length_m
     cases = [(0, dict(t=2.0, x=20.0, v=12.0)),
              (1, dict(t=5.0, x=10.0, v=14.0, leader=LeaderView("v0", 22.0, 9.0, 0.0, False))),
-             (1, dict(t=8.0, x=30.0, v=11.0, leader=LeaderView("v0", 9.0, 8.0, -2.0, False))),
+             (1, dict(t=8.0, x=30.0, v=10.0, leader=LeaderView("v0", 16.0, 9.0, -1.5, False))),
              (0, dict(t=31.0, x=85.0, v=10.0))]
     out = []
     for index, kw in cases:

@@ -41,8 +41,8 @@ def test_arrival_with_and_without_acceleration():
 
 
 def test_dilemma_zone_go_or_hold():
-    # 40 m at 10 m/s, half of 2.6 m/s^2: (sqrt(100 + 2 * 1.3 * 40) - 10) / 1.3 = 3.295 s
-    t_arr = (math.sqrt(204.0) - 10.0) / 1.3
+    # 40 m at 10 m/s, 2.6 m/s^2: (sqrt(100 + 2 * 2.6 * 40) - 10) / 2.6 = 2.2141 s
+    t_arr = (math.sqrt(308.0) - 10.0) / 2.6
     assert not mt.go_decision(_obs(green_end=100.0 + t_arr + mt.HOLD_MARGIN_S - 0.01), 4.5, 2.6, 20.0, 1.1,
                               100.0 + t_arr + mt.HOLD_MARGIN_S - 0.01)
     assert mt.go_decision(_obs(), 4.5, 2.6, 20.0, 1.1, 100.0 + t_arr + mt.HOLD_MARGIN_S + 0.01)
@@ -90,7 +90,7 @@ def test_fallback_keeps_min_gap_of_own_vtype(corridor_demand):
 def test_hold_line_puts_the_red_bound_over_the_given_up_green(corridor_demand):
     from cosim.planner.mpc import MPCController
     ctl = MPCController(corridor_demand, 0)
-    obs = _obs(green_end=102.5)                      # 3.295 s needed, 2.5 s left: hold
+    obs = _obs(green_end=102.5)                      # 2.214 + 0.5 s needed, 2.5 s left: hold
     ref = ctl.prepare(obs)[0]
     assert ctl.held_now
     assert np.all(ref.stop_ub[:20] <= 500.0 - corridor_demand.mpc.stop_margin_m + 1e-9)

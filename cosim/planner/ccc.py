@@ -65,6 +65,8 @@ class CCCController:
             cap = -b * dt + math.sqrt((b * dt) ** 2 + 2.0 * b * room)
             v_next = min(v_next, max(cap, v - obs.max_decel_mps2 * dt, 0.0))
         if obs.leader is not None:
-            # Never close the gap below zero within one step, whatever the gains do.
-            v_next = min(v_next, max(obs.leader.speed_mps + (obs.leader.gap_m - 0.5) / dt, 0.0))
+            # Never close the gap below the vehicle's own minGap (SUMO's collision rule) within one step,
+            # whatever the gains do; SUMO's safe speed (speed mode 31) stays on as the net.
+            s0 = obs.min_gap_m if math.isfinite(obs.min_gap_m) else 0.5
+            v_next = min(v_next, max(obs.leader.speed_mps + (obs.leader.gap_m - s0) / dt, 0.0))
         return Command(speed_mps=v_next, target_speed_mps=v_tar, window_mps=window)

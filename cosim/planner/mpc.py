@@ -69,7 +69,8 @@ from cosim.planner import mpc_cache
 from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
 from cosim.planner.mpc_problem import NU
 from cosim.planner.mpc_reference import Planner, Reference
-from cosim.planner.mpc_traffic import SAFETY_NET_MODE, hold_line, keep_up, leader_brake_mps2, plan_less_leader
+from cosim.planner.mpc_traffic import (SAFETY_NET_MODE, hold_line, keep_up, leader_brake_mps2, plan_less_leader,
+                                       rolling_green)
 
 FAR_M = 1.0e4            # "no constraint" distance in the relative frame [m]
 CHECK_TOL_M = 0.05       # slack of the first-move safety check [m]
@@ -168,6 +169,7 @@ class MPCController:
     def prepare(self, obs: Observation):
         """Reference, parameters and warm start of this step: (ref, lead, w0), or an error status."""
         try:
+            obs = rolling_green(obs)
             ref = hold_line(self, obs, self.planner.reference(obs, self.n))
             lead = self._fill(obs, ref)
             return ref, lead, self._warm_start(obs)
@@ -206,7 +208,9 @@ class MPCController:
         lead = None
         # behind a human or a leader without a plan, SUMO's safe speed is the net (cosim.planner.mpc_traffic)
         human = obs.leader is not None and plan_less_leader(obs)
-        self.mode = SAFETY_NET_MODE if human else None
+        # in traffic mode SUMO's safe speed is the net on every step: it also plans the approach to a
+        # yielding link (a permissive left turn, 'g'), which the MPC does not see (cosim.planner.mpc_traffic)
+        self.mode = SAFETY_NET_MODE if (human or self.planner.traffic) else None
         p[ix["tau"]] = self.sc.vehicle.tau_s if human else self.react_s
         if obs.leader is not None:
             xs, vs, self.leader_source = predict_leader(obs, n, self.cfg.use_leader_plan, self.vmax)

@@ -7,7 +7,11 @@ Three rules, each a pure function of the observation (hand-checked in tests/test
    The braking condition then uses SUMO's reaction time (``vehicle.tau_s``) and SUMO's Krauss safe
    speed stays on as the net for that step (speed mode 31, :data:`SAFETY_NET_MODE`), which is the rule
    every SUMO driver follows behind a human; where SUMO cuts the command the step log counts an
-   override. A fallback step (the solver failed) also runs under the net, whatever the leader.
+   override. A fallback step (the solver failed) also runs under the net, whatever the leader, and so
+   does every step in traffic mode (``mpc.traffic``): SUMO's safe speed also plans the approach to a
+   yielding link (a permissive left turn, lowercase 'g', that the SPaT and the MPC see as green);
+   without it a connected left-turner reached the junction at 17.8 m/s, SUMO's right-of-way check
+   stopped it there in one step and its connected follower ran into it (arterial, 50 %).
 2. **The leader's braking** (:func:`leader_brake_mps2`): a connected leader never brakes harder than
    its decel (the observation's ``max_brake_mps2``); behind a human, ``mpc.human_leader_brake``
    chooses between the vehicle's own decel (``"decel"``, the default: the assumption SUMO's own
@@ -15,8 +19,8 @@ Three rules, each a pure function of the observation (hand-checked in tests/test
    holds for SUMO's hardest braking, ~v^2/2 (1/b - 1/b_e) longer, 11 m at 14 m/s).
 3. **Dilemma zone** (:func:`hold_line`): while the next light is green and the vehicle can still stop
    before its line at its decel, it goes only if it surely crosses before the green ends: its own
-   free-flow arrival at half its acceleration and, behind a leader, the leader's arrival (at half
-   that acceleration, none if the leader brakes) plus one step, both at least ``HOLD_MARGIN_S``
+   free-flow arrival at its acceleration (what the schedule assumes) and, behind a leader, the
+   leader's arrival (at half that acceleration, none if the leader brakes) plus one step, both at least ``HOLD_MARGIN_S``
    before the end. Otherwise the red-light bound of the NLP holds it behind the line for this step
    (decided again every step: a queue that starts to move at a green's onset is released as soon as
    its leader's arrival estimate allows). Without this, a follower held back by a slower human came to the line just after
@@ -32,7 +36,7 @@ import math
 
 import numpy as np
 
-from cosim.observation import Observation
+from cosim.observation import GreenWindow, Observation
 
 SAFETY_NET_MODE = 31      # SUMO speed mode: safe speed, accel/decel limits, right of way, red light
 HOLD_MARGIN_S = 0.5       # a go decision must cross at least this long before the green's end [s]
@@ -84,7 +88,7 @@ def go_decision(obs: Observation, decel_mps2: float, accel_mps2: float, vmax_mps
     t, v, dt = obs.time_s, obs.speed_mps, obs.step_s
     if not can_stop(line_d, v, decel_mps2, dt, stop_margin_m):
         return True                                     # committed: it can no longer stop
-    t_go = arrival_s(t, line_d, v, 0.5 * accel_mps2, vmax_mps)
+    t_go = arrival_s(t, line_d, v, accel_mps2, vmax_mps)
     ld = obs.leader
     if ld is not None:
         d_l = line_d - ld.gap_m - obs.length_m          # the leader's front to the line
@@ -129,3 +133,29 @@ def keep_up(ctl, obs: Observation, ref) -> bool:
         return False
     sig = obs.signal
     return sig is not None and sig.state == "g" and ref.gates[0].onset_s <= obs.time_s + _EPS
+
+
+ROLLING_GREEN_S = 3.0     # an open green the SPaT no longer lists is assumed to last this long [s] (SUMO's max-gap)
+
+
+def rolling_green(obs: Observation) -> Observation:
+    """Rule 5: the vehicle's own link shows green but no SPaT window of its next light contains now
+    (an actuated green extended past its forecast end, getNextSwitch = minEndTime): the open green is
+    taken to last ``ROLLING_GREEN_S`` more, re-extended every step while it stays green. Without it the
+    planner aimed at the next listed window, a cycle away, and crawled at 0.1 m/s towards a green
+    line (arterial, 50 %). The dilemma-zone hold (rule 3) decides whether that short window is used."""
+    sig, lights = obs.signal, obs.lights_ahead
+    if sig is None or sig.state != "g" or not lights:
+        return obs
+    t = obs.time_s
+    first = lights[0]
+    wins = first.green_windows
+    if any(w.start_s <= t + _EPS < w.end_s for w in wins):
+        return obs
+    end = t + ROLLING_GREEN_S
+    later = tuple(w for w in wins if w.start_s > t + _EPS)
+    if later and later[0].start_s <= end + _EPS:          # the next listed green follows on: merge
+        end, later = max(end, later[0].end_s), later[1:]
+    new = (GreenWindow(t - obs.step_s, end),) + later
+    lights = (dataclasses.replace(first, green_windows=new),) + tuple(lights[1:])
+    return dataclasses.replace(obs, lights_ahead=lights, signal=dataclasses.replace(sig, green_windows=new))

@@ -49,6 +49,9 @@ class MPCConfig:
                                     "platoon alone", choices=("auto", "on", "off"))
     traffic_window_s: float = spec(3.0, 0.0, 120.0, "in traffic mode, the latest arrival after the gate that "
                                                     "the eq. 4 window allows [s]")
+    traffic_end_margin_s: float = spec(0.5, 0.0, 10.0, "in traffic mode, end_margin_s of the schedule (at most "
+                                                       "end_margin_s): a green SUMO's drivers still use is not "
+                                                       "given up; the dilemma-zone hold keeps it safe [s]")
     human_leader_brake: str = spec("decel", doc="braking assumed of a human leader in the braking condition: "
                                                 "decel = the vehicle's own (what SUMO's safe speed assumes of "
                                                 "every leader; SUMO's safe speed stays on as the net behind a "

@@ -107,6 +107,8 @@ def hold_line(ctl, obs: Observation, ref):
         return ref
     lp = lights[0]
     line, t = lp.stop_line_m, obs.time_s
+    if is_actuated(lp):
+        return _yellow(ctl, obs, ref) if sig.state == "y" else ref
     win = next((w for w in lp.green_windows if w.start_s <= t + _EPS < w.end_s), None)
     if win is None or go_decision(obs, ctl.decel, ctl.accel, ctl.vmax, ctl.cfg.stop_margin_m, win.end_s):
         return ref
@@ -121,6 +123,30 @@ def hold_line(ctl, obs: Observation, ref):
     stop_env = np.where(closed, 1.0, ref.stop_env)
     v_ref = np.where(closed, np.minimum(ref.v_ref, max(obs.speed_mps, 0.0)), ref.v_ref)
     return dataclasses.replace(ref, stop_ub=stop_ub, stop_env=stop_env, v_ref=v_ref)
+
+
+def is_actuated(spat) -> bool:
+    """An actuated light's open phase: its latest end lies beyond its earliest (cosim.spat)."""
+    return math.isfinite(spat.max_end_s) and spat.max_end_s > spat.min_end_s + 0.5
+
+
+def _yellow(ctl, obs: Observation, ref):
+    """Rule 3 at an actuated light: its green may end at any moment, so the decision is SUMO's own at
+    the yellow: stop if the vehicle still can (the schedule has moved its gate to the next green and
+    the red-light bound holds it), else go on through the yellow at no less than its current speed
+    (the bound of that light is dropped: a committed vehicle that braked would cross on red)."""
+    line = obs.lights_ahead[0].stop_line_m
+    if can_stop(obs.signal.distance_m, obs.speed_mps, ctl.decel, obs.step_s, ctl.cfg.stop_margin_m):
+        return ref
+    bound = line - ctl.cfg.stop_margin_m
+    mine = np.isclose(ref.stop_ub, bound)
+    taus = obs.step_s * np.arange(1, len(ref.stop_ub) + 1)
+    before = obs.position_m + obs.speed_mps * taus < line + obs.length_m
+    v_ref = np.where(before, np.maximum(ref.v_ref, obs.speed_mps), ref.v_ref)
+    v_lo = np.where(before, np.maximum(ref.v_lo, obs.speed_mps), ref.v_lo)
+    return dataclasses.replace(ref, stop_ub=np.where(mine, math.inf, ref.stop_ub),
+                               stop_env=np.where(mine, 0.0, ref.stop_env), v_ref=v_ref, v_lo=v_lo,
+                               v_hi=np.maximum(ref.v_hi, v_lo))
 
 
 def keep_up(ctl, obs: Observation, ref) -> bool:
@@ -140,8 +166,11 @@ ROLLING_GREEN_S = 3.0     # an open green the SPaT no longer lists is assumed to
 
 def rolling_green(obs: Observation) -> Observation:
     """Rule 5: the vehicle's own link shows green but no SPaT window of its next light contains now
-    (an actuated green extended past its forecast end, getNextSwitch = minEndTime): the open green is
-    taken to last ``ROLLING_GREEN_S`` more, re-extended every step while it stays green. Without it the
+    (an actuated green extended past its forecast end, getNextSwitch = minEndTime), or the light is
+    actuated and its open green is forecast to end within ``ROLLING_GREEN_S``: the open green is
+    taken to last ``ROLLING_GREEN_S`` more (an actuated one: until its latest end, as a driver who sees
+    green drives on), re-extended every step while it stays green. Where it ends earlier, the yellow
+    decides (:func:`_yellow`): stop if still possible, else through on yellow. Without it the
     planner aimed at the next listed window, a cycle away, and crawled at 0.1 m/s towards a green
     line (arterial, 50 %). The dilemma-zone hold (rule 3) decides whether that short window is used."""
     sig, lights = obs.signal, obs.lights_ahead
@@ -150,12 +179,17 @@ def rolling_green(obs: Observation) -> Observation:
     t = obs.time_s
     first = lights[0]
     wins = first.green_windows
-    if any(w.start_s <= t + _EPS < w.end_s for w in wins):
+    now = next((w for w in wins if w.start_s <= t + _EPS < w.end_s), None)
+    # an actuated green (its latest end beyond its earliest) is forecast to end at its earliest end,
+    # which moves on while vehicles keep arriving: a vehicle near the line waited for it step after step
+    actuated = is_actuated(first)
+    end = max(t + ROLLING_GREEN_S, first.max_end_s) if actuated else t + ROLLING_GREEN_S
+    if now is not None and (not actuated or now.end_s >= end - _EPS):
         return obs
-    end = t + ROLLING_GREEN_S
+    start = now.start_s if now is not None else t - obs.step_s
     later = tuple(w for w in wins if w.start_s > t + _EPS)
     if later and later[0].start_s <= end + _EPS:          # the next listed green follows on: merge
         end, later = max(end, later[0].end_s), later[1:]
-    new = (GreenWindow(t - obs.step_s, end),) + later
+    new = (GreenWindow(start, end),) + later
     lights = (dataclasses.replace(first, green_windows=new),) + tuple(lights[1:])
     return dataclasses.replace(obs, lights_ahead=lights, signal=dataclasses.replace(sig, green_windows=new))

@@ -86,6 +86,27 @@ def _along_x_link(tls_id: str) -> int:
     return 0
 
 
+# SUMO reads a device's ``explicit`` id list once per process and keeps it for every later simulation
+# (MSDevice::myExplicitIDs is static; libsumo's close does not clear it), so a second run in the same
+# process with other equipped ids would silently equip the first run's. This records the first list.
+_GLOSA_EXPLICIT: frozenset[str] | None = None
+
+
+def _note_glosa_explicit(options) -> None:
+    global _GLOSA_EXPLICIT
+    opts = list(options)
+    if "--device.glosa.explicit" in opts and _GLOSA_EXPLICIT is None:
+        _GLOSA_EXPLICIT = frozenset(opts[opts.index("--device.glosa.explicit") + 1].split(","))
+
+
+def glosa_explicit_fits(vehicle_ids, equipped) -> bool:
+    """Whether this process's libsumo would equip exactly ``equipped`` among ``vehicle_ids`` through
+    ``--device.glosa.explicit`` (see ``_GLOSA_EXPLICIT``); if not, the run needs a fresh process."""
+    if _GLOSA_EXPLICIT is None or not equipped:
+        return True
+    return (_GLOSA_EXPLICIT & set(vehicle_ids)) == set(equipped)
+
+
 def _simple_state(s: str) -> str:
     ch = s[0]
     return "g" if ch in "Gg" else ("y" if ch in "yY" else "r")
@@ -105,6 +126,7 @@ class SumoPlant:
 
     # ---- session -----------------------------------------------------------------------------
     def __enter__(self) -> "SumoPlant":
+        _note_glosa_explicit(self.extra_options)
         ls.start(self._command())
         self._open = True
         self.tls_ids: tuple[str, ...] = tuple(ls.trafficlight.getIDList())

@@ -29,7 +29,7 @@ from cosim.spat import write_spat
 from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, SIGNAL_COLUMNS, add_power_demand, run_loop
 from cosim.metrics import json_safe, solver_timing, summary, vehicle_metrics
 from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifest, run_files, tmp_name, unwritable
-from cosim.plant import SumoPlant
+from cosim.plant import SumoPlant, glosa_explicit_fits
 from cosim.planner.registry import controller_spec, make_fleet
 from sumo_net import build_any
 
@@ -146,7 +146,29 @@ def is_complete(out_dir: Path, ihash: str | None = None) -> bool:
     return bool(m.get("complete")) and (ihash is None or m.get("input_hash") == ihash)
 
 
+class _FreshProcess(Exception):
+    """This run must go to a fresh process (libsumo keeps the GLOSA device's explicit ids per process)."""
+
+
 def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float | None = None,
+             reuse: bool = True, keep_sumo_outputs: bool = True, replace: bool = True) -> RunResult:
+    """Run ``controller`` on ``sc`` into ``out_dir`` and return its metrics (see :func:`_run_once`).
+
+    A GLOSA run whose equipped vehicles differ from those this process already gave SUMO runs in a
+    fresh interpreter (``cosim.plant.glosa_explicit_fits``): same inputs, same result, about a second
+    more."""
+    try:
+        return _run_once(sc, controller, out_dir, glosa_range_m, reuse, keep_sumo_outputs, replace)
+    except _FreshProcess:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+            return pool.submit(_run_once, sc, controller, out_dir, glosa_range_m, reuse, keep_sumo_outputs,
+                               replace).result()
+
+
+def _run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float | None = None,
              reuse: bool = True, keep_sumo_outputs: bool = True, replace: bool = True) -> RunResult:
     """Run ``controller`` on ``sc`` into ``out_dir`` and return its metrics.
 
@@ -177,6 +199,8 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
         order = {vid: i for i, vid in enumerate(ids)}
         connected = set(init.connected)                   # cosim.equipment: one rule for every network
         options = spec.sumo_options + (glosa_device_options(connected) if spec.name == "glosa" else ())
+        if spec.name == "glosa" and not glosa_explicit_fits(ids, connected):
+            raise _FreshProcess()
         fleet = make_fleet(controller, sc) if spec.commands_speed else None
         t_loop = time.perf_counter()
         with SumoPlant(files, sc.sim.step_s, tmp, options, write_outputs=keep_sumo_outputs) as plant:

@@ -40,6 +40,7 @@ from cosim.observation import GreenWindow, Observation
 
 SAFETY_NET_MODE = 31      # SUMO speed mode: safe speed, accel/decel limits, right of way, red light
 HOLD_MARGIN_S = 0.5       # a go decision must cross at least this long before the green's end [s]
+LEADER_ACCEL_SHARE = 0.5  # share of the vehicle's acceleration credited to its leader in the go decision
 _EPS = 1e-9
 
 
@@ -93,7 +94,7 @@ def go_decision(obs: Observation, decel_mps2: float, accel_mps2: float, vmax_mps
     if ld is not None:
         d_l = line_d - ld.gap_m - obs.length_m          # the leader's front to the line
         if d_l > 0:                                     # a braking leader is credited no acceleration
-            a_l = 0.5 * accel_mps2 if ld.accel_mps2 > -0.5 else 0.0
+            a_l = LEADER_ACCEL_SHARE * accel_mps2 if ld.accel_mps2 > -0.5 else 0.0
             t_go = max(t_go, arrival_s(t, d_l, ld.speed_mps, a_l, vmax_mps) + dt)
     return t_go <= end_s - HOLD_MARGIN_S
 

@@ -7,7 +7,10 @@ move; SUMO's Krauss safe speed (tau = 1 s) is a human-driver model and stays on 
 baselines (speed mode 30 for mpc: accel/decel limits and the red-light check remain). Every field
 carries its allowed range; see :mod:`cosim.planner.mpc` for the formulation the weights enter and the
 safe-gap choice (t_hw 0.8 s, no spacing buffer), and :mod:`cosim.planner.mpc_reference`
-for the exit sprint into the last light (``exit_*``).
+for the exit sprint into the last light (``exit_*``). Among human drivers (``traffic``, on by default
+with demand flows or a user's network) the rules of :mod:`cosim.planner.mpc_traffic` apply: SUMO's
+safe speed stays on as the net (speed mode 31; overrides are counted per vehicle), no platoon
+groups, the eq. 4 window closes soon after the gate, a dilemma-zone go/stop rule, and actuated greens.
 """
 
 from __future__ import annotations

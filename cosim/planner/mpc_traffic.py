@@ -20,8 +20,9 @@ Three rules, each a pure function of the observation (hand-checked in tests/test
 3. **Dilemma zone** (:func:`hold_line`): while the next light is green and the vehicle can still stop
    before its line at its decel, it goes only if it surely crosses before the green ends: its own
    free-flow arrival at its acceleration (what the schedule assumes) and, behind a leader, the
-   leader's arrival (at half that acceleration, none if the leader brakes) plus one step, both at least ``HOLD_MARGIN_S``
-   before the end. Otherwise the red-light bound of the NLP holds it behind the line for this step
+   leader's arrival (``LEADER_ACCEL_SHARE`` of that acceleration, none if the leader brakes) plus
+   one step, both at least ``HOLD_MARGIN_S`` before the end (a half share cost 6 s of mean delay on
+   corridor_demand 600 veh/h, 50 %). Otherwise the red-light bound of the NLP holds it behind the line for this step
    (decided again every step: a queue that starts to move at a green's onset is released as soon as
    its leader's arrival estimate allows). Without this, a follower held back by a slower human came to the line just after
    the green ended and SUMO's red-light check stopped it from 13 m/s in one step (26 m/s^2), which
@@ -40,7 +41,7 @@ from cosim.observation import GreenWindow, Observation
 
 SAFETY_NET_MODE = 31      # SUMO speed mode: safe speed, accel/decel limits, right of way, red light
 HOLD_MARGIN_S = 0.5       # a go decision must cross at least this long before the green's end [s]
-LEADER_ACCEL_SHARE = 0.5  # share of the vehicle's acceleration credited to its leader in the go decision
+LEADER_ACCEL_SHARE = 1.0  # share of the vehicle's acceleration credited to its leader in the go decision
 _EPS = 1e-9
 
 

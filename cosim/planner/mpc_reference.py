@@ -122,7 +122,9 @@ class Planner:
                                 self.cfg.group_fill, sizing) for i in range(n)]
         self.slots = _SLOTS[key]
         self.slot = self.slots[self.index]
-        end_margin = min(self.cfg.end_margin_s, self.cfg.traffic_end_margin_s) if self.traffic else self.cfg.end_margin_s
+        end_margin = self.cfg.end_margin_s
+        if self.traffic:
+            end_margin = min(end_margin, self.cfg.traffic_end_margin_s)
         self.kin = Kinematics(self.vmax, self.amax, self.decel, sc.sim.step_s, self.cfg.stop_margin_m,
                               self.cfg.onset_delay_s, end_margin, self.cfg.gate_flex_s,
                               self.cfg.time_headway_s, v.length_m + v.min_gap_m + self.cfg.spacing_buffer_m,

@@ -22,10 +22,10 @@ Three rules, each a pure function of the observation (hand-checked in tests/test
    free-flow arrival at its acceleration (what the schedule assumes) and, behind a leader, the
    leader's arrival (``LEADER_ACCEL_SHARE`` of that acceleration, none if the leader brakes) plus
    one step, both at least ``HOLD_MARGIN_S`` before the end (a half share cost 6 s of mean delay on
-   corridor_demand 600 veh/h, 50 %). Otherwise the red-light bound of the NLP holds it behind the line for this step
-   (decided again every step: a queue that starts to move at a green's onset is released as soon as
-   its leader's arrival estimate allows). Without this, a follower held back by a slower human came to the line just after
-   the green ended and SUMO's red-light check stopped it from 13 m/s in one step (26 m/s^2), which
+   corridor_demand 600 veh/h, 50 %). Otherwise the red-light bound of the NLP holds it behind the
+   line for this step (decided again every step: a queue that starts to move at a green's onset is
+   released as soon as its leader's arrival estimate allows). Without this, a follower held back by
+   a slower human came to the line just after the green ended and SUMO's red-light check stopped it from 13 m/s in one step (26 m/s^2), which
    its own follower could not survive. An actuated light's forecast window ends at its earliest end
    (getNextSwitch = minEndTime), so the rule errs on the side of stopping.
 """
@@ -163,7 +163,7 @@ def keep_up(ctl, obs: Observation, ref) -> bool:
     return sig is not None and sig.state == "g" and ref.gates[0].onset_s <= obs.time_s + _EPS
 
 
-ROLLING_GREEN_S = 3.0     # an open green the SPaT no longer lists is assumed to last this long [s] (SUMO's max-gap)
+ROLLING_GREEN_S = 3.0     # an open green the SPaT no longer lists lasts this long [s] (SUMO's max-gap)
 
 
 def rolling_green(obs: Observation) -> Observation:

@@ -132,7 +132,7 @@ def test_mixed_traffic_no_collision_no_red(demand_runs):
 def test_mixed_traffic_mpc_delay_and_fuel_against_glosa(demand_runs):
     """900 veh/h at a 15/45 s split is above what a light serves: queues grow, and the connected
     vehicles must discharge them as fast as SUMO's drivers. Measured: mpc 74.3 s, glosa 88.7 s delay;
-    fuel 7,653 vs 9,226 g/100 km (before the traffic rules: 138.6 s, 9,351 g/100 km). Tolerance: delay
+    fuel 7,620 vs 9,226 g/100 km (before the traffic rules: 138.6 s, 9,351 g/100 km). Tolerance: delay
     within 3 % of glosa's, fuel below."""
     m, g = demand_runs["mpc"], demand_runs["glosa"]
     assert _delay(m) <= 1.03 * _delay(g), (_delay(m), _delay(g))

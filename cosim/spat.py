@@ -241,8 +241,8 @@ class SpatProvider:
             lights = model.get("lights", {})
             if set(lights) != set(self.learners):
                 from cosim.config import ScenarioError
-                raise ScenarioError(f"spat.model_file: lights {sorted(lights)} do not match the scenario's "
-                                    f"{sorted(self.learners)}")
+                raise ScenarioError(f"spat.model_file = {model.get('_path', '?')!r}: lights {sorted(lights)} do not "
+                                    f"match the scenario's {sorted(self.learners)}")
             for tid, d in lights.items():
                 self.learners[tid].load(d)
 
@@ -396,9 +396,13 @@ def load_model(path: str) -> dict:
     if not p.is_file():
         raise ScenarioError(f"spat.model_file = {path!r}: no such file")
     try:
-        return json.loads(p.read_text())
+        model = json.loads(p.read_text())
     except json.JSONDecodeError as exc:
         raise ScenarioError(f"spat.model_file = {path!r}: not a spat_model.json ({exc})") from None
+    if not isinstance(model, dict) or not isinstance(model.get("lights"), dict):
+        raise ScenarioError(f"spat.model_file = {path!r}: not a spat_model.json (no 'lights' table)")
+    model["_path"] = path
+    return model
 
 
 def forecast_errors(spat_df, min_horizon_s: float = 0.0):

@@ -144,7 +144,8 @@ def test_a_model_file_of_other_lights_is_refused(tmp_path):
     files, _ = build(sc, tmp_path / "net")
     with SumoPlant(files, sc.sim.step_s, tmp_path, write_outputs=False) as plant:
         plant.step()
-        with pytest.raises(ScenarioError, match=r"lights \['J1', 'J9'\] do not match the scenario's \['J1', 'J2'\]"):
+        want = r"spat_model.json'.*lights \['J1', 'J9'\] do not match the scenario's \['J1', 'J2'\]"
+        with pytest.raises(ScenarioError, match=want):
             loop = CoSimLoop(plant, sc, None, None, set())
             loop.start()
     assert math.isfinite(sc.sim.step_s)

@@ -35,7 +35,7 @@ UNKNOWN_GREEN_S = 30.0
 
 def spat_risk(sc) -> float:
     """``mpc.spat_risk`` (alpha)."""
-    return float(getattr(sc.mpc, "spat_risk", 0.1))
+    return float(sc.mpc.spat_risk)
 
 
 class InfoLayer:

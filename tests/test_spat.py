@@ -86,3 +86,14 @@ def test_unknown_light_is_a_green_out_of_reach_so_planners_can_stop():
     sw = speed_window(t, 40.0, 15.0, win, 20.0, 0.0, 2.6)
     assert sw.must_wait and sw.target_mps == pytest.approx(40.0 / UNKNOWN_ONSET_S)
     assert isinstance(GreenWindow(*win[0]), GreenWindow)
+
+
+@pytest.mark.parametrize("value", [-0.1, 0.6, 1.5])
+def test_spat_risk_outside_its_range_is_one_line(value):
+    from cosim.config import Scenario, ScenarioError, from_dict
+
+    data = Scenario().to_dict()
+    data["mpc"]["spat_risk"] = value
+    with pytest.raises(ScenarioError, match=r"mpc.spat_risk = .* allowed a float in \[0.0, 0.5\]") as err:
+        from_dict(data, "x.toml")
+    assert "\n" not in str(err.value)

@@ -35,6 +35,10 @@ class MPCConfig:
     cache_dir: str = spec("", doc="folder for compiled NLP code; '' = $COSIM_CACHE_DIR or ~/.cache/cosim")
     tol: float = spec(1e-4, 1e-9, 1e-1, "solver convergence tolerance (scaled NLP error) [-]")
     max_iter: int = spec(100, 5, 3000, "solver iteration limit per step [-]")
+    # ---- SPaT under uncertainty (issue 12) ---------------------------------------------------
+    spat_risk: float = spec(0.1, 0.0, 0.5, "alpha: plan to cross only inside windows that are green with "
+                            "probability >= 1 - alpha under the SPaT forecast (cosim.spat builds them; the "
+                            "point forecasts program and min_end ignore it) [-]")
     # ---- safety (hard) ------------------------------------------------------------------------
     time_headway_s: float = spec(0.8, 0.1, 5.0, "t_hw of eq. 7: hard safe gap = S0 + t_hw * v. 0.8 s: ISO 15622's "
                                                 "shortest ACC time gap; with sumo_safe_speed = false it is the "

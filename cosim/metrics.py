@@ -18,6 +18,8 @@ output time (see :mod:`cosim.plant`). Definitions:
 - ``max_decel_mps2``: largest deceleration over the rows inside the measured segment (the insertion
   transient before x = 0, where SUMO corrects the random start gaps, is ``max_decel_trip_mps2``);
 - ``entry_speed_mps``: speed during the step in which the vehicle crosses x = 0 [m/s];
+- behind actuated lights (``signals.type = "actuated"``) the program does not fix the greens, so the
+  bounds treat every light as open (free flow under the speed and acceleration limits);
 - ``exit_time_lb_s``: the vehicle's own earliest exit from its own state at x = 0 (entry time and
   speed, :func:`cosim.bound.own_exit_time_lb`), so no vehicle under any controller beats it;
   ``travel_time_lb_s`` = ``exit_time_lb_s`` - ``entry_time_s``, its own travel-time bound;
@@ -68,6 +70,12 @@ def lights_of(corridor: Corridor, horizon_s: float) -> list[Light]:
             for p in corridor.programs]
 
 
+def always_open(corridor: Corridor, horizon_s: float) -> list[Light]:
+    """Every light passable at any time: the only program-free bound behind actuated lights, whose
+    greens the program file does not fix (free flow under the limits)."""
+    return [Light(p.stop_line_m, ((-1e9, horizon_s + 1e9),)) for p in corridor.programs]
+
+
 def passable_lights(corridor: Corridor, horizon_s: float) -> list[Light]:
     """Every light with the windows in which it is not red (green or yellow): what a bound must allow."""
     return [Light(p.stop_line_m, not_red_windows(p.durations_s, p.states, p.phase0_start_s, -p.cycle_s,
@@ -90,7 +98,8 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
     violations per vehicle from the crossing log (:func:`cosim.network_metrics.red_crossings`)."""
     dt, end = sc.sim.step_s, sc.segment_end_m
     horizon = sc.sim.duration_s + 1000.0
-    passable = passable_lights(corridor, horizon)
+    actuated = sc.signals.type == "actuated"
+    passable = always_open(corridor, horizon) if actuated else passable_lights(corridor, horizon)
     vmax, amax = sc.corridor.speed_limit_mps, sc.vehicle.max_accel_mps2
     rows = []
     for vid, g in df.groupby("vehicle_id", sort=False):
@@ -164,7 +173,8 @@ def front_bound(veh: pd.DataFrame, sc: Scenario, corridor: Corridor) -> tuple[fl
     front = veh.iloc[0]
     if not math.isfinite(front["entry_time_s"]):
         return math.nan, math.nan
-    lights = lights_of(corridor, sc.sim.duration_s + 1000.0)
+    horizon = sc.sim.duration_s + 1000.0
+    lights = always_open(corridor, horizon) if sc.signals.type == "actuated" else lights_of(corridor, horizon)
     exit_lb, _ = exit_time_lb(0.0, float(front["entry_speed_mps"]), lights, sc.segment_end_m,
                               sc.corridor.speed_limit_mps, sc.vehicle.max_accel_mps2, float(front["entry_time_s"]))
     return exit_lb, exit_lb - float(front["entry_time_s"])

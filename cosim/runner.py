@@ -157,15 +157,50 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
     A GLOSA run whose equipped vehicles differ from those this process already gave SUMO runs in a
     fresh interpreter (``cosim.plant.glosa_explicit_fits``): same inputs, same result, about a second
     more."""
+    args = (sc, controller, out_dir, glosa_range_m, reuse, keep_sumo_outputs, replace)
     try:
-        return _run_once(sc, controller, out_dir, glosa_range_m, reuse, keep_sumo_outputs, replace)
+        return _run_once(*args)
     except _FreshProcess:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+        return _in_fresh_interpreter(args)
 
-        with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
-            return pool.submit(_run_once, sc, controller, out_dir, glosa_range_m, reuse, keep_sumo_outputs,
-                               replace).result()
+
+def _in_fresh_interpreter(args: tuple) -> RunResult:
+    """``_run_once(*args)`` in a new Python process. A subprocess, not multiprocessing: sweep and scenario
+    pool workers are daemonic and may not have children of their own."""
+    import pickle
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="cosim-run-") as d:
+        job = Path(d) / "job.pkl"
+        job.write_bytes(pickle.dumps(args))
+        proc = subprocess.run([sys.executable, "-c", "import sys; from cosim.runner import _child; _child(sys.argv[1])",
+                               str(job)], capture_output=True, text=True)
+        out = Path(d) / "result.pkl"
+        if not out.is_file():
+            raise RuntimeError(f"a run in a fresh process failed (exit {proc.returncode}): "
+                               f"{proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else 'no output'}")
+        ok, value = pickle.loads(out.read_bytes())
+    if not ok:
+        raise value
+    return value
+
+
+def _child(job_path: str) -> None:
+    """Entry of :func:`_in_fresh_interpreter`'s process: run the job, pickle (ok, result or error)."""
+    import pickle
+
+    job = Path(job_path)
+    try:
+        result = (True, _run_once(*pickle.loads(job.read_bytes())))
+    except Exception as exc:          # the parent re-raises it (as text if it does not pickle)
+        try:
+            pickle.dumps(exc)
+            result = (False, exc)
+        except Exception:
+            result = (False, RuntimeError(f"{type(exc).__name__}: {exc}"))
+    (job.parent / "result.pkl").write_bytes(pickle.dumps(result))
 
 
 def _run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float | None = None,

@@ -15,7 +15,7 @@ import pytest
 from tests.conftest import CORRIDOR8, ROOT
 
 COSIM = ROOT / ".venv" / "bin" / "cosim"
-SETS = ["--set", "corridor.signal_count=5", "--set", "platoon.vehicles=4", "--set", "sim.duration_s=600"]
+SETS = ["--set", "corridor.signal_count=10", "--set", "platoon.vehicles=6", "--set", "sim.duration_s=900"]
 
 
 def _wait_for(pred, timeout_s: float) -> bool:

@@ -233,10 +233,13 @@ class SpatProvider:
                     loops.append((lane, by_lane[lane][1], link))
                     self._loop_ids[lane] = by_lane[lane][0]
             self._loops[tid] = loops
-            if plant.tls_is_actuated(tid) and not loops:
+            # The statistical forecast learns from the loops; the others only read the program and the
+            # light's state, so a user's actuated light without loops (SUMO accepts it) still runs.
+            if plant.tls_is_actuated(tid) and not loops and self.forecast == "statistical":
                 from cosim.config import ScenarioError
-                raise ScenarioError(f"light {tid!r}: actuated but no detector on any of its lanes; allowed an "
-                                    f"actuated light with at least one induction loop")
+                raise ScenarioError(f"light {tid!r}: actuated but no detector on any of its lanes; allowed with "
+                                    f"spat.forecast = 'statistical' only an actuated light with at least one "
+                                    f"induction loop (or use spat.forecast = 'program' or 'min_end')")
         if model:
             lights = model.get("lights", {})
             if set(lights) != set(self.learners):

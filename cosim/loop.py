@@ -24,8 +24,7 @@ from cosim.config import Scenario
 from cosim.interrupts import check as check_interrupt
 from cosim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView
 from cosim.plant import OVERRIDE_TOL_MPS, SumoPlant
-from cosim.v2x import (WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w,
-                       route_lights)
+from cosim.v2x import WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w
 from cosim.v2x_info import InfoLayer
 
 LOG_COLUMNS = ("time_s", "vehicle_id", "index", "x_m", "speed_mps", "accel_mps2", "command_mps", "gap_m",

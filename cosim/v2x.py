@@ -113,19 +113,6 @@ class RouteFrame:
         return line
 
 
-def route_lights(frame: RouteFrame, position_m: float, next_tls: tuple, windows_of) -> tuple[LightSpat, ...]:
-    """SPaT of every light ahead on the route, nearest first, in the vehicle's frame.
-
-    ``next_tls`` is libsumo's ``getNextTLS`` ((tls_id, link_index, distance_m, state), ...);
-    ``windows_of(tls_id, link)`` gives that link's green windows now."""
-    out = []
-    for tls_id, link, dist, _state in next_tls:
-        out.append(LightSpat(tls_id, frame.stop_line(tls_id, link, position_m, dist), windows_of(tls_id, link)))
-    if out:
-        frame.last_light_m = out[-1].stop_line_m
-    return tuple(out)
-
-
 def leader_view_route(vid: str, gap_m: float, speed_mps: float, accel_mps2: float, connected: bool,
                       plan: tuple[float, tuple[float, ...], tuple[float, ...]] | None,
                       leader_position_m: float, own_position_m: float, own_length_m: float,

@@ -67,8 +67,8 @@ class InfoLayer:
 
     # ---- lights --------------------------------------------------------------------------------
     def lights(self, vid: str, frame, position_m: float, next_tls: tuple, board_windows) -> tuple[LightSpat, ...]:
-        """SPaT of every light ahead on the route, nearest first, in the vehicle's frame (as
-        :func:`cosim.v2x.route_lights`, plus the J2735 fields and the channel)."""
+        """SPaT of every light ahead on the route, nearest first, in the vehicle's frame (stop lines
+        fixed per vehicle by :class:`cosim.v2x.RouteFrame`), with the J2735 fields and the channel."""
         t, out = self.t_s, []
         for i, (tls_id, link, dist, state) in enumerate(next_tls):
             line = frame.stop_line(tls_id, link, position_m, dist)

@@ -87,6 +87,19 @@ class EngineModes:
             return np.where(engine_on_action, self.yield_on[mode], self.yield_off[mode])
         return np.where(engine_on_action, self.next_on[mode], self.next_off[mode])
 
+    def next_value(self, mode: int, engine_on_action: np.ndarray, soc_next: np.ndarray, soc_grid: np.ndarray,
+                   values) -> np.ndarray:
+        """Value of landing at ``soc_next`` after each action from ``mode``: ``values[t]`` (over
+        ``soc_grid``) interpolated in the mode ``t`` each action leads to (a yielding mode where the
+        allowed one is forbidden)."""
+        nxt = self.next_modes(mode, engine_on_action)
+        nxt = np.where(nxt >= 0, nxt, self.next_modes(mode, engine_on_action, forced=True))
+        val = np.empty_like(soc_next)
+        for t in np.unique(nxt).tolist():
+            sel = nxt == t
+            val[sel] = np.interp(soc_next[sel], soc_grid, values[t])
+        return val
+
     def action_cost_g(self, mode: int, engine_on_action: np.ndarray) -> np.ndarray:
         """Start fuel of each action from ``mode`` [g]."""
         return np.where(engine_on_action & ~self.on[mode], self.start_g, 0.0)

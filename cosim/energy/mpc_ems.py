@@ -109,12 +109,7 @@ def mpc_ems_score(pt: Powertrain, cfg: EnergyConfig, design: Design, drives: Dri
             if g[-1] - g[0] < 1e-9:
                 g = np.linspace(pt.soc_min, pt.soc_max, LOCAL_POINTS)
             v1 = _tail_values(pt, cfg, design, _expand(_stack(fut)) if fut else _empty(rows[k]), g, modes)
-        nxt = modes.next_modes(engine, on_a)
-        nxt = np.where(nxt >= 0, nxt, modes.next_modes(engine, on_a, forced=True))
-        val = np.empty_like(soc_next)
-        for t in np.unique(nxt).tolist():
-            sel = nxt == t
-            val[sel] = np.interp(soc_next[sel], g, v1[t])
+        val = modes.next_value(engine, on_a, soc_next, g, v1)
         return stage_cost_g(pt, cfg, design, soc_now, soc_next, fuel[k]) + modes.action_cost_g(engine, on_a) + val
 
     return score

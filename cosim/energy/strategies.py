@@ -76,12 +76,7 @@ def lookahead_score(pt: Powertrain, cfg: EnergyConfig, design: Design, mdp: MDP,
         row = cols[cells[k]]
         if modes.n == 1:
             return base + tau * np.interp(soc_next, soc, row[0])
-        nxt = modes.next_modes(mode, on_a)
-        nxt = np.where(nxt >= 0, nxt, modes.next_modes(mode, on_a, forced=True))
-        val = np.empty_like(soc_next)
-        for t in np.unique(nxt).tolist():
-            sel = nxt == t
-            val[sel] = np.interp(soc_next[sel], soc, row[t])
+        val = modes.next_value(mode, on_a, soc_next, soc, row)
         return base + modes.action_cost_g(mode, on_a) + tau * val
 
     return score

@@ -106,13 +106,8 @@ def _sumo_error(stderr: str) -> str:
 def resolve_sumocfg(cfg: Path, dest: Path) -> dict[str, dict[str, str]]:
     """Let SUMO read ``cfg`` and save it with absolute paths to ``dest`` (removed once read); return
     {section: {option: value}}."""
-    key = f"network.sumocfg = '{cfg}'"
-    if not cfg.is_file():
-        raise ScenarioError(f"{key}: no such file")
-    proc = subprocess.run([sumo_binary("sumo"), "-c", str(cfg), "--save-configuration", str(dest)],
-                          capture_output=True, text=True)
-    if proc.returncode != 0 or not dest.is_file():
-        raise ScenarioError(f"{key}: SUMO cannot read it: {_sumo_error(proc.stderr)}")
+    _run_tool(f"network.sumocfg = '{cfg}'", cfg, ["sumo", "-c", str(cfg), "--save-configuration", str(dest)],
+              dest, "SUMO cannot read it")
     sections: dict[str, dict[str, str]] = {}
     for sec in ET.parse(dest).getroot():
         sections[sec.tag] = {opt.tag: opt.attrib.get("value", "") for opt in sec}
@@ -139,13 +134,18 @@ def _check_files(kind: str, paths: list[Path], cfg: Path) -> None:
 def build_net(netccfg: Path, out: Path) -> None:
     """Real netconvert on the user's netconvert configuration into ``out`` (relative paths inside it are
     relative to the .netccfg, as netconvert resolves them)."""
-    key = f"network.netccfg = '{netccfg}'"
-    if not netccfg.is_file():
+    _run_tool(f"network.netccfg = '{netccfg}'", netccfg, ["netconvert", "-c", str(netccfg), "-o", str(out)],
+              out, "netconvert failed")
+
+
+def _run_tool(key: str, src: Path, cmd: list[str], out: Path, failure: str) -> None:
+    """Run one of SUMO's tools (``cmd[0]``) on the user's ``src`` to write ``out``; a missing input or a
+    failure is one line naming ``key`` with the tool's own message."""
+    if not src.is_file():
         raise ScenarioError(f"{key}: no such file")
-    proc = subprocess.run([sumo_binary("netconvert"), "-c", str(netccfg), "-o", str(out)],
-                          capture_output=True, text=True)
+    proc = subprocess.run([sumo_binary(cmd[0]), *cmd[1:]], capture_output=True, text=True)
     if proc.returncode != 0 or not out.is_file():
-        raise ScenarioError(f"{key}: netconvert failed: {_sumo_error(proc.stderr)}")
+        raise ScenarioError(f"{key}: {failure}: {_sumo_error(proc.stderr)}")
 
 
 def _step_check(sc: Scenario, opts: dict[str, dict[str, str]], cfg: Path) -> None:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from cosim.config import load_scenario
 from cosim.loop import run_loop
+from cosim.planner.context import ControllerContext
 from cosim.plant import SumoPlant
 from cosim.planner.registry import controller_spec, make_fleet
 from sumo_net.build import build
@@ -31,9 +32,9 @@ def _bare(files, sc, steps: int, out: Path) -> float:
 
 
 def _loop(files, sc, name: str, out: Path) -> tuple[float, float, int]:
-    spec = controller_spec(name, sc)
+    spec = controller_spec(name, ControllerContext.from_scenario(sc))
     ids = [f"v{i}" for i in range(sc.platoon.vehicles)]
-    fleet = make_fleet(name, sc) if spec.commands_speed else None
+    fleet = make_fleet(name, ControllerContext.from_scenario(sc)) if spec.commands_speed else None
     with SumoPlant(files, sc.sim.step_s, out, spec.sumo_options, write_outputs=False) as plant:
         t0 = time.perf_counter()
         res = run_loop(plant, sc, spec, fleet, {v: i for i, v in enumerate(ids)}, set(ids))

@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from cosim.config import load_scenario
+from cosim.planner.context import ControllerContext
 from cosim.runner import run_once
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,7 +53,7 @@ def _replay(sc, rec: dict, n: int, solver: str, reference_every: int) -> dict:
     opti, w_ref = None, {}
     count = 0
     for vid, seq in rec.items():
-        ctl = MPCController(sc, seq[0].index)
+        ctl = MPCController(ControllerContext.from_scenario(sc), seq[0].index)
         for obs in seq:
             cmd = ctl.make_step(obs)
             ms.append(cmd.solve.solve_ms)

@@ -30,6 +30,7 @@ import numpy as np
 
 import cosim.runner as runner
 from cosim.config import load_scenario
+from cosim.planner.context import ControllerContext
 from cosim.planner.registry import make_fleet
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,7 +65,8 @@ def record_steps(sc, out: Path, controller: str = "mpc"):
 
 def replay(sc, steps: list[dict], backends=("batch", "fatrop")) -> dict:
     """Both fleets on the same recorded steps, interleaved; wall time per vehicle-step and decisions."""
-    fleets = {b: make_fleet("mpc", sc.with_overrides({"mpc.backend": b})) for b in backends}
+    fleets = {b: make_fleet("mpc", ControllerContext.from_scenario(sc.with_overrides({"mpc.backend": b})))
+              for b in backends}
     wall = dict.fromkeys(backends, 0.0)
     cpu = dict.fromkeys(backends, 0.0)
     speeds = {b: [] for b in backends}

@@ -30,6 +30,7 @@ from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, SIGNAL_COLUMNS, add_power_
 from cosim.metrics import json_safe, solver_timing, summary, vehicle_metrics
 from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifest, run_files, tmp_name, unwritable
 from cosim.plant import SumoPlant, glosa_explicit_fits
+from cosim.planner.context import ControllerContext
 from cosim.planner.registry import controller_spec, make_fleet
 from sumo_net import build_any
 
@@ -212,7 +213,8 @@ def _run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float
     never replaced (:func:`cosim.outdir.check_run_dir`)."""
     interrupts.ensure_installed()
     out_dir = Path(out_dir)
-    spec = controller_spec(controller, sc, glosa_range_m)
+    ctx = ControllerContext.from_scenario(sc)          # what the controllers get of the scenario
+    spec = controller_spec(controller, ctx, glosa_range_m)
     ihash = input_hash(sc, controller, spec.options)
     if reuse and is_complete(out_dir, ihash):
         return load_run(out_dir)
@@ -236,7 +238,7 @@ def _run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float
         options = spec.sumo_options + (glosa_device_options(connected) if spec.name == "glosa" else ())
         if spec.name == "glosa" and not glosa_explicit_fits(ids, connected):
             raise _FreshProcess()
-        fleet = make_fleet(controller, sc) if spec.commands_speed else None
+        fleet = make_fleet(controller, ctx) if spec.commands_speed else None
         t_loop = time.perf_counter()
         with SumoPlant(files, sc.sim.step_s, tmp, options, write_outputs=keep_sumo_outputs) as plant:
             res = run_loop(plant, sc, spec, fleet, order, connected, getattr(init, "end_s", None))

@@ -12,6 +12,7 @@ import pytest
 
 from cosim.config import ScenarioError, from_dict, load_scenario
 from cosim.loop import CoSimLoop, run_loop
+from cosim.planner.context import ControllerContext
 from cosim.plant import SumoPlant
 from cosim.spat import SPAT_COLUMNS, SpatProvider, forecast_errors
 from cosim.v2x import WINDOW_HORIZON_S
@@ -109,8 +110,9 @@ def _closed_loop(sc, folder):
 
     files, init = build(sc, folder)
     order = {v[0]: i for i, v in enumerate(init.vehicles)}
+    ctx = ControllerContext.from_scenario(sc)
     with SumoPlant(files, sc.sim.step_s, folder, write_outputs=False) as plant:
-        res = run_loop(plant, sc, controller_spec("ccc", sc, None), make_fleet("ccc", sc), order,
+        res = run_loop(plant, sc, controller_spec("ccc", ctx, None), make_fleet("ccc", ctx), order,
                        set(init.connected))
     return res
 

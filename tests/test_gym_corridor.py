@@ -12,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 
 import cosim.gym  # noqa: F401  (registers the environments)
 from cosim.loop import LOG_COLUMNS
+from cosim.planner.context import ControllerContext
 from cosim.planner.registry import make_fleet
 from cosim.runner import run_once
 from tests.conftest import small
@@ -34,7 +35,7 @@ def reference(scenario, tmp_path_factory):
 
 def _mpc_episode(env, seed):
     """Roll the MPC (a fleet of its own for the controlled vehicle) through the environment."""
-    policy = make_fleet("mpc", env.scenario)
+    policy = make_fleet("mpc", ControllerContext.from_scenario(env.scenario))
     obs, info = env.reset(seed=seed)
     assert env.observation_space.contains(obs)
     total, steps = 0.0, 0

@@ -17,6 +17,7 @@ import pytest
 from cosim.config import load_scenario
 from cosim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView
 from cosim.planner import mpc_cache
+from cosim.planner.context import ControllerContext
 from cosim.planner.mpc import MPCController
 from cosim.planner.mpc_opti import OptiReference
 from cosim.planner.mpc_schedule import LightProgram
@@ -68,7 +69,7 @@ def test_spat_comes_from_the_observation_not_the_scenario(sc):
     """The scenario says one light at 100 m, green [30, 45) every 45 s. The observation says two
     lights: 100 m with green [52, 64) every 62 s, and 220 m with green [80, 90) every 50 s. The plan
     must wait for the observation's greens at both lines."""
-    ctl = MPCController(sc, 0)
+    ctl = MPCController(ControllerContext.from_scenario(sc), 0)
     dt = sc.sim.step_s
     t, x, v = 10.0, 40.0, 6.0
     spat = lambda tt: (LightSpat("A", 100.0, _windows(52.0, 12.0, 62.0, tt)),
@@ -96,7 +97,7 @@ def test_spat_comes_from_the_observation_not_the_scenario(sc):
 
 
 def test_stops_before_a_red_and_goes_at_green(sc):
-    ctl = MPCController(sc, 0)
+    ctl = MPCController(ControllerContext.from_scenario(sc), 0)
     dt, line = sc.sim.step_s, 100.0
     t, x, v = 5.0, 94.0, 6.0                 # 6 m before the line, red until 30 s
     xs, vs = [], []
@@ -117,7 +118,7 @@ def test_stops_before_a_red_and_goes_at_green(sc):
 
 def _brake_leader_run(sc, use_plan: bool):
     sc = sc.with_overrides({"mpc.use_leader_plan": use_plan})
-    ctl = MPCController(sc, 1)
+    ctl = MPCController(ControllerContext.from_scenario(sc), 1)
     dt, n = sc.sim.step_s, sc.mpc.horizon_steps
     L, s0, thw = sc.vehicle.length_m, sc.vehicle.min_gap_m, sc.mpc.time_headway_s
     # beyond the only light: nothing but the leader matters
@@ -157,7 +158,7 @@ def test_keeps_the_safe_gap_behind_a_braking_leader(sc, use_plan):
 
 
 def test_reports_and_survives_an_infeasible_start(sc):
-    ctl = MPCController(sc, 1)
+    ctl = MPCController(ControllerContext.from_scenario(sc), 1)
     dt, L = sc.sim.step_s, sc.vehicle.length_m
     # 1.5 m gap at 15 m/s, below S0: even a full brake breaks the stopping condition at once
     x, v, xl, vl = 230.0, 15.0, 236.5, 15.0
@@ -181,7 +182,7 @@ def test_reports_and_survives_an_infeasible_start(sc):
 
 
 def test_plan_is_broadcast_and_weights_follow_the_window(sc):
-    ctl = MPCController(sc, 0)
+    ctl = MPCController(ControllerContext.from_scenario(sc), 0)
     cmd = ctl.make_step(observe(sc, 0.0, 10.0, 10.0))
     n = sc.mpc.horizon_steps
     assert len(cmd.plan_position_m) == len(cmd.plan_speed_mps) == n
@@ -199,7 +200,7 @@ def test_plan_is_broadcast_and_weights_follow_the_window(sc):
 
 
 def test_same_solution_as_the_plain_opti_formulation(sc):
-    ctl = MPCController(sc, 0)
+    ctl = MPCController(ControllerContext.from_scenario(sc), 0)
     obs = observe(sc, 3.0, 20.0, 11.0)
     ctl.make_step(obs)
     ctl.make_step(observe(sc, 3.5, 20.0 + 5.5, 11.0))
@@ -231,8 +232,8 @@ def test_compiled_code_lands_in_the_cache_not_the_cwd(tmp_path, monkeypatch):
 def test_casadi_vm_and_compiled_code_agree(sc):
     """mpc.jit = false (no C compiler needed) solves the same problem as the compiled library."""
     obs = observe(sc, 2.0, 30.0, 12.0)
-    fast = MPCController(sc, 0).make_step(obs)
-    slow = MPCController(sc.with_overrides({"mpc.jit": False}), 0).make_step(obs)
+    fast = MPCController(ControllerContext.from_scenario(sc), 0).make_step(obs)
+    slow = MPCController(ControllerContext.from_scenario(sc.with_overrides({"mpc.jit": False})), 0).make_step(obs)
     assert fast.solve.success and slow.solve.success
     assert fast.solve.status == "SOLVER_RET_SUCCESS"
     assert slow.speed_mps == pytest.approx(fast.speed_mps, abs=1e-3)

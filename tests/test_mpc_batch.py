@@ -13,6 +13,7 @@ import pytest
 
 from cosim.config import load_scenario
 from cosim.observation import LeaderView
+from cosim.planner.context import ControllerContext
 from cosim.planner.mpc import MPCController
 from cosim.planner.mpc_batch import BatchIPM
 from cosim.planner.mpc_batch_c import CBatch
@@ -41,7 +42,7 @@ def _instances(sc):
              (0, dict(t=31.0, x=85.0, v=10.0))]
     out = []
     for index, kw in cases:
-        ctl = MPCController(sc, index)
+        ctl = MPCController(ControllerContext.from_scenario(sc), index)
         obs = observe(sc, kw["t"], kw["x"], kw["v"], kw.get("a", 0.0), kw.get("leader"), index)
         prep = ctl.prepare(obs)
         assert not isinstance(prep, str), prep
@@ -81,7 +82,7 @@ def test_batch_solves_the_same_nlp_as_fatrop(sc):
 def test_infeasible_start_is_reported_and_rescued(sc):
     """20 m/s at 5 m before a red line cannot stop: the batch does not converge, the fleet re-solves with
     fatrop (which fails too) and falls back to the safe brake; the record says all of it."""
-    fleet = BatchFleet(sc)
+    fleet = BatchFleet(ControllerContext.from_scenario(sc))
     obs = observe(sc, 2.0, 95.0, 20.0)
     cmd = fleet.make_steps({"v0": obs})["v0"]
     assert not cmd.solve.success
@@ -93,9 +94,10 @@ def test_infeasible_start_is_reported_and_rescued(sc):
 def test_make_fleet_backends_and_vehicles_that_come_and_go(sc):
     """The default mpc fleet is the batch, fatrop gives the per-vehicle reference; vehicles appear on
     their first observation and are forgotten on remove; the commands keep the observations' keys."""
-    batch = make_fleet("mpc", sc)
+    batch = make_fleet("mpc", ControllerContext.from_scenario(sc))
     assert isinstance(batch, BatchFleet)
-    assert isinstance(make_fleet("mpc", sc.with_overrides({"mpc.backend": "fatrop"})), PerVehicleFleet)
+    fatrop = ControllerContext.from_scenario(sc.with_overrides({"mpc.backend": "fatrop"}))
+    assert isinstance(make_fleet("mpc", fatrop), PerVehicleFleet)
     L = sc.vehicle.length_m
     obs = {"a": observe(sc, 1.0, 30.0, 10.0),
            "b": observe(sc, 1.0, 30.0 - 12.0 - L, 10.0, leader=LeaderView("a", 12.0, 10.0, 0.0, False), index=1)}

@@ -12,6 +12,7 @@ import pytest
 from cosim.config import load_scenario
 from cosim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView
 from cosim.planner import mpc_traffic as mt
+from cosim.planner.context import ControllerContext
 from cosim.runner import run_once
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,7 +77,7 @@ def test_fallback_keeps_min_gap_of_own_vtype(corridor_demand):
     v = -(4.5 - 1.125) + sqrt(3.375^2 - 1.125^2 + 9 * 0.5) = 0.4493 m/s, and SUMO's safe speed as net."""
     from cosim.planner.mpc import MPCController
     from cosim.observation import SolveInfo
-    ctl = MPCController(corridor_demand, 0)
+    ctl = MPCController(ControllerContext.from_scenario(corridor_demand), 0)
     ld = LeaderView("h1", 3.0, 0.0, 0.0, False, max_brake_mps2=9.0)
     obs = _obs(v=1.0, d=300.0, leader=ld, min_gap=2.5)
     ref = ctl.prepare(obs)[0]
@@ -89,7 +90,7 @@ def test_fallback_keeps_min_gap_of_own_vtype(corridor_demand):
 
 def test_hold_line_puts_the_red_bound_over_the_given_up_green(corridor_demand):
     from cosim.planner.mpc import MPCController
-    ctl = MPCController(corridor_demand, 0)
+    ctl = MPCController(ControllerContext.from_scenario(corridor_demand), 0)
     obs = _obs(green_end=102.5)                      # 2.214 + 0.5 s needed, 2.5 s left: hold
     ref = ctl.prepare(obs)[0]
     assert ctl.held_now

@@ -49,6 +49,7 @@ from cosim.config import Scenario, ScenarioError, load_scenario
 from cosim.loop import CoSimLoop
 from cosim.observation import Command, Observation
 from cosim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
+from cosim.planner.context import ControllerContext
 from cosim.planner.registry import controller_spec, make_fleet
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "corridor8.toml"
@@ -119,7 +120,7 @@ class CorridorSpeedEnv(gym.Env):
         if seed not in self._files:
             self._files[seed] = build_any(sc, self._work / f"seed{seed}")
         files, init = self._files[seed]
-        spec = controller_spec("mpc" if self.others == "sumo" else self.others, sc)
+        spec = controller_spec("mpc" if self.others == "sumo" else self.others, ControllerContext.from_scenario(sc))
         options = spec.sumo_options
         out = self._work / f"seed{seed}"
         if self._plant is None:
@@ -145,7 +146,8 @@ class CorridorSpeedEnv(gym.Env):
         if self.others == "sumo":
             connected, self._fleet = {self.vehicle_id}, None
         else:
-            connected, self._fleet = set(init.connected) | {self.vehicle_id}, make_fleet(self.others, sc)
+            connected, self._fleet = set(init.connected) | {self.vehicle_id}, \
+                make_fleet(self.others, ControllerContext.from_scenario(sc))
         self._loop = CoSimLoop(self._plant, sc, spec, self._fleet, connected, order, getattr(init, "end_s", None))
         self._loop.start()
         self._safe, self._fuel_g, self._n_cross, self._n_coll = False, 0.0, 0, 0

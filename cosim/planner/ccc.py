@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import math
 
-from cosim.config import Scenario
 from cosim.observation import Command, Observation
+from cosim.planner.context import ControllerContext
 from cosim.planner.window import target_speed_window
 
 COMFORT_DECEL_FRACTION = 0.6   # share of max_decel used by the stop-line cap [-]
@@ -38,10 +38,11 @@ def range_policy(h_m: float, vmax_mps: float, h_stop_m: float, h_go_m: float) ->
 
 
 class CCCController:
-    """One vehicle's V2I target speed + CCC controller."""
+    """One vehicle's V2I target speed + CCC controller: gains from ``ctx.ccc``, everything else (speed
+    limit, accel/decel limits, SPaT, leader, step) from the observation."""
 
-    def __init__(self, scenario: Scenario, index: int):
-        self.cfg = scenario.ccc
+    def __init__(self, ctx: ControllerContext, index: int):
+        self.cfg = ctx.ccc
         self.index = index
 
     def make_step(self, obs: Observation) -> Command:

@@ -63,9 +63,9 @@ import time
 
 import numpy as np
 
-from cosim.config import Scenario
 from cosim.observation import Command, Observation, SolveInfo
 from cosim.planner import mpc_cache
+from cosim.planner.context import ControllerContext
 from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
 from cosim.planner.mpc_problem import NU
 from cosim.planner.mpc_reference import Planner, Reference
@@ -78,22 +78,25 @@ G_MPS2 = 9.81
 
 
 class MPCController:
-    """One vehicle's eq. 7 MPC. ``index`` is the platoon position (0 = front)."""
+    """One vehicle's eq. 7 MPC. ``index`` is the platoon position (0 = front). ``ctx`` gives the
+    settings, the step and the vehicle (:mod:`cosim.planner.context`); the road's v_max and v_min come
+    from each observation, and the NLP with those speed bounds is picked per step (:meth:`observe_road`)."""
 
-    def __init__(self, scenario: Scenario, index: int):
-        self.sc, self.cfg, self.index = scenario, scenario.mpc, index
-        veh, cor = scenario.vehicle, scenario.corridor
+    def __init__(self, ctx: ControllerContext, index: int):
+        self.ctx, self.cfg, self.index = ctx, ctx.mpc, index
+        veh = self.veh = ctx.vehicle
         self.n = self.cfg.horizon_steps
-        self.dt = scenario.sim.step_s
+        self.dt = ctx.step_s
         # reaction time of the braking condition: SUMO's tau when its Krauss safe speed is the net,
         # else one step (the exact Euler stopping check; a leader's braking shows up next step)
         self.react_s = veh.tau_s if self.cfg.sumo_safe_speed else self.dt
-        self.vmax, self.vmin = cor.speed_limit_mps, cor.min_speed_mps
+        self.vmax = self.vmin = math.nan       # the observation's speed limit and v_min [m/s], per step
         self.decel, self.accel = veh.max_decel_mps2, veh.max_accel_mps2
-        self.engine = mpc_cache.engine(self.n, self.cfg.solver, self.cfg.jit, self.cfg.tol, self.cfg.max_iter,
-                                       self.cfg.cache_dir, self.vmin, self.vmax, self.decel, self.accel)
-        self.layout = self.engine.layout
-        self.planner = Planner(scenario, index)
+        self.engine: mpc_cache.Engine | None = None    # the NLP for this step's (v_min, v_max)
+        _solver, sym, _info = mpc_cache.solver_for(self.n, self.cfg.solver, self.cfg.jit, self.cfg.tol,
+                                                   self.cfg.max_iter, self.cfg.cache_dir)
+        self.layout = sym.layout
+        self.planner = Planner(ctx, index)
         self.p = np.zeros(self.layout.n_p)
         ix = self.layout.index
         self.ix = ix
@@ -115,7 +118,7 @@ class MPCController:
             self.p[ix["leader_brake"]] = FAR_M
         self.relief_shape = np.maximum(1.0 - np.arange(1, self.n + 1) / max(self.n / 2.0, 1.0), 0.0)
         self.w_prev: np.ndarray | None = None
-        self.lam_x, self.lam_g = mpc_cache.zeros_like_duals(self.engine)
+        self.lam_x, self.lam_g = np.zeros(self.layout.n_w), np.zeros(int(sym.g.shape[0]))
         self.plan_t0: float | None = None          # time of the stored plan's origin
         self.plan_x: np.ndarray | None = None      # absolute positions at plan_t0 + (k+1) dt
         self.plan_v: np.ndarray | None = None
@@ -129,6 +132,16 @@ class MPCController:
         self.held_now = False
 
     # ---- public ------------------------------------------------------------------------------
+    def observe_road(self, obs: Observation) -> None:
+        """This step's v_max (the lane's speed limit) and v_min from the observation [m/s], and the NLP
+        whose speed bounds they are (one per (v_min, v_max), shared by the process: mpc_cache.engine)."""
+        vmax, vmin = obs.speed_limit_mps, obs.min_speed_mps
+        if math.isfinite(vmax) and (self.engine is None or vmax != self.vmax or vmin != self.vmin):
+            self.vmax, self.vmin = vmax, vmin
+            c = self.cfg
+            self.engine = mpc_cache.engine(self.n, c.solver, c.jit, c.tol, c.max_iter, c.cache_dir, vmin, vmax,
+                                           self.decel, self.accel)
+
     def make_step(self, obs: Observation) -> Command:
         """The reference path (``mpc.backend = "fatrop"``): prepare, one solver call, finish."""
         t0 = time.perf_counter()
@@ -169,6 +182,7 @@ class MPCController:
     def prepare(self, obs: Observation):
         """Reference, parameters and warm start of this step: (ref, lead, w0), or an error status."""
         try:
+            self.observe_road(obs)
             obs = rolling_green(obs)
             ref = hold_line(self, obs, self.planner.reference(obs, self.n))
             lead = self._fill(obs, ref)
@@ -202,7 +216,7 @@ class MPCController:
         p, ix, n, x, v = self.p, self.ix, self.n, obs.position_m, obs.speed_mps
         p[ix["v0"]] = v
         # the vehicle's own vType minGap (SUMO's collision rule), plus the V2V prediction margin
-        self.s0_m = obs.min_gap_m if math.isfinite(obs.min_gap_m) else self.sc.vehicle.min_gap_m
+        self.s0_m = obs.min_gap_m if math.isfinite(obs.min_gap_m) else self.veh.min_gap_m
         self.s0_plan_m = self.s0_m + self.cfg.gap_margin_m
         p[ix["min_gap"]] = self.s0_plan_m
         lead = None
@@ -211,7 +225,7 @@ class MPCController:
         # in traffic mode SUMO's safe speed is the net on every step: it also plans the approach to a
         # yielding link (a permissive left turn, 'g'), which the MPC does not see (cosim.planner.mpc_traffic)
         self.mode = SAFETY_NET_MODE if (human or self.planner.traffic) else None
-        p[ix["tau"]] = self.sc.vehicle.tau_s if human else self.react_s
+        p[ix["tau"]] = self.veh.tau_s if human else self.react_s
         if obs.leader is not None:
             xs, vs, self.leader_source = predict_leader(obs, n, self.cfg.use_leader_plan, self.vmax)
             p[ix["leader_s"]] = xs - x
@@ -364,7 +378,7 @@ class MPCController:
         u = np.zeros((self.n, NU))
         u[:, 0] = np.diff(np.concatenate(([obs.speed_mps], vs))) / self.dt
         self.w_prev = self.layout.pack(s_rel, vs, u)
-        self.lam_x, self.lam_g = mpc_cache.zeros_like_duals(self.engine)
+        self.lam_x, self.lam_g = np.zeros_like(self.lam_x), np.zeros_like(self.lam_g)
         info = SolveInfo(info.status, False, info.iterations, info.solve_ms, kind)
         # a fallback step keeps SUMO's safe speed as the net whatever the leader (cosim.planner.mpc_traffic)
         return self._command(v1, info, ref, mode=SAFETY_NET_MODE)

@@ -12,6 +12,10 @@ Per step, :meth:`BatchFleet.make_steps`:
    follower, fallback). A vehicle whose batched solve did not converge is re-solved by the
    per-vehicle fatrop path before any fallback, and its status says so.
 
+The NLP's speed bounds are each vehicle's road limits (the observation's v_min and speed limit), so
+vehicles on roads of different limits are solved in one batch per (v_min, v_max); each vehicle's
+problem is independent of the others in its batch.
+
 Per-vehicle status and iterations come from the batch; the batch's wall time is split over its
 vehicles in proportion to their iterations (each vehicle's ``solve_ms``).
 
@@ -31,8 +35,8 @@ import time
 
 import numpy as np
 
-from cosim.config import Scenario
 from cosim.observation import Command
+from cosim.planner.context import ControllerContext
 from cosim.planner.mpc import MPCController
 from cosim.planner.mpc_batch import BatchIPM
 from cosim.planner.mpc_batch_c import CBatch
@@ -42,21 +46,23 @@ class BatchFleet:
     """The ``make_steps`` / ``remove`` fleet of :class:`cosim.planner.registry.PerVehicleFleet`,
     with one batched solve per step."""
 
-    def __init__(self, scenario: Scenario, rescue: bool = True):
-        self.scenario, self.rescue = scenario, rescue
+    def __init__(self, ctx: ControllerContext, rescue: bool = True):
+        self.ctx, self.rescue = ctx, rescue
         self.controllers: dict[str, MPCController] = {}
-        self.solver = None
+        self.solvers: dict[tuple, object] = {}      # by (v_min, v_max, decel, accel)
         self.batch_sizes: list[int] = []
 
     def _solver(self, ctl: MPCController):
-        if self.solver is None:
-            args = (ctl.layout, ctl.vmin, ctl.vmax, ctl.decel, ctl.accel)
-            cfg = self.scenario.mpc
+        key = (ctl.vmin, ctl.vmax, ctl.decel, ctl.accel)
+        solver = self.solvers.get(key)
+        if solver is None:
+            args = (ctl.layout, *key)
             try:
-                self.solver = CBatch(*args, cache_dir=cfg.cache_dir)
+                solver = CBatch(*args, cache_dir=self.ctx.mpc.cache_dir)
             except (RuntimeError, OSError):          # no C compiler: the same method in numpy
-                self.solver = BatchIPM(*args)
-        return self.solver
+                solver = BatchIPM(*args)
+            self.solvers[key] = solver
+        return solver
 
     def make_steps(self, observations: dict) -> dict:
         """Commands for every vehicle of ``observations`` (vehicle id -> Observation), same keys."""
@@ -65,26 +71,29 @@ class BatchFleet:
         for vid, obs in observations.items():
             ctl = self.controllers.get(vid)
             if ctl is None:
-                ctl = self.controllers[vid] = MPCController(self.scenario, obs.index)
+                ctl = self.controllers[vid] = MPCController(self.ctx, obs.index)
             prep = ctl.prepare(obs)
             if isinstance(prep, str):
                 out[vid] = ctl.finish(obs, None, None, None, prep, 0, False, 0.0)
             else:
                 todo.append((vid, obs, ctl, prep))
-        if todo:
-            solver = self._solver(todo[0][2])
-            P = np.stack([c.p for _, _, c, _ in todo])
-            W0 = np.stack([prep[2] for _, _, _, prep in todo])
+        groups: dict[tuple, list] = {}
+        for item in todo:                            # one batch per (v_min, v_max): the NLP's bounds
+            groups.setdefault((item[2].vmin, item[2].vmax), []).append(item)
+        for batch in groups.values():
+            solver = self._solver(batch[0][2])
+            P = np.stack([c.p for _, _, c, _ in batch])
+            W0 = np.stack([prep[2] for _, _, _, prep in batch])
             t0 = time.perf_counter()
             try:
                 W, ok, iters, status = solver.solve(P, W0)
             except Exception as exc:                 # never crash the loop: every vehicle re-solves alone
-                W, ok = np.full_like(W0, np.nan), np.zeros(len(todo), dtype=bool)
-                iters, status = np.zeros(len(todo), dtype=int), [f"error: {type(exc).__name__}"] * len(todo)
+                W, ok = np.full_like(W0, np.nan), np.zeros(len(batch), dtype=bool)
+                iters, status = np.zeros(len(batch), dtype=int), [f"error: {type(exc).__name__}"] * len(batch)
             total_ms = (time.perf_counter() - t0) * 1e3
             share = (iters + 1) / float(np.sum(iters + 1))
-            self.batch_sizes.append(len(todo))
-            for i, (vid, obs, ctl, (ref, lead, w0)) in enumerate(todo):
+            self.batch_sizes.append(len(batch))
+            for i, (vid, obs, ctl, (ref, lead, w0)) in enumerate(batch):
                 if ok[i] or not self.rescue:
                     out[vid] = ctl.finish(obs, ref, lead, W[i], status[i], int(iters[i]), bool(ok[i]),
                                           total_ms * share[i])

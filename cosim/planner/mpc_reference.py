@@ -30,22 +30,24 @@ Measured on corridor8 (5 seeds): mean exit 441.95 -> 440.38 s, fuel 260.5 -> 267
 
 SPaT comes from the observation only: every light ahead is ``obs.lights_ahead`` (stop line and green
 windows read from SUMO's own programs by the loop), turned into a :class:`LightProgram` by
-:meth:`LightProgram.from_windows`. The scenario's ``[signals]`` keys are never read here. The platoon's
-group sizing (usable green, nominal crossing speed = light spacing / cycle) is fixed from the first
-SPaT the vehicle receives, which every vehicle of the platoon receives alike at t = 0 (all lights
-ahead). An observation without ``lights_ahead`` falls back on its next light's ``signal`` view.
+:meth:`LightProgram.from_windows`, and v_max / v_min are the observation's (the lane's speed limit).
+No scenario section is read here: settings, step, vehicle and platoon size come from the
+:class:`cosim.planner.context.ControllerContext`. The platoon's group sizing (usable green, nominal
+crossing speed = light spacing / cycle) is fixed from the first SPaT the vehicle receives, which
+every vehicle of the platoon receives alike at t = 0 (all lights ahead). An observation without
+``lights_ahead`` falls back on its next light's ``signal`` view.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from cosim.config import Scenario
 from cosim.observation import Observation
 from cosim.planner import spat_shared
+from cosim.planner.context import ControllerContext
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_problem import brake_distance
 from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, chain_gates, crossing_headway_s,
@@ -71,41 +73,46 @@ class Reference:
 
 
 class Planner:
-    """Schedule and reference of one vehicle (index 0 = front) of a scenario's platoon."""
+    """Schedule and reference of one vehicle (index 0 = front) of a platoon or a chain of connected
+    vehicles. The road's v_max and v_min come from each observation (:meth:`observe_road`)."""
 
-    def __init__(self, sc: Scenario, index: int):
-        self.sc, self.cfg, self.index = sc, sc.mpc, index
-        c, v = sc.corridor, sc.vehicle
-        self.vmax, self.vmin, self.amax, self.decel = c.speed_limit_mps, c.min_speed_mps, v.max_accel_mps2, \
-            v.max_decel_mps2
+    def __init__(self, ctx: ControllerContext, index: int):
+        self.ctx, self.cfg, self.index = ctx, ctx.mpc, index
+        v = self.veh = ctx.vehicle
+        self.vmax = self.vmin = math.nan     # the observation's speed limit and v_min [m/s], per step
+        self.amax, self.decel = v.max_accel_mps2, v.max_decel_mps2
         self.kept: dict[float, int] = {}    # window number chosen for the next light last step
         self._head_window: dict[float, int] = {}   # a group front's first window estimate, by stop line
         self.programs: dict[float, LightProgram] = {}   # by stop line: the programs last received
-        self.sprint_accel = min(sc.mpc.exit_accel_mps2, self.amax)
-        self.go_accel = min(sc.mpc.exit_go_accel_mps2, self.amax)
+        self.sprint_accel = min(self.cfg.exit_accel_mps2, self.amax)
+        self.go_accel = min(self.cfg.exit_go_accel_mps2, self.amax)
         self.v_cross = self.headway_s = math.nan
         self.slots: list[Slot] = []
         self.slot: Slot | None = None
         self.kin: Kinematics | None = None
         # in traffic (demand flows, a user's network) humans may queue behind the vehicle: the eq. 4
         # window closes mpc.traffic_window_s after the gate instead of at the green's end
-        auto = sc.demand.flow_vph > 0 or sc.network.external
-        self.traffic = sc.mpc.traffic == "on" or (sc.mpc.traffic == "auto" and auto)
+        self.traffic = ctx.traffic_mode
         if self.traffic:
             # no platoon groups in traffic: the chain index at creation goes stale as humans merge and
             # leave (a follower kept a group-front slot and gave up the green its human leader used);
             # every vehicle follows its leader's window, or takes the first it can reach
             self.index = 0
 
-    def configure(self, programs: list[LightProgram]) -> None:
+    def configure(self, programs: list[LightProgram], position_m: float) -> None:
         """Group sizing from the SPaT: the shortest usable green of the lights ahead and the nominal
-        crossing speed v_cross = spacing / cycle (spacing of the first two stop lines, else the
-        corridor's), clipped to [5, v_max]. Called once, on the first SPaT received."""
-        sc, v = self.sc, self.sc.vehicle
+        crossing speed v_cross = spacing / cycle, clipped to [5, v_max]. Called once, on the first SPaT
+        received, at the vehicle's front position ``position_m`` [m].
+
+        The spacing is that of the first two stop lines. With one light ahead there is no spacing: the
+        leg the vehicle has left to that line stands in (on a one-light corridor, the approach from the
+        segment start, which is the corridor's light spacing for a front vehicle at x = 0; a vehicle
+        on a user's network that enters with one light left on its route sizes on its own approach)."""
+        v = self.veh
         green = min(lp.green_s for lp in programs)
         cycle = programs[0].cycle_s
         spacing = (programs[1].stop_line_m - programs[0].stop_line_m if len(programs) >= 2
-                   else sc.corridor.signal_spacing_m)
+                   else programs[0].stop_line_m - position_m)
         self.v_cross = min(self.vmax, max(5.0, spacing / cycle))
         self.headway_s = crossing_headway_s(self.cfg.time_headway_s, v.length_m, v.min_gap_m,
                                             self.cfg.spacing_buffer_m, self.v_cross)
@@ -113,7 +120,7 @@ class Planner:
         sizing = self.headway_s + self.cfg.follow_lag_s
         # A chain of connected vehicles in traffic (index = place behind the nearest human or none) can
         # be longer than the scenario's platoon: size the chain to at least this vehicle's place.
-        n = max(sc.platoon.vehicles, self.index + 1)
+        n = max(self.ctx.platoon_vehicles, self.index + 1)
         key = (n, green, self.headway_s, self.cfg.onset_delay_s, self.cfg.end_margin_s, self.cfg.group_fill, sizing)
         if key not in _SLOTS:                # the same for every vehicle of the chain: built once
             if len(_SLOTS) > 256:
@@ -125,7 +132,7 @@ class Planner:
         end_margin = self.cfg.end_margin_s
         if self.traffic:
             end_margin = min(end_margin, self.cfg.traffic_end_margin_s)
-        self.kin = Kinematics(self.vmax, self.amax, self.decel, sc.sim.step_s, self.cfg.stop_margin_m,
+        self.kin = Kinematics(self.vmax, self.amax, self.decel, self.ctx.step_s, self.cfg.stop_margin_m,
                               self.cfg.onset_delay_s, end_margin, self.cfg.gate_flex_s,
                               self.cfg.time_headway_s, v.length_m + v.min_gap_m + self.cfg.spacing_buffer_m,
                               self.headway_s, self.cfg.follow_lag_s)
@@ -137,8 +144,18 @@ class Planner:
         for lp in out:
             self.programs[lp.stop_line_m] = lp
         if out and self.kin is None:
-            self.configure(out)
+            self.configure(out, x_m)
         return out
+
+    def observe_road(self, obs: Observation) -> None:
+        """This step's road limits from the observation: v_max = the lane's speed limit, v_min [m/s].
+        A new limit (a route whose limit changes) reaches the schedule's kinematics too; the group
+        sizing stays as first configured."""
+        vmax, vmin = obs.speed_limit_mps, obs.min_speed_mps
+        if math.isfinite(vmax) and (vmax != self.vmax or vmin != self.vmin):
+            self.vmax, self.vmin = vmax, vmin
+            if self.kin is not None:
+                self.kin = replace(self.kin, vmax_mps=vmax)
 
     def _aligned(self, obs: Observation, lights: list[LightProgram]) -> list | None:
         """(window number, earliest crossing) at each of our lights, from the leader's crossings.
@@ -158,7 +175,7 @@ class Planner:
         heads_group = self.slot.rank == 0 and self.slot.group > 0
         plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
         out = []
-        veh = self.sc.vehicle
+        veh = self.veh
         for lp in lights:
             p = lp.stop_line_m
             v_c = v_l                              # the leader's speed at its crossing
@@ -196,6 +213,7 @@ class Planner:
 
     # ---- reference ---------------------------------------------------------------------------
     def reference(self, obs: Observation, n: int) -> Reference:
+        self.observe_road(obs)
         t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
         taus = t + dt * np.arange(1, n + 1)
         lights = self.lights_ahead(x, obs)

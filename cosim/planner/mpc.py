@@ -1,5 +1,9 @@
 """The paper's higher level (Section II): an MPC speed planner per connected vehicle (eqs. 1-7).
 
+The controller is built from a :class:`cosim.planner.context.ControllerContext` (settings, step,
+vehicle); everything about the road comes with each observation, v_max (the lane's speed limit) and
+v_min included: the NLP is compiled once and wrapped per (v_min, v_max) bound.
+
 Each step, :meth:`MPCController.make_step`:
 
 1. builds the reference from SPaT (:mod:`cosim.planner.mpc_reference`: platoon slot, gates at every

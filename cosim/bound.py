@@ -20,6 +20,47 @@ over the windows in which a light is not red, with the two allowances SUMO's dis
 a function of (entry time, entry speed, green windows, limits) only, so it holds for a platoon member
 and for a vehicle of a demand flow alike. :func:`exit_time_lb` from the front vehicle's start state
 is the scenario-level bound (``front_travel_time_lb_s``).
+
+Platoon-aware bound (:func:`platoon_exit_times_lb`, ``platoon_exit_time_lb_s`` in ``vehicles.csv``):
+vehicle i crosses each line (every stop line, then the segment end) no earlier than its own chain
+allows, nor before vehicle i-1 crosses the same line plus h_min, the smallest crossing headway of the
+gap rule gap >= S0 + t_hw v (bumper to bumper, v the follower's speed; :func:`min_crossing_headway_s`).
+The chain starts from each vehicle's own logged entry (time, speed) like :func:`own_exit_time_lb` and
+is applied in platoon order. Which rule, and why it bounds every controller:
+
+- ``mpc``: S0 + t_hw v (``vehicle.min_gap_m``, ``mpc.time_headway_s``) is the MPC's hard safe gap
+  (:mod:`cosim.planner.mpc_problem`; the NLP adds ``mpc.gap_margin_m`` to S0 for the one-step-old
+  V2V plan). Relaxation 1: the bound takes S0 - :data:`GAP_TOLERANCE_M` (measured: the gap came 7 mm
+  inside S0 + t_hw v once, green 10 s, at a red stop), so it holds up to half a metre of plan deviation;
+- Krauss (``sumo``, ``glosa``, the net under ``ccc``, unconnected platoon members): at equal speeds the
+  Krauss safe speed needs gap >= minGap + tau v (``vehicle.tau_s``, 1 s), so the bound uses
+  t_hw = min(mpc.time_headway_s, vehicle.tau_s) and the same S0 (the vType's minGap). Krauss lets a
+  follower sit closer than that behind a faster leader (queue discharge: 3.2 m inside on corridor8 at
+  green 10 s), but only while the follower is slow, where its crossing headway is long (from a stand
+  it needs sqrt(2 (L + S0) / a_max) ~ 2.4 s); this is measured, not proven: the smallest Krauss crossing
+  headway over corridor8, 12 and 16 vehicles and green 10 s (sumo, glosa at 300/500 m, ccc) is 1.205 s
+  against h_min = 1.05 s, and every run counts the vehicles that beat the bound
+  (``platoon_bound_violations``), so a transient that does is reported, never hidden.
+
+h_min is exact for SUMO's Euler steps (the log interpolates crossings linearly between rows, each step
+moving at its end speed): when the leader crosses inside a step, the gap there interpolates the gaps
+of the two rows, and the follower's speed rises by at most a_max dt per step; the least time for the
+follower to cover L plus that gap, over every speed and every instant of the leader's crossing inside
+the step, is h_min. Defaults (L = 5 m, S0 = 2 m - 0.5 m, t_hw 0.8 s, v_max 20 m/s, a_max 2.6 m/s^2,
+dt 0.5 s): h_min = 1.05 s, from a follower at 17.4 m/s that reaches v_max within two steps (continuous
+time at the full S0 would give t_hw + (L + S0) / v_max - a_max t_hw^2 / (2 v_max) = 1.11 s).
+
+Between lines the chain is :func:`own_exit_time_lb`'s free flow over the not-red windows, never
+earlier than the own bound at each line, from the fastest the vehicle can be after a crossing at x:
+SUMO's rows keep v_{k+1}^2 - v_k^2 <= 2 a_max (x_{k+1} - x_k), so v <= sqrt(v_entry^2 + 2 a_max x) +
+a_max dt through the crossing step, and the free flow starts one more a_max dt higher (the next step's
+jump), as the own bound does at the entry. On corridor8 that is v_max at every light, waited or not.
+Not modelled (relaxations 3 and 4, so the
+bound can only be lower than the truth): SUMO's red-light envelope at an onset (a front that waited
+cannot cross at v_max just after the onset; the bound lets it cross dt before it, like the own bound),
+and the decel limit (a follower held back by its leader is credited as if it could brake freely).
+Only the generated platoon (``v0`` .. ``v{n-1}``, one lane: the order cannot change) is chained; a
+vehicle of a demand flow keeps its own bound.
 """
 
 from __future__ import annotations
@@ -27,6 +68,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from typing import Sequence
+
+import numpy as np
+
+GAP_TOLERANCE_M = 0.5   # S0 taken this much lower by the platoon-aware bound (relaxation 1) [m]
 
 
 @dataclass(frozen=True)
@@ -141,3 +186,79 @@ def beats_bound(exit_time_s: float, exit_lb_s: float, tol_s: float = 1e-6) -> bo
 def entry_time_lb(x0_m: float, v0_mps: float, vmax_mps: float, amax_mps2: float) -> float:
     """Earliest time the front bumper reaches x = 0 from x0 <= 0 [s]."""
     return free_flow(-x0_m, v0_mps, vmax_mps, amax_mps2)[0] if x0_m < 0 else 0.0
+
+
+def min_crossing_headway_s(length_m: float, min_gap_m: float, time_headway_s: float, vmax_mps: float,
+                           amax_mps2: float, step_s: float) -> float:
+    """h_min [s]: the least time between two front bumpers crossing one line under the gap rule
+    gap >= S0 + t_hw v at SUMO's Euler steps (module docstring; ``min_gap_m`` is S0 as used, the caller
+    subtracts :data:`GAP_TOLERANCE_M`).
+
+    The leader crosses r in [0, dt] before the end of a step in which the follower moves at v. The gap
+    then interpolates the two rows' gaps, so it is >= S0 + t_hw (v - a r) (the row before had at least
+    v - a dt); the follower covers L + that gap moving at v for r, then at min(v_max, v + j a dt) in
+    step j = 1, 2, .... The time is piecewise linear in r and in v; its minimum is taken on a grid of
+    0.01 m/s x dt / 100 (plus v_max - j a dt, where the cap sets in) less 2 ms for the resolution."""
+    dv = amax_mps2 * step_s
+    v = np.unique(np.concatenate([np.linspace(0.0, vmax_mps, int(vmax_mps * 100) + 1),
+                                  np.clip(vmax_mps - dv * np.arange(int(vmax_mps / dv) + 1), 0.0, None)]))
+    v, r = (a.ravel() for a in np.meshgrid(v, np.linspace(0.0, step_s, 101)))
+    need = length_m + max(min_gap_m, 0.0) + time_headway_s * np.maximum(0.0, v - amax_mps2 * r)
+    first = v * r
+    t = np.where(first >= need, need / np.maximum(v, 1e-12), np.inf)
+    dist, clock, s = first, r.copy(), v.copy()
+    for _ in range(int(math.ceil((length_m + max(min_gap_m, 0.0) + time_headway_s * vmax_mps) / (dv * step_s))) + 2):
+        open_ = ~np.isfinite(t)
+        if not open_.any():
+            break
+        s = np.minimum(vmax_mps, s + dv)
+        done = open_ & (dist + s * step_s >= need)
+        t[done] = clock[done] + (need[done] - dist[done]) / s[done]
+        dist, clock = dist + s * step_s, clock + step_s
+    return max(0.0, float(t.min()) - 2e-3)
+
+
+def platoon_exit_times_lb(entries: Sequence[tuple[float, float]], lights: Sequence[Light], segment_end_m: float,
+                          vmax_mps: float, amax_mps2: float, step_s: float,
+                          headway_s: float, start_m: Sequence[float] | None = None) -> list[tuple[float, list[float]]]:
+    """Platoon-aware earliest exit [s] and crossing of each light ahead [s] of every vehicle, front first.
+
+    ``entries``: (entry time [s], entry speed [m/s]) of each vehicle at x = 0 in platoon order (NaN for
+    one that never entered: its bound is NaN and the next vehicle chains to the last one before it), or
+    at ``start_m`` [m] (<= 0, e.g. every vehicle's state at t = 0: the platoon's scenario-level bound);
+    ``lights`` as for :func:`own_exit_time_lb` (not-red windows); ``headway_s``: h_min of
+    :func:`min_crossing_headway_s`. Each line (the lights with x > 0, then the segment end) is crossed
+    at the earliest time in a window of :func:`crossing_windows` that is no earlier than the vehicle's
+    own bound there, the free-flow arrival from its previous line, and the leader's crossing plus
+    ``headway_s``."""
+    ahead = [Light(L.stop_line_m, crossing_windows(L.green_windows, step_s)) for L in lights if L.stop_line_m > 0.0]
+    lines: list[tuple[float, tuple[tuple[float, float], ...] | None]] = [(L.stop_line_m, L.green_windows)
+                                                                          for L in ahead]
+    if not lines or segment_end_m > lines[-1][0]:
+        lines.append((segment_end_m, None))
+    out: list[tuple[float, list[float]]] = []
+    prev: list[float] | None = None
+    for i, (t0, v_entry) in enumerate(entries):
+        x0 = 0.0 if start_m is None else min(float(start_m[i]), 0.0)
+        if not (math.isfinite(t0) and math.isfinite(v_entry) and math.isfinite(x0)):
+            out.append((math.nan, [math.nan] * len(ahead)))
+            continue
+        v0 = min(v_entry + amax_mps2 * step_s, vmax_mps)
+        own_exit, own = exit_time_lb(x0, v0, ahead, segment_end_m, vmax_mps, amax_mps2, t0)
+        own = own + [own_exit] * (len(lines) - len(own))
+        t, x, times = t0, x0, []
+        for j, (line, windows) in enumerate(lines):
+            # speed cap after the previous line: v^2 <= v_entry^2 + 2 a (x - x0) per row, one step of jump
+            # (a dt) into the crossing step and one more from the crossing instant on (module docstring)
+            v = v0 if x == x0 else min(vmax_mps, math.sqrt(v_entry ** 2 + 2.0 * amax_mps2 * (x - x0))
+                                       + 2.0 * amax_mps2 * step_s)
+            t = max(t + free_flow(line - x, v, vmax_mps, amax_mps2)[0], own[j])
+            if prev is not None:
+                t = max(t, prev[j] + headway_s)
+            if windows is not None:
+                t = earliest_crossing(t, windows)[0]
+            x = line
+            times.append(t)
+        prev = times
+        out.append((times[-1], times[:len(ahead)]))
+    return out

@@ -23,6 +23,13 @@ output time (see :mod:`cosim.plant`). Definitions:
 - ``exit_time_lb_s``: the vehicle's own earliest exit from its own state at x = 0 (entry time and
   speed, :func:`cosim.bound.own_exit_time_lb`), so no vehicle under any controller beats it;
   ``travel_time_lb_s`` = ``exit_time_lb_s`` - ``entry_time_s``, its own travel-time bound;
+- ``platoon_exit_time_lb_s`` / ``platoon_travel_time_lb_s``: the platoon-aware bound, the own one
+  chained behind the platoon leader's with the least crossing headway of the gap rule
+  (:func:`cosim.bound.platoon_exit_times_lb`, :func:`platoon_headway_s`); ``platoon_bound_violations``:
+  lines (stop lines and the segment end) the vehicle crossed before that bound (always 0 in a correct
+  run); a vehicle of a demand flow keeps its own bound there; ``platoon_start_exit_time_lb_s``: the
+  same chain from every platoon vehicle's state at t = 0 instead of its entry (what no controller can
+  beat whatever it does before x = 0; NaN outside the platoon);
 - ``summary.json``'s ``lower_bound.front_travel_time_lb_s``: the scenario-level bound, that of the
   front vehicle (at x = 0 at t = 0) in continuous time (:func:`cosim.bound.exit_time_lb`).
 
@@ -38,7 +45,8 @@ import math
 import numpy as np
 import pandas as pd
 
-from cosim.bound import Light, beats_bound, exit_time_lb, not_red_windows, own_exit_time_lb
+from cosim.bound import (GAP_TOLERANCE_M, Light, beats_bound, exit_time_lb, min_crossing_headway_s, not_red_windows,
+                         own_exit_time_lb, platoon_exit_times_lb)
 from cosim.config import Scenario
 from cosim.v2x import Corridor
 
@@ -126,10 +134,12 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
                    else math.nan)
         row = {
             "vehicle_id": vid, "controller": controller, "index": int(g["index"].iloc[0]),
-            "travel_time_s": t1 - t0, "travel_time_lb_s": exit_lb - t0, "entry_time_s": t0,
-            "entry_speed_mps": v_entry, "exit_time_s": t1, "exit_time_lb_s": exit_lb,
+            "travel_time_s": t1 - t0, "travel_time_lb_s": exit_lb - t0,
+            "platoon_travel_time_lb_s": exit_lb - t0, "entry_time_s": t0,
+            "entry_speed_mps": v_entry, "exit_time_s": t1, "exit_time_lb_s": exit_lb, "platoon_exit_time_lb_s": exit_lb,
+            "platoon_start_exit_time_lb_s": math.nan,
             "stops": count_stops(v), "stopped_time_s": float((v < HALTING_SPEED_MPS).sum() * dt),
-            "red_light_violations": red, "collisions": coll,
+            "red_light_violations": red, "collisions": coll, "platoon_bound_violations": 0,
             "min_gap_m": float(np.nanmin(gap)) if np.isfinite(gap).any() else math.nan,
             "min_time_gap_s": float(tg.min()) if tg.size else math.nan,
             "min_time_gap_settled_s": float(settled.min()) if settled.size else math.nan,
@@ -144,7 +154,46 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
             status, fb = g["solve_status"].to_numpy(), g["fallback"].to_numpy()
             row["solver_failures"] = int(((fb != "") & (status != "")).sum())
         rows.append(row)
+        lines_m = [p.stop_line_m for p in corridor.programs if p.stop_line_m > 0.0] + [end]
+        row["_crossings"] = [crossing_time(t, x, line) for line in lines_m]
+        row["_start"] = (float(t[0]), float(x[0]), float(v[0]))
+    apply_platoon_bound(rows, sc, passable)
     return pd.DataFrame(rows).sort_values("index").reset_index(drop=True)
+
+
+def platoon_headway_s(sc: Scenario) -> float:
+    """h_min of the platoon-aware bound [s]: the gap rule S0 + t_hw v with S0 the vType's minGap less
+    :data:`cosim.bound.GAP_TOLERANCE_M` and t_hw the smaller of the MPC's hard time headway and Krauss's
+    tau (:mod:`cosim.bound` says why that bounds every controller)."""
+    v = sc.vehicle
+    return min_crossing_headway_s(v.length_m, v.min_gap_m - GAP_TOLERANCE_M, min(sc.mpc.time_headway_s, v.tau_s),
+                                  sc.corridor.speed_limit_mps, v.max_accel_mps2, sc.sim.step_s)
+
+
+def apply_platoon_bound(rows: list[dict], sc: Scenario, passable: list[Light], tol_s: float = 1e-6) -> None:
+    """Fill the platoon-aware columns of the generated platoon's rows (``v0`` .. ``v{n-1}``, in that
+    order) and count the lines each vehicle crossed before its bound; pops the rows' ``_crossings``."""
+    crossings = {r["vehicle_id"]: r.pop("_crossings") for r in rows}
+    starts = {r["vehicle_id"]: r.pop("_start") for r in rows}
+    by_id = {r["vehicle_id"]: r for r in rows}
+    platoon = [by_id[f"v{i}"] for i in range(sc.platoon.vehicles) if f"v{i}" in by_id]
+    if platoon:
+        limits = (sc.segment_end_m, sc.corridor.speed_limit_mps, sc.vehicle.max_accel_mps2, sc.sim.step_s,
+                  platoon_headway_s(sc))
+        lb = platoon_exit_times_lb([(r["entry_time_s"], r["entry_speed_mps"]) for r in platoon], passable, *limits)
+        first = [starts[r["vehicle_id"]] for r in platoon]
+        from_start = platoon_exit_times_lb([(t0, v0) for t0, _, v0 in first], passable, *limits,
+                                           start_m=[x0 for _, x0, _ in first])
+        for r, (exit_lb, _) in zip(platoon, from_start):
+            r["platoon_start_exit_time_lb_s"] = exit_lb
+        for r, (exit_lb, at_lights) in zip(platoon, lb):
+            r["platoon_exit_time_lb_s"] = exit_lb
+            r["platoon_travel_time_lb_s"] = exit_lb - r["entry_time_s"]
+            r["_lines_lb"] = at_lights + [exit_lb]
+    for r in rows:
+        bounds = r.pop("_lines_lb", None) or [math.nan] * (len(crossings[r["vehicle_id"]]) - 1) + [r["exit_time_lb_s"]]
+        r["platoon_bound_violations"] = sum(beats_bound(c, b, tol_s)
+                                            for c, b in zip(crossings[r["vehicle_id"]], bounds))
 
 
 def solver_timing(df: pd.DataFrame) -> dict[str, dict[str, float]]:
@@ -180,6 +229,28 @@ def front_bound(veh: pd.DataFrame, sc: Scenario, corridor: Corridor) -> tuple[fl
     return exit_lb, exit_lb - float(front["entry_time_s"])
 
 
+def platoon_figures(veh: pd.DataFrame, sc: Scenario) -> dict:
+    """``summary.json`` -> ``lower_bound.platoon``: the platoon-aware bound of the generated platoon
+    (h_min, the last vehicle's bound, the mean bound and the mean excess over it of the vehicles that
+    finished, the lines crossed before it)."""
+    ids = [f"v{i}" for i in range(sc.platoon.vehicles)]
+    p = veh[veh["vehicle_id"].isin(ids)]
+    out = {"headway_s": platoon_headway_s(sc), "vehicles": len(p)}
+    if len(p):
+        last = p.set_index("vehicle_id").loc[[i for i in ids if i in set(p["vehicle_id"])][-1]]
+        done = np.isfinite(p["exit_time_s"].to_numpy(dtype=float))
+        excess = (p["travel_time_s"] - p["platoon_travel_time_lb_s"]).to_numpy(dtype=float)[done]
+        out.update({"last_vehicle_id": str(last.name), "last_exit_time_lb_s": float(last["platoon_exit_time_lb_s"]),
+                    "last_travel_time_lb_s": float(last["platoon_travel_time_lb_s"]),
+                    "mean_travel_time_lb_s": float(p["platoon_travel_time_lb_s"].mean()),
+                    "mean_excess_travel_time_s": float(excess.mean()) if excess.size else math.nan,
+                    "max_excess_travel_time_s": float(excess.max()) if excess.size else math.nan,
+                    "last_start_exit_time_lb_s": float(last["platoon_start_exit_time_lb_s"]),
+                    "mean_start_exit_time_lb_s": float(p["platoon_start_exit_time_lb_s"].mean())})
+    out["platoon_bound_violations"] = int(p["platoon_bound_violations"].sum()) if len(p) else 0
+    return out
+
+
 def json_safe(obj):
     """``obj`` with every non-finite float replaced by None (JSON has no NaN)."""
     if isinstance(obj, float):
@@ -201,14 +272,17 @@ def summary(veh: pd.DataFrame, sc: Scenario, controller: str, extra: dict,
           "per_vehicle": [{"vehicle_id": r.vehicle_id, "exit_time_lb_s": float(r.exit_time_lb_s),
                            "travel_time_lb_s": float(r.travel_time_lb_s)} for r in veh.itertuples()],
           "vehicles_beating_their_bound": len(bound_violations(veh))}
+    if "platoon_exit_time_lb_s" in veh:
+        lb["platoon"] = platoon_figures(veh, sc)
     agg = {}
     done = np.isfinite(veh["exit_time_s"].to_numpy(dtype=float))
     for col in ("travel_time_s", "exit_time_s", "fuel_sumo_g", "stops", "stopped_time_s", "max_decel_mps2"):
         vals = veh[col].to_numpy(dtype=float)[done]
         agg[f"mean_{col}"] = float(vals.mean()) if vals.size else math.nan
     agg["max_exit_time_s"] = float(veh["exit_time_s"].max()) if done.all() else math.nan
-    for col in ("stops", "red_light_violations", "collisions", "overrides"):
-        agg[f"total_{col}"] = int(veh[col].sum())
+    for col in ("stops", "red_light_violations", "collisions", "overrides", "platoon_bound_violations"):
+        if col in veh:
+            agg[f"total_{col}"] = int(veh[col].sum())
     agg["min_gap_m"] = float(veh["min_gap_m"].min())
     agg["min_time_gap_s"] = float(veh["min_time_gap_s"].min())
     agg["min_time_gap_settled_s"] = float(veh["min_time_gap_settled_s"].min())

@@ -9,6 +9,8 @@ key), its status and error text, and the run's metrics. The metrics are platoon 
   finished; ``unfinished_vehicles`` counts the others); ``lb_travel_time_s``, ``lb_exit_time_s`` [s]
   (the front vehicle's scenario-level bound) and ``mean_travel_time_lb_s`` (mean of every vehicle's own
   bound); ``mean_excess_travel_time_s`` = mean travel time - mean own bound [s];
+  ``mean_platoon_travel_time_lb_s`` (mean platoon-aware bound, cosim.bound.platoon_exit_times_lb) and
+  ``total_platoon_bound_violations`` (lines crossed before it: always 0);
   ``vehicles_beating_bound``: vehicles whose exit is earlier than their own bound (always 0 unless the
   bound or the simulation is wrong; `cosim sweep` reports such points);
 - ``mean_fuel_sumo_g`` (HBEFA4 fuel inside the measured segment), ``mean_fuel_trip_g`` (whole trip) [g];
@@ -36,10 +38,10 @@ from typing import Any
 SUMMARY_KEYS = ("mean_travel_time_s", "mean_exit_time_s", "max_exit_time_s", "mean_fuel_sumo_g", "mean_stops",
                 "total_stops", "mean_stopped_time_s", "mean_max_decel_mps2", "min_gap_m", "min_time_gap_s",
                 "total_red_light_violations", "total_collisions", "total_overrides", "completed_vehicles",
-                "unfinished_vehicles", "total_solver_failures", "steps")
+                "unfinished_vehicles", "total_solver_failures", "steps", "total_platoon_bound_violations")
 TIMING_KEYS = ("solve_ms_p50", "solve_ms_p95")
 METRIC_COLUMNS = SUMMARY_KEYS + TIMING_KEYS + ("vehicles_beating_bound", "lb_travel_time_s", "lb_exit_time_s",
-                                               "mean_travel_time_lb_s",
+                                               "mean_travel_time_lb_s", "mean_platoon_travel_time_lb_s",
                                  "mean_excess_travel_time_s", "mean_fuel_trip_g", "vehicles", "wall_s", "worker_s")
 # Mixed traffic (cosim.classes): per class and over the network, "<class>_<metric>", from summary.json
 CLASS_GROUPS = ("connected", "human_behind_connected", "human", "network")
@@ -70,6 +72,8 @@ def metrics_from_run(summ: dict, veh, timing: dict | None = None) -> dict[str, f
     per_lb = veh["travel_time_lb_s"] if "travel_time_lb_s" in veh else None
     out["mean_travel_time_lb_s"] = float(per_lb.mean()) if per_lb is not None else math.nan
     out["mean_excess_travel_time_s"] = out["mean_travel_time_s"] - out["mean_travel_time_lb_s"]
+    out["mean_platoon_travel_time_lb_s"] = (float(veh["platoon_travel_time_lb_s"].mean())
+                                            if "platoon_travel_time_lb_s" in veh else math.nan)
     out["mean_fuel_trip_g"] = float(veh["fuel_trip_g"].mean()) if "fuel_trip_g" in veh else math.nan
     out["vehicles"] = float(len(veh))
     out["vehicles_beating_bound"] = float(len(bound_violations(veh))) if "exit_time_lb_s" in veh else math.nan

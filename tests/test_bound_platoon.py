@@ -1,0 +1,137 @@
+"""The platoon-aware lower bound (cosim.bound.platoon_exit_times_lb, min_crossing_headway_s) against
+hand calculations, and in real SUMO runs: no vehicle of any controller crosses a line before it."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from cosim.bound import Light, crossing_windows, min_crossing_headway_s, own_exit_time_lb, platoon_exit_times_lb
+from cosim.metrics import platoon_headway_s
+from cosim.runner import run_once
+from tests.conftest import small
+
+
+def test_least_crossing_headway_by_hand():
+    # L 5 m, S0 2 m, t_hw 0.8 s, v_max 20 m/s, a_max 2.6 m/s^2, dt 0.5 s. The worst case: the leader
+    # crosses at the end of a step in which the follower moved at 17.4 m/s (= v_max - 2 a dt) with the
+    # gap at its rule, 2 + 0.8 * 17.4 = 15.92 m: the follower has 5 + 15.92 = 20.92 m to go, covers
+    # 18.7 * 0.5 = 9.35 m and 20 * 0.5 = 10 m in the next two steps and the last 1.57 m at 20 m/s in
+    # 0.0785 s: 1.0785 s, less the 2 ms kept for the grid's resolution.
+    h = min_crossing_headway_s(5.0, 2.0, 0.8, 20.0, 2.6, 0.5)
+    assert h == pytest.approx(1.0785 - 0.002, abs=1e-9)
+    # below the steady following headway at v_max, t_hw + (L + S0) / v_max = 1.15 s, and below the
+    # continuous-time minimum t_hw + (L + S0) / v_max - a t_hw^2 / (2 v_max) = 1.1084 s (an Euler step
+    # jumps by a dt at once)
+    assert h < 1.1084 < 1.15
+    # with tiny steps it tends to the continuous minimum
+    assert min_crossing_headway_s(5.0, 2.0, 0.8, 20.0, 2.6, 0.05) == pytest.approx(1.1084, abs=0.006)
+    # without acceleration room (v_max reached in one step from any speed >= v_max - a dt) and no time
+    # headway: L + S0 = 7 m at 20 m/s = 0.35 s
+    assert min_crossing_headway_s(5.0, 2.0, 0.0, 20.0, 2.6, 0.5) == pytest.approx(0.35 - 0.002, abs=1e-9)
+
+
+def lights_2():
+    # light 1 at 500 m: green [30, 33), [75, 78), ...; light 2 at 1000 m: 25 s later (a green wave at
+    # 20 m/s): [55, 58), [100, 103), ... Logged crossings may fall in [a - dt, b - dt) (dt = 0.5 s).
+    return [Light(500.0, tuple((30.0 + 45 * n, 33.0 + 45 * n) for n in range(5))),
+            Light(1000.0, tuple((55.0 + 45 * n, 58.0 + 45 * n) for n in range(5)))]
+
+
+def test_three_vehicles_two_lights_by_hand():
+    # v_max 20, a_max 2, dt 0.5, h 1.5 s. Entries at 0, 1, 2 s with 19 m/s: each bound starts from
+    # min(19 + 2 * 0.5, 20) = 20 m/s, so a leg of 500 m takes 25 s.
+    # v0: 500 m at 25 s, light 1 opens for crossings at 29.5 -> 29.5; light 2 at 54.5, in [54.5, 57.5).
+    # v1: own 26 -> 29.5; behind v0: 29.5 + 1.5 = 31.0, inside [29.5, 32.5) -> 31.0; light 2: 31 + 25
+    #     = 56.0 (= 54.5 + 1.5) -> 56.0.
+    # v2: own 29.5; behind v1: 32.5, the end of the window (the last step's row would be red) -> next
+    #     window from 74.5; light 2: 74.5 + 25 = 99.5 -> 99.5. Its own bound stays 54.5.
+    lb = platoon_exit_times_lb([(0.0, 19.0), (1.0, 19.0), (2.0, 19.0)], lights_2(), 1000.0, 20.0, 2.0, 0.5, 1.5)
+    assert [c for _, c in lb] == [pytest.approx([29.5, 54.5]), pytest.approx([31.0, 56.0]),
+                                  pytest.approx([74.5, 99.5])]
+    assert [e for e, _ in lb] == pytest.approx([54.5, 56.0, 99.5])
+    assert own_exit_time_lb(2.0, 19.0, lights_2(), 1000.0, 20.0, 2.0, 0.5) == pytest.approx(54.5)
+    # the segment end 200 m past light 2 is one more line with the headway: 64.5, 66.0 (= 64.5 + 1.5,
+    # v1's own 56 + 10 is earlier), 109.5
+    lb = platoon_exit_times_lb([(0.0, 19.0), (1.0, 19.0), (2.0, 19.0)], lights_2(), 1200.0, 20.0, 2.0, 0.5, 1.5)
+    assert [e for e, _ in lb] == pytest.approx([64.5, 66.0, 109.5])
+
+
+def test_two_vehicles_slow_entry_by_hand():
+    # The follower enters at 5 s with 4 m/s and a_max 2, dt 0.5: it starts from 5 m/s, reaches 20 m/s
+    # after 7.5 s and 93.75 m, and 500 m at 5 + 7.5 + 406.25 / 20 = 32.8125 s, past the end of light
+    # 1's window [29.5, 32.5) -> 74.5 (the front, entry 0 s at 20 m/s, crosses at 29.5: the headway does
+    # not bind). At 500 m it can be at v_max, so light 2 comes 74.5 + 25 = 99.5, inside [99.5, 102.5).
+    lb = platoon_exit_times_lb([(0.0, 20.0), (5.0, 4.0)], lights_2(), 1000.0, 20.0, 2.0, 0.5, 1.5)
+    assert lb[1][1] == pytest.approx([74.5, 99.5])
+    assert lb[1][0] == pytest.approx(own_exit_time_lb(5.0, 4.0, lights_2(), 1000.0, 20.0, 2.0, 0.5))
+
+
+def test_a_vehicle_that_never_entered_is_skipped():
+    # v1 never reached x = 0 (NaN): v2 chains to v0, so its light-1 crossing is 29.5 + 1.5 = 31.0
+    lb = platoon_exit_times_lb([(0.0, 19.0), (math.nan, math.nan), (2.0, 19.0)], lights_2(), 1000.0, 20.0, 2.0,
+                               0.5, 1.5)
+    assert math.isnan(lb[1][0]) and lb[2][1] == pytest.approx([31.0, 56.0])
+
+
+def test_never_below_the_own_bound_nor_the_leader_plus_headway():
+    rng = random.Random(3)
+    for _ in range(30):
+        red, green, dt = rng.uniform(10, 40), rng.uniform(5, 30), rng.choice((0.1, 0.5, 1.0))
+        off = [rng.uniform(0, 45) for _ in range(3)]
+        lights = [Light(400.0 * (k + 1), tuple((off[k] + red + n * (red + green), off[k] + (n + 1) * (red + green))
+                                               for n in range(-1, 40))) for k in range(3)]
+        entries = sorted((rng.uniform(0, 20), rng.uniform(0, 20)) for _ in range(6))
+        h = rng.uniform(0.5, 2.0)
+        lb = platoon_exit_times_lb(entries, lights, 1300.0, 20.0, 2.6, dt, h)
+        for i, ((t0, v0), (exit_lb, at)) in enumerate(zip(entries, lb)):
+            assert exit_lb >= own_exit_time_lb(t0, v0, lights, 1300.0, 20.0, 2.6, dt) - 1e-9
+            if i:
+                assert all(a >= b + h - 1e-9 for a, b in zip(at + [exit_lb], lb[i - 1][1] + [lb[i - 1][0]]))
+            for k, tc in enumerate(at):     # every crossing lies in a window where a logged crossing may fall
+                assert any(a <= tc < b for a, b in crossing_windows(lights[k].green_windows, dt))
+
+
+@pytest.fixture(scope="module")
+def corridor8_runs(corridor8, tmp_path_factory):
+    base = tmp_path_factory.mktemp("platoon_bound")
+    return {c: run_once(corridor8, c, base / c, glosa_range_m=300.0 if c == "glosa" else None,
+                        keep_sumo_outputs=False) for c in ("sumo", "glosa", "ccc", "mpc")}
+
+
+def test_corridor8_no_controller_beats_the_platoon_bound(corridor8_runs, corridor8):
+    h = platoon_headway_s(corridor8)
+    assert h == pytest.approx(1.0515, abs=1e-9)    # S0 = 2 - 0.5 m: 20.42 m from 17.4 m/s, as above
+    for ctrl, res in corridor8_runs.items():
+        v, summ = res.vehicles, res.summary
+        assert summ["total_platoon_bound_violations"] == 0, ctrl
+        assert summ["lower_bound"]["platoon"]["platoon_bound_violations"] == 0, ctrl
+        assert (v["exit_time_s"] >= v["platoon_exit_time_lb_s"]).all(), ctrl
+        assert (v["platoon_exit_time_lb_s"] >= v["exit_time_lb_s"] - 1e-9).all(), ctrl
+        assert np.allclose(v["platoon_travel_time_lb_s"], v["platoon_exit_time_lb_s"] - v["entry_time_s"])
+    # corridor8: every vehicle's own bound exits at 434.5 s (light 10's window opens for crossings at
+    # 435 - dt); behind the front, vehicle i exits no earlier than 434.5 + i h: 441.8605 s for v7
+    v = corridor8_runs["mpc"].vehicles.set_index("vehicle_id")
+    assert v["platoon_exit_time_lb_s"].to_numpy() == pytest.approx(434.5 + h * np.arange(8), abs=1e-9)
+    p = corridor8_runs["mpc"].summary["lower_bound"]["platoon"]
+    assert p["last_vehicle_id"] == "v7" and p["last_exit_time_lb_s"] == pytest.approx(441.8605, abs=1e-9)
+    # the MPC sits within 1 % of the platoon bound on every vehicle (measured: at most 2.2 s over it)
+    assert (v["travel_time_s"] <= 1.01 * v["platoon_travel_time_lb_s"]).all()
+
+
+@pytest.mark.parametrize("name, over", [
+    ("12 vehicles, green 15 s", {"platoon.vehicles": 12}),
+    ("8 vehicles, green 10 s", {"platoon.vehicles": 8, "signals.red_s": 35.0, "signals.green_s": 10.0}),
+    ("14 vehicles, 600 m, yellow 3 s", {"platoon.vehicles": 14, "corridor.signal_spacing_m": 600.0,
+                                        "signals.yellow_s": 3.0}),
+])
+def test_overflowing_platoons_never_beat_the_bound(name, over, corridor8, tmp_path):
+    # three lights keep it short; the platoon does not fit one green, so the tail's bound waits a cycle
+    sc = small(corridor8, **over)
+    for ctrl, rng in (("mpc", None), ("glosa", 300.0), ("sumo", None), ("ccc", None)):
+        res = run_once(sc, ctrl, tmp_path / ctrl, glosa_range_m=rng, keep_sumo_outputs=False)
+        assert res.summary["total_platoon_bound_violations"] == 0, (name, ctrl)
+        assert res.summary["unfinished_vehicles"] == 0, (name, ctrl)

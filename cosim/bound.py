@@ -30,16 +30,18 @@ is applied in platoon order. Which rule, and why it bounds every controller:
 
 - ``mpc``: S0 + t_hw v (``vehicle.min_gap_m``, ``mpc.time_headway_s``) is the MPC's hard safe gap
   (:mod:`cosim.planner.mpc_problem`; the NLP adds ``mpc.gap_margin_m`` to S0 for the one-step-old
-  V2V plan). Relaxation 1: the bound takes S0 - :data:`GAP_TOLERANCE_M` (measured: the gap came 7 mm
-  inside S0 + t_hw v once, green 10 s, at a red stop), so it holds up to half a metre of plan deviation;
+  V2V plan). Relaxation 1: the bound takes S0 - :data:`GAP_TOLERANCE_M`, so it holds up to half a
+  metre of plan deviation (measured: the gap came at most 6.5 cm inside S0 + t_hw v, behind groups
+  launching at an onset, on the overflowing plans of tests/test_bound_platoon.py in full length);
 - Krauss (``sumo``, ``glosa``, the net under ``ccc``, unconnected platoon members): at equal speeds the
   Krauss safe speed needs gap >= minGap + tau v (``vehicle.tau_s``, 1 s), so the bound uses
   t_hw = min(mpc.time_headway_s, vehicle.tau_s) and the same S0 (the vType's minGap). Krauss lets a
   follower sit closer than that behind a faster leader (queue discharge: 3.2 m inside on corridor8 at
   green 10 s), but only while the follower is slow, where its crossing headway is long (from a stand
   it needs sqrt(2 (L + S0) / a_max) ~ 2.4 s); this is measured, not proven: the smallest Krauss crossing
-  headway over corridor8, 12 and 16 vehicles and green 10 s (sumo, glosa at 300/500 m, ccc) is 1.205 s
-  against h_min = 1.05 s, and every run counts the vehicles that beat the bound
+  headway over corridor8 with 8, 12, 16 and 14 vehicles (600 m, yellow 3 s) and greens of 10, 15 and
+  30 s (sumo, glosa at 100/300/500 m, ccc; seed 1) is 1.205 s (the MPC's: 1.164 s) against h_min =
+  1.05 s, and every run counts the vehicles that beat the bound
   (``platoon_bound_violations``), so a transient that does is reported, never hidden.
 
 h_min is exact for SUMO's Euler steps (the log interpolates crossings linearly between rows, each step

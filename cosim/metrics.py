@@ -154,7 +154,8 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
             status, fb = g["solve_status"].to_numpy(), g["fallback"].to_numpy()
             row["solver_failures"] = int(((fb != "") & (status != "")).sum())
         rows.append(row)
-        lines_m = [p.stop_line_m for p in corridor.programs if p.stop_line_m > 0.0] + [end]
+        lines_m = [p.stop_line_m for p in corridor.programs if p.stop_line_m > 0.0]
+        lines_m += [end] if not lines_m or end > lines_m[-1] else []     # as cosim.bound: each line once
         row["_crossings"] = [crossing_time(t, x, line) for line in lines_m]
         row["_start"] = (float(t[0]), float(x[0]), float(v[0]))
     apply_platoon_bound(rows, sc, passable)
@@ -189,7 +190,7 @@ def apply_platoon_bound(rows: list[dict], sc: Scenario, passable: list[Light], t
         for r, (exit_lb, at_lights) in zip(platoon, lb):
             r["platoon_exit_time_lb_s"] = exit_lb
             r["platoon_travel_time_lb_s"] = exit_lb - r["entry_time_s"]
-            r["_lines_lb"] = at_lights + [exit_lb]
+            r["_lines_lb"] = at_lights + [exit_lb] * (len(crossings[r["vehicle_id"]]) - len(at_lights))
     for r in rows:
         bounds = r.pop("_lines_lb", None) or [math.nan] * (len(crossings[r["vehicle_id"]]) - 1) + [r["exit_time_lb_s"]]
         r["platoon_bound_violations"] = sum(beats_bound(c, b, tol_s)

@@ -135,3 +135,16 @@ def test_overflowing_platoons_never_beat_the_bound(name, over, corridor8, tmp_pa
         res = run_once(sc, ctrl, tmp_path / ctrl, glosa_range_m=rng, keep_sumo_outputs=False)
         assert res.summary["total_platoon_bound_violations"] == 0, (name, ctrl)
         assert res.summary["unfinished_vehicles"] == 0, (name, ctrl)
+
+
+def test_a_crossing_before_the_bound_is_counted(corridor8):
+    # two platoon vehicles on a 2-light plan (lights_2, h = platoon_headway_s = 1.0515 s): v1 crosses light
+    # 1 at 30.0 s, only 0.5 s behind v0 (29.5 s): one line crossed before its bound (29.5 + 1.0515)
+    from cosim.metrics import apply_platoon_bound
+    sc = corridor8.with_overrides({"corridor.signal_count": 2, "platoon.vehicles": 2})
+    rows = [{"vehicle_id": vid, "entry_time_s": t0, "entry_speed_mps": 19.0, "exit_time_lb_s": 54.5,
+             "_crossings": cr, "_start": (0.0, -x0, 15.0)}
+            for vid, t0, x0, cr in (("v0", 0.0, 0.0, [29.5, 54.5]), ("v1", 1.0, 20.0, [30.0, 56.0]))]
+    apply_platoon_bound(rows, sc, lights_2())
+    assert [r["platoon_bound_violations"] for r in rows] == [0, 1]
+    assert rows[1]["platoon_exit_time_lb_s"] == pytest.approx(54.5 + 1.0515)

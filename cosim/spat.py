@@ -5,7 +5,8 @@ unit knows *now*: its program (phase states, duration, minDur, maxDur), the runn
 spent in it, ``getNextSwitch`` (SUMO's earliest end of an actuated phase, J2735 ``minEndTime``), its
 induction loops and, for the statistical forecast, an approach radar on its incoming lanes. Nothing
 is simulated ahead. For the running phase it gives ``min_end_s``, ``max_end_s``, ``likely_end_s`` and a
-``confidence`` (share of past forecasts at that horizon within 2 s); later phases last their fixed
+``confidence`` (statistical: share of past corrected forecasts in that situation within 2 s; 1 on
+fixed time, 0 for the other forecasts of an actuated phase); later phases last their fixed
 duration, or for an actuated phase [minDur, maxDur] with a likely value.
 
 Forecasts (``spat.forecast``):
@@ -18,9 +19,10 @@ Forecasts (``spat.forecast``):
   latest): detections predicted from the radar (free-flow arrival at the loop, never closer than a
   headway behind the previous vehicle), arrivals beyond the radar as a Poisson stream whose rate is
   learned online from the loops (expected wait for a gap g at rate q: (e^{q g} - 1) / q), then
-  corrected by the median of the errors of this light's earlier forecasts (keyed by predicted time
-  left and time spent), learned online (:class:`Learner`) and optionally saved to / loaded from
-  ``spat_model.json``. Coming actuated greens are planned on their program duration (see ``_later``).
+  corrected by the conditional median of the errors of this light's earlier forecasts made in the same
+  situation (predicted time left, time spent, vehicles on the radar and how far out the farthest is:
+  :mod:`cosim.spat_learn`), learned online and optionally saved to / loaded from ``spat_model.json``
+  (each row of ``spat.parquet`` keeps the raw forecast and the radar features beside the real end). Coming actuated greens are planned on their program duration (see ``_later``).
 
 Risk windows (``mpc.spat_risk`` = alpha): every boundary is carried as quantiles at (0, alpha, 0.5,
 1 - alpha, 1) (sums of phases add quantiles: the comonotonic sum, wider than the independent one, so
@@ -41,81 +43,21 @@ import numpy as np
 from cosim.bound import free_flow
 from cosim.observation import GreenWindow
 from cosim.plant import SignalProgram
+from cosim.spat_learn import MODEL_VERSION, Learner
 
 SPAT_COLUMNS = ("time_s", "tls_id", "phase", "actuated", "spent_s", "min_end_s", "max_end_s", "likely_end_s",
-                "next_switch_s", "confidence", "forecast", "actual_end_s", "raw_end_s")
+                "next_switch_s", "confidence", "forecast", "actual_end_s", "raw_end_s", "radar_vehicles",
+                "radar_far_share")
 HORIZON_BINS_S = (0.0, 10.0, 30.0, 60.0, math.inf)   # error bins by time to the real switch [s]
 RADAR_ACCEL_MPS2 = 2.6     # acceleration assumed for a radar target up to the lane's speed limit [m/s^2]
 QUEUED_MPS = 1.0           # a radar target slower than this is queued [m/s]
 SAT_HEADWAY_S = 2.0        # two vehicles pass a loop at least this far apart (saturation flow) [s]
 MOVING_HEADWAY_S = 1.8       # ... and moving vehicles this far (measured best of 1.0-2.0 s, 600 veh/h) [s]
-REMAINING_BINS_S = (0.0, 2.0, 5.0, 10.0, 20.0, math.inf)   # learner keys: predicted time left [s] ...
-SPENT_BINS_S = (0.0, 5.0, 10.0, 20.0, math.inf)            # ... and time already spent in the phase [s]
-CONFIDENT_S = 2.0          # confidence = share of past errors at the horizon within this [s]
-MIN_SAMPLES = 20           # errors needed in a horizon bin before the learner corrects or spreads
 _G = "g"
 
 
 def _simple(ch: str) -> str:
     return "g" if ch in "Gg" else ("y" if ch in "yY" else "r")
-
-
-def _bin(h_s: float, spent_s: float) -> int:
-    """Learner key of a forecast: (predicted time left, time spent) bins as one int."""
-    i = int(np.searchsorted(REMAINING_BINS_S, max(h_s, 0.0), side="right") - 1)
-    j = int(np.searchsorted(SPENT_BINS_S, max(spent_s, 0.0), side="right") - 1)
-    return 10 * i + j
-
-
-class Learner:
-    """Errors (real end - likely end) of one light's past forecasts of its actuated phases, by horizon
-    bin, plus every completed duration per phase and the loops' detection rate (learned online)."""
-
-    def __init__(self, alpha: float):
-        self.alpha = alpha
-        self.errors: dict[int, list[float]] = {}
-        self.durations: dict[int, list[float]] = {}
-        self.detections = 0
-        self.loop_time_s = 0.0
-        self._sorted: dict[int, np.ndarray] = {}
-
-    def rate_vps(self) -> float:
-        """Detections per second per loop, all phases (0 before any data)."""
-        return self.detections / self.loop_time_s if self.loop_time_s > 0 else 0.0
-
-    def add_errors(self, triples) -> None:
-        for h, spent, e in triples:
-            b = _bin(h, spent)
-            self.errors.setdefault(b, []).append(e)
-            self._sorted.pop(b, None)
-
-    def quantiles(self, h_s: float, spent_s: float) -> np.ndarray | None:
-        """Error quantiles at (0, alpha, 0.5, 1 - alpha, 1) for a forecast ``h_s`` ahead made
-        ``spent_s`` into the phase; None if too few."""
-        b = _bin(h_s, spent_s)
-        arr = self._sorted.get(b)
-        if arr is None:
-            errs = self.errors.get(b, [])
-            if len(errs) < MIN_SAMPLES:
-                return None
-            arr = self._sorted[b] = np.sort(np.asarray(errs))
-        a = self.alpha
-        return np.quantile(arr, [0.0, a, 0.5, 1.0 - a, 1.0])
-
-    def confidence(self, h_s: float, spent_s: float) -> float:
-        errs = self.errors.get(_bin(h_s, spent_s), [])
-        return float(np.mean(np.abs(errs) <= CONFIDENT_S)) if errs else 0.0
-
-    def to_json(self) -> dict:
-        return {"errors": {str(k): v for k, v in self.errors.items()},
-                "durations": {str(k): v for k, v in self.durations.items()},
-                "detections": self.detections, "loop_time_s": self.loop_time_s}
-
-    def load(self, d: dict) -> None:
-        self.errors = {int(k): list(v) for k, v in d.get("errors", {}).items()}
-        self.durations = {int(k): list(v) for k, v in d.get("durations", {}).items()}
-        self.detections, self.loop_time_s = int(d.get("detections", 0)), float(d.get("loop_time_s", 0.0))
-        self._sorted = {}
 
 
 @dataclass(frozen=True)
@@ -213,13 +155,15 @@ class SpatProvider:
         self.plant, self.forecast, self.alpha = plant, forecast, alpha
         self.radar_m, self.dt, self.horizon_s, self.log = radar_range_m, step_s, horizon_s, log
         self.rows: list[list] = []
-        self._open: dict[str, list[int]] = {}        # rows of the running phase, per light
+        self._open: dict[str, list[tuple]] = {}      # (time, spent, raw end, radar n, radar far, row) per
+        #                                              forecast of the running phase, per light
         self._last: dict[str, tuple[int, float]] = {}
         self.learners: dict[str, Learner] = {}
         self._loops: dict[str, list[tuple[str, float, int]]] = {}
         self._loop_ids: dict[str, str] = {}
         self._loop_cache: dict[str, tuple[float, int]] = {}
-        self._raw: dict[str, float] = {}             # uncorrected statistical likely end, per light
+        self._raw: dict[str, tuple[float, int, float, float]] = {}   # statistical: (raw end, radar n,
+        #                                                             radar far, confidence) per light
         self._setup(model)
 
     def _setup(self, model: dict | None) -> None:
@@ -251,7 +195,8 @@ class SpatProvider:
 
     def model(self) -> dict:
         """The learned model (spat_model.json)."""
-        return {"forecast": self.forecast, "lights": {t: lr.to_json() for t, lr in self.learners.items()}}
+        return {"version": MODEL_VERSION, "forecast": self.forecast,
+                "lights": {t: lr.to_json() for t, lr in self.learners.items()}}
 
     # ---- every step ----------------------------------------------------------------------------
     def snapshot(self, t_s: float) -> dict[str, TlsForecast]:
@@ -275,6 +220,7 @@ class SpatProvider:
         actuated = hi > lo
         min_end, max_end = max(nxt, t), (start + hi if actuated else nxt)
         program = None
+        raw = (math.nan, 0, 0.0, 1.0 if not actuated else 0.0)
         if self.forecast == "program":
             durs = tuple(p[1] for p in logic)
             program = SignalProgram(tid, math.nan, durs, tuple("r" for _ in durs), float(nxt - sum(durs[: phase + 1])))
@@ -284,14 +230,18 @@ class SpatProvider:
             likely, ends = nxt, (nxt,) * 5
         else:
             likely, ends = self._statistical(tid, lr, t, spent, logic[phase][0], min_end, max_end)
+            raw = self._raw[tid]
         later = self._later(logic, phase, lr)
-        conf = 1.0 if not actuated else lr.confidence(self._raw.get(tid, likely) - t, spent)
+        conf = raw[3]
         f = TlsForecast(tid, t, phase, states, start, tuple(float(e) for e in ends), later, min_end, max_end,
                         float(likely), conf, program, logic)
-        if self.log and actuated:
-            self._open.setdefault(tid, []).append(len(self.rows))
-            self.rows.append([t, tid, phase, actuated, spent, min_end, max_end, float(likely), nxt, conf,
-                              self.forecast, math.nan, self._raw.get(tid, float(likely))])
+        if actuated:
+            raw_end = float(likely) if math.isnan(raw[0]) else raw[0]
+            row = len(self.rows) if self.log else -1
+            self._open.setdefault(tid, []).append((t, spent, raw_end, raw[1], raw[2], row))
+            if self.log:
+                self.rows.append([t, tid, phase, actuated, spent, min_end, max_end, float(likely), nxt, conf,
+                                  self.forecast, math.nan, raw_end, raw[1], raw[2]])
         return f
 
     def _later(self, logic, phase: int, lr: Learner) -> tuple[tuple[float, ...], ...]:
@@ -317,7 +267,8 @@ class SpatProvider:
 
     def _statistical(self, tid: str, lr: Learner, t: float, spent: float, state: str, min_end: float,
                      max_end: float) -> tuple[float, tuple[float, ...]]:
-        """Gap-out prediction on measured data, corrected and spread by the learned errors."""
+        """Gap-out prediction on measured data (the raw forecast), corrected and spread by the errors
+        of earlier raw forecasts made in the same situation (:class:`cosim.spat_learn.Learner`)."""
         plant = self.plant
         gap = plant.tls_max_gap_s(tid)
         # the loops of the lanes green in this phase are the ones that can extend it
@@ -325,6 +276,7 @@ class SpatProvider:
         last_det = -math.inf
         arrivals = []
         vmax = 1.0
+        radar_n, radar_far_m = 0, 0.0        # radar targets beyond the loops, the farthest's distance
         for lane, det_m, _link in self._loops[tid]:
             if lane not in g_link:
                 continue
@@ -336,6 +288,7 @@ class SpatProvider:
                 dd = d - det_m
                 if dd <= 0:
                     continue
+                radar_n, radar_far_m = radar_n + 1, max(radar_far_m, d)
                 # free flow to the loop, but never closer behind the previous vehicle than a headway
                 headway = SAT_HEADWAY_S if v < QUEUED_MPS else MOVING_HEADWAY_S
                 prev = max(t + free_flow(dd, v, vmax, RADAR_ACCEL_MPS2)[0], prev + headway)
@@ -355,10 +308,12 @@ class SpatProvider:
                 last_known = max([a for a in arrivals if a <= cur - gap] + [last_det, t - gap])
                 cur = max(cur, last_known + (math.expm1(q * gap) / q))
         likely = min(max(math.ceil((cur - 1e-9) / self.dt) * self.dt, earliest), max_end)
-        self._raw[tid] = likely
-        qs = lr.quantiles(likely - t, spent)
-        if qs is None:                # no errors learned at this horizon yet: a point forecast
+        radar_far = radar_far_m / self.radar_m if self.radar_m > 0 else 0.0
+        est = lr.estimate(likely - t, spent, radar_n, radar_far)
+        self._raw[tid] = (likely, radar_n, radar_far, est[1] if est is not None else 0.0)
+        if est is None:               # nothing learned in this situation yet: a point forecast
             return likely, (earliest, likely, likely, likely, max_end)
+        qs = est[0]
         likely_c = min(max(likely + float(qs[2]), earliest), max_end)
         ends = tuple(min(max(likely + float(e), earliest), max_end) for e in qs)
         return likely_c, (earliest, ends[1], likely_c, ends[3], max_end)
@@ -378,14 +333,13 @@ class SpatProvider:
             return
         end = t - spent
         lr.durations.setdefault(prev[0], []).append(end - prev[1])
-        rows = self._open.pop(tid, [])
-        pairs = []
-        for i in rows:
-            r = self.rows[i]
-            r[11] = end
-            pairs.append((r[12] - r[0], r[4], end - r[12]))    # (raw time left, spent, raw error)
+        samples = []
+        for t0, spent0, raw_end, n, far, row in self._open.pop(tid, []):
+            if row >= 0:
+                self.rows[row][11] = end
+            samples.append((raw_end - t0, spent0, n, far, end - raw_end))   # what was known, raw error
         if self.forecast == "statistical":
-            lr.add_errors(pairs)
+            lr.add_errors(samples)
 
     def save(self, path: Path) -> None:
         path.write_text(json.dumps(self.model()))
@@ -404,6 +358,9 @@ def load_model(path: str) -> dict:
         raise ScenarioError(f"spat.model_file = {path!r}: not a spat_model.json ({exc})") from None
     if not isinstance(model, dict) or not isinstance(model.get("lights"), dict):
         raise ScenarioError(f"spat.model_file = {path!r}: not a spat_model.json (no 'lights' table)")
+    if model.get("version") != MODEL_VERSION:
+        raise ScenarioError(f"spat.model_file = {path!r}: model version {model.get('version')!r}, allowed "
+                            f"{MODEL_VERSION} (saved by an older cosim: run the scenario again to save a new one)")
     model["_path"] = path
     return model
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import pandas as pd
 import pytest
@@ -37,11 +38,11 @@ def _scenario(**over):
     return from_dict(data, "act.toml")
 
 
-def _provider_run(sc, folder, forecast: str, until_s: float):
+def _provider_run(sc, folder, forecast: str, until_s: float, model: dict | None = None, save=None):
     files, _init = build(sc, folder)
     with SumoPlant(files, sc.sim.step_s, folder, write_outputs=False) as plant:
         plant.step()
-        prov = SpatProvider(plant, forecast, 0.1, sc.spat.radar_range_m, sc.sim.step_s, WINDOW_HORIZON_S)
+        prov = SpatProvider(plant, forecast, 0.1, sc.spat.radar_range_m, sc.sim.step_s, WINDOW_HORIZON_S, model)
         progs, snaps = [], []
         while plant.time_s < until_s:
             snap = prov.snapshot(plant.time_s)
@@ -51,6 +52,8 @@ def _provider_run(sc, folder, forecast: str, until_s: float):
             plant.step()
         logic = plant.tls_logic("J1")
         kind = plant.tls_is_actuated("J1")
+    if save is not None:
+        prov.save(save)
     return pd.DataFrame(prov.rows, columns=list(SPAT_COLUMNS)), progs, snaps, logic, kind
 
 
@@ -85,12 +88,41 @@ def test_statistical_forecast_beats_get_next_switch_and_stays_within_bounds(tmp_
     # J2735: the real end lies in [minEndTime, maxEndTime] of every forecast
     assert (closed["actual_end_s"] >= closed["min_end_s"] - 1e-6).all()
     assert (closed["actual_end_s"] <= closed["max_end_s"] + 1e-6).all()
+    # ... and so does the likely end
+    assert (closed["likely_end_s"] >= closed["min_end_s"] - 1e-6).all()
+    assert (closed["likely_end_s"] <= closed["max_end_s"] + 1e-6).all()
+    mae, mae_ns = _far_mae(df)
+    # measured 2.8 s against 13.8 s on this seed (10 minutes, learning from scratch)
+    assert mae < 3.5 and mae < 0.25 * mae_ns
+
+
+def _far_mae(df) -> tuple[float, float]:
+    """MAE of likely_end and of getNextSwitch over switches >= 10 s away [s]."""
     far = forecast_errors(df, 10.0)
     far = far[far["rows"] > 0]
-    mae = (far["mae_likely_s"] * far["rows"]).sum() / far["rows"].sum()
-    mae_ns = (far["mae_next_switch_s"] * far["rows"]).sum() / far["rows"].sum()
-    # measured 2.8 s against 13.8 s on this seed (10 minutes, learning from scratch)
-    assert mae < 4.0 and mae < 0.4 * mae_ns
+    return tuple(float((far[c] * far["rows"]).sum() / far["rows"].sum()) for c in ("mae_likely_s", "mae_next_switch_s"))
+
+
+def test_a_model_saved_by_another_seed_sharpens_the_forecast_and_its_confidence(tmp_path):
+    from cosim.spat import load_model
+
+    # 30 minutes of seed 1 learned and saved; seed 3 forecast from scratch, then starting from that file
+    model = tmp_path / "spat_model.json"
+    train = _scenario(demand__duration_s=1800.0, sim__duration_s=1850.0)
+    _provider_run(replace(train, seed=1), tmp_path / "train", "statistical", 1850.0, save=model)
+    sc = _scenario(sim__duration_s=650.0)
+    scratch, *_ = _provider_run(sc, tmp_path / "a", "statistical", 650.0)
+    df, *_ = _provider_run(sc, tmp_path / "b", "statistical", 650.0, model=load_model(str(model)))
+    (mae0, mae_ns), (mae, _ns) = _far_mae(scratch), _far_mae(df)
+    # measured 3.14 s from scratch, 2.27 s with the model, getNextSwitch 14.9 s
+    assert mae < mae0 - 0.5 and mae < 0.2 * mae_ns
+    closed = df[df["actual_end_s"].notna()]
+    within = (closed["likely_end_s"] - closed["actual_end_s"]).abs() <= 2.0
+    sure, unsure = within[closed["confidence"] >= 0.8], within[closed["confidence"] < 0.5]
+    # confidence = the share of past forecasts in that situation within 2 s: measured 0.91 (587 rows)
+    # against 0.46 (59 rows)
+    assert len(sure) > 300 and len(unsure) > 20
+    assert sure.mean() > 0.85 and sure.mean() > unsure.mean() + 0.25
 
 
 def test_program_forecast_windows_are_the_programs_on_fixed_time(tmp_path):
@@ -141,7 +173,7 @@ def test_bad_signal_input_is_one_line(tmp_path):
 
 def test_a_model_file_of_other_lights_is_refused(tmp_path):
     model = tmp_path / "spat_model.json"
-    model.write_text(json.dumps({"forecast": "statistical", "lights": {"J1": {}, "J9": {}}}))
+    model.write_text(json.dumps({"version": 2, "forecast": "statistical", "lights": {"J1": {}, "J9": {}}}))
     sc = _scenario(spat__model_file=str(model))
     files, _ = build(sc, tmp_path / "net")
     with SumoPlant(files, sc.sim.step_s, tmp_path, write_outputs=False) as plant:

@@ -1,16 +1,18 @@
 """SPaT forecasts (cosim.spat) on hand-made data: risk windows from quantiles, J2735 fields of a signal
-group, the online learner, the error table, and the information layer's rules for unknown lights.
+group, the online learner's conditional estimate (cosim.spat_learn), the error table, and the information layer's rules for unknown lights.
 No SUMO here (tests/test_actuated.py runs the provider on real actuated lights)."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.spat import Learner, TlsForecast, forecast_errors
+from cosim.spat import TlsForecast, forecast_errors
+from cosim.spat_learn import MODEL_VERSION, Learner, merge_models
 
 STATES = ("GGrr", "yyrr", "rrGG", "rryy")           # cross green, cross yellow, corridor green, yellow
 LOGIC = (("GGrr", 27.0, 27.0, 27.0), ("yyrr", 3.0, 3.0, 3.0), ("rrGG", 17.0, 5.0, 40.0), ("rryy", 3.0, 3.0, 3.0))
@@ -50,18 +52,41 @@ def test_signal_group_ends_follow_same_state_phases():
     assert f.link_ends(0) == ("r", 108.0, 143.0, 118.0)
 
 
-def test_learner_quantiles_median_and_confidence():
+def test_learner_gives_the_conditional_median_of_the_finest_situation_with_enough_errors():
     lr = Learner(alpha=0.1)
-    assert lr.quantiles(4.0, 2.0) is None                   # too few errors: no correction
-    errs = np.linspace(-5.0, 5.0, 41)
-    lr.add_errors((4.0, 2.0, float(e)) for e in errs)
-    q = lr.quantiles(4.5, 1.0)                              # same bins (2-5 s left, 0-5 s spent)
-    assert q[2] == pytest.approx(0.0) and q[1] == pytest.approx(-4.0) and q[0] == -5.0
-    assert lr.quantiles(15.0, 1.0) is None                  # another horizon bin
-    assert lr.confidence(4.0, 2.0) == pytest.approx(np.mean(np.abs(errs) <= 2.0))
+    assert lr.estimate(12.0, 6.0, 4, 0.95) is None                  # nothing learned yet
+    # ten forecasts 12 s ahead, 6 s into the green, 4 radar targets, the farthest at 95 % of the range
+    lr.add_errors((12.0, 6.0, 4, 0.95, float(e)) for e in range(10))
+    q, conf = lr.estimate(14.0, 8.0, 5, 0.99)                        # same bins: 10-20 s, 5-10 s, 3-5, > 0.92
+    assert q[2] == pytest.approx(4.5) and q[1] == pytest.approx(0.9) and (q[0], q[4]) == (0.0, 9.0)
+    assert conf == pytest.approx(0.4)                                # |e - 4.5| <= 2 s: e = 3, 4, 5, 6
+    # ten more with an empty radar, each 3 s early
+    lr.add_errors((12.0, 6.0, 0, 0.0, -3.0) for _ in range(10))
+    assert lr.estimate(12.0, 6.0, 0, 0.0) == (pytest.approx([-3.0] * 5), 1.0)
+    # radar count 3-5 but its edge empty: no errors under the finest key, ten under (left, spent, count)
+    assert lr.estimate(12.0, 6.0, 4, 0.7)[0][2] == pytest.approx(4.5)
+    # one radar target: only (left, spent) has errors, all twenty: median of ten -3 and 0..9
+    assert lr.estimate(12.0, 6.0, 1, 0.5)[0][2] == pytest.approx(-1.5)
+    assert lr.estimate(3.0, 6.0, 4, 0.95) is None                    # another time left
     again = Learner(0.1)
-    again.load(lr.to_json())
-    assert np.allclose(again.quantiles(4.0, 2.0), q)
+    again.load(json.loads(json.dumps(lr.to_json())))
+    assert np.allclose(again.estimate(14.0, 8.0, 5, 0.99)[0], q)
+    both = merge_models([{"lights": {"J1": lr.to_json()}}, {"lights": {"J1": lr.to_json()}}])
+    twice = Learner(0.1)
+    twice.load(both["lights"]["J1"])
+    assert len(twice.errors["3.1.2.3"]) == 20 and twice.estimate(12.0, 6.0, 1, 0.5)[0][2] == pytest.approx(-1.5)
+    assert both["version"] == MODEL_VERSION
+
+
+def test_a_model_of_an_older_version_is_refused(tmp_path):
+    from cosim.config import ScenarioError
+    from cosim.spat import load_model
+
+    p = tmp_path / "spat_model.json"
+    p.write_text(json.dumps({"forecast": "statistical", "lights": {"J1": {"errors": {"23": [1.0]}}}}))
+    with pytest.raises(ScenarioError, match=r"model version None, allowed 2") as err:
+        load_model(str(p))
+    assert "\n" not in str(err.value)
 
 
 def test_forecast_errors_by_horizon():

@@ -17,7 +17,8 @@ Protocol (no run ever learns from its own future):
 Figures per flow and mode: the mean absolute error of ``likely_end_s`` and of ``getNextSwitch``
 (J2735 minEndTime) against the real switch, by horizon bin (0-10, 10-30, 30-60 s; rows pooled over
 the seeds), and over switches 10 s or more away per seed and its mean over seeds (the acceptance
-figure: target <= 2.3 s at 600 veh/h for both modes). ``COSIM_BENCH_QUICK=1``: 600 veh/h, seeds 1-3,
+figure: target <= 2.3 s at 600 veh/h for both modes), and for the statistical forecast the share of
+forecasts within 2 s by their confidence (a meaningful confidence: more of them within 2 s when high). ``COSIM_BENCH_QUICK=1``: 600 veh/h, seeds 1-3,
 10 minutes of demand (a smoke test); ``COSIM_BENCH_JOBS=N`` runs N seeds at a time (default 1).
 ``python -m bench.bench_spat`` prints the table.
 """
@@ -42,6 +43,7 @@ SEEDS = (1, 2, 3, 4, 5)
 FAR_S = 10.0                   # the acceptance counts switches this far away or more [s]
 TARGET_S = 2.3                 # at 600 veh/h [s]
 BINS = ("0-10", "10-30", "30-60")
+CONFIDENCE_BINS = ((0.0, 0.5), (0.5, 0.8), (0.8, 1.01))
 
 
 def _overrides(flow_vph: float, seed: int, quick: bool) -> dict:
@@ -76,7 +78,7 @@ def forecast_run(flow_vph: float, seed: int, quick: bool, model: dict | None, fo
 def _job(args):
     flow, seed, quick, model, folder = args
     df, mdl, wall = forecast_run(flow, seed, quick, model, Path(folder))
-    cols = ["time_s", "likely_end_s", "next_switch_s", "actual_end_s"]
+    cols = ["time_s", "likely_end_s", "next_switch_s", "actual_end_s", "confidence"]
     return flow, seed, df[cols], mdl, wall
 
 
@@ -84,7 +86,8 @@ def _errors(df: pd.DataFrame) -> pd.DataFrame:
     df = df[np.isfinite(df["actual_end_s"])]
     return pd.DataFrame({"h_s": df["actual_end_s"] - df["time_s"],
                          "likely": (df["likely_end_s"] - df["actual_end_s"]).abs(),
-                         "next_switch": (df["next_switch_s"] - df["actual_end_s"]).abs()})
+                         "next_switch": (df["next_switch_s"] - df["actual_end_s"]).abs(),
+                         "confidence": df["confidence"]})
 
 
 def _table(errs: dict[int, pd.DataFrame], col: str) -> dict:
@@ -98,6 +101,15 @@ def _table(errs: dict[int, pd.DataFrame], col: str) -> dict:
     per_seed = {s: float(e.loc[e["h_s"] >= FAR_S, col].mean()) for s, e in errs.items()}
     out["mae_far_by_seed_s"] = per_seed
     out["mae_far_mean_over_seeds_s"] = float(np.mean(list(per_seed.values())))
+    if col == "likely":           # is the confidence meaningful: share within 2 s by confidence
+        cal = {}
+        for lo, hi in CONFIDENCE_BINS:
+            sel = allr[(allr["confidence"] >= lo) & (allr["confidence"] < hi)]
+            cal[f"{lo:.1f}-{min(hi, 1.0):.1f}"] = {"rows": int(len(sel)),
+                                                   "within_2s": float((sel[col] <= 2.0).mean()) if len(sel) else None}
+        none = allr[allr["confidence"].isna()]
+        cal["none_yet"] = {"rows": int(len(none)), "within_2s": float((none[col] <= 2.0).mean()) if len(none) else None}
+        out["within_2s_by_confidence"] = cal
     return out
 
 

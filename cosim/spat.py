@@ -5,8 +5,9 @@ unit knows *now*: its program (phase states, duration, minDur, maxDur), the runn
 spent in it, ``getNextSwitch`` (SUMO's earliest end of an actuated phase, J2735 ``minEndTime``), its
 induction loops and, for the statistical forecast, an approach radar on its incoming lanes. Nothing
 is simulated ahead. For the running phase it gives ``min_end_s``, ``max_end_s``, ``likely_end_s`` and a
-``confidence`` (statistical: share of past corrected forecasts in that situation within 2 s; 1 on
-fixed time, 0 for the other forecasts of an actuated phase); later phases last their fixed
+``confidence`` (statistical: share of past corrected forecasts in that situation within 2 s, NaN
+while none is learned: J2735's confidence absent; 1 on fixed time, 0 for the other forecasts of an
+actuated phase); later phases last their fixed
 duration, or for an actuated phase [minDur, maxDur] with a likely value.
 
 Forecasts (``spat.forecast``):
@@ -310,7 +311,7 @@ class SpatProvider:
         likely = min(max(math.ceil((cur - 1e-9) / self.dt) * self.dt, earliest), max_end)
         radar_far = radar_far_m / self.radar_m if self.radar_m > 0 else 0.0
         est = lr.estimate(likely - t, spent, radar_n, radar_far)
-        self._raw[tid] = (likely, radar_n, radar_far, est[1] if est is not None else 0.0)
+        self._raw[tid] = (likely, radar_n, radar_far, est[1] if est is not None else math.nan)
         if est is None:               # nothing learned in this situation yet: a point forecast
             return likely, (earliest, likely, likely, likely, max_end)
         qs = est[0]

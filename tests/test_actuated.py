@@ -119,8 +119,8 @@ def test_a_model_saved_by_another_seed_sharpens_the_forecast_and_its_confidence(
     closed = df[df["actual_end_s"].notna()]
     within = (closed["likely_end_s"] - closed["actual_end_s"]).abs() <= 2.0
     sure, unsure = within[closed["confidence"] >= 0.8], within[closed["confidence"] < 0.5]
-    # confidence = the share of past forecasts in that situation within 2 s: measured 0.91 (587 rows)
-    # against 0.46 (59 rows)
+    # confidence = the share of past forecasts in that situation within 2 s (NaN while none is learned):
+    # measured 0.91 within 2 s at >= 0.8 (587 rows) against 0.43 below 0.5 (56 rows)
     assert len(sure) > 300 and len(unsure) > 20
     assert sure.mean() > 0.85 and sure.mean() > unsure.mean() + 0.25
 

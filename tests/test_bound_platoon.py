@@ -11,8 +11,16 @@ import pytest
 
 from cosim.bound import Light, crossing_windows, min_crossing_headway_s, own_exit_time_lb, platoon_exit_times_lb
 from cosim.metrics import platoon_headway_s
-from cosim.runner import run_once
+from cosim.runner import _in_fresh_interpreter, run_once
 from tests.conftest import small
+
+
+def run(sc, ctrl, out, rng=None):
+    """One run; GLOSA in a fresh interpreter: libsumo keeps the device's explicit ids per process, and a
+    later test of this worker that starts SUMO's GLOSA by hand (tests/test_external.py) would inherit them."""
+    if ctrl == "glosa":
+        return _in_fresh_interpreter((sc, ctrl, out, rng, True, False, True))
+    return run_once(sc, ctrl, out, glosa_range_m=rng, keep_sumo_outputs=False)
 
 
 def test_least_crossing_headway_by_hand():
@@ -98,8 +106,7 @@ def test_never_below_the_own_bound_nor_the_leader_plus_headway():
 @pytest.fixture(scope="module")
 def corridor8_runs(corridor8, tmp_path_factory):
     base = tmp_path_factory.mktemp("platoon_bound")
-    return {c: run_once(corridor8, c, base / c, glosa_range_m=300.0 if c == "glosa" else None,
-                        keep_sumo_outputs=False) for c in ("sumo", "glosa", "ccc", "mpc")}
+    return {c: run(corridor8, c, base / c, 300.0 if c == "glosa" else None) for c in ("sumo", "glosa", "ccc", "mpc")}
 
 
 def test_corridor8_no_controller_beats_the_platoon_bound(corridor8_runs, corridor8):
@@ -132,7 +139,7 @@ def test_overflowing_platoons_never_beat_the_bound(name, over, corridor8, tmp_pa
     # three lights keep it short; the platoon does not fit one green, so the tail's bound waits a cycle
     sc = small(corridor8, **over)
     for ctrl, rng in (("mpc", None), ("glosa", 300.0), ("sumo", None), ("ccc", None)):
-        res = run_once(sc, ctrl, tmp_path / ctrl, glosa_range_m=rng, keep_sumo_outputs=False)
+        res = run(sc, ctrl, tmp_path / ctrl, rng)
         assert res.summary["total_platoon_bound_violations"] == 0, (name, ctrl)
         assert res.summary["unfinished_vehicles"] == 0, (name, ctrl)
 

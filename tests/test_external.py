@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import multiprocessing
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -17,7 +18,7 @@ import pytest
 
 from cosim.config import ScenarioError, from_dict, load_scenario
 from cosim.equipment import choose_connected, glosa_device_options
-from cosim.plant import SumoPlant
+from cosim.plant import SumoPlant, glosa_explicit_fits
 from sumo_net import build_any
 from sumo_net.build import sumo_binary
 from sumo_net.external import build_external, input_digest
@@ -112,7 +113,13 @@ def test_arterial_runs_under_sumo_and_glosa_on_exactly_the_connected_vehicles(tm
     for name, opts in (("sumo", ()), ("glosa", ("--device.glosa.range", "300", *glosa_device_options(connected)))):
         out = tmp_path / f"run_{name}"
         out.mkdir()
-        runs[name] = _run(files, demand, out, opts, connected)
+        if name == "glosa" and not glosa_explicit_fits(listed, connected):
+            # libsumo keeps the first --device.glosa.explicit of a process (cosim.plant): after another
+            # test's GLOSA run in this worker, the device run needs a fresh process, as the runner does
+            with multiprocessing.get_context("spawn").Pool(1) as pool:
+                runs[name] = pool.apply(_run, (files, demand, out, opts, connected))
+        else:
+            runs[name] = _run(files, demand, out, opts, connected)
         departed, arrived, equipped, collisions = runs[name]
         assert departed <= listed and len(departed) >= 0.9 * len(listed)    # departures jitter up to 20 s
         assert arrived, "vehicles on short cross-street routes arrive within 90 s"

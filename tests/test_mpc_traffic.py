@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -150,3 +151,59 @@ def test_arterial_mpc_two_minutes_safe(tmp_path):
     c = v[v["connected"]]
     assert len(c) >= 20
     assert int(c["collisions"].sum()) == 0 and int(c["red_light_violations"].sum()) == 0
+
+
+# ---- leader prediction: queue discharge (cosim.planner.mpc_predict, rule 3) ------------------------
+def _queue_obs(t=110.0, state="r", leader_gap=30.0, leader_v=0.0, leader_a=0.0, d=50.0, connected=False,
+               plan=()):
+    """A vehicle ``d`` m before a light whose green is [120, 135), its leader ``leader_gap`` m ahead."""
+    from cosim.planner import mpc_predict  # noqa: F401  (imported where used)
+    line = 500.0
+    wins = (GreenWindow(120.0, 135.0), GreenWindow(165.0, 180.0))
+    sig = SignalView("J1", line, d, state, 10.0, wins)
+    ld = LeaderView("h0", leader_gap, leader_v, leader_a, connected, plan_t0_s=t - 0.5,
+                    plan_position_m=plan, plan_speed_mps=tuple(0.0 for _ in plan), max_brake_mps2=9.0)
+    return Observation(t, 0.5, "c0", 1, line - d, 10.0, 0.0, 5.0, 20.0, 0.0, 2.6, 4.5, 2000.0, sig, ld,
+                       (LightSpat("J1", line, wins),), 2.0, 9.0)
+
+
+def test_queue_departure_by_place_in_the_queue():
+    from cosim.planner.mpc_predict import QUEUE_START_LAG_S as lag, queue_departure_s
+    # leader's front 50 - 30 - 5 = 15 m before the line: place 15 // (5 + 2) = 2 -> onset + 3 lags
+    assert queue_departure_s(_queue_obs()) == pytest.approx(120.0 + 3 * lag)
+    # at the line (50 - 44 - 5 = 1 m): place 0 -> onset + one lag
+    assert queue_departure_s(_queue_obs(leader_gap=44.0)) == pytest.approx(120.0 + lag)
+    # the green is open and the leader still waits past its expected start: it leaves next step
+    assert queue_departure_s(_queue_obs(t=125.0, state="g", leader_gap=44.0)) == pytest.approx(125.5)
+    # a leader cruising on, a leader with a plan, a leader past the queue range: no rule
+    assert queue_departure_s(_queue_obs(leader_v=14.0)) is None
+    assert queue_departure_s(_queue_obs(connected=True, plan=(460.0, 460.0, 460.0))) is None
+    assert queue_departure_s(_queue_obs(d=400.0, leader_gap=10.0)) is None
+
+
+def test_predicted_leader_waits_then_launches():
+    from cosim.planner.mpc_predict import QUEUE_LAUNCH_SHARE as share, predict_leader
+    obs = _queue_obs(leader_gap=44.0)                  # leaves at 121.0 = stage 22 of t = 110 + 0.5 k
+    xs, vs, src = predict_leader(obs, 30, True, 20.0)
+    assert src == "queue"
+    assert np.all(vs[:22] == 0.0) and np.all(xs[:22] == xs[0])
+    step = share * 2.6 * 0.5                           # 0.78 m/s per step
+    assert vs[22:25] == pytest.approx([step, 2 * step, 3 * step])
+    assert xs[23] - xs[22] == pytest.approx(2 * step * 0.5)
+    # the stopped leader without the rule (no announced green) stays put for the horizon
+    no_green = dataclasses.replace(obs, signal=dataclasses.replace(obs.signal, green_windows=()))
+    _, vs0, src0 = predict_leader(no_green, 30, True, 20.0)
+    assert src0 == "model" and np.all(vs0 == 0.0)
+
+
+def test_leader_pulling_away_through_green_keeps_accelerating():
+    from cosim.planner.mpc_predict import predict_leader
+    obs = _queue_obs(t=121.0, state="g", leader_gap=10.0, leader_v=3.0, leader_a=1.0)
+    _, vs, src = predict_leader(obs, 40, True, 20.0)
+    assert src == "queue"                              # measured 1.0 m/s^2 < the launch share's 1.56
+    assert vs[1:4] == pytest.approx([3.5, 4.0, 4.5]) and vs.max() == pytest.approx(20.0)
+    # before a red line the same leader is held at its speed (conservative model)
+    red = _queue_obs(t=121.0, state="r", leader_gap=10.0, leader_v=3.0, leader_a=1.0, d=60.0)
+    red = dataclasses.replace(red, signal=dataclasses.replace(red.signal, green_windows=(GreenWindow(165.0, 180.0),)))
+    _, vs_r, _ = predict_leader(red, 40, True, 20.0)
+    assert np.all(vs_r == 3.0)

@@ -134,6 +134,7 @@ class MPCController:
         self.mode: int | None = None               # speed mode of this step (None: the family's default)
         self.holds = 0                             # steps held behind a green it would not clear (mpc_traffic)
         self.held_now = False
+        self.discharging = False                   # keeping up through an open green this step (mpc_traffic rule 4)
 
     # ---- public ------------------------------------------------------------------------------
     def observe_road(self, obs: Observation) -> None:
@@ -247,13 +248,17 @@ class MPCController:
         p[ix["stop_ub"]] = ub
         p[ix["stop_env"]] = ref.stop_env
         v_lo, v_hi, v_ref = ref.v_lo, ref.v_hi, ref.v_ref
+        self.discharging = False
         if obs.leader is not None:
             # a follower cannot hold a window or a target faster than its leader allows: cap both at
             # the leader's predicted speed plus the speed that closes any surplus gap (mpc.close_gap_s)
             d_des = self.s0_m + self.cfg.time_headway_s * v + self.cfg.spacing_buffer_m
-            cap = vs[1:] + max(obs.leader.gap_m - d_des, 0.0) / self.cfg.close_gap_s
+            self.discharging = keep_up(self, obs, ref)
+            # discharging through an open green the surplus gap closes faster (mpc.traffic_discharge_*)
+            close_s = self.cfg.traffic_discharge_close_gap_s if self.discharging else self.cfg.close_gap_s
+            cap = vs[1:] + max(obs.leader.gap_m - d_des, 0.0) / close_s
             v_lo, v_ref = np.minimum(v_lo, cap), np.minimum(v_ref, np.maximum(cap, v_lo))
-            if keep_up(self, obs, ref):
+            if self.discharging:
                 # in traffic, through an open green behind a leader: keep up with it (queue discharge)
                 v_lo = np.maximum(v_lo, np.minimum(cap, v_hi))
                 v_ref = np.maximum(v_ref, v_lo)
@@ -270,8 +275,13 @@ class MPCController:
         w0 = cfg.window_ref_mps
         dist = max(float(np.sum(v_bar)) * self.dt, n * self.dt * 1.0)
         phi1 = cfg.fuel_weight * width / (width + w0)
-        p[ix["w_fuel"]] = phi1 * self.fuel_g_km / dist
         w_track = cfg.tracking_weight * (cfg.tracking_floor + (1.0 - cfg.tracking_floor) * w0 / (width + w0))
+        if self.discharging:
+            # a queue discharging through an open green: every 0.1 s of headway lost here is green time
+            # the vehicles behind lose, so the step tracks its (leader-capped) ramp and fuel counts less
+            phi1 *= cfg.traffic_discharge_fuel_share
+            w_track = cfg.tracking_weight
+        p[ix["w_fuel"]] = phi1 * self.fuel_g_km / dist
         p[ix["w_track"]] = w_track
         p[ix["w_track_end"]] = cfg.terminal_weight_factor * w_track
         w_space = cfg.spacing_weight

@@ -11,6 +11,16 @@ Two sources, in order of preference:
    stops; an accelerating leader is held at its current speed. Both integrate with SUMO's Euler
    update. Safety never rests on the prediction alone: the braking condition of the first
    stage uses only the measured gap and speed and the leader's full braking capability.
+3. **Queue discharge** (:func:`queue_departure_s`): a plan-less leader that waits, or brakes, before
+   the vehicle's next stop line while that light is red is predicted to leave when the green the
+   SPaT announces starts: at onset + ``QUEUE_START_LAG_S`` per queue place (its own included), then
+   accelerating at ``QUEUE_LAUNCH_SHARE`` of the vehicle's acceleration. It is what every SUMO
+   driver does at a green and what a driver behind sees coming; without it a stopped human ahead
+   was predicted to stay put for the whole horizon, the MPC slowed down as if to queue behind it and
+   crossed 2.6 s behind it instead of SUMO's 1.7 s (corridor_demand 600 veh/h, 50 %: lights J2-J10).
+   Likewise a plan-less leader that accelerates (> ``LAUNCH_MIN_MPS2``) through an open green, or
+   beyond the vehicle's next line, keeps accelerating at its measured rate (at most the launch share)
+   up to the speed limit, instead of being held at its speed.
 
 Positions are absolute front-bumper x [m] at t + k dt, k = 0..N.
 """
@@ -52,8 +62,64 @@ def predict_leader(obs: Observation, n: int, use_plan: bool, vmax_mps: float) ->
     a = min(ld.accel_mps2, 0.0)
     vs = np.maximum(v0 + a * dt * np.arange(n + 1), 0.0)
     vs = np.minimum(vs, vmax_mps)
+    go = queue_departure_s(obs)
+    launch = QUEUE_LAUNCH_SHARE * obs.max_accel_mps2
+    if go is None and ld.accel_mps2 > LAUNCH_MIN_MPS2 and _green_ahead_of_leader(obs):
+        # rule 3 continued: a human pulling away through an open green keeps doing so
+        go, launch = t, min(ld.accel_mps2, launch)
+    if go is not None:                       # rule 3: the queue leaves at the announced green
+        taus = t + dt * np.arange(n + 1)
+        k_go = int(np.searchsorted(taus, go - 1e-9))
+        for k in range(max(k_go, 1), n + 1):
+            vs[k] = min(max(vs[k], vs[k - 1] + launch * dt), vmax_mps)
     xs = x0 + np.concatenate(([0.0], np.cumsum(vs[1:] * dt)))
-    return xs, vs, "model"
+    return xs, vs, "model" if go is None else "queue"
+
+
+QUEUE_START_LAG_S = 1.0     # a queue's start-up wave: each place leaves this long after the one ahead [s]
+QUEUE_LAUNCH_SHARE = 0.6    # a departing human's acceleration, as a share of the vehicle's own [-]
+QUEUE_RANGE_M = 200.0       # leaders farther than this from the line are not predicted to queue there [m]
+LAUNCH_MIN_MPS2 = 0.3       # a leader accelerating harder than this through a green is pulling away [m/s^2]
+
+
+def _green_ahead_of_leader(obs: Observation) -> bool:
+    """The vehicle's next light is green now and its leader has not passed it by more than a
+    vehicle length, or the leader has passed every light the vehicle sees ahead."""
+    sig, ld = obs.signal, obs.leader
+    if sig is None:
+        return True
+    d_l = sig.distance_m - ld.gap_m - obs.length_m
+    return sig.state == "g" or d_l < 0.0
+
+
+def queue_departure_s(obs: Observation) -> float | None:
+    """When a plan-less leader waiting (or braking) before the vehicle's next red stop line will leave
+    [s]: the next green onset of that light plus ``QUEUE_START_LAG_S`` per queue place (its place
+    counted from the line in vehicle lengths + minGap, its own included), at the earliest the next
+    step; None if the rule does not apply (a connected leader with a plan, no green window, the
+    leader past the line
+    or beyond ``QUEUE_RANGE_M``, or a leader that is neither slow nor braking)."""
+    ld, sig = obs.leader, obs.signal
+    if ld is None or sig is None or not sig.green_windows:
+        return None
+    if ld.connected and len(ld.plan_position_m) >= 2:
+        return None
+    d_l = sig.distance_m - ld.gap_m - obs.length_m          # the leader's front to the line [m]
+    if d_l < -0.5 or d_l > QUEUE_RANGE_M:
+        return None
+    if ld.speed_mps > 1.0 and ld.accel_mps2 > -0.5:          # cruising on: the light is not its concern yet
+        return None
+    t = obs.time_s
+    if sig.state == "g":                     # the green is open: the queue is leaving (or about to)
+        onset = next((w.start_s for w in sig.green_windows if w.start_s <= t + 1e-9 < w.end_s), None)
+    else:
+        onset = next((w.start_s for w in sig.green_windows if w.start_s >= t - 1e-9), None)
+    if onset is None:
+        return None
+    s0 = obs.min_gap_m if np.isfinite(obs.min_gap_m) else 2.5
+    place = int(max(d_l, 0.0) // (obs.length_m + s0))
+    # a leader still waiting past its expected start leaves at the next step at the earliest
+    return max(onset + QUEUE_START_LAG_S * (place + 1), t + obs.step_s)
 
 
 def brake_gap_lower_m(v_mps: np.ndarray, decel_mps2: float, dt_s: float) -> np.ndarray:

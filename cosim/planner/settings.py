@@ -54,8 +54,10 @@ class MPCConfig:
                                     "gate instead of at the green's end, so humans queued behind still clear "
                                     "the green; auto = on with demand flows or a user's network, off for a "
                                     "platoon alone", choices=("auto", "on", "off"))
-    traffic_window_s: float = spec(3.0, 0.0, 120.0, "in traffic mode, the latest arrival after the gate that "
-                                                    "the eq. 4 window allows [s]")
+    traffic_window_s: float = spec(1.0, 0.0, 120.0, "in traffic mode, the latest arrival after the gate that "
+                                                    "the eq. 4 window allows (3 s let the fuel term favour late "
+                                                    "arrivals: corridor_demand 600 veh/h 50 %, seeds 1-3, 900 s: "
+                                                    "delay 36.0 -> 33.3 s, fuel -1 %) [s]")
     traffic_end_margin_s: float = spec(0.5, 0.0, 10.0, "in traffic mode, end_margin_s of the schedule (at most "
                                                        "end_margin_s): a green SUMO's drivers still use is not "
                                                        "given up; the dilemma-zone hold keeps it safe [s]")
@@ -63,9 +65,12 @@ class MPCConfig:
                                                "the vehicle discharges behind a leader through an open green, "
                                                "as a share of its value (the tracking weight is then the "
                                                "narrow-window one) [-]")
-    traffic_discharge_close_gap_s: float = spec(5.0, 0.5, 60.0, "in traffic mode, close_gap_s while the vehicle "
+    traffic_discharge_close_gap_s: float = spec(1.0, 0.5, 60.0, "in traffic mode, close_gap_s while the vehicle "
                                                 "discharges behind a leader through an open green: SUMO's "
-                                                "drivers follow at their safe gap there [s]")
+                                                "drivers follow at their safe gap there (5 s: a queue of "
+                                                "connected and human vehicles left 0.3 s per vehicle later "
+                                                "than under GLOSA; corridor_demand 600 veh/h 50 %, seeds 1-3: "
+                                                "delay 49.9 -> 36.0 s) [s]")
     human_leader_brake: str = spec("decel", doc="braking assumed of a human leader in the braking condition: "
                                                 "decel = the vehicle's own (what SUMO's safe speed assumes of "
                                                 "every leader; SUMO's safe speed stays on as the net behind a "
@@ -99,6 +104,19 @@ class MPCConfig:
     exit_accel_mps2: float = spec(2.6, 0.1, 5.0, "ramp of the exit sprint's target speed [m/s^2]")
     exit_go_accel_mps2: float = spec(2.6, 0.1, 50.0, "ramp of the target once the last light's green is open "
                                                      "and past the segment end [m/s^2]")
+    overflow_cross_share: float = spec(0.925, 0.5, 1.0, "a platoon that does not fit one green at the nominal "
+                                       "crossing speed (light spacing / cycle) crosses every light at this share "
+                                       "of the speed limit instead, its groups sized at the hard-gap headway "
+                                       "there (0.925: 18.5 m/s at 20 m/s, where GLOSA's followers cross; the "
+                                       "margin below v_max lets followers close up): the fuel/travel trade of "
+                                       "issue 14, faster = more vehicles per green, more fuel per light [-]")
+    overflow_launch_mps: float = spec(15.0, 1.0, 60.0, "in such a platoon, a group front's speed at the last red "
+                                                       "instant before every light but the last (on SUMO's stop "
+                                                       "envelope, as exit_launch_mps), then it ramps [m/s]")
+    overflow_band_mps: float = spec(0.2, 0.05, 20.0, "in such a platoon, half-width of the eq. 4 window around "
+                                                     "the crossing profile's target while it applies: a narrow "
+                                                     "window weights tracking over fuel (mpc.py), so the profile "
+                                                     "is flown [m/s]")
     close_gap_s: float = spec(5.0, 0.5, 60.0, "a follower's target and window are capped at its leader's speed "
                                               "plus the speed that closes any surplus gap in this time [s]")
     gate_flex_s: float = spec(0.1, 0.0, 60.0, "width of each vehicle's crossing gate after its earliest slot [s]")

@@ -28,6 +28,12 @@ follower ~0.4 s. On the leg into the last light:
 
 Measured on corridor8 (5 seeds): mean exit 441.95 -> 440.38 s, fuel 260.5 -> 267 g per vehicle.
 
+**Overflow** (issue 14): a platoon that does not fit one green at v_cross crosses every light at
+v_fast = ``mpc.overflow_cross_share`` x v_max instead, its groups sized at the hard-gap headway
+there; every leg is shaped by :mod:`cosim.planner.mpc_overflow` (hold for the group's tail, planned
+slow-down, launch or sprint into the next light) and tracked in a narrow window. A platoon that
+fits keeps the schedule above unchanged.
+
 SPaT comes from the observation only: every light ahead is ``obs.lights_ahead`` (stop line and green
 windows read from SUMO's own programs by the loop), turned into a :class:`LightProgram` by
 :meth:`LightProgram.from_windows`, and v_max / v_min are the observation's (the lane's speed limit).
@@ -50,9 +56,10 @@ from cosim.planner import spat_shared
 from cosim.planner.context import ControllerContext
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_problem import brake_distance
+from cosim.planner.mpc_overflow import launch_point, overflow_sizing, overflow_speeds
 from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, chain_gates, crossing_headway_s,
-                                        launch_speeds, leg_speeds, settle_speed, slot, sprint_speeds,
-                                        taut_string)
+                                        group_capacity, launch_speeds, leg_speeds, settle_speed, slot,
+                                        sprint_speeds, taut_string)
 from cosim.planner.window import speed_window
 
 _EPS = 1e-6
@@ -90,6 +97,11 @@ class Planner:
         self.slots: list[Slot] = []
         self.slot: Slot | None = None
         self.kin: Kinematics | None = None
+        # overflow (cosim.planner.mpc_overflow): the platoon does not fit one green at v_cross
+        self.overflow = False
+        self.v_fast = self.launch_mps = self.front_delay_s = self.hard_headway_s = math.nan
+        self._leader_cross: dict[float, float] = {}   # by stop line: the leader's crossing [s]
+        self._holds: dict[float, tuple[float, float]] = {}   # by stop line: (hold until [s], speed) past it
         # in traffic (demand flows, a user's network) humans may queue behind the vehicle: the eq. 4
         # window closes mpc.traffic_window_s after the gate instead of at the green's end
         self.traffic = ctx.traffic_mode
@@ -121,11 +133,27 @@ class Planner:
         # A chain of connected vehicles in traffic (index = place behind the nearest human or none) can
         # be longer than the scenario's platoon: size the chain to at least this vehicle's place.
         n = max(self.ctx.platoon_vehicles, self.index + 1)
-        key = (n, green, self.headway_s, self.cfg.onset_delay_s, self.cfg.end_margin_s, self.cfg.group_fill, sizing)
+        delay = self.cfg.onset_delay_s
+        cfg = self.cfg
+        if (not self.traffic and cfg.lookahead and len(programs) >= 2
+                and n > group_capacity(green, sizing, delay, cfg.end_margin_s)):
+            # the platoon overflows one green at v_cross: every light is crossed at v_fast, the groups
+            # sized at the hard-gap headway there behind a front launched on the stop envelope
+            self.overflow = True
+            self.v_fast = min(self.vmax, max(self.v_cross, cfg.overflow_cross_share * self.vmax))
+            self.launch_mps = min(cfg.overflow_launch_mps, self.v_fast)
+            delay, sizing, _ = overflow_sizing(n, green, self.v_fast, self.launch_mps, self.sprint_accel,
+                                               self.decel, self.ctx.step_s, cfg.stop_margin_m,
+                                               cfg.time_headway_s, v.length_m, v.min_gap_m, cfg.gap_margin_m,
+                                               cfg.spacing_buffer_m, cfg.end_margin_s)
+            self.front_delay_s, self.hard_headway_s = delay, sizing
+            self.headway_s = crossing_headway_s(cfg.time_headway_s, v.length_m, v.min_gap_m,
+                                                cfg.spacing_buffer_m, self.v_fast)
+        key = (n, green, self.headway_s, delay, self.cfg.end_margin_s, self.cfg.group_fill, sizing)
         if key not in _SLOTS:                # the same for every vehicle of the chain: built once
             if len(_SLOTS) > 256:
                 _SLOTS.clear()
-            _SLOTS[key] = [slot(i, n, green, self.headway_s, self.cfg.onset_delay_s, self.cfg.end_margin_s,
+            _SLOTS[key] = [slot(i, n, green, self.headway_s, delay, self.cfg.end_margin_s,
                                 self.cfg.group_fill, sizing) for i in range(n)]
         self.slots = _SLOTS[key]
         self.slot = self.slots[self.index]
@@ -169,9 +197,11 @@ class Planner:
         x_l, v_l, t = leader_front_m(obs), ld.speed_mps, obs.time_s
         ahead = [lp for lp in lights if lp.stop_line_m >= x_l - 1e-9]
         lead_slot = self.slots[self.index - 1] if self.index > 0 else self.slot
+        before = lead_slot.before_s
+        if self.overflow:
+            before = min(before, self._leader_offset_s(t, x_l, v_l))
         own = {g.stop_line_m: (g.number, g.lo_s)
-               for g in chain_gates(t, x_l, v_l, ahead, self.kin, lead_slot.behind,
-                                    before_s=lead_slot.before_s)}
+               for g in chain_gates(t, x_l, v_l, ahead, self.kin, lead_slot.behind, before_s=before)}
         heads_group = self.slot.rank == 0 and self.slot.group > 0
         plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
         out = []
@@ -203,6 +233,22 @@ class Planner:
                 out.append(follow)
         return out
 
+    def _leader_offset_s(self, t: float, x_l: float, v_l: float) -> float:
+        """In an overflowing platoon, the leader's measured offset behind its window's group front at
+        the last light it passed: its crossing (recorded the first step it is seen past the line)
+        less the onset and the front's launch delay [s]; +inf before it has passed any. A leader that
+        no longer fitted its group's window heads the next one, so its sized offset overstates it."""
+        for p, lp in self.programs.items():
+            if p < x_l - _EPS and p not in self._leader_cross:
+                self._leader_cross[p] = t - (x_l - p) / max(v_l, 1.0)
+        passed = [p for p in self._leader_cross if p < x_l - _EPS]
+        if not passed:
+            return math.inf
+        p = max(passed)
+        lp, tc = self.programs[p], self._leader_cross[p]
+        n = math.floor((tc - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
+        return max(0.0, tc - lp.window(n)[0] - self.front_delay_s)
+
     def _committed(self, obs: Observation, lights: list[LightProgram]) -> bool:
         """True if the next light is green now and the vehicle can no longer stop before it."""
         sig = obs.signal
@@ -226,7 +272,7 @@ class Planner:
             ones = np.ones(n)
             return Reference(v_out, self.vmin * ones, self.vmax * ones, np.full(n, inf), np.zeros(n),
                              float(v_out[0]), (self.vmin, self.vmax), (), self.cfg.exit_sprint)
-        sprint = False
+        sprint = over = False
         if self.cfg.lookahead:
             kept = self.kept.get(lights[0].stop_line_m)
             aligned = self._aligned(obs, lights)
@@ -252,6 +298,12 @@ class Planner:
                 if sp is not None:
                     leg = taus > ta
                     v_ref = np.where(leg, np.asarray(sp), v_ref)
+            if self.overflow:
+                al = aligned[0] if aligned else None
+                v_ov = self._overflow_reference(obs, gates, pts, taus, v_ref,
+                                                al is None or al[1] is None or gates[0].number > al[0])
+                if v_ov is not None:
+                    v_ref, over = v_ov, True
         else:
             lp = lights[0]
             n0 = lp.first_open_after(t)
@@ -265,11 +317,14 @@ class Planner:
         # the bend (so the crossing times hold) and keep consecutive vehicles' speeds close
         up = max(self.cfg.reference_accel_mps2, self.sprint_accel if self.cfg.exit_sprint else 0.0)
         down = self.cfg.reference_decel_mps2
+        if self.overflow:                    # the planned slow-down after a fast crossing
+            down = max(down, self.cfg.reference_firm_decel_mps2)
         # only a vehicle that heads its window at the next light (no leader in the same green)
         heads = self.cfg.lookahead and (not aligned or aligned[0] is None or aligned[0][1] is None
                                         or gates[0].number > aligned[0][0])
         leg_t, leg_x = (pts[1][0] - t, pts[1][1] - x) if heads and len(pts) > 1 else (0.0, 0.0)
-        if leg_t > _EPS and v * leg_t > leg_x + _EPS and settle_speed(v, leg_t, leg_x, down) is None:
+        if (not self.overflow and leg_t > _EPS and v * leg_t > leg_x + _EPS
+                and settle_speed(v, leg_t, leg_x, down) is None):
             # the gentle slow-down can no longer absorb the surplus before the first bend (a gate
             # that moved a cycle later): a firm one, then a cruise that arrives on time, instead of
             # a crawl or a stop at a red line
@@ -284,6 +339,9 @@ class Planner:
         # schedule is about average speeds; a band that excluded the (ramped) reference would fight it
         v_lo, v_hi = self._bands(gates, taus, x_ref)
         v_lo, v_hi = np.minimum(v_lo, v_ref), np.maximum(v_hi, v_ref)
+        if over:                             # the overflow profile is tracked: a narrow band around it
+            band = self.cfg.overflow_band_mps
+            v_lo, v_hi = np.maximum(v_lo, v_ref - band), np.minimum(v_hi, v_ref + band)
         onsets = np.array([g.onset_s for g in gates])
         lines = np.array([g.stop_line_m for g in gates])
         closed = onsets[None, :] > taus[:, None] + _EPS          # light j still red-for-us at tau_k
@@ -293,8 +351,47 @@ class Planner:
         stop_env = any_closed.astype(float)
         lo0, hi0 = self._band_now(gates, t, x)
         lo0, hi0 = min(lo0, float(v_ref[0])), max(hi0, float(v_ref[0]))   # as used at stage 0
+        if over:
+            lo0, hi0 = max(lo0, float(v_ref[0]) - band), min(hi0, float(v_ref[0]) + band)
         return Reference(v_ref, v_lo, v_hi, stop_ub, stop_env, float(v_ref[0]), (lo0, hi0), tuple(gates),
                          sprint)
+
+    def _overflow_reference(self, obs: Observation, gates, pts, taus: np.ndarray, v_ref: np.ndarray,
+                            heads: bool) -> np.ndarray | None:
+        """Target speeds of an overflowing platoon's vehicle (:mod:`cosim.planner.mpc_overflow`): hold
+        v_fast after a crossing until the group's tail has crossed, slow in a planned way, then launch
+        (``heads``: no leader in this green) or sprint (follower) into the next light at v_fast; into
+        the last light at the exit sprint's launch speed, up to v_max. None: keep the taut string (the
+        last green is open)."""
+        t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
+        cfg, g = self.cfg, gates[0]
+        last = len(gates) == 1 and cfg.exit_sprint and g.stop_line_m >= obs.segment_end_m - 0.5
+        if last and g.onset_s <= t + dt + _EPS:
+            return None
+        hold = None
+        for p in [p for p in self._holds if p < x]:     # the light just crossed: hold for the group's tail
+            h = self._holds.pop(p) if t >= self._holds[p][0] else self._holds[p]
+            hold = h if t < h[0] else hold
+        v_top = self.vmax if last else self.v_fast
+        line = g.stop_line_m
+        if heads:                                     # launch on the stop envelope at onset - dt
+            v1 = min(cfg.exit_launch_mps if last else self.launch_mps, v_top)
+            t1, x1 = launch_point(g.onset_s, line, v1, self.decel, dt, cfg.stop_margin_m)
+            t_cross = g.onset_s + self.front_delay_s
+            if t1 <= t + _EPS or x1 <= x + _EPS:      # launched: keep ramping
+                t1, x1, v1 = t, x, min(max(v, v1), v_top)
+        else:                                         # the follower's slot at the line
+            t_cross = t1 = _string_time(pts, line)
+            x1, v1 = line, v_top
+        end = t_cross + self.slot.behind * self.hard_headway_s
+        self._holds[line] = (end, v_top)
+        sp = overflow_speeds(t, x, v, hold, (t1, x1, v1), taus, v_top, self.sprint_accel,
+                             cfg.reference_firm_decel_mps2, self.vmax, dt)
+        out = np.asarray(sp)
+        if not last:                                  # beyond this crossing: hold, then slow down
+            out = np.where(taus > end, np.maximum(v_ref, v_top - cfg.reference_firm_decel_mps2 * (taus - end)),
+                           out)
+        return out
 
     def _band_now(self, gates, t: float, x: float) -> tuple[float, float]:
         """Scalar :meth:`_bands` at the current state (for the log)."""
@@ -327,6 +424,14 @@ class Planner:
             lo = np.where(left_end > _EPS, d / left_end, hi)
         lo = np.minimum(np.maximum(lo, self.vmin), hi)
         return np.where(past, self.vmin, lo), np.where(past, self.vmax, hi)
+
+
+def _string_time(pts, line_m: float) -> float:
+    """Time at which the taut string's breakpoints ``pts`` (t, x) pass ``line_m`` [s]."""
+    for (ta, xa), (tb, xb) in zip(pts, pts[1:]):
+        if xb >= line_m - _EPS:
+            return tb if xb - xa <= _EPS else ta + (tb - ta) * (line_m - xa) / (xb - xa)
+    return pts[-1][0]
 
 
 def _plan_crossing(t0_s: float, plan_x, plan_v, step_s: float, line_m: float) -> tuple[float, float] | None:

@@ -1,0 +1,142 @@
+"""Crossing profile of a platoon that does not fit one green at the nominal crossing speed (issue 14).
+
+At the nominal crossing speed v_cross = light spacing / cycle (11.1 m/s on corridor8) the hard gap
+S0 + t_hw v asks a follower for h = t_hw + (L + S0) / v = 1.46 s at the line, so 9 vehicles pass a
+15 s green. Crossing faster packs more: at v_fast = ``mpc.overflow_cross_share`` x v_max (18.5 m/s)
+the hard-gap headway is 1.195 s. Only when the platoon overflows one green at v_cross (a platoon that
+fits keeps the taut-string schedule exactly), every light is crossed so:
+
+- **sizing** (:func:`overflow_sizing`): the group front launches on SUMO's stop envelope at
+  ``mpc.overflow_launch_mps`` at the last red instant and ramps at ``mpc.exit_accel_mps2`` up to
+  v_fast: it crosses :func:`launch_delay_s` after the onset (0.79 s at 15 m/s); the followers
+  cross one hard-gap headway apart at v_fast (gap margin included, no follower lag: they track the
+  hard gap through the line). Capacity = floor((green - end margin - delay) / h) + 1: 12 at a 15 s
+  green, 7 at 10 s, 9 at 12 s usable (600 m, yellow 3 s) on corridor8's road;
+- **profile** (:func:`valley_speeds`): after its crossing every vehicle holds v_fast until its
+  group's tail has crossed (its own crossing + ``behind`` headways), so nobody brakes a follower
+  before its line; then it slows at ``mpc.reference_firm_decel_mps2`` to the cruise speed that,
+  with the ramp at the end, meets the next crossing: the front's launch point (onset - dt, on the
+  stop envelope, at the launch speed) or a follower's slot at the line at v_fast.
+
+Units: times absolute [s], positions front-bumper x [m], speeds [m/s], rates [m/s^2].
+"""
+
+from __future__ import annotations
+
+import math
+
+from cosim.planner.mpc_schedule import crossing_headway_s, group_capacity
+
+_EPS = 1e-6
+
+
+def launch_point(onset_s: float, line_m: float, v_launch_mps: float, decel_mps2: float, step_s: float,
+                 stop_margin_m: float) -> tuple[float, float]:
+    """(time, position) of a launch at the last red instant onset - dt on SUMO's stop envelope
+    x + D(v) = line - margin, D the Euler braking distance (v - d dt / 2)^2 / (2 d) [s, m]."""
+    brake = (v_launch_mps - 0.5 * decel_mps2 * step_s) ** 2 / (2.0 * decel_mps2)
+    return onset_s - step_s, line_m - stop_margin_m - brake
+
+
+def launch_delay_s(v_launch_mps: float, accel_mps2: float, decel_mps2: float, step_s: float,
+                   stop_margin_m: float, v_top_mps: float) -> float:
+    """Crossing time after the onset of a front that launches at ``v_launch_mps`` (:func:`launch_point`)
+    and ramps at ``accel_mps2`` up to ``v_top_mps`` (continuous kinematics) [s]."""
+    _, x_l = launch_point(0.0, 0.0, v_launch_mps, decel_mps2, step_s, stop_margin_m)
+    d, v0, a = -x_l, v_launch_mps, accel_mps2
+    t_top = max(v_top_mps - v0, 0.0) / a
+    d_top = v0 * t_top + 0.5 * a * t_top ** 2
+    if d <= d_top:
+        t = (-v0 + math.sqrt(v0 * v0 + 2.0 * a * d)) / a
+    else:
+        t = t_top + (d - d_top) / max(v_top_mps, 1.0)
+    return t - step_s
+
+
+def overflow_sizing(vehicles: int, green_s: float, cross_mps: float, launch_mps: float, accel_mps2: float,
+                    decel_mps2: float, step_s: float, stop_margin_m: float, time_headway_s: float,
+                    length_m: float, min_gap_m: float, gap_margin_m: float, buffer_m: float,
+                    end_margin_s: float) -> tuple[float, float, int]:
+    """(front delay after the onset [s], hard-gap crossing headway at ``cross_mps`` [s], group
+    capacity [-]) of an overflowing platoon (module docstring)."""
+    delay = launch_delay_s(min(launch_mps, cross_mps), accel_mps2, decel_mps2, step_s, stop_margin_m, cross_mps)
+    h = crossing_headway_s(time_headway_s, length_m, min_gap_m + gap_margin_m, buffer_m, cross_mps)
+    return delay, h, min(vehicles, group_capacity(green_s, h, delay, end_margin_s))
+
+
+def _bisect(f, lo: float, hi: float, iters: int = 48) -> float:
+    """The point of [lo, hi] where the increasing ``f`` crosses 0 (f(lo) <= 0 <= f(hi))."""
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) < 0.0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def valley_speeds(t0_s: float, x0_m: float, v0_mps: float, t1_s: float, x1_m: float, v1_mps: float,
+                  decel_mps2: float, accel_mps2: float, times_s, vmax_mps: float = math.inf) -> list[float] | None:
+    """Speeds of a leg from (t0, x0) at ``v0`` to (t1, x1) at ``v1``: a ramp to a cruise speed c
+    (at ``decel`` down, ``accel`` up), a cruise, a ramp to v1. With rates r1, r2 of the two ramps the
+    leg covers D(c) = c T + (v0 - c)|v0 - c| / (2 r1) + (v1 - c)|v1 - c| / (2 r2), increasing in c
+    while the ramps fit T (dD/dc = the cruise time): c by bisection, 0 <= c <= v_max. None if no
+    such c exists. Before t0: v0; beyond t1: v1."""
+    T, D, d, a = t1_s - t0_s, x1_m - x0_m, decel_mps2, accel_mps2
+    if T <= _EPS or D <= 0.0:
+        return None
+
+    def ramps(c):                              # time of the two ramps [s]
+        return (abs(v0_mps - c) / (d if c < v0_mps else a)) + (abs(v1_mps - c) / (a if v1_mps > c else d))
+
+    def dist(c):
+        r1, r2 = (d if c < v0_mps else a), (a if v1_mps > c else d)
+        return c * T + (v0_mps - c) * abs(v0_mps - c) / (2 * r1) + (v1_mps - c) * abs(v1_mps - c) / (2 * r2) - D
+
+    c_m = min((v0_mps, v1_mps), key=ramps)
+    if ramps(c_m) > T + _EPS:
+        return None
+    top = max(v0_mps, v1_mps) + (a + d) * T
+    c_hi = min(vmax_mps, _bisect(lambda c: ramps(c) - T, c_m, top))
+    c_lo = max(0.0, -_bisect(lambda c: ramps(-c) - T, -c_m, top))
+    if c_hi < c_lo or dist(c_lo) > _EPS or dist(c_hi) < -_EPS:
+        return None
+    c = _bisect(dist, c_lo, c_hi)
+    r1, r2 = (d if c < v0_mps else a), (a if v1_mps > c else d)
+    t_c, t_r = t0_s + abs(v0_mps - c) / r1, t1_s - abs(v1_mps - c) / r2
+    s1, s2 = (1.0 if c > v0_mps else -1.0) * r1, (1.0 if v1_mps > c else -1.0) * r2
+    out = []
+    for t in times_s:
+        if t <= t0_s:
+            out.append(v0_mps)
+        elif t < t_c:
+            out.append(v0_mps + s1 * (t - t0_s))
+        elif t <= t_r:
+            out.append(c)
+        elif t <= t1_s:
+            out.append(c + s2 * (t - t_r))
+        else:
+            out.append(v1_mps)
+    return out
+
+
+def overflow_speeds(t_s: float, x_m: float, v_mps: float, hold: tuple[float, float] | None, target, times_s,
+                    v_top_mps: float, accel_mps2: float, decel_mps2: float, vmax_mps: float,
+                    step_floor_s: float = 0.5) -> list[float]:
+    """Target speeds of an overflowing platoon's vehicle on its leg into the next crossing.
+
+    ``hold`` = (until [s], speed [m/s]) while the vehicle still holds its crossing speed for its
+    group's tail (None once done); ``target`` = (t1, x1, v1) where the leg ends: the front's launch
+    point or the follower's slot at the line. Beyond t1 the ramp goes on at ``accel`` up to
+    ``v_top_mps`` (a follower is already there). The cruise of a late leg may go up to ``vmax_mps``
+    (the road's limit); a leg too short for the ramps cruises at its average speed (T at least
+    ``step_floor_s``)."""
+    t1, x1, v1 = target
+    t0, x0, v0 = t_s, x_m, v_mps
+    if hold is not None and hold[0] > t_s:
+        t0, v0 = hold[0], hold[1]
+        x0 = x_m + v0 * (t0 - t_s)
+    sp = valley_speeds(t0, x0, v0, t1, x1, v1, decel_mps2, accel_mps2, times_s, vmax_mps)
+    if sp is None:
+        # no such leg (too short for its ramps): cruise at the leg's average speed, then go on
+        # from v1 (the hard stop-line bound still holds the vehicle behind a red line)
+        pace = min(vmax_mps, max(0.0, (x1 - x0) / max(t1 - t0, step_floor_s)))
+        sp = [v0 if t <= t0 else pace for t in times_s]
+    return [min(v_top_mps, v1 + accel_mps2 * (t - t1)) if t > t1 else s for s, t in zip(sp, times_s)]

@@ -1,0 +1,119 @@
+"""Platoons that do not fit one green at the nominal crossing speed (issue 14 part 2,
+cosim.planner.mpc_overflow): group sizing by hand, the valley profile's kinematics, and closed loops
+on shortened overflowing plans (3 lights) against SUMO's GLOSA at 300 m on the same plan."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cosim.planner.context import ControllerContext
+from cosim.planner.mpc_overflow import launch_delay_s, overflow_sizing, valley_speeds
+from cosim.planner.mpc_reference import Planner
+from cosim.planner.mpc_schedule import LightProgram, crossing_headway_s, slot
+from cosim.runner import _in_fresh_interpreter, run_once
+from tests.conftest import small
+
+
+def test_launch_delay_and_capacity_by_hand():
+    # launch at 15 m/s on SUMO's stop envelope at onset - 0.5 s (decel 4.5, margin 1.1 m): Euler braking
+    # distance (15 - 4.5 * 0.5 / 2)^2 / 9 = 13.875^2 / 9 = 21.3906 m, + 1.1 = 22.4906 m to the line.
+    # Ramp at 2.6 m/s^2 from 15: 18.5 is reached after 1.3462 s and 22.548 m > 22.4906 m, so the line
+    # comes inside the ramp: t = (-15 + sqrt(225 + 5.2 * 22.4906)) / 2.6 = 1.34304 s, 0.84304 s after onset
+    d = launch_delay_s(15.0, 2.6, 4.5, 0.5, 1.1, 18.5)
+    assert d == pytest.approx(0.84304, abs=2e-5)
+    # hard-gap headway at 18.5 m/s: 0.8 + (5 + 2 + 0.3) / 18.5 = 1.194595 s; capacity
+    # floor((green - 1.0 - 0.84304) / 1.194595) + 1: 15 s -> floor(11.014) + 1 = 12; 10 s -> floor(6.828)
+    # + 1 = 7; 12 s usable (600 m, yellow 3 s) -> floor(8.502) + 1 = 9
+    for green, cap in ((15.0, 12), (10.0, 7), (12.0, 9)):
+        delay, h, c = overflow_sizing(16, green, 18.5, 15.0, 2.6, 4.5, 0.5, 1.1, 0.8, 5.0, 2.0, 0.3, 0.0, 1.0)
+        assert delay == pytest.approx(d) and h == pytest.approx(0.8 + 7.3 / 18.5) and c == cap
+    # never more than the platoon
+    assert overflow_sizing(5, 15.0, 18.5, 15.0, 2.6, 4.5, 0.5, 1.1, 0.8, 5.0, 2.0, 0.3, 0.0, 1.0)[2] == 5
+
+
+def _planner(corridor8, index, **over):
+    sc = corridor8.with_overrides(over)
+    p = Planner(ControllerContext.from_scenario(sc), index)
+    p.vmax, p.vmin = sc.corridor.speed_limit_mps, 0.0
+    s, g, r = sc.corridor.signal_spacing_m, sc.signals.green_s - sc.signals.yellow_s, sc.signals.red_s
+    lights = [LightProgram(s * (k + 1), 0.0, r + sc.signals.yellow_s, g, r + sc.signals.green_s) for k in range(3)]
+    p.configure(lights, 0.0)
+    return p
+
+
+def test_group_sizing_only_changes_when_the_platoon_overflows(corridor8):
+    # 8 vehicles at green 15 s: v_cross = 500 / 45 = 11.11 m/s, h = 0.8 + 7 / 11.11 = 1.43 s, sized at
+    # + 0.2 s: floor((15 - 1 - 0.25) / 1.63) + 1 = 9 >= 8: today's schedule, one group
+    p = _planner(corridor8, 7)
+    assert not p.overflow and p.v_cross == pytest.approx(500.0 / 45.0)
+    h = crossing_headway_s(0.8, 5.0, 2.0, 0.0, 500.0 / 45.0)
+    assert p.headway_s == pytest.approx(h)
+    assert p.slot == slot(7, 8, 15.0, h, 0.25, 1.0, True, h + 0.2) and p.slot.group == 0
+    # 12 vehicles: 12 > 9 overflows; at 0.925 x 20 = 18.5 m/s the capacity is 12 (by hand above): one
+    # group, the slots one headway t_hw + 7 / 18.5 = 1.178 s apart
+    p = _planner(corridor8, 11, **{"platoon.vehicles": 12})
+    assert p.overflow and p.v_fast == pytest.approx(18.5)
+    assert p.slot.group == 0 and p.slot.rank == 11 and p.slot.before_s == pytest.approx(11 * (0.8 + 7 / 18.5))
+    # 16 vehicles: 12 + 4; green 10 s (red 35 s), 8 vehicles: 7 + 1; 600 m, yellow 3 s, 14 vehicles: 9 + 5
+    for over, idx, group, rank in (({"platoon.vehicles": 16}, 12, 1, 0),
+                                   ({"signals.red_s": 35.0, "signals.green_s": 10.0}, 7, 1, 0),
+                                   ({"platoon.vehicles": 14, "corridor.signal_spacing_m": 600.0,
+                                     "signals.yellow_s": 3.0}, 9, 1, 0)):
+        p = _planner(corridor8, idx, **over)
+        assert p.overflow and (p.slot.group, p.slot.rank) == (group, rank), over
+    # in traffic mode no groups: nothing changes
+    p = _planner(corridor8, 0, **{"platoon.vehicles": 12, "mpc.traffic": "on"})
+    assert not p.overflow
+
+
+def test_valley_profile_covers_the_leg():
+    # from 18.5 m/s at (0 s, 0 m) to (30 s, 400 m) at 15 m/s, slowing at 1 m/s^2, ramping at 2.6 m/s^2:
+    # D(c) = 30 c + (18.5 - c)^2 / 2 + (15 - c)^2 / 5.2 = 400: 0.69231 c^2 + 5.73077 c - 185.6058 = 0,
+    # c = (-5.73077 + sqrt(546.827)) / 1.38462 = 12.750 m/s
+    ts = np.arange(0.0, 30.0 + 1e-9, 0.001)
+    sp = np.asarray(valley_speeds(0.0, 0.0, 18.5, 30.0, 400.0, 15.0, 1.0, 2.6, ts))
+    a, b, cc = 0.5 + 1 / 5.2, 30.0 - 18.5 - 15.0 / 2.6, 18.5 ** 2 / 2 + 15.0 ** 2 / 5.2 - 400.0
+    c = (-b + math.sqrt(b * b - 4 * a * cc)) / (2 * a)
+    assert sp.min() == pytest.approx(c, abs=1e-6) and c == pytest.approx(12.750, abs=0.001)
+    assert np.trapezoid(sp, ts) == pytest.approx(400.0, abs=0.01)
+    assert sp[-1] == pytest.approx(15.0, abs=0.01) and sp[0] == pytest.approx(18.5)
+    assert np.diff(sp).min() >= -1.0 * 0.001 - 1e-9 and np.diff(sp).max() <= 2.6 * 0.001 + 1e-9
+    # a leg that no ramp pair fits: None
+    assert valley_speeds(0.0, 0.0, 18.5, 1.0, 50.0, 5.0, 1.0, 2.6, ts) is None
+
+
+def _glosa(sc, out):
+    # a fresh interpreter: libsumo keeps GLOSA's explicit device ids per process (tests/test_bound_platoon.py)
+    return _in_fresh_interpreter((sc, "glosa", out, 300.0, True, False, True))
+
+
+# seed 1, 3 lights, measured: mpc 121.7 s / 83.4 g against glosa@300 123.1 s / 99.1 g (12 vehicles);
+# 128.3 s / 89.5 g against 130.0 s / 110.6 g (green 10 s); 131.7 s / 97.5 g against 132.1 s / 116.5 g
+# (600 m, yellow 3 s, 14 vehicles: the first light is not reached at its onset in formation, so the
+# 9th vehicle waits a cycle there with one stop, as GLOSA's tail does)
+PLANS = {
+    "12 vehicles, green 15 s": ({"platoon.vehicles": 12}, 0),
+    "8 vehicles, green 10 s": ({"platoon.vehicles": 8, "signals.red_s": 35.0, "signals.green_s": 10.0}, 0),
+    "14 vehicles, 600 m, yellow 3 s": ({"platoon.vehicles": 14, "corridor.signal_spacing_m": 600.0,
+                                        "signals.yellow_s": 3.0}, 1),
+}
+
+
+@pytest.mark.parametrize("name", list(PLANS))
+def test_overflowing_plans_against_glosa(name, corridor8, tmp_path):
+    over, stops = PLANS[name]
+    sc = small(corridor8, **over)
+    res = run_once(sc, "mpc", tmp_path / "mpc", keep_sumo_outputs=False)
+    v, summ = res.vehicles, res.summary
+    assert len(v) == sc.platoon.vehicles and np.isfinite(v["exit_time_s"]).all()
+    assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all(), name
+    assert v["stops"].sum() <= stops, (name, v["stops"].tolist())
+    assert summ["total_platoon_bound_violations"] == 0, name
+    g = _glosa(sc, tmp_path / "glosa").vehicles
+    assert v["stops"].sum() <= g["stops"].sum(), name
+    assert v["travel_time_s"].mean() <= g["travel_time_s"].mean(), (name, v["travel_time_s"].mean(),
+                                                                    g["travel_time_s"].mean())
+    assert v["fuel_sumo_g"].mean() <= 0.90 * g["fuel_sumo_g"].mean(), name

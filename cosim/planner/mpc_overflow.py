@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from cosim.planner.mpc_schedule import crossing_headway_s, group_capacity
 
 _EPS = 1e-6
@@ -140,3 +142,67 @@ def overflow_speeds(t_s: float, x_m: float, v_mps: float, hold: tuple[float, flo
         pace = min(vmax_mps, max(0.0, (x1 - x0) / max(t1 - t0, step_floor_s)))
         sp = [v0 if t <= t0 else pace for t in times_s]
     return [min(v_top_mps, v1 + accel_mps2 * (t - t1)) if t > t1 else s for s, t in zip(sp, times_s)]
+
+
+def string_time(pts, line_m: float) -> float:
+    """Time at which the taut string's breakpoints ``pts`` (t, x) pass ``line_m`` [s]."""
+    for (ta, xa), (tb, xb) in zip(pts, pts[1:]):
+        if xb >= line_m - _EPS:
+            return tb if xb - xa <= _EPS else ta + (tb - ta) * (line_m - xa) / (xb - xa)
+    return pts[-1][0]
+
+
+def leader_offset_s(pl, t: float, x_l: float, v_l: float) -> float:
+    """Planner ``pl`` of an overflowing platoon: the leader's measured offset behind its window's group
+    front at the last light it passed: its crossing (recorded the first step it is seen past the
+    line) less the onset and the front's launch delay [s]; +inf before it has passed any. A leader
+    that no longer fitted its group's window heads the next one, so its sized offset overstates it."""
+    for p, lp in pl.programs.items():
+        if p < x_l - _EPS and p not in pl._leader_cross:
+            pl._leader_cross[p] = t - (x_l - p) / max(v_l, 1.0)
+    passed = [p for p in pl._leader_cross if p < x_l - _EPS]
+    if not passed:
+        return math.inf
+    p = max(passed)
+    lp, tc = pl.programs[p], pl._leader_cross[p]
+    n = math.floor((tc - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
+    return max(0.0, tc - lp.window(n)[0] - pl.front_delay_s)
+
+
+def overflow_reference(pl, obs, gates, pts, taus: np.ndarray, v_ref: np.ndarray,
+                       heads: bool) -> np.ndarray | None:
+    """Target speeds [m/s] at ``taus`` of planner ``pl`` (:class:`cosim.planner.mpc_reference.Planner`)
+    in an overflowing platoon (module docstring): hold v_fast after a crossing until the group's tail
+    has crossed, slow in a planned way, then launch (``heads``: no leader in this green) or sprint
+    (follower) into the next light at v_fast; into the last light at the exit sprint's launch speed,
+    up to v_max. ``pts``: the taut string, ``v_ref``: its speeds. None: keep the taut string (the
+    last green is open)."""
+    t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
+    cfg, g = pl.cfg, gates[0]
+    last = len(gates) == 1 and cfg.exit_sprint and g.stop_line_m >= obs.segment_end_m - 0.5
+    if last and g.onset_s <= t + dt + _EPS:
+        return None
+    hold = None
+    for p in [p for p in pl._holds if p < x]:     # the light just crossed: hold for the group's tail
+        h = pl._holds.pop(p) if t >= pl._holds[p][0] else pl._holds[p]
+        hold = h if t < h[0] else hold
+    v_top = pl.vmax if last else pl.v_fast
+    line = g.stop_line_m
+    if heads:                                     # launch on the stop envelope at onset - dt
+        v1 = min(cfg.exit_launch_mps if last else pl.launch_mps, v_top)
+        t1, x1 = launch_point(g.onset_s, line, v1, pl.decel, dt, cfg.stop_margin_m)
+        t_cross = g.onset_s + pl.front_delay_s
+        if t1 <= t + _EPS or x1 <= x + _EPS:      # launched: keep ramping
+            t1, x1, v1 = t, x, min(max(v, v1), v_top)
+    else:                                         # the follower's slot at the line
+        t_cross = t1 = string_time(pts, line)
+        x1, v1 = line, v_top
+    end = t_cross + pl.slot.behind * pl.hard_headway_s
+    pl._holds[line] = (end, v_top)
+    sp = overflow_speeds(t, x, v, hold, (t1, x1, v1), taus, v_top, pl.sprint_accel,
+                         cfg.reference_firm_decel_mps2, pl.vmax, dt)
+    out = np.asarray(sp)
+    if not last:                                  # beyond this crossing: hold, then slow down
+        out = np.where(taus > end, np.maximum(v_ref, v_top - cfg.reference_firm_decel_mps2 * (taus - end)),
+                       out)
+    return out

@@ -56,7 +56,7 @@ from cosim.planner import spat_shared
 from cosim.planner.context import ControllerContext
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_problem import brake_distance
-from cosim.planner.mpc_overflow import launch_point, overflow_sizing, overflow_speeds
+from cosim.planner.mpc_overflow import leader_offset_s, overflow_reference, overflow_sizing
 from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, chain_gates, crossing_headway_s,
                                         group_capacity, launch_speeds, leg_speeds, settle_speed, slot,
                                         sprint_speeds, taut_string)
@@ -199,7 +199,7 @@ class Planner:
         lead_slot = self.slots[self.index - 1] if self.index > 0 else self.slot
         before = lead_slot.before_s
         if self.overflow:
-            before = min(before, self._leader_offset_s(t, x_l, v_l))
+            before = min(before, leader_offset_s(self, t, x_l, v_l))
         own = {g.stop_line_m: (g.number, g.lo_s)
                for g in chain_gates(t, x_l, v_l, ahead, self.kin, lead_slot.behind, before_s=before)}
         heads_group = self.slot.rank == 0 and self.slot.group > 0
@@ -232,22 +232,6 @@ class Planner:
             else:
                 out.append(follow)
         return out
-
-    def _leader_offset_s(self, t: float, x_l: float, v_l: float) -> float:
-        """In an overflowing platoon, the leader's measured offset behind its window's group front at
-        the last light it passed: its crossing (recorded the first step it is seen past the line)
-        less the onset and the front's launch delay [s]; +inf before it has passed any. A leader that
-        no longer fitted its group's window heads the next one, so its sized offset overstates it."""
-        for p, lp in self.programs.items():
-            if p < x_l - _EPS and p not in self._leader_cross:
-                self._leader_cross[p] = t - (x_l - p) / max(v_l, 1.0)
-        passed = [p for p in self._leader_cross if p < x_l - _EPS]
-        if not passed:
-            return math.inf
-        p = max(passed)
-        lp, tc = self.programs[p], self._leader_cross[p]
-        n = math.floor((tc - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
-        return max(0.0, tc - lp.window(n)[0] - self.front_delay_s)
 
     def _committed(self, obs: Observation, lights: list[LightProgram]) -> bool:
         """True if the next light is green now and the vehicle can no longer stop before it."""
@@ -300,8 +284,8 @@ class Planner:
                     v_ref = np.where(leg, np.asarray(sp), v_ref)
             if self.overflow:
                 al = aligned[0] if aligned else None
-                v_ov = self._overflow_reference(obs, gates, pts, taus, v_ref,
-                                                al is None or al[1] is None or gates[0].number > al[0])
+                v_ov = overflow_reference(self, obs, gates, pts, taus, v_ref,
+                                          al is None or al[1] is None or gates[0].number > al[0])
                 if v_ov is not None:
                     v_ref, over = v_ov, True
         else:
@@ -356,43 +340,6 @@ class Planner:
         return Reference(v_ref, v_lo, v_hi, stop_ub, stop_env, float(v_ref[0]), (lo0, hi0), tuple(gates),
                          sprint)
 
-    def _overflow_reference(self, obs: Observation, gates, pts, taus: np.ndarray, v_ref: np.ndarray,
-                            heads: bool) -> np.ndarray | None:
-        """Target speeds of an overflowing platoon's vehicle (:mod:`cosim.planner.mpc_overflow`): hold
-        v_fast after a crossing until the group's tail has crossed, slow in a planned way, then launch
-        (``heads``: no leader in this green) or sprint (follower) into the next light at v_fast; into
-        the last light at the exit sprint's launch speed, up to v_max. None: keep the taut string (the
-        last green is open)."""
-        t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
-        cfg, g = self.cfg, gates[0]
-        last = len(gates) == 1 and cfg.exit_sprint and g.stop_line_m >= obs.segment_end_m - 0.5
-        if last and g.onset_s <= t + dt + _EPS:
-            return None
-        hold = None
-        for p in [p for p in self._holds if p < x]:     # the light just crossed: hold for the group's tail
-            h = self._holds.pop(p) if t >= self._holds[p][0] else self._holds[p]
-            hold = h if t < h[0] else hold
-        v_top = self.vmax if last else self.v_fast
-        line = g.stop_line_m
-        if heads:                                     # launch on the stop envelope at onset - dt
-            v1 = min(cfg.exit_launch_mps if last else self.launch_mps, v_top)
-            t1, x1 = launch_point(g.onset_s, line, v1, self.decel, dt, cfg.stop_margin_m)
-            t_cross = g.onset_s + self.front_delay_s
-            if t1 <= t + _EPS or x1 <= x + _EPS:      # launched: keep ramping
-                t1, x1, v1 = t, x, min(max(v, v1), v_top)
-        else:                                         # the follower's slot at the line
-            t_cross = t1 = _string_time(pts, line)
-            x1, v1 = line, v_top
-        end = t_cross + self.slot.behind * self.hard_headway_s
-        self._holds[line] = (end, v_top)
-        sp = overflow_speeds(t, x, v, hold, (t1, x1, v1), taus, v_top, self.sprint_accel,
-                             cfg.reference_firm_decel_mps2, self.vmax, dt)
-        out = np.asarray(sp)
-        if not last:                                  # beyond this crossing: hold, then slow down
-            out = np.where(taus > end, np.maximum(v_ref, v_top - cfg.reference_firm_decel_mps2 * (taus - end)),
-                           out)
-        return out
-
     def _band_now(self, gates, t: float, x: float) -> tuple[float, float]:
         """Scalar :meth:`_bands` at the current state (for the log)."""
         for g in gates:
@@ -424,14 +371,6 @@ class Planner:
             lo = np.where(left_end > _EPS, d / left_end, hi)
         lo = np.minimum(np.maximum(lo, self.vmin), hi)
         return np.where(past, self.vmin, lo), np.where(past, self.vmax, hi)
-
-
-def _string_time(pts, line_m: float) -> float:
-    """Time at which the taut string's breakpoints ``pts`` (t, x) pass ``line_m`` [s]."""
-    for (ta, xa), (tb, xb) in zip(pts, pts[1:]):
-        if xb >= line_m - _EPS:
-            return tb if xb - xa <= _EPS else ta + (tb - ta) * (line_m - xa) / (xb - xa)
-    return pts[-1][0]
 
 
 def _plan_crossing(t0_s: float, plan_x, plan_v, step_s: float, line_m: float) -> tuple[float, float] | None:

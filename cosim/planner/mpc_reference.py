@@ -135,7 +135,10 @@ class Planner:
         n = max(self.ctx.platoon_vehicles, self.index + 1)
         delay = self.cfg.onset_delay_s
         cfg = self.cfg
+        # a corridor on one clock (every light on the same cycle: v_cross is its green wave) whose
+        # platoon overflows one green at v_cross
         if (not self.traffic and cfg.lookahead and len(programs) >= 2
+                and all(abs(lp.cycle_s - cycle) < 1e-6 for lp in programs)
                 and n > group_capacity(green, sizing, delay, cfg.end_margin_s)):
             # the platoon overflows one green at v_cross: every light is crossed at v_fast, the groups
             # sized at the hard-gap headway there behind a front launched on the stop envelope

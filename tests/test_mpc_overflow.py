@@ -64,9 +64,11 @@ def test_group_sizing_only_changes_when_the_platoon_overflows(corridor8):
                                      "signals.yellow_s": 3.0}, 9, 1, 0)):
         p = _planner(corridor8, idx, **over)
         assert p.overflow and (p.slot.group, p.slot.rank) == (group, rank), over
-    # in traffic mode no groups: nothing changes
-    p = _planner(corridor8, 0, **{"platoon.vehicles": 12, "mpc.traffic": "on"})
-    assert not p.overflow
+    # in traffic mode no groups, and mpc.overflow = false: nothing changes
+    for over in ({"mpc.traffic": "on"}, {"mpc.overflow": False}):
+        p = _planner(corridor8, 11, **{"platoon.vehicles": 12, **over})
+        assert not p.overflow, over
+    assert p.slot == slot(11, 12, 15.0, h, 0.25, 1.0, True, h + 0.2) and p.slot.group == 1
 
 
 def test_valley_profile_covers_the_leg():

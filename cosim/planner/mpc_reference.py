@@ -137,7 +137,7 @@ class Planner:
         cfg = self.cfg
         # a corridor on one clock (every light on the same cycle: v_cross is its green wave) whose
         # platoon overflows one green at v_cross
-        if (not self.traffic and cfg.lookahead and len(programs) >= 2
+        if (cfg.overflow and not self.traffic and cfg.lookahead and len(programs) >= 2
                 and all(abs(lp.cycle_s - cycle) < 1e-6 for lp in programs)
                 and n > group_capacity(green, sizing, delay, cfg.end_margin_s)):
             # the platoon overflows one green at v_cross: every light is crossed at v_fast, the groups

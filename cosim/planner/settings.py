@@ -104,6 +104,9 @@ class MPCConfig:
     exit_accel_mps2: float = spec(2.6, 0.1, 5.0, "ramp of the exit sprint's target speed [m/s^2]")
     exit_go_accel_mps2: float = spec(2.6, 0.1, 50.0, "ramp of the target once the last light's green is open "
                                                      "and past the segment end [m/s^2]")
+    overflow: bool = spec(True, doc="a platoon that does not fit one green at the nominal crossing speed crosses "
+                                    "faster (overflow_*, cosim/planner/mpc_overflow.py); false = the taut-string "
+                                    "schedule at the nominal speed for every platoon")
     overflow_cross_share: float = spec(0.925, 0.5, 1.0, "a platoon that does not fit one green at the nominal "
                                        "crossing speed (light spacing / cycle) crosses every light at this share "
                                        "of the speed limit instead, its groups sized at the hard-gap headway "

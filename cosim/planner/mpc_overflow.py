@@ -9,9 +9,9 @@ fits keeps the taut-string schedule exactly), every light is crossed so:
 - **sizing** (:func:`overflow_sizing`): the group front launches on SUMO's stop envelope at
   ``mpc.overflow_launch_mps`` at the last red instant and ramps at ``mpc.exit_accel_mps2`` up to
   v_fast: it crosses :func:`launch_delay_s` after the onset (0.79 s at 15 m/s); the followers
-  cross one hard-gap headway apart at v_fast (gap margin included, no follower lag: they track the
-  hard gap through the line). Capacity = floor((green - end margin - delay) / h) + 1: 12 at a 15 s
-  green, 7 at 10 s, 9 at 12 s usable (600 m, yellow 3 s) on corridor8's road;
+  cross one hard-gap headway h apart at v_fast (gap margin included) plus the measured lag
+  ``mpc.overflow_follow_lag_s``. Capacity = floor((green - end margin - delay) / (h + lag)) + 1: 11
+  at a 15 s green, 7 at 10 s, 9 at 12 s usable (600 m, yellow 3 s) on corridor8's road;
 - **profile** (:func:`valley_speeds`): after its crossing every vehicle holds v_fast until its
   group's tail has crossed (its own crossing + ``behind`` headways), so nobody brakes a follower
   before its line; then it slows at ``mpc.reference_firm_decel_mps2`` to the cruise speed that,
@@ -58,12 +58,13 @@ def launch_delay_s(v_launch_mps: float, accel_mps2: float, decel_mps2: float, st
 def overflow_sizing(vehicles: int, green_s: float, cross_mps: float, launch_mps: float, accel_mps2: float,
                     decel_mps2: float, step_s: float, stop_margin_m: float, time_headway_s: float,
                     length_m: float, min_gap_m: float, gap_margin_m: float, buffer_m: float,
-                    end_margin_s: float) -> tuple[float, float, int]:
+                    end_margin_s: float, lag_s: float = 0.0) -> tuple[float, float, int]:
     """(front delay after the onset [s], hard-gap crossing headway at ``cross_mps`` [s], group
-    capacity [-]) of an overflowing platoon (module docstring)."""
+    capacity [-]) of an overflowing platoon (module docstring); the capacity counts each follower
+    ``lag_s`` behind the hard gap (``mpc.overflow_follow_lag_s``)."""
     delay = launch_delay_s(min(launch_mps, cross_mps), accel_mps2, decel_mps2, step_s, stop_margin_m, cross_mps)
     h = crossing_headway_s(time_headway_s, length_m, min_gap_m + gap_margin_m, buffer_m, cross_mps)
-    return delay, h, min(vehicles, group_capacity(green_s, h, delay, end_margin_s))
+    return delay, h, min(vehicles, group_capacity(green_s, h + lag_s, delay, end_margin_s))
 
 
 def _bisect(f, lo: float, hi: float, iters: int = 48) -> float:

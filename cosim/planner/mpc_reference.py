@@ -148,8 +148,9 @@ class Planner:
             delay, sizing, _ = overflow_sizing(n, green, self.v_fast, self.launch_mps, self.sprint_accel,
                                                self.decel, self.ctx.step_s, cfg.stop_margin_m,
                                                cfg.time_headway_s, v.length_m, v.min_gap_m, cfg.gap_margin_m,
-                                               cfg.spacing_buffer_m, cfg.end_margin_s)
+                                               cfg.spacing_buffer_m, cfg.end_margin_s, cfg.overflow_follow_lag_s)
             self.front_delay_s, self.hard_headway_s = delay, sizing
+            sizing += cfg.overflow_follow_lag_s
             self.headway_s = crossing_headway_s(cfg.time_headway_s, v.length_m, v.min_gap_m,
                                                 cfg.spacing_buffer_m, self.v_fast)
         key = (n, green, self.headway_s, delay, self.cfg.end_margin_s, self.cfg.group_fill, sizing)

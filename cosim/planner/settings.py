@@ -116,6 +116,11 @@ class MPCConfig:
     overflow_launch_mps: float = spec(15.0, 1.0, 60.0, "in such a platoon, a group front's speed at the last red "
                                                        "instant before every light but the last (on SUMO's stop "
                                                        "envelope, as exit_launch_mps), then it ramps [m/s]")
+    overflow_follow_lag_s: float = spec(0.06, 0.0, 2.0, "in such a platoon, the followers' lag behind the hard-gap "
+                                        "headway at the crossing speed when sizing its groups; measured 0.03-0.09 s "
+                                        "(1.23-1.29 s against 1.195-1.21 s at 17.8-18.5 m/s, corridor8, 12 vehicles); "
+                                        "0 sized 12 per 15 s green where 11 pass, and the spilled vehicle cost the "
+                                        "next group a cycle (16 vehicles: 445.4 s, 0.06: 440.9 s, seed 1) [s]")
     overflow_band_mps: float = spec(0.2, 0.05, 20.0, "in such a platoon, half-width of the eq. 4 window around "
                                                      "the crossing profile's target while it applies: a narrow "
                                                      "window weights tracking over fuel (mpc.py), so the profile "

@@ -249,8 +249,10 @@ class SumoPlant:
         lights ahead on its route ``((tls_id, link_index, distance_m, state), ...)`` nearest first, the
         leader on its lane ``(leader_id, gap_m)`` within ``LEADER_RANGE_M`` or None (the gap is
         bumper to bumper: SUMO's value excludes the follower's minGap, added back here), the speed
-        limit of its lane [m/s] (NaN while the vehicle is on no lane: parked at a stop, teleporting),
-        its length [m] and its vType id."""
+        it may drive on its lane [m/s] (SUMO's ``getAllowedSpeed``: the lane's limit times the
+        vehicle's own speedFactor, at most its vType's maxSpeed, which is what SUMO lets it drive
+        whatever it is commanded; NaN while the vehicle is on no lane: parked at a stop,
+        teleporting), its length [m] and its vType id."""
         vt = ls.vehicle.getTypeID(vid)
         par = self.vtype_params(vt)
         lead = ls.vehicle.getLeader(vid, LEADER_RANGE_M)
@@ -260,7 +262,7 @@ class SumoPlant:
             lead = (lead[0], lead[1] + par[1])
         lane = ls.vehicle.getLaneID(vid)
         return (ls.vehicle.getDistance(vid), tuple(ls.vehicle.getNextTLS(vid)), lead,
-                ls.lane.getMaxSpeed(lane) if lane else math.nan, par[0], vt)
+                ls.vehicle.getAllowedSpeed(vid) if lane else math.nan, par[0], vt)
 
     def vtype_params(self, vtype: str) -> tuple[float, float, float, float, float]:
         """(length [m], minGap [m], accel, decel, emergencyDecel [m/s^2]) of a vType, read once."""

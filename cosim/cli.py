@@ -78,7 +78,7 @@ def _cmd_run(args) -> int:
         con.print(f"[yellow]warning:[/] {escape(warn)}", highlight=False)
     bad = bound_violations(res.vehicles)
     if bad:
-        con.print(f"[red]error:[/] {len(bad)} vehicles beat their own lower bound ({escape('; '.join(bad[:3]))}): "
+        con.print(f"[red]error:[/] {len(bad)} vehicles beat a lower bound ({escape('; '.join(bad[:3]))}): "
                   f"a bug in cosim.bound or the simulation", highlight=False)
     con.print(f"[dim]{'reused' if res.reused else 'wrote'} {escape(str(res.out_dir))} ({res.wall_s:.2f} s)[/]")
     return 1 if bad else 0

@@ -209,12 +209,18 @@ def solver_timing(df: pd.DataFrame) -> dict[str, dict[str, float]]:
 
 
 def bound_violations(veh: pd.DataFrame, tol_s: float = 1e-6) -> list[str]:
-    """Vehicles whose exit is earlier than their own bound, as "v3 exit 120.00 s < bound 120.50 s" (a
-    correct run has none: a violation means the bound or the simulation is wrong)."""
+    """Vehicles whose exit is earlier than their own bound, as "v3 exit 120.00 s < bound 120.50 s", and
+    platoon vehicles that crossed a line before their platoon-aware bound, as "v4 crossed 2 lines before
+    its platoon bound" (a correct run has none: a violation means a bound or the simulation is wrong)."""
     if "exit_time_lb_s" not in veh:      # a user's network has no corridor bound
         return []
-    return [f"{r.vehicle_id} exit {r.exit_time_s:.2f} s < bound {r.exit_time_lb_s:.2f} s"
-            for r in veh.itertuples() if beats_bound(r.exit_time_s, r.exit_time_lb_s, tol_s)]
+    out = [f"{r.vehicle_id} exit {r.exit_time_s:.2f} s < bound {r.exit_time_lb_s:.2f} s"
+           for r in veh.itertuples() if beats_bound(r.exit_time_s, r.exit_time_lb_s, tol_s)]
+    if "platoon_bound_violations" in veh:
+        out += [f"{r.vehicle_id} crossed {int(r.platoon_bound_violations)} "
+                f"line{'s' if r.platoon_bound_violations != 1 else ''} before its platoon bound"
+                for r in veh.itertuples() if r.platoon_bound_violations > 0]
+    return out
 
 
 def front_bound(veh: pd.DataFrame, sc: Scenario, corridor: Corridor) -> tuple[float, float]:

@@ -140,3 +140,11 @@ def test_cli_says_what_it_means(capsys):
     assert "default: sumo" in helptext and "10 <= R <= 5000" in helptext
     assert main(["run", str(CORRIDOR8), "-c", "glosa", "--glosa-range", "5"]) == 2
     assert capsys.readouterr().err.strip() == "cosim: error: --glosa-range 5: allowed 10 <= R <= 5000 m"
+
+
+def test_the_checker_names_a_vehicle_that_beats_its_platoon_bound(runs):
+    v = runs[("mpc", 15.0)].vehicles.copy()
+    assert bound_violations(v) == []
+    v.loc[3, "platoon_bound_violations"] = 2
+    bad = bound_violations(v)
+    assert bad == ["v3 crossed 2 lines before its platoon bound"]

@@ -168,7 +168,7 @@ def _print_summary(con, spec, outcome) -> int:
     beating = ok[ok["vehicles_beating_bound"].fillna(0) > 0] if "vehicles_beating_bound" in ok else ok.iloc[:0]
     for r in beating.itertuples():
         con.print(f"[red]wrong number:[/] point {r.point_id} ({r.controller}, seed {r.seed}): "
-                  f"{int(r.vehicles_beating_bound)} vehicles beat their own lower bound (a bug in cosim.bound "
+                  f"{int(r.vehicles_beating_bound)} vehicles beat a lower bound (a bug in cosim.bound "
                   f"or the simulation)", highlight=False)
     unfinished = int(ok["unfinished_vehicles"].fillna(0).sum()) if "unfinished_vehicles" in ok else 0
     if unfinished:

@@ -11,8 +11,9 @@ key), its status and error text, and the run's metrics. The metrics are platoon 
   bound); ``mean_excess_travel_time_s`` = mean travel time - mean own bound [s];
   ``mean_platoon_travel_time_lb_s`` (mean platoon-aware bound, cosim.bound.platoon_exit_times_lb) and
   ``total_platoon_bound_violations`` (lines crossed before it: always 0);
-  ``vehicles_beating_bound``: vehicles whose exit is earlier than their own bound (always 0 unless the
-  bound or the simulation is wrong; `cosim sweep` reports such points);
+  ``vehicles_beating_bound``: vehicles whose exit is earlier than their own bound, or that crossed a
+  line before their platoon-aware bound (always 0 unless a bound or the simulation is wrong;
+  `cosim sweep` reports such points);
 - ``mean_fuel_sumo_g`` (HBEFA4 fuel inside the measured segment), ``mean_fuel_trip_g`` (whole trip) [g];
 - ``mean_stops``, ``total_stops``, ``mean_stopped_time_s`` [s];
 - ``min_gap_m`` [m], ``min_time_gap_s`` [s], ``mean_max_decel_mps2`` [m/s^2];

@@ -38,6 +38,15 @@ def leader_front_m(obs: Observation) -> float:
     return obs.position_m + obs.leader.gap_m + obs.length_m
 
 
+def leader_to_line_m(obs: Observation) -> float:
+    """The leader's front bumper to the vehicle's next stop line [m] (negative once it has crossed
+    it; inf without a light ahead)."""
+    assert obs.leader is not None
+    if obs.signal is None:
+        return float("inf")
+    return obs.signal.distance_m - obs.leader.gap_m - obs.length_m
+
+
 def predict_leader(obs: Observation, n: int, use_plan: bool, vmax_mps: float) -> tuple[np.ndarray, np.ndarray, str]:
     """(positions[0..n], speeds[0..n], source) of the leader; source is 'plan' or 'model'."""
     ld = obs.leader
@@ -83,13 +92,10 @@ LAUNCH_MIN_MPS2 = 0.3       # a leader accelerating harder than this through a g
 
 
 def _green_ahead_of_leader(obs: Observation) -> bool:
-    """The vehicle's next light is green now and its leader has not passed it by more than a
-    vehicle length, or the leader has passed every light the vehicle sees ahead."""
-    sig, ld = obs.signal, obs.leader
-    if sig is None:
-        return True
-    d_l = sig.distance_m - ld.gap_m - obs.length_m
-    return sig.state == "g" or d_l < 0.0
+    """Nothing red stands between the leader and its way on: the vehicle's next light is green now,
+    the leader has already crossed it, or no light is ahead."""
+    sig = obs.signal
+    return sig is None or sig.state == "g" or leader_to_line_m(obs) < 0.0
 
 
 def queue_departure_s(obs: Observation) -> float | None:
@@ -97,14 +103,13 @@ def queue_departure_s(obs: Observation) -> float | None:
     [s]: the next green onset of that light plus ``QUEUE_START_LAG_S`` per queue place (its place
     counted from the line in vehicle lengths + minGap, its own included), at the earliest the next
     step; None if the rule does not apply (a connected leader with a plan, no green window, the
-    leader past the line
-    or beyond ``QUEUE_RANGE_M``, or a leader that is neither slow nor braking)."""
+    leader past the line or beyond ``QUEUE_RANGE_M``, or a leader that is neither slow nor braking)."""
     ld, sig = obs.leader, obs.signal
     if ld is None or sig is None or not sig.green_windows:
         return None
     if ld.connected and len(ld.plan_position_m) >= 2:
         return None
-    d_l = sig.distance_m - ld.gap_m - obs.length_m          # the leader's front to the line [m]
+    d_l = leader_to_line_m(obs)
     if d_l < -0.5 or d_l > QUEUE_RANGE_M:
         return None
     if ld.speed_mps > 1.0 and ld.accel_mps2 > -0.5:          # cruising on: the light is not its concern yet

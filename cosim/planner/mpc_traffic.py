@@ -38,6 +38,7 @@ import math
 import numpy as np
 
 from cosim.observation import GreenWindow, Observation
+from cosim.planner.mpc_predict import leader_to_line_m
 
 SAFETY_NET_MODE = 31      # SUMO speed mode: safe speed, accel/decel limits, right of way, red light
 HOLD_MARGIN_S = 0.5       # a go decision must cross at least this long before the green's end [s]
@@ -93,7 +94,7 @@ def go_decision(obs: Observation, decel_mps2: float, accel_mps2: float, vmax_mps
     t_go = arrival_s(t, line_d, v, accel_mps2, vmax_mps)
     ld = obs.leader
     if ld is not None:
-        d_l = line_d - ld.gap_m - obs.length_m          # the leader's front to the line
+        d_l = leader_to_line_m(obs)
         if d_l > 0:                                     # a braking leader is credited no acceleration
             a_l = LEADER_ACCEL_SHARE * accel_mps2 if ld.accel_mps2 > -0.5 else 0.0
             t_go = max(t_go, arrival_s(t, d_l, ld.speed_mps, a_l, vmax_mps) + dt)

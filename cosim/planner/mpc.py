@@ -278,8 +278,7 @@ class MPCController:
         w_track = cfg.tracking_weight * (cfg.tracking_floor + (1.0 - cfg.tracking_floor) * w0 / (width + w0))
         if self.discharging:
             # a queue discharging through an open green: every 0.1 s of headway lost here is green time
-            # the vehicles behind lose, so the step tracks its (leader-capped) ramp and fuel counts less
-            phi1 *= cfg.traffic_discharge_fuel_share
+            # the vehicles behind lose, so the step tracks its (leader-capped) ramp at full weight
             w_track = cfg.tracking_weight
         p[ix["w_fuel"]] = phi1 * self.fuel_g_km / dist
         p[ix["w_track"]] = w_track

@@ -42,6 +42,14 @@ def test_gilbert_elliott_mean_loss_and_burst_length():
     ok = _delivered_flags(V2XConfig(loss=0.5, burst_loss=True, burst_length_s=1.0), 40000)
     lost = ~ok
     assert abs(lost.mean() - 0.5) < 0.05
+    assert abs(_mean_loss_run(lost) - 10.0) < 1.5
+    # independent drops at the same mean loss have runs of 1 / (1 - p) = 2 messages
+    ok_i = _delivered_flags(V2XConfig(loss=0.5), 40000)
+    assert abs(_mean_loss_run(~ok_i) - 2.0) < 0.2
+
+
+def _mean_loss_run(lost) -> float:
+    """Mean length of the completed runs of consecutive lost messages."""
     runs, cur = [], 0
     for x in lost:
         if x:
@@ -49,17 +57,7 @@ def test_gilbert_elliott_mean_loss_and_burst_length():
         elif cur:
             runs.append(cur)
             cur = 0
-    assert abs(np.mean(runs) - 10.0) < 1.5
-    # independent drops at the same mean loss have runs of 1 / (1 - p) = 2 messages
-    ok_i = _delivered_flags(V2XConfig(loss=0.5), 40000)
-    runs_i, cur = [], 0
-    for x in ~ok_i:
-        if x:
-            cur += 1
-        elif cur:
-            runs_i.append(cur)
-            cur = 0
-    assert abs(np.mean(runs_i) - 2.0) < 0.2
+    return float(np.mean(runs))
 
 
 def test_constant_latency_delays_every_message():

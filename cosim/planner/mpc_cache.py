@@ -68,6 +68,7 @@ def problem_key(n: int, solver_name: str) -> str:
     """Hash of everything the generated code depends on."""
     h = hashlib.sha256()
     h.update(inspect.getsource(mpc_problem).encode())
+    h.update(inspect.getsource(mpc_problem.brake_distance).encode())   # defined in mpc_schedule
     h.update(f"{n}|{solver_name}|{ca.__version__}".encode())
     return h.hexdigest()[:16]
 

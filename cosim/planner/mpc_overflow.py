@@ -27,17 +27,9 @@ import math
 
 import numpy as np
 
-from cosim.planner.mpc_schedule import crossing_headway_s, group_capacity
+from cosim.planner.mpc_schedule import crossing_headway_s, group_capacity, launch_point
 
 _EPS = 1e-6
-
-
-def launch_point(onset_s: float, line_m: float, v_launch_mps: float, decel_mps2: float, step_s: float,
-                 stop_margin_m: float) -> tuple[float, float]:
-    """(time, position) of a launch at the last red instant onset - dt on SUMO's stop envelope
-    x + D(v) = line - margin, D the Euler braking distance (v - d dt / 2)^2 / (2 d) [s, m]."""
-    brake = (v_launch_mps - 0.5 * decel_mps2 * step_s) ** 2 / (2.0 * decel_mps2)
-    return onset_s - step_s, line_m - stop_margin_m - brake
 
 
 def launch_delay_s(v_launch_mps: float, accel_mps2: float, decel_mps2: float, step_s: float,

@@ -42,6 +42,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from cosim.planner.mpc_schedule import brake_distance
+
 NX, NU = 2, 4
 SCALARS = ("v0", "dt", "decel", "min_gap", "t_hw", "length", "tau", "c_drag", "c_roll", "brake_loss",
            "w_fuel", "w_space", "w_track", "w_track_end", "w_effort", "w_slack1", "w_slack2", "buffer",
@@ -100,10 +102,6 @@ class Symbolic:
     equality: tuple[bool, ...]
     layout: Layout
 
-
-def brake_distance(v, decel, dt):
-    """Upper bound of SUMO's Euler braking distance from speed v at ``decel`` [m]."""
-    return (v - 0.5 * decel * dt) ** 2 / (2.0 * decel)
 
 
 def unpack(P, lay: Layout) -> tuple[dict, dict]:

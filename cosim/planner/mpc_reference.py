@@ -55,11 +55,10 @@ from cosim.observation import Observation
 from cosim.planner import spat_shared
 from cosim.planner.context import ControllerContext
 from cosim.planner.mpc_predict import leader_front_m
-from cosim.planner.mpc_problem import brake_distance
 from cosim.planner.mpc_overflow import leader_offset_s, overflow_reference, overflow_sizing
-from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, chain_gates, crossing_headway_s,
-                                        group_capacity, launch_speeds, leg_speeds, settle_speed, slot,
-                                        sprint_speeds, taut_string)
+from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, brake_distance, chain_gates,
+                                        crossing_headway_s, group_capacity, launch_speeds, leg_speeds,
+                                        settle_speed, slot, sprint_speeds, taut_string)
 from cosim.planner.window import speed_window
 
 _EPS = 1e-6

@@ -155,6 +155,19 @@ def slot(index: int, vehicles: int, green_s: float, headway_s: float, onset_dela
     return Slot(groups - 1, 0, 0.0, 0.0, 0)
 
 
+def brake_distance(v, decel, dt):
+    """Upper bound of SUMO's Euler braking distance from speed v at ``decel`` [m]:
+    (v - decel dt / 2)^2 / (2 decel) (plain arithmetic, so it serves floats, arrays and CasADi)."""
+    return (v - 0.5 * decel * dt) ** 2 / (2.0 * decel)
+
+
+def launch_point(onset_s: float, line_m: float, v_launch_mps: float, decel_mps2: float, step_s: float,
+                 stop_margin_m: float) -> tuple[float, float]:
+    """(time, position) of a launch at the last red instant onset - dt on SUMO's stop envelope
+    x + D(v) = line - margin, D = :func:`brake_distance` [s, m]."""
+    return onset_s - step_s, line_m - stop_margin_m - brake_distance(v_launch_mps, decel_mps2, step_s)
+
+
 def onset_delay_s(speed_mps: float, decel_mps2: float, step_s: float, stop_margin_m: float,
                   floor_s: float) -> float:
     """Earliest crossing after a green onset for a vehicle arriving at ``speed_mps`` [s].
@@ -163,8 +176,7 @@ def onset_delay_s(speed_mps: float, decel_mps2: float, step_s: float, stop_margi
     x(a - dt) + D(v) <= line - margin, with D the Euler braking distance. At constant speed the
     crossing then comes (D(v) + margin) / v after a - dt."""
     v = max(speed_mps, 1.0)
-    brake = (v - 0.5 * decel_mps2 * step_s) ** 2 / (2.0 * decel_mps2)
-    return max(floor_s, (brake + stop_margin_m) / v - step_s)
+    return max(floor_s, (brake_distance(v, decel_mps2, step_s) + stop_margin_m) / v - step_s)
 
 
 @dataclass(frozen=True)
@@ -212,7 +224,7 @@ def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProg
     # window when ``strict``)
     gates = []
     vmax, amax, dec, step, stop_m = kin.vmax_mps, kin.amax_mps2, kin.decel_mps2, kin.step_s, kin.stop_margin_m
-    floor_s, half = kin.onset_floor_s, 0.5 * kin.decel_mps2 * kin.step_s
+    floor_s = kin.onset_floor_s
     tc, xc, vc = t_s, x_m, v_mps
     n_al = len(aligned) if aligned is not None else 0
     for j, lp in enumerate(lights):
@@ -248,8 +260,7 @@ def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProg
                 for _ in range(3 if j == 0 else 2):
                     left = a + delay - tc
                     v_est = min(vmax, (line - xc) / left) if left > _EPS else vc
-                    v = max(v_est, 1.0)                # onset_delay_s
-                    delay = max(floor_s, ((v - half) ** 2 / (2.0 * dec) + stop_m) / v - step)
+                    delay = onset_delay_s(v_est, dec, step, stop_m, floor_s)
                 lo = max(arrive, a + delay + before_s)
             if strict:
                 after = _room_after(kin, room, lo, tc, line, xc, vc)
@@ -386,9 +397,7 @@ def launch_speeds(t0_s: float, x0_m: float, onset_s: float, line_m: float, times
     envelope x + D(v) = line - margin at ``v_launch_mps``, then keep ramping to v_max through the
     green. This is the fastest legal crossing at that launch speed (SUMO's red-light check binds at
     the last red move only). None if the leg from (t0, x0) cannot be shaped so."""
-    t_l = onset_s - step_s
-    brake = (v_launch_mps - 0.5 * decel_mps2 * step_s) ** 2 / (2.0 * decel_mps2)
-    x_l = line_m - stop_margin_m - brake
+    t_l, x_l = launch_point(onset_s, line_m, v_launch_mps, decel_mps2, step_s, stop_margin_m)
     sp = sprint_speeds(t0_s, x0_m, t_l, x_l, times_s, v_launch_mps, accel_mps2)
     if sp is None:
         return None

@@ -168,3 +168,37 @@ metrics = ["mean_travel_time_s", "mean_fuel_sumo_g"]
     assert img.shape[1] == 1020                                          # 3.4 in at 300 dpi: one column
     assert all(f.stat().st_size > 5000 for f in files)
     assert "mean_travel_time_s" in METRIC_COLUMNS
+
+
+def test_report_series_splits_only_the_controllers_that_read_the_key(tmp_path):
+    # mpc.horizon_steps changes the MPC's runs, never SUMO's own driving: with report.series on it the
+    # mpc line splits in two, sumo keeps one (its runs are identical at both values: checked here)
+    path = sweep_file(tmp_path, '''controllers = ["sumo", "mpc"]
+seeds = [1, 2]
+[grid]
+"signals.green_s" = [15.0, 20.0]
+"mpc.horizon_steps" = [10, 30]
+[report]
+x = "signals.green_s"
+series = "mpc.horizon_steps"
+metrics = ["mean_fuel_sumo_g"]
+''')
+    spec = load_sweep(path)
+    assert spec.report_series == "mpc.horizon_steps"
+    run_sweep(spec, tmp_path / "out", workers=2, keep="metrics")
+    from cosim.sweep.plots import _lines
+    from cosim.sweep.results import build_table
+
+    ok = build_table(spec, tmp_path / "out")
+    sumo = ok[ok["controller"] == "sumo"].pivot_table(index=["signals.green_s", "seed"], columns="mpc.horizon_steps",
+                                                       values="mean_fuel_sumo_g")
+    assert (sumo[10] == sumo[30]).all()
+    mpc = ok[ok["controller"] == "mpc"].pivot_table(index=["signals.green_s", "seed"], columns="mpc.horizon_steps",
+                                                     values="mean_fuel_sumo_g")
+    assert (mpc[10] != mpc[30]).any()
+    labels = [label for label, _ in _lines(ok, "signals.green_s", "mean_fuel_sumo_g", ["sumo", "mpc"],
+                                           "mpc.horizon_steps")]
+    assert labels == ["sumo", "mpc, 10", "mpc, 30"]
+    files = sweep_report(spec, tmp_path / "out")
+    # one figure (the series key is not a facet), its band the 95 % t-interval over the two seeds
+    assert sorted(f.name for f in files) == ["mean_fuel_sumo_g_vs_green_s.pdf", "mean_fuel_sumo_g_vs_green_s.png"]

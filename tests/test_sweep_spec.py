@@ -110,6 +110,8 @@ def test_point_id_ignores_what_does_not_change_a_run():
     ('controllers = ["glosa", "glosa@300"]\n[grid]\n"signals.green_s" = [10.0]\n', ["identical to an earlier"]),
     ('', ["nothing to sweep"]),
     ('[grid]\n"signals.green_s" = [10.0]\n[report]\nx = "platoon.vehicles"\n', ["report.x", "allowed one of"]),
+    ('[grid]\n"signals.green_s" = [10.0]\n"mpc.horizon_steps" = [10]\n[report]\nseries = "signals.green_s"\n',
+     ["report.series = 'signals.green_s'", "other than x (mpc.horizon_steps)"]),
 ])
 def test_bad_sweep_files_name_file_key_and_allowed(tmp_path, body, needles):
     path = write(tmp_path, body)

@@ -1,8 +1,11 @@
-"""``cosim sweep-report``: each metric against the swept key, one line per controller, with seed spread.
+"""``cosim sweep-report``: each metric against the swept key, one line per controller, with 95 % bands.
 
-Lines are means over seeds; the shaded band spans the seeds' min..max. Swept keys that do not follow
-from the x key (e.g. an independent second grid axis) split the figures into facets, one file set per
-combination. Figures are sized for one paper column (3.4 in wide, 8 pt text) and written as PNG
+Lines are means over seeds; the shaded band is the 95 % confidence interval of that mean (Student t,
+:func:`cosim.classes.mean_ci95`). ``report.series`` (a swept key) splits each controller's line by
+its value ("mpc, statistical"); a controller whose runs give the same numbers at every value of it
+(it does not read the key: sumo and glosa do not read ``spat.forecast``) keeps one line. The other
+swept keys that do not follow from the x key (e.g. an independent second grid axis) split the figures
+into facets, one file set per combination. Figures are sized for one paper column (3.4 in wide, 8 pt text) and written as PNG
 (300 dpi) and PDF into ``OUT/report/``. Uses matplotlib's object API (no pyplot, no global state).
 """
 
@@ -72,7 +75,8 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
     write_table(df, out_dir)
     if not all(isinstance(v, (int, float)) for v in ok[x]):
         raise SweepError(f"{spec.path}: swept key {x!r} is not numeric: allowed a numeric key on the x axis")
-    facet_keys = _facets(ok, x, spec.swept_keys)
+    series = spec.report_series
+    facet_keys = [k for k in _facets(ok, x, spec.swept_keys) if k != series]
     groups = ok.groupby([ok[k].map(repr) for k in facet_keys], sort=True) if facet_keys else [((), ok)]
     report = out_dir / "report"
     report.mkdir(parents=True, exist_ok=True)
@@ -83,7 +87,8 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
         tag = "_".join(f"{k.split('.')[-1]}={v}" for k, v in zip(facet_keys, key))
         for m in metrics:
             stem = _slug(f"{m}_vs_{x.split('.')[-1]}" + (f"_{tag}" if tag else ""))
-            fig = _figure(sub, x, m, order, title=", ".join(f"{k}={v}" for k, v in zip(facet_keys, key)))
+            fig = _figure(sub, x, m, order, title=", ".join(f"{k}={v}" for k, v in zip(facet_keys, key)),
+                          series=series)
             for ext in ("png", "pdf"):
                 path = report / f"{stem}.{ext}"
                 # Exactly one column wide: never a tight bbox, whatever another module set globally.
@@ -96,22 +101,43 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
     return files
 
 
-def _figure(df, x: str, metric: str, order: list[str], title: str = ""):
+def _lines(df, x: str, metric: str, order: list[str], series: str):
+    """(label, rows) of each line: one per controller, split by ``series`` unless the controller's
+    metric is the same at every value of it (to 1e-9, relative)."""
+    out = []
+    for ctrl in (c for c in order if c in set(df["controller"])):
+        rows = df[df["controller"] == ctrl]
+        values = sorted(set(rows[series].map(repr))) if series else []
+        if len(values) > 1:
+            piv = rows.pivot_table(index=[x, "seed"], columns=rows[series].map(repr), values=metric)
+            spread = (piv.max(axis=1) - piv.min(axis=1)).abs() / piv.abs().max(axis=1).clip(lower=1e-12)
+            if not (piv.notna().all(axis=None) and (spread <= 1e-9).all()):
+                out += [(f"{ctrl}, {v.strip(chr(39))}", rows[rows[series].map(repr) == v]) for v in values]
+                continue
+        out.append((ctrl, rows))
+    return out
+
+
+def _figure(df, x: str, metric: str, order: list[str], title: str = "", series: str = ""):
     from matplotlib.figure import Figure
+
+    from cosim.classes import mean_ci95
 
     fig = Figure(figsize=(COLUMN_WIDTH_IN, 2.8), layout="constrained")
     ax = fig.add_subplot()
     n_seeds = int(df["seed"].nunique())
-    for i, ctrl in enumerate(c for c in order if c in set(df["controller"])):
-        g = df[df["controller"] == ctrl].groupby(x)[metric]
-        stats = g.agg(["mean", "min", "max"]).sort_index()
-        if stats["mean"].isna().all():
+    for i, (label, rows) in enumerate(_lines(df, x, metric, order, series)):
+        stats = [(xv, *mean_ci95(g[metric].tolist())) for xv, g in rows.groupby(x)]
+        if not stats or all(math.isnan(m) for _, m, _ in stats):
             continue
-        xs = stats.index.to_numpy(dtype=float)
-        line, = ax.plot(xs, stats["mean"], marker=MARKERS[i % len(MARKERS)], ms=4, mfc="none", mew=0.9,
-                        lw=1.1, ls=LINESTYLES[i % len(LINESTYLES)], label=ctrl)
+        xs = [float(xv) for xv, _, _ in stats]
+        ms = [m for _, m, _ in stats]
+        hw = [0.0 if math.isnan(h) else h for _, _, h in stats]
+        line, = ax.plot(xs, ms, marker=MARKERS[i % len(MARKERS)], ms=4, mfc="none", mew=0.9,
+                        lw=1.1, ls=LINESTYLES[i % len(LINESTYLES)], label=label)
         if n_seeds > 1:
-            ax.fill_between(xs, stats["min"], stats["max"], color=line.get_color(), alpha=0.18, lw=0)
+            ax.fill_between(xs, [m - h for m, h in zip(ms, hw)], [m + h for m, h in zip(ms, hw)],
+                            color=line.get_color(), alpha=0.18, lw=0)
     if metric == "mean_travel_time_s" and "mean_travel_time_lb_s" in df:
         lb = df.groupby(x)["mean_travel_time_lb_s"].mean().sort_index()
         if lb.notna().any():
@@ -125,8 +151,8 @@ def _figure(df, x: str, metric: str, order: list[str], title: str = ""):
     ax.grid(True, lw=0.4, alpha=0.5)
     if title:
         ax.set_title(title, fontsize=8)
-    spread = f"lines: mean, bands: min-max over {n_seeds} seeds" if n_seeds > 1 else "1 seed"
-    fig.legend(loc="outside upper center", fontsize=6.5, frameon=False, ncol=4, title=spread,
+    spread = f"lines: mean over {n_seeds} seeds, bands: 95 % CI (t)" if n_seeds > 1 else "1 seed"
+    fig.legend(loc="outside upper center", fontsize=6.5, frameon=False, ncol=3 if series else 4, title=spread,
                title_fontsize=6.5, handlelength=2.6, columnspacing=1.0)
     if not math.isfinite(float(df[metric].max() if len(df) else math.nan)):
         ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", fontsize=8)

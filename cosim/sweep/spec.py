@@ -22,6 +22,7 @@ A sweep file is TOML with these top-level keys (nothing else is accepted)::
     [report]                               # optional, used by `cosim sweep-report`
     x = "signals.green_s"                  # default: the first swept key
     metrics = ["mean_travel_time_s", "mean_fuel_sumo_g"]
+    series = "spat.forecast"               # optional: a swept key that splits each controller's line
 
 Keys are dotted scenario keys (``cosim keys`` lists them); they may be quoted (``"signals.green_s"``) or
 written as nested tables (``[grid.signals]`` / ``green_s = [...]``). With both ``[grid]`` and
@@ -50,7 +51,7 @@ from typing import Any
 from cosim.config import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario, schema_rows
 
 TOP_KEYS = ("name", "description", "base", "controllers", "seeds", "out", "set", "grid", "points", "report")
-REPORT_KEYS = ("x", "metrics")
+REPORT_KEYS = ("x", "metrics", "series")
 GLOSA_RANGE_M = (10.0, 5000.0)          # same bounds as glosa.range_m in the scenario schema
 UNSWEEPABLE = ("seed", "name", "description")
 
@@ -103,6 +104,7 @@ class SweepSpec:
     out_dir: Path
     report_x: str
     report_metrics: tuple[str, ...]
+    report_series: str = ""                     # swept key splitting each controller's line ("" = none)
 
     def point_ids(self) -> list[str]:
         return [p.point_id for p in self.points]
@@ -326,10 +328,11 @@ def load_sweep(path: str | Path) -> SweepSpec:
                 points.append(Point(pid, len(points), resolved, ctrl, seed, sc))
 
     out = Path(data.get("out", f"runs/sweeps/{name}"))
-    report_x, report_metrics = _report(path, data.get("report", {}), swept)
+    report_x, report_metrics, report_series = _report(path, data.get("report", {}), swept)
     return SweepSpec(path=path, name=name, description=data.get("description", ""), base_path=base_path,
                      fixed=tuple(fixed.items()), swept_keys=tuple(swept), controllers=controllers, seeds=seeds,
-                     points=tuple(points), out_dir=out, report_x=report_x, report_metrics=report_metrics)
+                     points=tuple(points), out_dir=out, report_x=report_x, report_metrics=report_metrics,
+                     report_series=report_series)
 
 
 def _resolved_values(sc: Scenario, keys: list[str]) -> tuple[tuple[str, Any], ...]:
@@ -343,11 +346,11 @@ def _resolved_values(sc: Scenario, keys: list[str]) -> tuple[tuple[str, Any], ..
     return tuple(out)
 
 
-def _report(path: Path, rep: Any, swept: list[str]) -> tuple[str, tuple[str, ...]]:
+def _report(path: Path, rep: Any, swept: list[str]) -> tuple[str, tuple[str, ...], str]:
     from cosim.sweep.results import METRIC_COLUMNS
 
     if not isinstance(rep, dict):
-        raise SweepError(f"{path}: report = {rep!r} (wrong type): allowed a table with x and metrics")
+        raise SweepError(f"{path}: report = {rep!r} (wrong type): allowed a table with x, metrics and series")
     unknown = sorted(set(rep) - set(REPORT_KEYS))
     if unknown:
         raise SweepError(f"{path}: unknown key 'report.{unknown[0]}': allowed {', '.join(REPORT_KEYS)}")
@@ -360,4 +363,9 @@ def _report(path: Path, rep: Any, swept: list[str]) -> tuple[str, tuple[str, ...
     for m in metrics:
         if m not in METRIC_COLUMNS:
             raise SweepError(f"{path}: report.metrics contains {m!r}: allowed {', '.join(METRIC_COLUMNS)}")
-    return x, tuple(metrics)
+    series = rep.get("series", "")
+    others = [k for k in swept if k != x]
+    if series and series not in others:
+        raise SweepError(f"{path}: report.series = {series!r}: allowed one of the swept keys other than x "
+                         f"({', '.join(others) or 'none'})")
+    return x, tuple(metrics), series

@@ -192,4 +192,25 @@ def _cmd_report(args: argparse.Namespace) -> int:
         return _error("sweep-report", exc)
     for f in files:
         con.print(f"wrote {f}")
+    forecast = [f for f in files if f.name == "forecast_errors.csv"]
+    if forecast:
+        _print_forecast(con, forecast[0])
     return 0
+
+
+def _print_forecast(con, path: Path) -> None:
+    """The forecast MAE over switches >= 10 s away, per point and controller (cosim.sweep.spat_report)."""
+    import pandas as pd
+    from rich.table import Table
+
+    df = pd.read_csv(path)
+    df = df[df["bin"] == ">=10"]
+    keys = [c for c in df.columns if c not in ("bin", "rows", "seeds") and not c.startswith("mae_")]
+    table = Table(title="SPaT forecast MAE over switches >= 10 s away, in seconds (mean over seeds ± 95 % CI)")
+    for c in keys + ["seeds", "forecast", "getNextSwitch"]:
+        table.add_column(c, justify="left" if c in keys else "right")
+    for r in df.to_dict("records"):
+        table.add_row(*[f"{r[c]:g}" if isinstance(r[c], float) else str(r[c]) for c in keys], str(r["seeds"]),
+                      f"{r['mae_likely_s']:.2f} ± {r['mae_likely_ci95_s']:.2f}",
+                      f"{r['mae_next_switch_s']:.2f} ± {r['mae_next_switch_ci95_s']:.2f}")
+    con.print(table)

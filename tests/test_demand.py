@@ -208,6 +208,7 @@ def test_shipped_sweep_and_scenario_load():
     assert len(sweep.points) == 6 * 3 * 3 * 5
     assert sweep.swept_keys == ("traffic.connected_share", "demand.flow_vph")
     assert [c.label for c in sweep.controllers] == ["glosa", "ccc", "mpc"] and sweep.seeds == (1, 2, 3, 4, 5)
+    assert dict(sweep.fixed) == {"demand.duration_s": 900.0}          # 15 minutes of demand per point
     sc = load_scenario(DEMAND)
     assert (sc.platoon.vehicles, sc.demand.flow_vph, sc.demand.duration_s) == (0, 600.0, 1800.0)
     c8 = load_scenario(CORRIDOR8)

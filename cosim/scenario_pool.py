@@ -1,0 +1,162 @@
+"""The process pool of `cosim scenario` (:mod:`cosim.scenario_cmd`): its jobs, what each worker runs (a
+co-simulation run, or the offline energy stage on a finished run), and the pipeline that queues each
+run's energy job as the run finishes (reuse of runs and of the energy stage: :mod:`cosim.scenario_cmd`).
+Workers import cosim.runner themselves; this module never imports libsumo.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class Job:
+    label: str                    # 'sumo', 'glosa@300m', 'ccc', 'mpc'
+    controller: str
+    seed: int
+    out_dir: Path
+    glosa_range_m: float | None = None
+
+
+# ---- work done in the pool's processes --------------------------------------------------------------
+def run_job(sc, job: Job, force: bool) -> dict:
+    """One co-simulation run (in a worker process): returns its timing and reuse flag."""
+    from cosim.metrics import bound_violations
+    from cosim.runner import run_once
+
+    t0 = time.perf_counter()
+    res = run_once(sc.with_overrides({"seed": job.seed}), job.controller, job.out_dir,
+                   glosa_range_m=job.glosa_range_m, reuse=not force)
+    return {"kind": "run", "label": job.label, "seed": job.seed, "out_dir": str(res.out_dir), "reused": res.reused,
+            "run_wall_s": res.wall_s, "job_s": time.perf_counter() - t0,
+            "beats_bound": bound_violations(res.vehicles), "unfinished": res.summary.get("unfinished_vehicles") or 0,
+            "removed_tmp": [str(p) for p in res.removed_tmp]}
+
+
+def find_function(package: str, func: str, preferred: tuple[str, ...] = ()):
+    """``package.<module>.func`` for the first module of ``package`` that defines it (the preferred
+    module names first), or None when no module does: how optional stages are found."""
+    import importlib
+    import importlib.util
+
+    spec = importlib.util.find_spec(package)
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    files = [p for folder in spec.submodule_search_locations for p in sorted(Path(folder).glob("*.py"))]
+    files.sort(key=lambda p: (p.stem not in preferred, preferred.index(p.stem) if p.stem in preferred else 0))
+    for p in files:
+        if f"def {func}(" in p.read_text():
+            return getattr(importlib.import_module(f"{package}.{p.stem}"), func)
+    return None
+
+
+def run_energy_fn():
+    return find_function("cosim.energy", "run_energy", ("stage", "run", "pipeline"))
+
+
+def write_tables_fn():
+    return find_function("cosim.energy", "write_tables", ("tables", "report", "stage"))
+
+
+ENERGY_STAMP = "cosim-scenario.stamp"
+
+
+def energy_stamp(run_dir: Path) -> str:
+    """What the energy output of ``run_dir`` depends on: the run (its input hash), its [energy]
+    settings, and the energy package's code and data files."""
+    import hashlib
+    import importlib.util
+
+    m = json.loads((Path(run_dir) / "manifest.json").read_text())
+    h = hashlib.sha256(m.get("input_hash", "").encode())
+    h.update(json.dumps(m["scenario"].get("energy"), sort_keys=True).encode())
+    pkg = Path(next(iter(importlib.util.find_spec("cosim.energy").submodule_search_locations)))
+    for p in sorted(pkg.glob("*.py")) + sorted((pkg.parent / "data").glob("*.json")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def energy_job(run_dir: str, force: bool) -> dict:
+    """The offline energy stage on one run folder (in a worker process); reused when its stamp (see
+    :func:`energy_stamp`) matches."""
+    t0 = time.perf_counter()
+    folder = Path(run_dir) / "energy"
+    stamp = energy_stamp(Path(run_dir))
+    reused = (not force and (folder / "energy.csv").is_file() and (folder / "steps.parquet").is_file()
+              and (folder / ENERGY_STAMP).is_file() and (folder / ENERGY_STAMP).read_text() == stamp)
+    if not reused:
+        run_energy_fn()(Path(run_dir))
+        (folder / ENERGY_STAMP).write_text(stamp)
+    return {"kind": "energy", "out_dir": run_dir, "reused": reused, "job_s": time.perf_counter() - t0}
+
+
+# ---- the pipeline ------------------------------------------------------------------------------------
+def run_all(sc, jobs: list[Job], workers: int, force: bool, energy_labels: set[str], display) -> dict:
+    """Run ``jobs`` and then the energy stage of the runs labelled ``energy_labels`` in one process
+    pool. ``display(total)`` is a context manager yielding ``progress(done, total, text)``, called
+    after each finished job; it is entered only after the workers are forked (no thread is running
+    when they fork). A failed job is reported and the others go on."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from cosim import interrupts
+
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    results, failures = [], []
+    total = len(jobs) + sum(1 for j in jobs if j.label in energy_labels)
+    t0 = time.perf_counter()
+    pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs) or 1)), mp_context=ctx,
+                               initializer=interrupts.install_for_worker)
+    pending: dict = {}
+    try:
+        pending.update({pool.submit(interrupts.task, run_job, sc, j, force): j for j in jobs})   # forks
+        with display(total) as progress:
+            _collect(pool, pending, force, energy_labels, total, progress, results, failures, t0)
+    except BaseException:
+        # Ctrl-C (or a crash here): drop what has not started, interrupt what runs (each run cleans
+        # up its temporary folder), and wait for the workers, which then end at once.
+        for fut in pending:
+            fut.cancel()
+        interrupts.interrupt_processes(list(getattr(pool, "_processes", {}) or {}))
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+    return {"results": results, "failures": failures, "pool_wall_s": time.perf_counter() - t0}
+
+
+def _collect(pool, pending: dict, force: bool, energy_labels: set[str], total: int, progress,
+             results: list, failures: list, t0: float) -> None:
+    """Harvest finished jobs, queue each energy job as its run finishes, record failures."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from cosim import interrupts
+
+    done = 0
+    while pending:
+        finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+        for fut in finished:
+            item = pending.pop(fut)
+            done += 1
+            try:
+                res = fut.result()
+            except Exception as exc:  # noqa: BLE001 - report and go on with the other runs
+                name = item.label if isinstance(item, Job) else f"energy {Path(item).name}"
+                failures.append({"what": name, "seed": getattr(item, "seed", None),
+                                 "error": f"{type(exc).__name__}: {exc}"})
+                if isinstance(item, Job) and item.label in energy_labels:
+                    done += 1          # its energy job will never come
+                progress(done, total, f"FAILED {name}: {type(exc).__name__}")
+                continue
+            res["finished_s"] = time.perf_counter() - t0
+            results.append(res)
+            if res["kind"] == "run":
+                how = "reused" if res["reused"] else f"{res['run_wall_s']:.1f} s"
+                progress(done, total, f"{res['label']} seed {res['seed']} ({how})")
+                if res["label"] in energy_labels:
+                    pending[pool.submit(interrupts.task, energy_job, res["out_dir"], force)] = res["out_dir"]
+            else:
+                progress(done, total, f"energy {Path(res['out_dir']).name}{' (reused)' if res['reused'] else ''}")

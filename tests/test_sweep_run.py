@@ -196,9 +196,9 @@ metrics = ["mean_fuel_sumo_g"]
     mpc = ok[ok["controller"] == "mpc"].pivot_table(index=["signals.green_s", "seed"], columns="mpc.horizon_steps",
                                                      values="mean_fuel_sumo_g")
     assert (mpc[10] != mpc[30]).any()
-    labels = [label for label, _ in _lines(ok, "signals.green_s", "mean_fuel_sumo_g", ["sumo", "mpc"],
-                                           "mpc.horizon_steps")]
-    assert labels == ["sumo", "mpc, 10", "mpc, 30"]
+    labels = [line[0] for line in _lines(ok, "signals.green_s", "mean_fuel_sumo_g", ["sumo", "mpc"],
+                                         "mpc.horizon_steps")]
+    assert labels == ["sumo", "mpc, horizon_steps=10", "mpc, horizon_steps=30"]
     files = sweep_report(spec, tmp_path / "out")
     # one figure (the series key is not a facet), its band the 95 % t-interval over the two seeds
     assert sorted(f.name for f in files) == ["mean_fuel_sumo_g_vs_green_s.pdf", "mean_fuel_sumo_g_vs_green_s.png"]

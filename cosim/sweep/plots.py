@@ -105,19 +105,21 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
 
 
 def _lines(df, x: str, metric: str, order: list[str], series: str):
-    """(label, rows) of each line: one per controller, split by ``series`` unless the controller's
-    metric is the same at every value of it (to 1e-9, relative)."""
+    """(label, rows, controller number, series number) of each line: one per controller, split by
+    ``series`` unless the controller's metric is the same at every value of it (to 1e-9, relative)."""
     out = []
-    for ctrl in (c for c in order if c in set(df["controller"])):
+    name = series.split(".")[-1]
+    for ci, ctrl in enumerate(c for c in order if c in set(df["controller"])):
         rows = df[df["controller"] == ctrl]
         values = sorted(set(rows[series].map(repr))) if series else []
         if len(values) > 1:
             piv = rows.pivot_table(index=[x, "seed"], columns=rows[series].map(repr), values=metric)
             spread = (piv.max(axis=1) - piv.min(axis=1)).abs() / piv.abs().max(axis=1).clip(lower=1e-12)
             if not (piv.notna().all(axis=None) and (spread <= 1e-9).all()):
-                out += [(f"{ctrl}, {v.strip(chr(39))}", rows[rows[series].map(repr) == v]) for v in values]
+                out += [(f"{ctrl}, {name}={v.strip(chr(39))}", rows[rows[series].map(repr) == v], ci, si)
+                        for si, v in enumerate(values)]
                 continue
-        out.append((ctrl, rows))
+        out.append((ctrl, rows, ci, 0))
     return out
 
 
@@ -129,15 +131,19 @@ def _figure(df, x: str, metric: str, order: list[str], title: str = "", series: 
     fig = Figure(figsize=(COLUMN_WIDTH_IN, 2.8), layout="constrained")
     ax = fig.add_subplot()
     n_seeds = int(df["seed"].nunique())
-    for i, (label, rows) in enumerate(_lines(df, x, metric, order, series)):
+    colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (label, rows, ci, si) in enumerate(_lines(df, x, metric, order, series)):
         stats = [(xv, *mean_ci95(g[metric].tolist())) for xv, g in rows.groupby(x)]
         if not stats or all(math.isnan(m) for _, m, _ in stats):
             continue
         xs = [float(xv) for xv, _, _ in stats]
         ms = [m for _, m, _ in stats]
         hw = [0.0 if math.isnan(h) else h for _, _, h in stats]
-        line, = ax.plot(xs, ms, marker=MARKERS[i % len(MARKERS)], ms=4, mfc="none", mew=0.9,
-                        lw=1.1, ls=LINESTYLES[i % len(LINESTYLES)], label=label)
+        # without a series: colour, marker and line style per controller; with one: colour per
+        # controller, marker and line style per value of the series
+        k = si if series else ci
+        line, = ax.plot(xs, ms, marker=MARKERS[k % len(MARKERS)], ms=4, mfc="none", mew=0.9, lw=1.1,
+                        ls=LINESTYLES[k % len(LINESTYLES)], color=colors[ci % len(colors)], label=label)
         if n_seeds > 1:
             ax.fill_between(xs, [m - h for m, h in zip(ms, hw)], [m + h for m, h in zip(ms, hw)],
                             color=line.get_color(), alpha=0.18, lw=0)
@@ -155,7 +161,7 @@ def _figure(df, x: str, metric: str, order: list[str], title: str = "", series: 
     if title:
         ax.set_title(title, fontsize=8)
     spread = f"lines: mean over {n_seeds} seeds, bands: 95 % CI (t)" if n_seeds > 1 else "1 seed"
-    fig.legend(loc="outside upper center", fontsize=6.5, frameon=False, ncol=3 if series else 4, title=spread,
+    fig.legend(loc="outside upper center", fontsize=6.5, frameon=False, ncol=2 if series else 4, title=spread,
                title_fontsize=6.5, handlelength=2.6, columnspacing=1.0)
     if not math.isfinite(float(df[metric].max() if len(df) else math.nan)):
         ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", fontsize=8)

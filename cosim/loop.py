@@ -206,7 +206,7 @@ class CoSimLoop:
             else:
                 plant.set_speed(vid, cmd.speed_mps)
             if cmd.plan_position_m:
-                self._new_plans[vid] = (self.t_s, cmd.plan_position_m, cmd.plan_speed_mps)
+                self._new_plans[vid] = (self.t_s, cmd.plan_position_m, cmd.plan_speed_mps, cmd.plan_gates)
                 self.info.put_plan(vid, self.t_s, self._new_plans[vid])
             self._fields[vid] = _command_fields(cmd)
 

@@ -74,6 +74,9 @@ class LeaderView:
     # human driver up to its vType's emergencyDecel; a commanded (connected) vehicle never brakes
     # harder than its decel. NaN = unknown (planners then assume their own braking capability).
     max_brake_mps2: float = float("nan")
+    # The same message's planned crossings of the lights ahead, beyond the plan's horizon: (stop line
+    # [m] in the follower's frame, window number at that light, crossing time [s]). Empty if none.
+    plan_gates: tuple[tuple[float, int, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -125,6 +128,8 @@ class Command:
     speed_mps: float | None
     plan_position_m: tuple[float, ...] = ()    # own predicted front positions, k = 1..N (V2V share)
     plan_speed_mps: tuple[float, ...] = ()
+    # own planned crossing of each light ahead: (stop line [m], window number, time [s]) (V2V share)
+    plan_gates: tuple[tuple[float, int, float], ...] = ()
     solve: SolveInfo | None = None
     target_speed_mps: float | None = None      # v_tar of eq. 3, for the log
     window_mps: tuple[float, float] | None = None  # [v_l, v_u] of eq. 4, for the log

@@ -114,16 +114,19 @@ class RouteFrame:
 
 
 def leader_view_route(vid: str, gap_m: float, speed_mps: float, accel_mps2: float, connected: bool,
-                      plan: tuple[float, tuple[float, ...], tuple[float, ...]] | None,
-                      leader_position_m: float, own_position_m: float, own_length_m: float,
-                      max_brake_mps2: float = float("nan")) -> LeaderView:
-    """The leader as the follower sees it. A V2V plan (absolute front positions in the *leader's* frame)
-    is shifted into the follower's frame so that the leader's front now sits at
-    ``own_position + gap + own_length`` (the planners place it there: one vType length for both)."""
+                      plan: tuple | None, leader_position_m: float, own_position_m: float,
+                      own_length_m: float, max_brake_mps2: float = float("nan")) -> LeaderView:
+    """The leader as the follower sees it. A V2V plan ``(t0, positions, speeds[, gates])`` (absolute
+    front positions and gate stop lines in the *leader's* frame) is shifted into the follower's frame
+    so that the leader's front now sits at ``own_position + gap + own_length`` (the planners place it
+    there: one vType length for both)."""
     if plan is None or not connected:
         return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, max_brake_mps2=max_brake_mps2)
-    t0, pos, spd = plan
+    t0, pos, spd = plan[:3]
+    gates = plan[3] if len(plan) > 3 else ()
     shift = own_position_m + gap_m + own_length_m - leader_position_m
     if shift != 0.0:
         pos = tuple(p + shift for p in pos)
-    return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd, max_brake_mps2)
+        gates = tuple((line + shift, n, tc) for line, n, tc in gates)
+    return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd,
+                      max_brake_mps2=max_brake_mps2, plan_gates=gates)

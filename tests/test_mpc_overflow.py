@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from cosim.planner.context import ControllerContext
@@ -125,3 +126,26 @@ def test_overflowing_plans_against_glosa(name, corridor8, tmp_path):
     assert v["travel_time_s"].mean() <= g["travel_time_s"].mean(), (name, v["travel_time_s"].mean(),
                                                                     g["travel_time_s"].mean())
     assert v["fuel_sumo_g"].mean() <= 0.90 * g["fuel_sumo_g"].mean(), name
+
+
+def test_two_lights_in_one_green_keeps_the_split_group_together(corridor8, tmp_path):
+    # red 15 s / green 30 s, 500 m: at 20 m/s a vehicle crossing a light early in its green reaches the
+    # next one 25 s later in the same green. The front three pass two lights per green; the others
+    # fall a cycle behind at light 3 and head what is left of the group. Their followers take their
+    # leader's crossing from the leader's announced gate (the leader's slot offset, fixed when the
+    # platoon was sized, put it 7 s late and made the followers give up light 5's green: measured
+    # 160.36 s mean travel, 3 vehicles a cycle behind the front at light 5, against 155.42 s and 2).
+    sc = corridor8.with_overrides({"corridor.signal_count": 5, "sim.duration_s": 400.0,
+                                   "signals.red_s": 15.0, "signals.green_s": 30.0})
+    res = run_once(sc, "mpc", tmp_path / "mpc", keep_sumo_outputs=False)
+    v = res.vehicles
+    assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all() and v["stops"].sum() == 0
+    assert res.summary["total_platoon_bound_violations"] == 0
+    c = pd.read_csv(res.out_dir / "crossings.csv")
+    last = c[c["tls_id"] == "J5"].set_index("vehicle_id")["time_s"]
+    front = last["v0"]
+    assert int((last > front + 15.0).sum()) <= 2, last.sort_values().tolist()
+    g = _glosa(sc, tmp_path / "glosa").vehicles
+    assert v["travel_time_s"].mean() < g["travel_time_s"].mean() - 1.0, (v["travel_time_s"].mean(),
+                                                                          g["travel_time_s"].mean())
+    assert v["fuel_sumo_g"].mean() <= 0.90 * g["fuel_sumo_g"].mean()

@@ -45,6 +45,12 @@ def test_leader_plan_is_shifted_into_the_followers_frame():
     assert lv.plan_position_m == pytest.approx((65.0, 70.0)) and lv.plan_t0_s == 3.0
     human = leader_view_route("L", 15.0, 10.0, 0.0, False, (3.0, (105.0,), (10.0,)), 100.0, 40.0, 5.0)
     assert human.plan_position_m == () and not human.connected
+    # the message's planned crossings move with it (stop line 500 m -> 460 m, window and time kept), and
+    # the braking the follower must assume is the one given, with no message age until the loop sets it
+    lv = leader_view_route("L", 15.0, 10.0, 0.0, True, (3.0, (105.0, 110.0), (10.0, 10.0), ((500.0, 2, 121.5),)),
+                           100.0, 40.0, 5.0, 4.5)
+    assert lv.plan_gates == ((pytest.approx(460.0), 2, 121.5),) and lv.max_brake_mps2 == 4.5
+    assert lv.message_age_s == 0.0
 
 
 def test_red_light_crossings_agree_with_the_corridor_metric(tmp_path):

@@ -363,8 +363,9 @@ class MPCController:
         v1 = min(max(v1, lo), self.vmax)
         target = ref.target_mps if ref is not None else None
         window = ref.window_mps if ref is not None else None
+        gates = tuple((g.stop_line_m, g.number, g.lo_s) for g in ref.gates) if ref is not None else ()
         return Command(speed_mps=v1, plan_position_m=tuple(self.plan_x.tolist()),
-                       plan_speed_mps=tuple(self.plan_v.tolist()), solve=info,
+                       plan_speed_mps=tuple(self.plan_v.tolist()), plan_gates=gates, solve=info,
                        target_speed_mps=target, window_mps=window,
                        speed_mode=self.mode if mode is None else mode)
 

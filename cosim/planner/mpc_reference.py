@@ -193,7 +193,14 @@ class Planner:
 
         A follower crosses one headway after its leader, in the leader's window. The leader's
         crossing: measured if it has passed the line (back-extrapolated at its speed), from its V2V
-        plan if the plan reaches the line, else from the leader's own earliest chain."""
+        plan if the plan reaches the line, else, in a platoon, from the crossing the leader's message
+        announces (its gate there), else from the leader's own earliest chain. The chain places the
+        leader at its slot offset behind its group's front, fixed when the platoon was sized: once a
+        long green has split the group (the front passed two lights in one green, the leader did not),
+        the leader heads what is left and crosses at the onset, and a follower that kept the offset
+        planned 7 s late and gave up the next light's green (corridor8 at green 30 s). Not used in
+        traffic (no slots there) nor in an overflowing platoon (its offset is measured,
+        :func:`~cosim.planner.mpc_overflow.leader_offset_s`)."""
         ld = obs.leader
         if ld is None:
             return None
@@ -207,6 +214,9 @@ class Planner:
                for g in chain_gates(t, x_l, v_l, ahead, self.kin, lead_slot.behind, before_s=before)}
         heads_group = self.slot.rank == 0 and self.slot.group > 0
         plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
+        announced = ({round(line, 3): (n, tc) for line, n, tc in ld.plan_gates}
+                     if (self.cfg.use_leader_plan and ld.connected and not self.traffic and not self.overflow)
+                     else {})
         out = []
         veh = self.veh
         for lp in lights:
@@ -219,6 +229,7 @@ class Planner:
                     lo_l, v_c = tc
                     n_l = math.floor((lo_l - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
                 else:
+                    n_l, lo_l = announced.get(round(p, 3), (n_l, lo_l))
                     v_c = self.v_cross
             else:                                  # the leader has passed it
                 lo_l = t - (x_l - p) / max(v_l, 1.0)

@@ -68,7 +68,7 @@ def test_corridor8_travel_time_on_the_lower_bound(runs, corridor8):
         assert v["exit_time_s"].mean() <= runs[("sumo", seed)].vehicles["exit_time_s"].mean()
 
 
-# measured on corridor8 (seeds 1-5): mpc 439.90 s against 440.21 s for GLOSA at 500 m (its best
+# measured on corridor8 (seeds 1-5): mpc 439.83 s against 440.21 s for GLOSA at 500 m (its best
 # range by fuel; 440.19 s at 300 m). The MPC's front crosses the last line ~0.2 s before GLOSA's;
 # GLOSA's followers ride SUMO's Krauss limit, the MPC's their own hard gap S0 + t_hw v (t_hw 0.8 s,
 # mpc.sumo_safe_speed = false): with 0.9 s the two means were within 0.01 s.

@@ -83,7 +83,8 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
     order = [c.label for c in spec.controllers]
     files = []
     for key, sub in groups:
-        key = key if isinstance(key, tuple) else (key,)
+        # the facet values are reprs: a string shows without its quotes (actuated, not 'actuated')
+        key = tuple(v.strip("'") for v in (key if isinstance(key, tuple) else (key,)))
         tag = "_".join(f"{k.split('.')[-1]}={v}" for k, v in zip(facet_keys, key))
         for m in metrics:
             stem = _slug(f"{m}_vs_{x.split('.')[-1]}" + (f"_{tag}" if tag else ""))
@@ -106,7 +107,9 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
 
 def _lines(df, x: str, metric: str, order: list[str], series: str):
     """(label, rows, controller number, series number) of each line: one per controller, split by
-    ``series`` unless the controller's metric is the same at every value of it (to 1e-9, relative)."""
+    ``series`` unless the controller's metric is the same (to 1e-9, relative) at every value of it
+    wherever two were run for the same x and seed; the merged line then keeps one row per x and seed
+    (the repeats are the same runs, not more samples)."""
     out = []
     name = series.split(".")[-1]
     for ci, ctrl in enumerate(c for c in order if c in set(df["controller"])):
@@ -114,11 +117,13 @@ def _lines(df, x: str, metric: str, order: list[str], series: str):
         values = sorted(set(rows[series].map(repr))) if series else []
         if len(values) > 1:
             piv = rows.pivot_table(index=[x, "seed"], columns=rows[series].map(repr), values=metric)
-            spread = (piv.max(axis=1) - piv.min(axis=1)).abs() / piv.abs().max(axis=1).clip(lower=1e-12)
-            if not (piv.notna().all(axis=None) and (spread <= 1e-9).all()):
+            both = piv[piv.notna().sum(axis=1) > 1]
+            spread = (both.max(axis=1) - both.min(axis=1)).abs() / both.abs().max(axis=1).clip(lower=1e-12)
+            if both.empty or not (spread <= 1e-9).all():
                 out += [(f"{ctrl}, {name}={v.strip(chr(39))}", rows[rows[series].map(repr) == v], ci, si)
                         for si, v in enumerate(values)]
                 continue
+            rows = rows.drop_duplicates(subset=[x, "seed"])
         out.append((ctrl, rows, ci, 0))
     return out
 

@@ -21,7 +21,9 @@ output time (see :mod:`cosim.plant`). Definitions:
 - behind actuated lights (``signals.type = "actuated"``) the program does not fix the greens, so the
   bounds treat every light as open (free flow under the speed and acceleration limits);
 - ``exit_time_lb_s``: the vehicle's own earliest exit from its own state at x = 0 (entry time and
-  speed, :func:`cosim.bound.own_exit_time_lb`), so no vehicle under any controller beats it;
+  speed, :func:`cosim.bound.own_exit_time_lb`), so no vehicle under any controller beats it; its speed
+  limit is the lane's, or the vehicle's own top speed inside the segment where that is higher (a
+  human's speedFactor above 1);
   ``travel_time_lb_s`` = ``exit_time_lb_s`` - ``entry_time_s``, its own travel-time bound;
 - ``platoon_exit_time_lb_s`` / ``platoon_travel_time_lb_s``: the platoon-aware bound, the own one
   chained behind the platoon leader's with the least crossing headway of the gap rule
@@ -55,8 +57,12 @@ SETTLE_S = 10.0   # the initial gaps are random: time gaps are also reported fro
 
 
 def crossing_time(t: np.ndarray, x: np.ndarray, x_star: float) -> float:
-    """First time the trajectory reaches x_star (linear interpolation); NaN if it never does."""
-    idx = np.flatnonzero(x >= x_star)
+    """First time the trajectory passes x_star (linear interpolation); NaN if it never reaches it. A
+    vehicle that stands exactly on x_star (SUMO can stop a front bumper on the stop line itself) passes
+    it when it moves on, not when it arrives; one that ends there reached it when it arrived."""
+    idx = np.flatnonzero(x > x_star)
+    if idx.size == 0:
+        idx = np.flatnonzero(x >= x_star)
     if idx.size == 0:
         return math.nan
     k = int(idx[0])
@@ -130,7 +136,12 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
         settled = tg[(t[fast] >= SETTLE_S) & np.isfinite(tg)]
         tg = tg[np.isfinite(tg)]
         seg = g["in_segment"].to_numpy()
-        exit_lb = (own_exit_time_lb(t0, v_entry, passable, end, vmax, amax, dt) if math.isfinite(t0)
+        # a human driver's speedFactor above 1 lets SUMO drive it above the lane's limit: its bound
+        # takes the faster of the limit and its own top speed inside the segment (d67 of
+        # corridor_actuated, fixed time, 300 veh/h, seed 1 drove 24.2 m/s and beat a 20 m/s bound by 44 s)
+        inside = x >= 0.0
+        v_top = max(vmax, float(v[inside].max())) if inside.any() else vmax
+        exit_lb = (own_exit_time_lb(t0, v_entry, passable, end, v_top, amax, dt) if math.isfinite(t0)
                    else math.nan)
         row = {
             "vehicle_id": vid, "controller": controller, "index": int(g["index"].iloc[0]),

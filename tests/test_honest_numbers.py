@@ -148,3 +148,22 @@ def test_the_checker_names_a_vehicle_that_beats_its_platoon_bound(runs):
     v.loc[3, "platoon_bound_violations"] = 2
     bad = bound_violations(v)
     assert bad == ["v3 crossed 2 lines before its platoon bound"]
+
+
+def test_a_human_above_the_limit_does_not_beat_its_own_bound(tmp_path):
+    # SUMO drives a human of speedFactor 1.2 at 24 m/s on a 20 m/s lane; its own bound takes that top
+    # speed (on the lane's limit alone every one of these drivers beat its bound, and one of
+    # corridor_actuated, fixed time, 300 veh/h, seed 1 by 44 s)
+    from cosim.config import load_scenario
+    from tests.conftest import ROOT
+
+    sc = load_scenario(ROOT / "scenarios" / "corridor_demand.toml").with_overrides({
+        "corridor.signal_count": 2, "demand.flow_vph": 300.0, "demand.duration_s": 120.0, "sim.duration_s": 300.0,
+        "traffic.connected_share": 0.0, "traffic.speed_factor_mean": 1.2, "traffic.speed_factor_dev": 0.0,
+        "signals.red_s": 5.0, "signals.green_s": 60.0})            # long greens: the speed limit binds
+    res = run_once(sc, "sumo", tmp_path / "run", keep_sumo_outputs=False)
+    v = res.vehicles
+    steps = pd.read_parquet(res.out_dir / "steps.parquet")
+    assert steps["speed_mps"].max() > 23.0                      # above the lane's 20 m/s
+    assert len(v) > 5 and not bound_violations(v)
+    assert (v["travel_time_s"] >= v["travel_time_lb_s"] - 1e-6).all()

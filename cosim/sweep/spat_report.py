@@ -30,15 +30,21 @@ COLUMNS = ("bin", "rows", "seeds", "mae_likely_s", "mae_likely_ci95_s", "mae_nex
 
 
 def _seed_errors(spat) -> dict[str, tuple[int, float, float]]:
-    """Per bin: (rows, MAE of likely_end_s, MAE of next_switch_s) of one run's ``spat.parquet`` [-, s, s]."""
-    df = spat[np.isfinite(spat["actual_end_s"])]
-    h = (df["actual_end_s"] - df["time_s"]).to_numpy()
-    out = {}
-    for name, lo, hi in BINS:
-        sub = df[(h >= lo) & (h < hi)]
-        if len(sub):
-            out[name] = (len(sub), float(np.mean(np.abs(sub["likely_end_s"] - sub["actual_end_s"]))),
-                         float(np.mean(np.abs(sub["next_switch_s"] - sub["actual_end_s"]))))
+    """Per bin: (rows, MAE of likely_end_s, MAE of next_switch_s) of one run's ``spat.parquet`` [-, s, s]:
+    the bins of :func:`cosim.spat.forecast_errors`, and ``>=10`` pooled from its bins that start at
+    ``FAR_S`` or later (each bin's MAE weighted by its rows)."""
+    from cosim.spat import HORIZON_BINS_S, forecast_errors
+
+    by_bin = forecast_errors(spat).assign(lo_s=list(HORIZON_BINS_S[:-1]))     # its rows follow the edges
+    by_bin = by_bin[by_bin["rows"] > 0].set_index("bin")
+    out = {name: (int(by_bin.loc[name, "rows"]), float(by_bin.loc[name, "mae_likely_s"]),
+                  float(by_bin.loc[name, "mae_next_switch_s"]))
+           for name, _, _ in BINS[:-1] if name in by_bin.index}
+    far = by_bin[by_bin["lo_s"] >= FAR_S]
+    if len(far):
+        rows = far["rows"].sum()
+        out[">=10"] = (int(rows), float((far["rows"] * far["mae_likely_s"]).sum() / rows),
+                       float((far["rows"] * far["mae_next_switch_s"]).sum() / rows))
     return out
 
 

@@ -63,11 +63,13 @@ def signal_view(prog: SignalProgram, x_m: float, state: str, time_to_switch_s: f
 
 
 def leader_view(vid: str, gap_m: float, speed_mps: float, accel_mps2: float, connected: bool,
-                plan: tuple[float, tuple[float, ...], tuple[float, ...]] | None) -> LeaderView:
+                plan: tuple | None, max_brake_mps2: float = float("nan")) -> LeaderView:
+    """The leader with its V2V plan ``(t0, positions, speeds[, gates])`` as sent (no frame shift)."""
     if plan is None or not connected:
-        return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected)
-    t0, pos, spd = plan
-    return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd)
+        return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, max_brake_mps2=max_brake_mps2)
+    t0, pos, spd = plan[:3]
+    return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd,
+                      max_brake_mps2=max_brake_mps2, plan_gates=plan[3] if len(plan) > 3 else ())
 
 
 def power_demand_w(speed_mps, accel_mps2, mass_kg: float, frontal_area_m2: float, drag_coefficient: float,
@@ -120,13 +122,9 @@ def leader_view_route(vid: str, gap_m: float, speed_mps: float, accel_mps2: floa
     front positions and gate stop lines in the *leader's* frame) is shifted into the follower's frame
     so that the leader's front now sits at ``own_position + gap + own_length`` (the planners place it
     there: one vType length for both)."""
-    if plan is None or not connected:
-        return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, max_brake_mps2=max_brake_mps2)
-    t0, pos, spd = plan[:3]
-    gates = plan[3] if len(plan) > 3 else ()
     shift = own_position_m + gap_m + own_length_m - leader_position_m
-    if shift != 0.0:
-        pos = tuple(p + shift for p in pos)
-        gates = tuple((line + shift, n, tc) for line, n, tc in gates)
-    return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd,
-                      max_brake_mps2=max_brake_mps2, plan_gates=gates)
+    if plan is not None and connected and shift != 0.0:
+        t0, pos, spd = plan[:3]
+        gates = plan[3] if len(plan) > 3 else ()
+        plan = (t0, tuple(p + shift for p in pos), spd, tuple((line + shift, n, tc) for line, n, tc in gates))
+    return leader_view(vid, gap_m, speed_mps, accel_mps2, connected, plan, max_brake_mps2)

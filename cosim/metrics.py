@@ -22,8 +22,8 @@ output time (see :mod:`cosim.plant`). Definitions:
   bounds treat every light as open (free flow under the speed and acceleration limits);
 - ``exit_time_lb_s``: the vehicle's own earliest exit from its own state at x = 0 (entry time and
   speed, :func:`cosim.bound.own_exit_time_lb`), so no vehicle under any controller beats it; its speed
-  limit is the lane's, or the vehicle's own top speed inside the segment where that is higher (a
-  human's speedFactor above 1);
+  limit is the lane's, or the vehicle's own top speed from its entry on (x >= 0, so the step that
+  crosses the segment end counts too) where that is higher (a human's speedFactor above 1);
   ``travel_time_lb_s`` = ``exit_time_lb_s`` - ``entry_time_s``, its own travel-time bound;
 - ``platoon_exit_time_lb_s`` / ``platoon_travel_time_lb_s``: the platoon-aware bound, the own one
   chained behind the platoon leader's with the least crossing headway of the gap rule
@@ -137,7 +137,7 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
         tg = tg[np.isfinite(tg)]
         seg = g["in_segment"].to_numpy()
         # a human driver's speedFactor above 1 lets SUMO drive it above the lane's limit: its bound
-        # takes the faster of the limit and its own top speed inside the segment (d67 of
+        # takes the faster of the limit and its own top speed from x = 0 on (d67 of
         # corridor_actuated, fixed time, 300 veh/h, seed 1 drove 24.2 m/s and beat a 20 m/s bound by 44 s)
         inside = x >= 0.0
         v_top = max(vmax, float(v[inside].max())) if inside.any() else vmax

@@ -97,7 +97,6 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
                     fig.savefig(path, dpi=300)
                 files.append(path)
     from cosim.sweep.class_plots import class_figures
-
     from cosim.sweep.spat_report import write_forecast_table
 
     files += class_figures(ok, spec.swept_keys, order, report)

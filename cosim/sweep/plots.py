@@ -96,10 +96,12 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
                 with matplotlib.rc_context({"savefig.bbox": "standard"}):
                     fig.savefig(path, dpi=300)
                 files.append(path)
+    from cosim.sweep.class_effects import write_effects_table
     from cosim.sweep.class_plots import class_figures
     from cosim.sweep.spat_report import write_forecast_table
 
     files += class_figures(ok, spec.swept_keys, order, report)
+    files += write_effects_table(ok, spec.swept_keys, out_dir)
     files += write_forecast_table(ok, spec.swept_keys, out_dir)
     return files
 

@@ -27,11 +27,7 @@ from cosim.sweep.class_plots import ROWS, SHARE, paired_effects
 
 NETWORK_FUEL = "network_fuel_per_100km_g"
 NETWORK_DELAY = "network_mean_delay_s"
-
-
-def _stat(values) -> tuple[float, float]:
-    m, h = mean_ci95([float(v) for v in values])
-    return m, h
+NAN2 = (math.nan, math.nan)
 
 
 def effects_table(ok, swept_keys: tuple[str, ...]):
@@ -42,45 +38,41 @@ def effects_table(ok, swept_keys: tuple[str, ...]):
     if SHARE not in swept_keys or not (ok[SHARE] == 0.0).any() or NETWORK_FUEL not in ok:
         return pd.DataFrame()
     facet = [k for k in swept_keys if k != SHARE]
-    keys = ["controller", *facet]
-    fuel, delay = paired_effects(ok, facet, "fuel_saving"), paired_effects(ok, facet, "delay_change")
+    point_keys = ["controller", *facet, "share"]
+    fuel = paired_effects(ok, facet, "fuel_saving")
     if fuel.empty:
         return pd.DataFrame()
-    by_seed = {}
-    for r in ok.to_dict("records"):
-        by_seed[(*(r[k] for k in keys), r[SHARE], r["seed"])] = r
+    stats = {}                                   # (point..., column) -> (mean, half-width)
+    for q, eff in (("fuel_saving_pct", fuel), ("delay_change_s", paired_effects(ok, facet, "delay_change"))):
+        for (*point, cls), g in eff.groupby([*point_keys, "class"]):
+            stats[(*point, f"{cls}_{q}")] = mean_ci95(g["effect"])
+    net = fuel[fuel["class"] == "network"].set_index([*point_keys, "seed"])["effect"]
+    full = {k[:-2] + k[-1:]: e for k, e in net.items() if k[-2] == 1.0}     # (controller, facet..., seed)
+    glosa = {(*(r[f] for f in facet), r[SHARE], r["seed"]): r for r in ok[ok["controller"] == "glosa"].to_dict("records")}
+    mine = {(r["controller"], *(r[f] for f in facet), r[SHARE], r["seed"]): r for r in ok.to_dict("records")}
     rows = []
-    for group, sub in fuel.groupby([*keys, "share"], sort=True):
-        group = group if isinstance(group, tuple) else (group,)
-        *point, share = group
-        row = dict(zip(keys, point), share=share)
-        for q, eff, name in (("fuel_saving_pct", fuel, "fuel"), ("delay_change_s", delay, "delay")):
-            mask = (eff["share"] == share)
-            for k, v in zip(keys, point):
-                mask &= eff[k] == v
+    for point, seeds in net.groupby(level=point_keys, sort=True):
+        row = dict(zip(point_keys, point))
+        for q in ("fuel_saving_pct", "delay_change_s"):
             for cls in ROWS:
-                vals = eff[mask & (eff["class"] == cls)]["effect"]
-                row[f"{cls}_{q}"], row[f"{cls}_{q}_ci95"] = _stat(vals) if len(vals) else (math.nan, math.nan)
-        net = sub[sub["class"] == "network"].set_index("seed")["effect"]
-        full = fuel[(fuel["share"] == 1.0) & (fuel["class"] == "network")]
-        for k, v in zip(keys, point):
-            full = full[full[k] == v]
-        full = full.set_index("seed")["effect"]
-        ratios = [100.0 * net[s] / full[s] for s in net.index if s in full.index and abs(full[s]) > 1e-12]
-        row["share_of_full_saving_pct"], row["share_of_full_saving_pct_ci95"] = (
-            _stat(ratios) if ratios else (math.nan, math.nan))
-        fr, dd = [], []
-        for s in (sorted(set(sub["seed"])) if point[0] != "glosa" else []):
-            mine = by_seed.get((*point, share, s))
-            ref = by_seed.get(("glosa", *point[1:], share, s))
-            if mine is None or ref is None or not math.isfinite(ref.get(NETWORK_FUEL, math.nan)) \
+                row[f"{cls}_{q}"], row[f"{cls}_{q}_ci95"] = stats.get((*point, f"{cls}_{q}"), NAN2)
+        ratios, fr, dd = [], [], []
+        for k, saving in seeds.items():
+            seed = k[-1]
+            whole = full.get((*point[:-1], seed))
+            if whole is not None and abs(whole) > 1e-12:
+                ratios.append(100.0 * saving / whole)
+            ref = glosa.get((*point[1:], seed))
+            if point[0] == "glosa" or ref is None or not math.isfinite(ref.get(NETWORK_FUEL, math.nan)) \
                     or ref[NETWORK_FUEL] <= 0.0:
                 continue
-            fr.append(mine[NETWORK_FUEL] / ref[NETWORK_FUEL])
-            dd.append(mine[NETWORK_DELAY] - ref[NETWORK_DELAY])
-        row["fuel_vs_glosa"], row["fuel_vs_glosa_ci95"] = _stat(fr) if fr else (math.nan, math.nan)
-        row["delay_vs_glosa_s"], row["delay_vs_glosa_s_ci95"] = _stat(dd) if dd else (math.nan, math.nan)
-        row["seeds"] = int(net.size)
+            r = mine[(*point, seed)]
+            fr.append(r[NETWORK_FUEL] / ref[NETWORK_FUEL])
+            dd.append(r[NETWORK_DELAY] - ref[NETWORK_DELAY])
+        row["share_of_full_saving_pct"], row["share_of_full_saving_pct_ci95"] = mean_ci95(ratios)
+        row["fuel_vs_glosa"], row["fuel_vs_glosa_ci95"] = mean_ci95(fr)
+        row["delay_vs_glosa_s"], row["delay_vs_glosa_s_ci95"] = mean_ci95(dd)
+        row["seeds"] = int(seeds.size)
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -204,29 +204,24 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _print_effects(con, path: Path) -> None:
     """The network's fuel saving and delay change against the all-human share 0, per point, controller
     and share (cosim.sweep.class_effects)."""
-    import math
-
     import pandas as pd
     from rich.table import Table
 
-    def pm(r, c, fmt):
-        m, h = r[c], r[f"{c}_ci95"]
-        return "-" if not math.isfinite(m) else (fmt.format(m) + ("" if not math.isfinite(h) else " ± " + fmt.format(h)))
+    from cosim.class_table import cell
 
     df = pd.read_csv(path)
-    keys = ["controller"] + [c for c in df.columns[:list(df.columns).index("share")] if c != "controller"]
+    keys = list(df.columns[:df.columns.get_loc("share")])          # controller, then the other swept keys
     table = Table(title="network against the all-human share 0 (mean over seeds ± 95 % CI); vs glosa: same "
                         "share, seed and equipped vehicles")
     for c in keys + ["share", "seeds", "fuel saving %", "of share 1's %", "behind-connected saving %",
                      "delay change s", "fuel / glosa", "delay - glosa s"]:
         table.add_column(c, justify="left" if c in keys else "right")
+    shown = (("network_fuel_saving_pct", "{:.1f}"), ("share_of_full_saving_pct", "{:.0f}"),
+             ("human_behind_connected_fuel_saving_pct", "{:.1f}"), ("network_delay_change_s", "{:.2f}"),
+             ("fuel_vs_glosa", "{:.3f}"), ("delay_vs_glosa_s", "{:.2f}"))
     for r in df[df["share"] > 0].to_dict("records"):
         table.add_row(*[f"{r[c]:g}" if isinstance(r[c], float) else str(r[c]) for c in keys], f"{r['share']:g}",
-                      str(r["seeds"]), pm(r, "network_fuel_saving_pct", "{:.1f}"),
-                      pm(r, "share_of_full_saving_pct", "{:.0f}"),
-                      pm(r, "human_behind_connected_fuel_saving_pct", "{:.1f}"),
-                      pm(r, "network_delay_change_s", "{:.2f}"), pm(r, "fuel_vs_glosa", "{:.3f}"),
-                      pm(r, "delay_vs_glosa_s", "{:.2f}"))
+                      str(r["seeds"]), *[cell(r[c], r[f"{c}_ci95"], spec) for c, spec in shown])
     con.print(table)
 
 

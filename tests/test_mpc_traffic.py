@@ -102,6 +102,40 @@ def test_hold_line_puts_the_red_bound_over_the_given_up_green(corridor_demand):
     assert mt.can_stop(40.0, cmd.speed_mps, 4.5, 0.5, corridor_demand.mpc.stop_margin_m)
 
 
+def test_far_vehicle_giving_up_a_green_keeps_the_schedules_approach(corridor_demand):
+    """Standing 700 m before a line whose green ends in 15 s: the green is out of reach (rule 3 holds),
+    and the schedule already aims at the next one (onset 145 s), so the target is its approach, not
+    the standstill: a spillback queue's vehicle stood for whole greens before."""
+    from cosim.planner.mpc import MPCController
+    ctl = MPCController(ControllerContext.from_scenario(corridor_demand), 0)
+    obs = _obs(v=0.0, d=700.0, green_end=115.0)
+    ref = ctl.prepare(obs)[0]
+    assert ctl.held_now and ref.gates[0].onset_s >= 145.0 - 1e-6
+    assert mt.given_up(ref, 500.0, 115.0)
+    assert ref.v_ref[-1] > 1.0                       # frozen at the current 0 m/s before the fix
+    assert np.all(ref.stop_ub <= 500.0 - corridor_demand.mpc.stop_margin_m + 1e-9)
+
+
+def test_queue_cap_by_hand():
+    """Rule 6 with t_hw 0.8 s, S0 2.3 m, b 1 m/s^2, L 5 m, dt 0.5 s, a target of 13 m/s."""
+    obs = _obs(v=0.0, d=600.0)
+    x0, n = obs.position_m, 20
+    v_ref = np.full(n, 13.0)
+    # a leader standing 62.3 m ahead: room 60 m, v = -0.8 + sqrt(0.64 + 2 * 60) = 10.183 m/s
+    xl = np.full(n + 1, x0 + 62.3 + 5.0)
+    cap = mt.queue_cap_mps(obs, xl, np.zeros(n + 1), v_ref, 2.3, 0.8, 1.0)
+    assert cap[0] == pytest.approx(-0.8 + math.sqrt(0.64 + 120.0))
+    room1 = 60.0 - cap[0] * 0.5
+    assert cap[1] == pytest.approx(-0.8 + math.sqrt(0.64 + 2.0 * room1))
+    # the target's path never passes the point it must stop at, and slows down towards it
+    path = np.cumsum(cap) * 0.5
+    assert path[-1] <= 60.0 and np.all(np.diff(cap) < 0)
+    # a leader cruising at 10 m/s at the desired gap (2.3 + 0.8 * 10 = 10.3 m): a 10 m/s target stands
+    xl = x0 + 10.3 + 5.0 + 10.0 * 0.5 * np.arange(n + 1)
+    ten = np.full(n, 10.0)
+    assert np.array_equal(mt.queue_cap_mps(obs, xl, np.full(n + 1, 10.0), ten, 2.3, 0.8, 1.0), ten)
+
+
 # ---- closed loops -----------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def corridor_demand():

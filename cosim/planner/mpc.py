@@ -74,7 +74,7 @@ from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
 from cosim.planner.mpc_problem import NU
 from cosim.planner.mpc_reference import Planner, Reference
 from cosim.planner.mpc_traffic import (SAFETY_NET_MODE, hold_line, keep_up, leader_brake_mps2, plan_less_leader,
-                                       rolling_green)
+                                       queue_cap_mps, rolling_green)
 
 FAR_M = 1.0e4            # "no constraint" distance in the relative frame [m]
 CHECK_TOL_M = 0.05       # slack of the first-move safety check [m]
@@ -258,6 +258,11 @@ class MPCController:
             close_s = self.cfg.traffic_discharge_close_gap_s if self.discharging else self.cfg.close_gap_s
             cap = vs[1:] + max(obs.leader.gap_m - d_des, 0.0) / close_s
             v_lo, v_ref = np.minimum(v_lo, cap), np.minimum(v_ref, np.maximum(cap, v_lo))
+            if self.planner.traffic and human:
+                # behind a leader without a plan the target asks for no more road than the leader leaves
+                v_ref = queue_cap_mps(obs, xs, vs, v_ref, self.s0_plan_m + self.cfg.spacing_buffer_m,
+                                      self.cfg.time_headway_s, self.decel)
+                v_lo = np.minimum(v_lo, v_ref)
             if self.discharging:
                 # in traffic, through an open green behind a leader: keep up with it (queue discharge)
                 v_lo = np.maximum(v_lo, np.minimum(cap, v_hi))

@@ -1,6 +1,7 @@
 """Safety rules of the MPC among human drivers and at actuated lights (issues 11 and 13).
 
-Three rules, each a pure function of the observation (hand-checked in tests/test_mpc_traffic.py):
+Safety rules 1-3 and traffic rules 4-6, each a pure function of the observation (hand-checked in
+tests/test_mpc_traffic.py):
 
 1. **Leader without a plan** (a human, or a connected vehicle whose V2V plan is lost): the MPC cannot
    see its braking over V2V, so the one-step reaction of the exact Euler stopping check does not hold.
@@ -27,7 +28,12 @@ Three rules, each a pure function of the observation (hand-checked in tests/test
    released as soon as its leader's arrival estimate allows). Without this, a follower held back by
    a slower human came to the line just after the green ended and SUMO's red-light check stopped it from 13 m/s in one step (26 m/s^2), which
    its own follower could not survive. An actuated light's forecast window ends at its earliest end
-   (getNextSwitch = minEndTime), so the rule errs on the side of stopping.
+   (getNextSwitch = minEndTime), so the rule errs on the side of stopping. In traffic mode, where the
+   schedule's gate there already lies past that green (:func:`given_up`), the reference stands.
+
+Rules 4-6 (traffic mode) shape the target: keep up through an open green (:func:`keep_up`), a
+rolling green where the SPaT lists none (:func:`rolling_green`), and, behind a leader without a plan,
+a target that keeps room to it along its own path (:func:`queue_cap_mps`).
 """
 
 from __future__ import annotations
@@ -117,6 +123,8 @@ def hold_line(ctl, obs: Observation, ref):
         return ref
     ctl.holds += 1
     ctl.held_now = True
+    if ctl.planner.traffic and given_up(ref, line, win.end_s):
+        return ref                  # the schedule aims past this green already: its bound is in ref
     end = win.end_s
     nxt = next((w.start_s for w in lp.green_windows if w.start_s >= end - _EPS), math.inf)
     taus = t + obs.step_s * np.arange(1, len(ref.stop_ub) + 1)
@@ -126,6 +134,46 @@ def hold_line(ctl, obs: Observation, ref):
     stop_env = np.where(closed, 1.0, ref.stop_env)
     v_ref = np.where(closed, np.minimum(ref.v_ref, max(obs.speed_mps, 0.0)), ref.v_ref)
     return dataclasses.replace(ref, stop_ub=stop_ub, stop_env=stop_env, v_ref=v_ref)
+
+
+def given_up(ref, line_m: float, end_s: float) -> bool:
+    """The reference's gate at the light ``line_m`` opens at or after ``end_s`` (the open green's end):
+    the schedule has already given that green up, so the reference carries the red-light bound up to
+    the next onset and its own approach to it (rule 3 then holds nothing back: freezing the target at
+    the current speed stopped a vehicle 740 m before the line, in a spillback queue, for the whole
+    green; corridor_demand 900 veh/h, 10 %)."""
+    g = ref.gates[0] if ref.gates else None
+    return g is not None and abs(g.stop_line_m - line_m) < 1e-6 and g.onset_s >= end_s - _EPS
+
+
+def queue_cap_mps(obs: Observation, leader_x_m: np.ndarray, leader_v_mps: np.ndarray, v_ref: np.ndarray,
+                  s0_m: float, t_hw_s: float, decel_mps2: float) -> np.ndarray:
+    """Rule 6: the target speeds [m/s] cut so that the target's own path can always stop, at
+    ``decel_mps2`` = b, behind where the leader is predicted to stand at the horizon's end: at stage k
+    (label t + (k+1) dt) the largest v with t_hw v + v^2 / (2 b) <= room_k + v_N^2 / (2 b), room_k =
+    x_l,N - L - S0 - x_k (the leader's predicted front at the horizon's end, less a length and the
+    stand-still gap, less the target's position after stage k-1), v_N the leader's predicted speed
+    there (its own stopping room). Behind a moving leader it does not bind; behind a standing one
+    it is a slow-down at b to S0 behind its tail. The MPC passes its own decel as b, the braking
+    condition's: the target then asks for no more road than the hard constraints leave, and how gently
+    the vehicle closes up stays the cost's choice (with a comfortable 1 m/s^2 instead, the connected
+    vehicles burnt 1-5 % more fuel at 900 veh/h and 10 %, seeds 3-5).
+
+    Without it the target behind a human standing in a spillback queue (predicted to stay put, 670 m
+    from the line) ramped to 13 m/s: the hard gap left the MPC a fixed distance to cover within the
+    horizon, which costs least tracking late (the target is highest there), so the plan's start slid
+    one step every step and the vehicle stood 60-100 m behind its leader, then crept and stopped with
+    every metre the queue moved (29 stops for one vehicle; corridor_demand 900 veh/h, 10 %)."""
+    n, dt, b = len(v_ref), obs.step_s, decel_mps2
+    end = leader_x_m[n] - obs.length_m - s0_m
+    spare = leader_v_mps[n] ** 2 / (2.0 * b)
+    x = obs.position_m
+    out = np.empty(n)
+    for k in range(n):
+        rhs = max(end - x, 0.0) + spare
+        out[k] = min(v_ref[k], b * (-t_hw_s + math.sqrt(t_hw_s ** 2 + 2.0 * rhs / b)))
+        x += out[k] * dt
+    return out
 
 
 def is_actuated(spat) -> bool:

@@ -165,15 +165,16 @@ def queue_cap_mps(obs: Observation, leader_x_m: np.ndarray, leader_v_mps: np.nda
     one step every step and the vehicle stood 60-100 m behind its leader, then crept and stopped with
     every metre the queue moved (29 stops for one vehicle; corridor_demand 900 veh/h, 10 %)."""
     n, dt, b = len(v_ref), obs.step_s, decel_mps2
-    end = leader_x_m[n] - obs.length_m - s0_m
-    spare = leader_v_mps[n] ** 2 / (2.0 * b)
-    x = obs.position_m
-    out = np.empty(n)
-    for k in range(n):
+    end = float(leader_x_m[n] - obs.length_m - s0_m)
+    spare = float(leader_v_mps[n] ** 2 / (2.0 * b))
+    x, h2 = obs.position_m, t_hw_s ** 2
+    out = []
+    for v in v_ref.tolist():                 # plain floats: the loop runs per vehicle and step
         rhs = max(end - x, 0.0) + spare
-        out[k] = min(v_ref[k], b * (-t_hw_s + math.sqrt(t_hw_s ** 2 + 2.0 * rhs / b)))
-        x += out[k] * dt
-    return out
+        v = min(v, b * (-t_hw_s + math.sqrt(h2 + 2.0 * rhs / b)))
+        out.append(v)
+        x += v * dt
+    return np.asarray(out)
 
 
 def is_actuated(spat) -> bool:

@@ -33,7 +33,8 @@ tests/test_mpc_traffic.py):
 
 Rules 4-6 (traffic mode) shape the target: keep up through an open green (:func:`keep_up`), a
 rolling green where the SPaT lists none (:func:`rolling_green`), and, behind a leader without a plan,
-a target that keeps room to it along its own path (:func:`queue_cap_mps`).
+a target that asks for no more road than that leader leaves by the horizon's end
+(:func:`queue_cap_mps`).
 """
 
 from __future__ import annotations

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from cosim.classes import mean_ci95
 from cosim.sweep.class_plots import ROWS, SHARE, paired_effects
+from cosim.sweep.results import write_atomic
 
 NETWORK_FUEL = "network_fuel_per_100km_g"
 NETWORK_DELAY = "network_mean_delay_s"
@@ -84,7 +85,5 @@ def write_effects_table(ok, swept_keys: tuple[str, ...], out_dir: Path) -> list[
         return []
     path = Path(out_dir) / "report" / "class_effects.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".csv.tmp")
-    df.to_csv(tmp, index=False, float_format="%.6g")
-    tmp.replace(path)
+    write_atomic(path, lambda p: df.to_csv(p, index=False, float_format="%.6g"))
     return [path]

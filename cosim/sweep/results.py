@@ -88,6 +88,13 @@ def metrics_from_run(summ: dict, veh, timing: dict | None = None) -> dict[str, f
     return out
 
 
+def write_atomic(path: Path, writer) -> None:
+    """Write ``path`` by ``writer(tmp)`` into a temporary sibling, then ``os.replace`` (complete or absent)."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    writer(tmp)
+    os.replace(tmp, path)
+
+
 def write_json_atomic(path: Path, data: dict) -> None:
     """Write ``data`` as JSON to ``path`` via a temporary sibling and ``os.replace`` (complete or absent)."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
@@ -140,8 +147,6 @@ def write_table(df, out_dir: Path) -> tuple[Path, Path]:
     """``out_dir/results.parquet`` and ``results.csv``, each written atomically."""
     out_dir = Path(out_dir)
     pq, csv = out_dir / "results.parquet", out_dir / "results.csv"
-    for path, writer in ((pq, lambda p: df.to_parquet(p, index=False)), (csv, lambda p: df.to_csv(p, index=False))):
-        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-        writer(tmp)
-        os.replace(tmp, path)
+    write_atomic(pq, lambda p: df.to_parquet(p, index=False))
+    write_atomic(csv, lambda p: df.to_csv(p, index=False))
     return pq, csv

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.classes import mean_ci95
+from cosim.sweep.results import write_atomic
 
 FAR_S = 10.0                                   # the ">=10" bin: switches this far away or more [s]
 BINS = (("0-10", 0.0, 10.0), ("10-30", 10.0, 30.0), ("30-60", 30.0, 60.0), (">=10", FAR_S, math.inf))
@@ -85,7 +86,5 @@ def write_forecast_table(ok, swept_keys: tuple[str, ...], out_dir: Path) -> list
         return []
     path = Path(out_dir) / "report" / "forecast_errors.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    table.to_csv(tmp, index=False, float_format="%.4f")
-    tmp.replace(path)
+    write_atomic(path, lambda p: table.to_csv(p, index=False, float_format="%.4f"))
     return [path]

@@ -220,9 +220,32 @@ def min_crossing_headway_s(length_m: float, min_gap_m: float, time_headway_s: fl
     return max(0.0, float(t.min()) - 2e-3)
 
 
+def launch_time_s(distance_m: float, decel_mps2: float, vmax_mps: float, amax_mps2: float) -> float:
+    """Least time [s] from the last red decision at a light to a line ``distance_m`` past it.
+
+    At that instant SUMO's red-light rule holds every approaching vehicle to a next-step speed v_e it
+    could still stop from before the line braking at its decel b (Euler's stop speed, itself below the
+    continuous sqrt(2 b d)), so the vehicle is at least v_e^2 / (2 b) short of the line; from there its
+    speed is at most min(v_max, v_e + a_max t) (a step moves at its end speed, so this is an upper
+    envelope of the Euler motion). The time is the least, over v_e in [0, v_max], of the free flow over
+    v_e^2 / (2 b) + distance from v_e: too slow a launch is late at the line ahead, too fast a one
+    starts far back. When v_max is reached on the way the best v_e is v_max b / (a_max + b) (12.68 m/s
+    for b = 4.5, a_max = 2.6, v_max = 20) and the time distance / v_max + v_max / (2 (a_max + b)).
+    Minimum taken on a grid of 0.005 m/s, less 2 ms for the resolution."""
+    if not math.isfinite(decel_mps2) or distance_m < 0.0:
+        return 0.0
+    v = np.linspace(0.0, vmax_mps, int(vmax_mps * 200) + 1)
+    d = v ** 2 / (2.0 * decel_mps2) + distance_m
+    d_acc = (vmax_mps ** 2 - v ** 2) / (2.0 * amax_mps2)
+    t = np.where(d >= d_acc, (vmax_mps - v) / amax_mps2 + (d - d_acc) / vmax_mps,
+                 (np.sqrt(v ** 2 + 2.0 * amax_mps2 * d) - v) / amax_mps2)
+    return max(0.0, float(t.min()) - 2e-3)
+
+
 def platoon_exit_times_lb(entries: Sequence[tuple[float, float]], lights: Sequence[Light], segment_end_m: float,
                           vmax_mps: float, amax_mps2: float, step_s: float,
-                          headway_s: float, start_m: Sequence[float] | None = None) -> list[tuple[float, list[float]]]:
+                          headway_s: float, start_m: Sequence[float] | None = None,
+                          decel_mps2: float = math.inf) -> list[tuple[float, list[float]]]:
     """Platoon-aware earliest exit [s] and crossing of each light ahead [s] of every vehicle, front first.
 
     ``entries``: (entry time [s], entry speed [m/s]) of each vehicle at x = 0 in platoon order (NaN for
@@ -232,7 +255,10 @@ def platoon_exit_times_lb(entries: Sequence[tuple[float, float]], lights: Sequen
     :func:`min_crossing_headway_s`. Each line (the lights with x > 0, then the segment end) is crossed
     at the earliest time in a window of :func:`crossing_windows` that is no earlier than the vehicle's
     own bound there, the free-flow arrival from its previous line, and the leader's crossing plus
-    ``headway_s``."""
+    ``headway_s``; and, with a finite ``decel_mps2`` (the vType's decel b), no earlier than the launch
+    envelope of the window in which it crossed the light before (:func:`launch_time_s`, counted from
+    one step before that window's first logged crossing, one step earlier than the last red decision
+    can be): a vehicle that waited at a red cannot be at v_max on the line at the onset."""
     ahead = [Light(L.stop_line_m, crossing_windows(L.green_windows, step_s)) for L in lights if L.stop_line_m > 0.0]
     lines: list[tuple[float, tuple[tuple[float, float], ...] | None]] = [(L.stop_line_m, L.green_windows)
                                                                           for L in ahead]
@@ -249,16 +275,23 @@ def platoon_exit_times_lb(entries: Sequence[tuple[float, float]], lights: Sequen
         own_exit, own = exit_time_lb(x0, v0, ahead, segment_end_m, vmax_mps, amax_mps2, t0)
         own = own + [own_exit] * (len(lines) - len(own))
         t, x, times = t0, x0, []
+        launch_s = -math.inf     # last red decision (conservative) of the window crossed at the line before
         for j, (line, windows) in enumerate(lines):
             # speed cap after the previous line: v^2 <= v_entry^2 + 2 a (x - x0) per row, one step of jump
             # (a dt) into the crossing step and one more from the crossing instant on (module docstring)
             v = v0 if x == x0 else min(vmax_mps, math.sqrt(v_entry ** 2 + 2.0 * amax_mps2 * (x - x0))
                                        + 2.0 * amax_mps2 * step_s)
             t = max(t + free_flow(line - x, v, vmax_mps, amax_mps2)[0], own[j])
+            if math.isfinite(launch_s):
+                t = max(t, launch_s + launch_time_s(line - x, decel_mps2, vmax_mps, amax_mps2))
             if prev is not None:
                 t = max(t, prev[j] + headway_s)
+            launch_s = -math.inf
             if windows is not None:
                 t = earliest_crossing(t, windows)[0]
+                if math.isfinite(decel_mps2):
+                    w0 = next(a for a, b in windows if t < b)
+                    launch_s = w0 - step_s
             x = line
             times.append(t)
         prev = times

@@ -192,10 +192,12 @@ def apply_platoon_bound(rows: list[dict], sc: Scenario, passable: list[Light], t
     if platoon:
         limits = (sc.segment_end_m, sc.corridor.speed_limit_mps, sc.vehicle.max_accel_mps2, sc.sim.step_s,
                   platoon_headway_s(sc))
-        lb = platoon_exit_times_lb([(r["entry_time_s"], r["entry_speed_mps"]) for r in platoon], passable, *limits)
+        b = sc.vehicle.max_decel_mps2    # the vType's decel: SUMO's red-light rule (cosim.bound.launch_time_s)
+        lb = platoon_exit_times_lb([(r["entry_time_s"], r["entry_speed_mps"]) for r in platoon], passable, *limits,
+                                   decel_mps2=b)
         first = [starts[r["vehicle_id"]] for r in platoon]
         from_start = platoon_exit_times_lb([(t0, v0) for t0, _, v0 in first], passable, *limits,
-                                           start_m=[x0 for _, x0, _ in first])
+                                           start_m=[x0 for _, x0, _ in first], decel_mps2=b)
         for r, (exit_lb, _) in zip(platoon, from_start):
             r["platoon_start_exit_time_lb_s"] = exit_lb
         for r, (exit_lb, at_lights) in zip(platoon, lb):

@@ -9,7 +9,8 @@ import random
 import numpy as np
 import pytest
 
-from cosim.bound import Light, crossing_windows, min_crossing_headway_s, own_exit_time_lb, platoon_exit_times_lb
+from cosim.bound import (Light, crossing_windows, launch_time_s, min_crossing_headway_s, own_exit_time_lb,
+                         platoon_exit_times_lb)
 from cosim.metrics import platoon_headway_s
 from cosim.runner import _in_fresh_interpreter, run_once
 from tests.conftest import small
@@ -68,6 +69,33 @@ def test_three_vehicles_two_lights_by_hand():
     assert [e for e, _ in lb] == pytest.approx([64.5, 66.0, 109.5])
 
 
+def test_launch_envelope_by_hand():
+    # SUMO's red-light rule: at the last red decision a vehicle with next-step speed v is at least
+    # v^2 / (2 b) short of the line. b 4.5, a_max 2, v_max 20, 500 m to the next line: the best launch
+    # speed is v_max b / (a + b) = 13.846 m/s, 21.302 m short; it reaches v_max after 3.077 s and
+    # 52.071 m, and the remaining 469.231 m take 23.462 s: 26.538 s = D / v_max + v_max / (2 (a + b)),
+    # less the grid's 2 ms. Any other launch is later (slower: late at v_max; faster: farther back).
+    t = launch_time_s(500.0, 4.5, 20.0, 2.0)
+    assert t == pytest.approx(500.0 / 20.0 + 20.0 / (2 * 6.5) - 0.002, abs=2e-4)
+    assert t == pytest.approx(26.5385 - 0.002, abs=2e-4)
+    # without the rule (b infinite) there is no envelope
+    assert launch_time_s(500.0, math.inf, 20.0, 2.0) == 0.0
+    # Three vehicles as in test_three_vehicles_two_lights_by_hand, now with b = 4.5: the envelope counts
+    # from one step before light 1's first logged crossing, 29.5 - 0.5 = 29.0 s (one step earlier than
+    # SUMO's last red decision can be, which only lowers the bound).
+    # v0: light 2 at 29.0 + 26.5365 = 55.5365 (was 54.5: credited v_max on the line at the onset);
+    # v1: light 1 31.0 (as before), light 2 max(31 + 25, 55.5365 + 1.5) = 57.0365, inside [54.5, 57.5);
+    # v2: light 1 74.5 (next window), light 2 74.0 + 26.5365 = 100.5365 (was 99.5).
+    lb = platoon_exit_times_lb([(0.0, 19.0), (1.0, 19.0), (2.0, 19.0)], lights_2(), 1000.0, 20.0, 2.0, 0.5, 1.5,
+                               decel_mps2=4.5)
+    assert [c for _, c in lb] == [pytest.approx([29.5, 55.5365], abs=2e-4), pytest.approx([31.0, 57.0365], abs=2e-4),
+                                  pytest.approx([74.5, 100.5365], abs=2e-4)]
+    # the same with b = inf is the bound without the envelope
+    assert platoon_exit_times_lb([(0.0, 19.0), (1.0, 19.0), (2.0, 19.0)], lights_2(), 1000.0, 20.0, 2.0, 0.5,
+                                 1.5) == platoon_exit_times_lb([(0.0, 19.0), (1.0, 19.0), (2.0, 19.0)], lights_2(),
+                                                               1000.0, 20.0, 2.0, 0.5, 1.5, decel_mps2=math.inf)
+
+
 def test_two_vehicles_slow_entry_by_hand():
     # The follower enters at 5 s with 4 m/s and a_max 2, dt 0.5: it starts from 5 m/s, reaches 20 m/s
     # after 7.5 s and 93.75 m, and 500 m at 5 + 7.5 + 406.25 / 20 = 32.8125 s, past the end of light
@@ -94,7 +122,7 @@ def test_never_below_the_own_bound_nor_the_leader_plus_headway():
                                                for n in range(-1, 40))) for k in range(3)]
         entries = sorted((rng.uniform(0, 20), rng.uniform(0, 20)) for _ in range(6))
         h = rng.uniform(0.5, 2.0)
-        lb = platoon_exit_times_lb(entries, lights, 1300.0, 20.0, 2.6, dt, h)
+        lb = platoon_exit_times_lb(entries, lights, 1300.0, 20.0, 2.6, dt, h, decel_mps2=rng.choice((4.5, math.inf)))
         for i, ((t0, v0), (exit_lb, at)) in enumerate(zip(entries, lb)):
             assert exit_lb >= own_exit_time_lb(t0, v0, lights, 1300.0, 20.0, 2.6, dt) - 1e-9
             if i:
@@ -146,12 +174,15 @@ def test_overflowing_platoons_never_beat_the_bound(name, over, corridor8, tmp_pa
 
 def test_a_crossing_before_the_bound_is_counted(corridor8):
     # two platoon vehicles on a 2-light plan (lights_2, h = platoon_headway_s = 1.0515 s): v1 crosses light
-    # 1 at 30.0 s, only 0.5 s behind v0 (29.5 s): one line crossed before its bound (29.5 + 1.0515)
+    # 1 at 30.0 s, only 0.5 s behind v0 (29.5 s): one line crossed before its bound (29.5 + 1.0515). At
+    # light 2 v0's bound is the launch envelope from light 1 (b = 4.5 m/s^2, a_max 2.6):
+    # 29.0 + 500 / 20 + 20 / (2 * 7.1) - 0.002 = 55.4065 s, and v1's that plus h
     from cosim.metrics import apply_platoon_bound
     sc = corridor8.with_overrides({"corridor.signal_count": 2, "platoon.vehicles": 2})
     rows = [{"vehicle_id": vid, "entry_time_s": t0, "entry_speed_mps": 19.0, "exit_time_lb_s": 54.5,
              "_crossings": cr, "_start": (0.0, -x0, 15.0)}
-            for vid, t0, x0, cr in (("v0", 0.0, 0.0, [29.5, 54.5]), ("v1", 1.0, 20.0, [30.0, 56.0]))]
+            for vid, t0, x0, cr in (("v0", 0.0, 0.0, [29.5, 55.5]), ("v1", 1.0, 20.0, [30.0, 57.0]))]
     apply_platoon_bound(rows, sc, lights_2())
     assert [r["platoon_bound_violations"] for r in rows] == [0, 1]
-    assert rows[1]["platoon_exit_time_lb_s"] == pytest.approx(54.5 + 1.0515)
+    assert rows[0]["platoon_exit_time_lb_s"] == pytest.approx(29.0 + 25.0 + 20.0 / 14.2 - 0.002, abs=2e-4)
+    assert rows[1]["platoon_exit_time_lb_s"] == pytest.approx(29.0 + 25.0 + 20.0 / 14.2 - 0.002 + 1.0515, abs=2e-4)

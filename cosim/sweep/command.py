@@ -198,7 +198,31 @@ def _cmd_report(args: argparse.Namespace) -> int:
     effects = [f for f in files if f.name == "class_effects.csv"]
     if effects:
         _print_effects(con, effects[0])
+    reach = [f for f in files if f.name == "wake_reach.csv"]
+    if reach:
+        _print_reach(con, reach[0])
     return 0
+
+
+def _print_reach(con, path: Path) -> None:
+    """Per point, controller and share: the vehicles in connected vehicles' wakes and the most of the
+    full-adoption saving they hold, beside what was achieved (cosim.sweep.wake_reach)."""
+    import pandas as pd
+    from rich.table import Table
+
+    from cosim.class_table import cell
+
+    df = pd.read_csv(path)
+    keys = list(df.columns[:df.columns.get_loc("share")])
+    table = Table(title="wake reach: % of the full-adoption saving held by connected vehicles and the humans "
+                        "crossing their first light behind them in the same green (mean over seeds ± 95 % CI)")
+    for c in keys + ["share", "seeds", "reachable % of vehicles", "ceiling %", "achieved %"]:
+        table.add_column(c, justify="left" if c in keys else "right")
+    for r in df.to_dict("records"):
+        table.add_row(*[f"{r[c]:g}" if isinstance(r[c], float) else str(r[c]) for c in keys], f"{r['share']:g}",
+                      str(r["seeds"]), *[cell(r[c], r[f"{c}_ci95"], "{:.1f}") for c in
+                                         ("reachable_pct", "ceiling_pct", "achieved_pct")])
+    con.print(table)
 
 
 def _print_effects(con, path: Path) -> None:

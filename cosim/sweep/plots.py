@@ -99,10 +99,12 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
     from cosim.sweep.class_effects import write_effects_table
     from cosim.sweep.class_plots import class_figures
     from cosim.sweep.spat_report import write_forecast_table
+    from cosim.sweep.wake_reach import write_reach_table
 
     files += class_figures(ok, spec.swept_keys, order, report)
     files += write_effects_table(ok, spec.swept_keys, out_dir)
     files += write_forecast_table(ok, spec.swept_keys, out_dir)
+    files += write_reach_table(ok, spec.swept_keys, out_dir)
     return files
 
 

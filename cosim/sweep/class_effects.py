@@ -24,7 +24,7 @@ from pathlib import Path
 
 from cosim.classes import mean_ci95
 from cosim.sweep.class_plots import ROWS, SHARE, paired_effects
-from cosim.sweep.results import write_atomic
+from cosim.sweep.results import write_report_csv
 
 NETWORK_FUEL = "network_fuel_per_100km_g"
 NETWORK_DELAY = "network_mean_delay_s"
@@ -80,10 +80,4 @@ def effects_table(ok, swept_keys: tuple[str, ...]):
 
 def write_effects_table(ok, swept_keys: tuple[str, ...], out_dir: Path) -> list[Path]:
     """``OUT/report/class_effects.csv`` (module docstring); [] when there is nothing to tabulate."""
-    df = effects_table(ok, swept_keys)
-    if df.empty:
-        return []
-    path = Path(out_dir) / "report" / "class_effects.csv"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, lambda p: df.to_csv(p, index=False, float_format="%.6g"))
-    return [path]
+    return write_report_csv(out_dir, "class_effects.csv", effects_table(ok, swept_keys))

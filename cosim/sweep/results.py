@@ -95,6 +95,16 @@ def write_atomic(path: Path, writer) -> None:
     os.replace(tmp, path)
 
 
+def write_report_csv(out_dir: Path, name: str, table, float_format: str = "%.6g") -> list[Path]:
+    """``OUT/report/<name>`` from a DataFrame, atomically; [] (nothing written) when it is None or empty."""
+    if table is None or table.empty:
+        return []
+    path = Path(out_dir) / "report" / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(path, lambda p: table.to_csv(p, index=False, float_format=float_format))
+    return [path]
+
+
 def write_json_atomic(path: Path, data: dict) -> None:
     """Write ``data`` as JSON to ``path`` via a temporary sibling and ``os.replace`` (complete or absent)."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")

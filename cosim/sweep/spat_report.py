@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.classes import mean_ci95
-from cosim.sweep.results import write_atomic
+from cosim.sweep.results import write_report_csv
 
 FAR_S = 10.0                                   # the ">=10" bin: switches this far away or more [s]
 BINS = (("0-10", 0.0, 10.0), ("10-30", 10.0, 30.0), ("30-60", 30.0, 60.0), (">=10", FAR_S, math.inf))
@@ -81,10 +81,4 @@ def forecast_table(ok, swept_keys: tuple[str, ...], out_dir: Path):
 
 def write_forecast_table(ok, swept_keys: tuple[str, ...], out_dir: Path) -> list[Path]:
     """Write ``OUT/report/forecast_errors.csv`` (see module docstring); [] when there is nothing to write."""
-    table = forecast_table(ok, swept_keys, out_dir)
-    if table is None:
-        return []
-    path = Path(out_dir) / "report" / "forecast_errors.csv"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, lambda p: table.to_csv(p, index=False, float_format="%.4f"))
-    return [path]
+    return write_report_csv(out_dir, "forecast_errors.csv", forecast_table(ok, swept_keys, out_dir), "%.4f")

@@ -36,7 +36,7 @@ import numpy as np
 
 from cosim.classes import mean_ci95
 from cosim.sweep.class_plots import SHARE
-from cosim.sweep.results import write_atomic
+from cosim.sweep.results import write_report_csv
 
 COLUMNS = ("reachable_pct", "ceiling_pct", "achieved_pct")
 
@@ -127,10 +127,4 @@ def reach_table(ok, swept_keys: tuple[str, ...], out_dir: Path):
 
 def write_reach_table(ok, swept_keys: tuple[str, ...], out_dir: Path) -> list[Path]:
     """``OUT/report/wake_reach.csv`` (module docstring); [] when there is nothing to tabulate."""
-    df = reach_table(ok, swept_keys, out_dir)
-    if df.empty:
-        return []
-    path = Path(out_dir) / "report" / "wake_reach.csv"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, lambda p: df.to_csv(p, index=False, float_format="%.6g"))
-    return [path]
+    return write_report_csv(out_dir, "wake_reach.csv", reach_table(ok, swept_keys, out_dir))

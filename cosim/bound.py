@@ -57,10 +57,18 @@ earlier than the own bound at each line, from the fastest the vehicle can be aft
 SUMO's rows keep v_{k+1}^2 - v_k^2 <= 2 a_max (x_{k+1} - x_k), so v <= sqrt(v_entry^2 + 2 a_max x) +
 a_max dt through the crossing step, and the free flow starts one more a_max dt higher (the next step's
 jump), as the own bound does at the entry. On corridor8 that is v_max at every light, waited or not.
-Not modelled (relaxations 3 and 4, so the
-bound can only be lower than the truth): SUMO's red-light envelope at an onset (a front that waited
-cannot cross at v_max just after the onset; the bound lets it cross dt before it, like the own bound),
-and the decel limit (a follower held back by its leader is credited as if it could brake freely).
+SUMO's red-light rule at an onset (the
+launch envelope, :func:`launch_time_s`, with the vType's decel b): at the last red decision every
+approaching vehicle is at least v^2 / (2 b) short of the line for its next-step speed v, so a vehicle
+that waited cannot be at v_max on the line at the onset; the bound still lets it cross the light
+itself dt before the onset (like the own bound) but reaches the next line no earlier than the best
+launch allows (on corridor8: 500 m / 20 + 20 / (2 (2.6 + 4.5)) = 26.41 s after the last red
+decision instead of 25 s after the onset). This holds for every driver that obeys SUMO's rule with
+its decel (Krauss, and the MPC, whose commanded speed SUMO holds to the same rule); measured: no vehicle
+of any controller beats it in the platoon sweeps. Not modelled (relaxations 3 and 4, so the bound
+can only be lower than the truth): the crossing speed at the light a vehicle waited at (the bound
+credits v_max there, so its followers' headway is the least one), and the decel limit (a follower
+held back by its leader is credited as if it could brake freely).
 Only the generated platoon (``v0`` .. ``v{n-1}``, one lane: the order cannot change) is chained; a
 vehicle of a demand flow keeps its own bound.
 """

@@ -64,7 +64,7 @@ out = "{tmp_path / 'out'}"
     spec = load_sweep(path)
     run_sweep(spec, tmp_path / "out", workers=2)
     files = sweep_report(spec, tmp_path / "out")
-    assert "wake_reach.csv" in {p.name for p in files}
+    assert {"wake_reach.csv", "wake_reach_vs_share.png", "wake_reach_vs_share.pdf"} <= {p.name for p in files}
     tab = pd.read_csv(tmp_path / "out" / "report" / "wake_reach.csv")
     assert list(tab["share"]) == [0.5] and tab["seeds"].iloc[0] == 2       # shares strictly inside (0, 1)
     row = tab.iloc[0]

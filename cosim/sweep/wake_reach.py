@@ -125,6 +125,56 @@ def reach_table(ok, swept_keys: tuple[str, ...], out_dir: Path):
     return pd.DataFrame(rows)
 
 
+def reach_figure(df, facet: list[str], report: Path) -> list[Path]:
+    """``wake_reach_vs_share.png`` / ``.pdf``: per panel (other swept values), each controller's
+    achieved share of the full-adoption saving (solid) under its ceiling (dashed) against the connected
+    share, 95 % bands, with share 0 and 1 pinned at 0 and 100 %."""
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    from cosim.figures import style
+
+    cols = sorted(df.groupby(facet).groups) if facet else [()]
+    fig = Figure(figsize=(2.3 * len(cols) + 0.6, 2.5), layout="constrained")
+    axes = fig.subplots(1, len(cols), sharey=True, squeeze=False)[0]
+    for ax, col in zip(axes, cols):
+        col = col if isinstance(col, tuple) else (col,)
+        sub = df
+        for f, v in zip(facet, col):
+            sub = sub[sub[f] == v]
+        for ctrl, g in sub.groupby("controller", sort=True):
+            g = g.sort_values("share")
+            xs = [0.0, *g["share"], 1.0]
+            for c, ls, lab in (("achieved_pct", "-", "achieved"), ("ceiling_pct", "--", "ceiling")):
+                ms = [0.0, *g[c], 100.0]
+                hw = [0.0, *np.nan_to_num(g[f"{c}_ci95"].to_numpy(float)), 0.0]
+                ax.plot(xs, ms, ls=ls, lw=1.0, marker=style.marker(ctrl), ms=3, mfc="none", color=style.color(ctrl),
+                        label=f"{ctrl} {lab}")
+                ax.fill_between(xs, np.subtract(ms, hw), np.add(ms, hw), color=style.color(ctrl), alpha=0.12, lw=0)
+        ax.plot([0, 1], [0, 100], color="0.6", lw=0.5, ls=":", label="proportional")
+        ax.grid(True, lw=0.3, alpha=0.5)
+        ax.tick_params(labelsize=6.5)
+        ax.set_xlabel("connected share", fontsize=7)
+        ax.set_title(", ".join(f"{f.split('.')[-1]}={v:g}" for f, v in zip(facet, col)), fontsize=7)
+    axes[0].set_ylabel("% of the saving at share 1", fontsize=7)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside upper center", ncol=3, fontsize=6.5, frameon=False,
+               title="mean over seeds, band: 95 % CI; ceiling: connected vehicles and the humans behind them "
+                     "in their first green", title_fontsize=6.5)
+    files = []
+    for ext in ("png", "pdf"):
+        path = Path(report) / f"wake_reach_vs_share.{ext}"
+        with matplotlib.rc_context({"savefig.bbox": "standard"}):
+            fig.savefig(path, dpi=300)
+        files.append(path)
+    return files
+
+
 def write_reach_table(ok, swept_keys: tuple[str, ...], out_dir: Path) -> list[Path]:
-    """``OUT/report/wake_reach.csv`` (module docstring); [] when there is nothing to tabulate."""
-    return write_report_csv(out_dir, "wake_reach.csv", reach_table(ok, swept_keys, out_dir))
+    """``OUT/report/wake_reach.csv`` (module docstring) and its figure (:func:`reach_figure`); [] when
+    there is nothing to tabulate."""
+    df = reach_table(ok, swept_keys, out_dir)
+    files = write_report_csv(out_dir, "wake_reach.csv", df)
+    if files:
+        files += reach_figure(df, [k for k in swept_keys if k != SHARE], Path(out_dir) / "report")
+    return files

@@ -266,7 +266,8 @@ def platoon_exit_times_lb(entries: Sequence[tuple[float, float]], lights: Sequen
     ``headway_s``; and, with a finite ``decel_mps2`` (the vType's decel b), no earlier than the launch
     envelope of the window in which it crossed the light before (:func:`launch_time_s`, counted from
     one step before that window's first logged crossing, one step earlier than the last red decision
-    can be): a vehicle that waited at a red cannot be at v_max on the line at the onset."""
+    can be, and only from t >= 0, when the platoon is on the road): a vehicle that waited at a red
+    cannot be at v_max on the line at the onset."""
     ahead = [Light(L.stop_line_m, crossing_windows(L.green_windows, step_s)) for L in lights if L.stop_line_m > 0.0]
     lines: list[tuple[float, tuple[tuple[float, float], ...] | None]] = [(L.stop_line_m, L.green_windows)
                                                                           for L in ahead]
@@ -298,8 +299,9 @@ def platoon_exit_times_lb(entries: Sequence[tuple[float, float]], lights: Sequen
             if windows is not None:
                 t = earliest_crossing(t, windows)[0]
                 if math.isfinite(decel_mps2):
+                    # the platoon is on the road from t = 0: a red decided before that held nobody
                     w0 = next(a for a, b in windows if t < b)
-                    launch_s = w0 - step_s
+                    launch_s = w0 - step_s if w0 - step_s >= 0.0 else -math.inf
             x = line
             times.append(t)
         prev = times

@@ -3,6 +3,8 @@ across controllers and seeds, GLOSA equipment, human car-following models, bad i
 
 from __future__ import annotations
 
+import dataclasses
+
 import statistics
 import subprocess
 import xml.etree.ElementTree as ET
@@ -209,6 +211,14 @@ def test_shipped_sweep_and_scenario_load():
     assert sweep.swept_keys == ("traffic.connected_share", "demand.flow_vph")
     assert [c.label for c in sweep.controllers] == ["glosa", "ccc", "mpc"] and sweep.seeds == (1, 2, 3, 4, 5)
     assert dict(sweep.fixed) == {"demand.duration_s": 900.0}          # 15 minutes of demand per point
+    # the extra seeds of its 10 % points: the same points of the mpc, other seeds only
+    more = load_sweep(ROOT / "scenarios" / "sweeps" / "penetration_seeds.toml")
+    assert dict(more.fixed) == dict(sweep.fixed) and not set(more.seeds) & set(sweep.seeds)
+    assert [c.label for c in more.controllers] == ["mpc"] and len(more.points) == 3 * 3 * 5
+    same = {(p.values, p.scenario.seed): p.scenario for p in sweep.points if p.controller.label == "mpc"}
+    for p in more.points:
+        twin = same[(p.values, 1)]
+        assert p.scenario == dataclasses.replace(twin, seed=p.scenario.seed), p.values
     sc = load_scenario(DEMAND)
     assert (sc.platoon.vehicles, sc.demand.flow_vph, sc.demand.duration_s) == (0, 600.0, 1800.0)
     c8 = load_scenario(CORRIDOR8)

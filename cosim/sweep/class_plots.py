@@ -53,7 +53,6 @@ def paired_effects(ok, facet: list[str], quantity: str):
 def class_figures(ok, swept_keys: tuple[str, ...], order: list[str], report: Path) -> list[Path]:
     """The fuel-saving and delay-change figures; [] unless the sweep varies the connected share and
     has share-0 reference points."""
-    import matplotlib
     from matplotlib.figure import Figure
 
     if SHARE not in swept_keys or not (ok[SHARE] == 0.0).any() or "network_fuel_per_100km_g" not in ok:
@@ -101,9 +100,19 @@ def class_figures(ok, swept_keys: tuple[str, ...], order: list[str], report: Pat
         fig.legend(handles, labels, loc="outside upper center", ncol=4, fontsize=6.5, frameon=False,
                    title="mean over seeds, band: 95 % CI\nreference: all-human network at share 0",
                    title_fontsize=6.5)
-        for ext in ("png", "pdf"):
-            path = Path(report) / f"classes_{quantity}_vs_share.{ext}"
-            with matplotlib.rc_context({"savefig.bbox": "standard"}):
-                fig.savefig(path, dpi=300)
-            files.append(path)
+        files += save_figure(fig, report, f"classes_{quantity}_vs_share")
+    return files
+
+
+def save_figure(fig, report: Path, stem: str) -> list[Path]:
+    """``stem``.png (300 dpi) and .pdf in ``report``, at the figure's own size (never a tight bbox,
+    whatever another module set globally)."""
+    import matplotlib
+
+    files = []
+    for ext in ("png", "pdf"):
+        path = Path(report) / f"{stem}.{ext}"
+        with matplotlib.rc_context({"savefig.bbox": "standard"}):
+            fig.savefig(path, dpi=300)
+        files.append(path)
     return files

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.classes import mean_ci95
-from cosim.sweep.class_plots import SHARE
+from cosim.sweep.class_plots import SHARE, save_figure
 from cosim.sweep.results import write_report_csv
 
 COLUMNS = ("reachable_pct", "ceiling_pct", "achieved_pct")
@@ -129,7 +129,6 @@ def reach_figure(df, facet: list[str], report: Path) -> list[Path]:
     """``wake_reach_vs_share.png`` / ``.pdf``: per panel (other swept values), each controller's
     achieved share of the full-adoption saving (solid) under its ceiling (dashed) against the connected
     share, 95 % bands, with share 0 and 1 pinned at 0 and 100 %."""
-    import matplotlib
     from matplotlib.figure import Figure
 
     from cosim.figures import style
@@ -161,13 +160,7 @@ def reach_figure(df, facet: list[str], report: Path) -> list[Path]:
     fig.legend(handles, labels, loc="outside upper center", ncol=3, fontsize=6.5, frameon=False,
                title="mean over seeds, band: 95 % CI; ceiling: connected vehicles and the humans behind them "
                      "in their first green", title_fontsize=6.5)
-    files = []
-    for ext in ("png", "pdf"):
-        path = Path(report) / f"wake_reach_vs_share.{ext}"
-        with matplotlib.rc_context({"savefig.bbox": "standard"}):
-            fig.savefig(path, dpi=300)
-        files.append(path)
-    return files
+    return save_figure(fig, report, "wake_reach_vs_share")
 
 
 def write_reach_table(ok, swept_keys: tuple[str, ...], out_dir: Path) -> list[Path]:

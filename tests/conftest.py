@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -22,3 +23,22 @@ def small(sc: Scenario, **over) -> Scenario:
     base = {"corridor.signal_count": 3, "platoon.vehicles": 4, "sim.duration_s": 400.0}
     base.update(over)
     return sc.with_overrides(base)
+
+
+def small_penetration_sweep(tmp_path: Path, controllers: list[str], shares: list[float]) -> Path:
+    """A penetration sweep file of corridor_demand cut to 2 lights and 2 minutes of 600 veh/h, seeds 1
+    and 2, written into ``tmp_path`` (its output goes to ``tmp_path / "out"``)."""
+    path = tmp_path / "pen.toml"
+    path.write_text(f'''base = "{ROOT / 'scenarios' / 'corridor_demand.toml'}"
+controllers = {json.dumps(controllers)}
+seeds = [1, 2]
+out = "{tmp_path / 'out'}"
+[grid]
+"traffic.connected_share" = {json.dumps(shares)}
+[set]
+"corridor.signal_count" = 2
+"demand.duration_s" = 120.0
+"demand.flow_vph" = 600.0
+"sim.duration_s" = 400.0
+''')
+    return path

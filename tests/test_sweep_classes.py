@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -16,8 +15,7 @@ from cosim.sweep.execute import run_sweep
 from cosim.sweep.plots import sweep_report
 from cosim.sweep.results import build_table
 from cosim.sweep.spec import load_sweep
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.conftest import small_penetration_sweep
 
 
 def test_paired_effect_is_against_the_all_human_network_of_the_same_seed():
@@ -38,19 +36,7 @@ def test_paired_effect_is_against_the_all_human_network_of_the_same_seed():
 
 
 def test_small_penetration_sweep_reports_per_class(tmp_path):
-    path = tmp_path / "pen.toml"
-    path.write_text(f'''base = "{ROOT / 'scenarios' / 'corridor_demand.toml'}"
-controllers = ["glosa", "ccc"]
-seeds = [1, 2]
-out = "{tmp_path / 'out'}"
-[grid]
-"traffic.connected_share" = [0.0, 0.5]
-[set]
-"corridor.signal_count" = 2
-"demand.duration_s" = 120.0
-"demand.flow_vph" = 600.0
-"sim.duration_s" = 400.0
-''')
+    path = small_penetration_sweep(tmp_path, ["glosa", "ccc"], [0.0, 0.5])
     spec = load_sweep(path)
     run_sweep(spec, tmp_path / "out", workers=2)
     df = build_table(spec, tmp_path / "out")

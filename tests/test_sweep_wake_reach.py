@@ -13,9 +13,8 @@ from cosim.cli import main
 from cosim.sweep.plots import sweep_report
 from cosim.sweep.execute import run_sweep
 from cosim.sweep.spec import load_sweep
+from tests.conftest import small_penetration_sweep
 from cosim.sweep.wake_reach import reach, reachable
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _write(d: Path, fuel: dict[str, float], connected=(), crossings=None) -> Path:
@@ -48,19 +47,7 @@ def test_reach_by_hand(tmp_path):
 
 
 def test_small_sweep_writes_and_prints_the_reach_table(tmp_path):
-    path = tmp_path / "pen.toml"
-    path.write_text(f'''base = "{ROOT / 'scenarios' / 'corridor_demand.toml'}"
-controllers = ["ccc"]
-seeds = [1, 2]
-out = "{tmp_path / 'out'}"
-[grid]
-"traffic.connected_share" = [0.0, 0.5, 1.0]
-[set]
-"corridor.signal_count" = 2
-"demand.duration_s" = 120.0
-"demand.flow_vph" = 600.0
-"sim.duration_s" = 400.0
-''')
+    path = small_penetration_sweep(tmp_path, ["ccc"], [0.0, 0.5, 1.0])
     spec = load_sweep(path)
     run_sweep(spec, tmp_path / "out", workers=2)
     files = sweep_report(spec, tmp_path / "out")

@@ -208,44 +208,45 @@ def _print_reach(con, path: Path) -> None:
     """Per point, controller and share: the vehicles in connected vehicles' wakes and the most of the
     full-adoption saving they hold, beside what was achieved (cosim.sweep.wake_reach)."""
     import pandas as pd
-    from rich.table import Table
 
-    from cosim.class_table import cell
-
-    df = pd.read_csv(path)
-    keys = list(df.columns[:df.columns.get_loc("share")])
-    table = Table(title="wake reach: % of the full-adoption saving held by connected vehicles and the humans "
-                        "crossing their first light behind them in the same green (mean over seeds ± 95 % CI)")
-    for c in keys + ["share", "seeds", "reachable % of vehicles", "ceiling %", "achieved %"]:
-        table.add_column(c, justify="left" if c in keys else "right")
-    for r in df.to_dict("records"):
-        table.add_row(*[f"{r[c]:g}" if isinstance(r[c], float) else str(r[c]) for c in keys], f"{r['share']:g}",
-                      str(r["seeds"]), *[cell(r[c], r[f"{c}_ci95"], "{:.1f}") for c in
-                                         ("reachable_pct", "ceiling_pct", "achieved_pct")])
-    con.print(table)
+    _print_share_table(con, pd.read_csv(path),
+                       "wake reach: % of the full-adoption saving held by connected vehicles and the humans "
+                       "crossing their first light behind them in the same green (mean over seeds ± 95 % CI)",
+                       (("reachable % of vehicles", "reachable_pct", "{:.1f}"), ("ceiling %", "ceiling_pct", "{:.1f}"),
+                        ("achieved %", "achieved_pct", "{:.1f}")))
 
 
 def _print_effects(con, path: Path) -> None:
     """The network's fuel saving and delay change against the all-human share 0, per point, controller
     and share (cosim.sweep.class_effects)."""
     import pandas as pd
+
+    df = pd.read_csv(path)
+    _print_share_table(con, df[df["share"] > 0],
+                       "network against the all-human share 0 (mean over seeds ± 95 % CI); vs glosa: same "
+                       "share, seed and equipped vehicles",
+                       (("fuel saving %", "network_fuel_saving_pct", "{:.1f}"),
+                        ("of share 1's %", "share_of_full_saving_pct", "{:.0f}"),
+                        ("behind-connected saving %", "human_behind_connected_fuel_saving_pct", "{:.1f}"),
+                        ("delay change s", "network_delay_change_s", "{:.2f}"),
+                        ("fuel / glosa", "fuel_vs_glosa", "{:.3f}"), ("delay - glosa s", "delay_vs_glosa_s", "{:.2f}")))
+
+
+def _print_share_table(con, df, title: str, shown) -> None:
+    """A report table with one row per point of a connected-share sweep: the columns before ``share``
+    (controller, the other swept keys), the share, the seeds, then each ``(header, column, format)`` of
+    ``shown`` as mean ± its ``<column>_ci95``."""
     from rich.table import Table
 
     from cosim.class_table import cell
 
-    df = pd.read_csv(path)
     keys = list(df.columns[:df.columns.get_loc("share")])          # controller, then the other swept keys
-    table = Table(title="network against the all-human share 0 (mean over seeds ± 95 % CI); vs glosa: same "
-                        "share, seed and equipped vehicles")
-    for c in keys + ["share", "seeds", "fuel saving %", "of share 1's %", "behind-connected saving %",
-                     "delay change s", "fuel / glosa", "delay - glosa s"]:
+    table = Table(title=title)
+    for c in keys + ["share", "seeds"] + [h for h, _, _ in shown]:
         table.add_column(c, justify="left" if c in keys else "right")
-    shown = (("network_fuel_saving_pct", "{:.1f}"), ("share_of_full_saving_pct", "{:.0f}"),
-             ("human_behind_connected_fuel_saving_pct", "{:.1f}"), ("network_delay_change_s", "{:.2f}"),
-             ("fuel_vs_glosa", "{:.3f}"), ("delay_vs_glosa_s", "{:.2f}"))
-    for r in df[df["share"] > 0].to_dict("records"):
+    for r in df.to_dict("records"):
         table.add_row(*[f"{r[c]:g}" if isinstance(r[c], float) else str(r[c]) for c in keys], f"{r['share']:g}",
-                      str(r["seeds"]), *[cell(r[c], r[f"{c}_ci95"], spec) for c, spec in shown])
+                      str(r["seeds"]), *[cell(r[c], r[f"{c}_ci95"], spec) for _, c, spec in shown])
     con.print(table)
 
 

@@ -1,0 +1,270 @@
+"""Joint check of a platoon schedule: can every vehicle cross every light in the green the platoon-aware
+bound gives it, all at once, on SUMO's own steps? (issue 14)
+
+The platoon-aware bound (:func:`cosim.bound.platoon_exit_times_lb`) chains vehicles one line at a time
+with the least crossing headway h_min at any speed, and credits v_max at a light the platoon waited at
+(its relaxations 3 and 4). Where a controller ends a cycle behind that bound, two readings are
+possible: the bound admits a vehicle to a green that no trajectory can reach, or the controller falls
+short. This module settles it for a run. It solves one convex program over the platoon's whole
+trajectory, every vehicle at once, on the log's grid (rows k dt from the first logged instant, step
+dt of the run):
+
+- Euler motion as SUMO steps it: x_{k+1} = x_k + v_{k+1} dt, 0 <= v <= v_max, v_{k+1} - v_k <= a_max dt
+  (braking is not limited: relaxation, as in the bound);
+- the gap rule of the bound: x_{i-1} - L - x_i >= S0 + t_hw v_i at every row but the given first, with S0 the vType's minGap
+  less :data:`cosim.bound.GAP_TOLERANCE_M` and t_hw = min(mpc.time_headway_s, tau)
+  (:func:`cosim.metrics.platoon_headway_s` says why this holds for the MPC; for Krauss it is measured);
+- SUMO's red-light rule: at every row labelled red at a light the vehicle has not passed, it can still
+  stop before the line at its decel b: x + v^2 / (2 b) - v dt / 2 - b dt^2 / 8 <= line (a lower bound
+  of SUMO's Euler braking distance, :func:`cosim.planner.mpc_predict.brake_gap_lower_m`, so the rule is
+  relaxed, never tightened; the ~1 m SUMO keeps before the line is left out too);
+- the schedule: at each light the first row past the line falls in the green (not-red window) the bound
+  chose, i.e. in [ga, gb] of :func:`cosim.bound.crossing_windows`, and never earlier;
+- the start: every vehicle's first logged state (position, speed).
+
+Every constraint is linear or a convex quadratic, so the program is convex and IPOPT's answer is
+global: "infeasible" means no trajectory at all (of any controller that keeps the gap rule and SUMO's
+red-light rule) realises the bound's schedule, and the bound is loose there; "feasible" gives a
+witness, and its exits (the objective pushes every vehicle as far as it can get by the end) are what
+a perfect controller could reach. The witness ignores the MPC's braking condition and comfort, so it
+shows what is possible, not what is wise.
+
+Command: ``cosim joint-check RUN_DIR`` prints, per platoon vehicle, the logged exit, the bound and the
+witness's exit. Units: times absolute [s], positions front bumper x [m], speeds [m/s].
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from cosim.bound import GAP_TOLERANCE_M, Light, crossing_windows, platoon_exit_times_lb
+
+MANIFEST = "manifest.json"
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Vehicle and step of the joint program [m/s, m/s^2, s, m]."""
+
+    vmax_mps: float
+    amax_mps2: float
+    decel_mps2: float        # SUMO's red-light rule: the vType's decel b
+    step_s: float
+    length_m: float
+    min_gap_m: float         # S0 as used (the gap rule's; with mpc_rules the MPC's S0 + gap margin)
+    time_headway_s: float
+    braking: bool = False    # also the MPC's braking condition (not convex: a local answer)
+
+
+@dataclass(frozen=True)
+class JointResult:
+    status: str                                  # IPOPT's return status
+    shortfall_m: tuple[float, ...]               # per vehicle: the most it stays short of a line [m]
+    short_at_m: tuple[float, ...]                # the stop line of that shortfall (NaN if none) [m]
+    exits_s: tuple[float, ...]                   # witness's crossing of the segment end per vehicle [s]
+    times_s: np.ndarray | None = None            # the witness: row times [s] (K + 1,),
+    positions_m: np.ndarray | None = None        # front-bumper positions [m] (vehicles, K + 1),
+    speeds_mps: np.ndarray | None = None         # and speeds [m/s] (vehicles, K + 1)
+
+    @property
+    def feasible(self) -> bool:
+        """Every vehicle crosses every light in its green (shortfalls within 1 cm)."""
+        return self.status == "Solve_Succeeded" and max(self.shortfall_m, default=0.0) <= SHORTFALL_TOL_M
+
+
+SHORTFALL_TOL_M = 0.01   # a vehicle this close to the line at the last green row counts as through [m]
+SHORTFALL_WEIGHT = 1e3   # exact penalty on the shortfall [1/m], far above the objective's scale
+
+
+def _first_past(t: np.ndarray, x: np.ndarray, line_m: float) -> float:
+    """Interpolated crossing of ``line_m`` (NaN if never)."""
+    idx = np.flatnonzero(x > line_m)
+    if idx.size == 0 or idx[0] == 0:
+        return math.nan if idx.size == 0 else float(t[0])
+    k = int(idx[0])
+    return float(t[k - 1] + (t[k] - t[k - 1]) * (line_m - x[k - 1]) / max(x[k] - x[k - 1], 1e-12))
+
+
+def joint_schedule(starts: Sequence[tuple[float, float]], t0_s: float, lights: Sequence[Light],
+                   windows: Sequence[Sequence[int]], segment_end_m: float, lim: JointLimits,
+                   tail_s: float = 20.0) -> JointResult:
+    """Solve the joint program of the module docstring.
+
+    ``starts``: (x [m], v [m/s]) of each vehicle at ``t0_s``, front first; ``lights``: stop line and
+    not-red windows [a, b) (:func:`cosim.metrics.passable_lights`); ``windows[i][j]``: index into
+    ``lights[j].green_windows`` of the green vehicle i crosses light j in (give only lights ahead of
+    every vehicle). The last green row of each assigned window is soft: a vehicle may stay short of
+    the line there by s >= 0, penalised exactly (:data:`SHORTFALL_WEIGHT`), so the program always has
+    an answer and says who cannot make it, by how much, where (an infeasible hard program would only
+    say that). The horizon ends ``tail_s`` after the last assigned window; the objective then maximises
+    the final positions (less a tiny penalty on speed changes), so the witness's exits are as early
+    as the schedule allows."""
+    import casadi as ca
+
+    dt, n = lim.step_s, len(starts)
+    last_b = max(lights[j].green_windows[windows[i][j]][1] for i in range(n) for j in range(len(lights)))
+    K = int(math.ceil((last_b + tail_s - t0_s) / dt))
+    t = t0_s + dt * np.arange(K + 1)
+    opti = ca.Opti()
+    X, V = opti.variable(n, K + 1), opti.variable(n, K + 1)
+    S = opti.variable(n, len(lights))
+    opti.subject_to(ca.vec(S) >= 0.0)
+    b = lim.decel_mps2
+    for i, (x0, v0) in enumerate(starts):
+        opti.subject_to([X[i, 0] == x0, V[i, 0] == v0])
+        opti.subject_to(X[i, 1:] == X[i, :-1] + V[i, 1:] * dt)
+        opti.subject_to(V[i, 1:] - V[i, :-1] <= lim.amax_mps2 * dt)
+        opti.subject_to(opti.bounded(0.0, V[i, 1:], lim.vmax_mps))
+        if i > 0:
+            # from row 1: the start is given (an inserted platoon may start a few cm inside the rule)
+            gap = X[i - 1, :] - lim.length_m - X[i, :]
+            opti.subject_to(gap[1:] >= lim.min_gap_m + lim.time_headway_s * V[i, 1:])
+            if lim.braking:      # the MPC's: stop behind a leader braking at b (mpc_problem, one step reaction)
+                vf, vl = V[i, 1:], V[i - 1, :-1]
+                opti.subject_to(dt * vf + (vf - b * dt / 2) ** 2 / (2 * b)
+                                <= gap[:-1] - lim.min_gap_m + vl ** 2 / (2 * b) - vl * dt / 2 - b * dt * dt / 8)
+        for j, light in enumerate(lights):
+            a_w, b_w = light.green_windows[windows[i][j]]
+            ga, gb = crossing_windows([(a_w, b_w)], dt)[0]
+            ga += dt                                   # first label allowed past the line
+            before = [k for k in range(1, K + 1) if t[k] < ga - 1e-9]
+            red = [k for k in before if not any(a <= t[k] < bb for a, bb in light.green_windows)]
+            if before:
+                opti.subject_to(X[i, before] <= light.stop_line_m)
+            if red:
+                vr = V[i, red]
+                opti.subject_to(X[i, red] + vr ** 2 / (2 * b) - vr * dt / 2 - b * dt * dt / 8 <= light.stop_line_m)
+            kb = int(round((gb - t0_s) / dt))
+            if kb <= K:
+                opti.subject_to(X[i, kb] + S[i, j] >= light.stop_line_m + 1e-3)
+    dv = V[:, 1:] - V[:, :-1]
+    opti.minimize(SHORTFALL_WEIGHT * ca.sum1(ca.vec(S)) - ca.sum1(X[:, K]) / n + 1e-4 * ca.sumsqr(dv))
+    opti.set_initial(V, lim.vmax_mps / 2)
+    opti.set_initial(X, np.array([x for x, _ in starts])[:, None] + lim.vmax_mps / 2 * (t - t0_s)[None, :])
+    opti.set_initial(S, 0.0)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "max_iter": 3000, "sb": "yes"})
+    try:
+        sol = opti.solve()
+        status, xs, sh = sol.stats()["return_status"], np.atleast_2d(sol.value(X)), np.atleast_2d(sol.value(S))
+        vs = np.atleast_2d(sol.value(V))
+    except RuntimeError:
+        nan = tuple(math.nan for _ in range(n))
+        return JointResult(opti.stats().get("return_status", "failed"), nan, nan, nan)
+    sh = sh.reshape(n, len(lights))
+    worst = [int(np.argmax(sh[i])) for i in range(n)]
+    short = tuple(float(max(sh[i, w], 0.0)) for i, w in enumerate(worst))
+    at = tuple(lights[w].stop_line_m if s > SHORTFALL_TOL_M else math.nan for w, s in zip(worst, short))
+    exits = tuple(_first_past(t, xs[i], segment_end_m) for i in range(n))
+    return JointResult(status, short, at, exits, t, xs, vs)
+
+
+def window_index(light: Light, t_s: float, step_s: float) -> int:
+    """Index of the not-red window of ``light`` in which a crossing at ``t_s`` falls (a logged crossing
+    may come one step before a window opens, :func:`cosim.bound.crossing_windows`)."""
+    for k, (a, b) in enumerate(light.green_windows):
+        if a - step_s - 1e-9 <= t_s < b:
+            return k
+    raise ValueError(f"no window of the light at {light.stop_line_m} m holds {t_s} s")
+
+
+def check_run(run_dir: Path, mpc_rules: bool = False) -> tuple[JointResult, list[dict]]:
+    """The joint program for a run folder's generated platoon, on the bound's schedule from every
+    vehicle's first logged state (the bound ``platoon_start_exit_time_lb_s``); and the rows of the
+    table the command prints. ``mpc_rules``: the MPC's own constraints instead of the bound's gap rule
+    (S0 = minGap + ``mpc.gap_margin_m``, t_hw = ``mpc.time_headway_s``, and its braking condition)."""
+    import pandas as pd
+
+    from cosim.config import from_dict
+    from cosim.metrics import platoon_headway_s
+
+    m = json.loads((run_dir / MANIFEST).read_text())
+    sc = from_dict(m["scenario"], str(run_dir / MANIFEST))
+    veh = pd.read_csv(run_dir / "vehicles.csv")
+    steps = pd.read_parquet(run_dir / "steps.parquet", columns=["time_s", "vehicle_id", "x_m", "speed_mps",
+                                                                 "tls_id", "signal_distance_m"])
+    ids = [f"v{i}" for i in range(sc.platoon.vehicles) if f"v{i}" in set(veh.vehicle_id)]
+    t0 = float(steps[steps.vehicle_id.isin(ids)].groupby("vehicle_id").time_s.min().max())
+    at0 = steps[steps.time_s == t0].set_index("vehicle_id")
+    starts = [(float(at0.x_m[v]), float(at0.speed_mps[v])) for v in ids]
+    line_of = (steps.x_m + steps.signal_distance_m).groupby(steps.tls_id).median()
+    sig = pd.read_csv(run_dir / "signals.csv")
+    lights = []
+    horizon = float(steps.time_s.max()) + 200.0
+    for tls, line in sorted(line_of.items(), key=lambda kv: kv[1]):
+        ch = sig[sig.tls_id == tls].sort_values("time_s")
+        times, states = ch.time_s.to_list() + [horizon], ch.state.to_list()
+        wins: list[tuple[float, float]] = []
+        for a, b, st in zip(times, times[1:], states):
+            if st.lower() != "r":      # green and yellow: one not-red window (cosim.bound.not_red_windows)
+                wins[-1:] = [(wins[-1][0], b)] if wins and abs(wins[-1][1] - a) < 1e-9 else wins[-1:] + [(a, b)]
+        if line > max(x for x, _ in starts) and wins:
+            lights.append(Light(float(line), tuple(wins)))
+    v = sc.vehicle
+    lim = JointLimits(sc.corridor.speed_limit_mps, v.max_accel_mps2, v.max_decel_mps2, sc.sim.step_s, v.length_m,
+                      v.min_gap_m - GAP_TOLERANCE_M, min(sc.mpc.time_headway_s, v.tau_s))
+    lb = platoon_exit_times_lb([(t0, vv) for _, vv in starts], lights, sc.segment_end_m, lim.vmax_mps,
+                               lim.amax_mps2, lim.step_s, platoon_headway_s(sc), start_m=[x for x, _ in starts],
+                               decel_mps2=lim.decel_mps2)
+    windows = [[window_index(L, c, lim.step_s) for L, c in zip(lights, at)] for _, at in lb]
+    if mpc_rules:
+        lim = replace(lim, min_gap_m=v.min_gap_m + sc.mpc.gap_margin_m, time_headway_s=sc.mpc.time_headway_s,
+                      braking=True)
+    res = joint_schedule(starts, t0, lights, windows, sc.segment_end_m, lim)
+    by_id = veh.set_index("vehicle_id")
+    rows = [{"vehicle_id": vid, "exit_s": float(by_id.exit_time_s[vid]), "bound_s": lb[i][0],
+             "witness_s": res.exits_s[i], "shortfall_m": res.shortfall_m[i], "short_at_m": res.short_at_m[i]}
+            for i, vid in enumerate(ids)]
+    return res, rows
+
+
+def _cmd(args) -> int:
+    from rich.table import Table
+
+    from cosim.config import ScenarioError
+    from cosim.console import console, fmt
+
+    run_dir = Path(args.run)
+    if not (run_dir / MANIFEST).is_file() or not (run_dir / "steps.parquet").is_file():
+        raise ScenarioError(f"not a run folder (no {MANIFEST} or steps.parquet): {run_dir}")
+    with console().status(f"solving the joint program of {run_dir} (seconds to minutes: one row per step and vehicle)"):
+        res, rows = check_run(run_dir, args.mpc_rules)
+    if not rows:
+        raise ScenarioError(f"{run_dir}: no generated platoon (v0, v1, ...) to check")
+    rules = "the MPC's constraints" if args.mpc_rules else "the bound's gap rule"
+    tab = Table(title=f"the platoon-aware bound's schedule driven jointly under {rules} (IPOPT: {res.status})")
+    for head in ("vehicle", "logged exit [s]", "bound [s]", "witness exit [s]", "logged / witness",
+                 "short of a line [m]", "at line [m]"):
+        tab.add_column(head, justify="right")
+    for r in rows:
+        ratio = r["exit_s"] / r["witness_s"] if math.isfinite(r["witness_s"]) else math.nan
+        tab.add_row(r["vehicle_id"], fmt(r["exit_s"], "{:.2f}"), fmt(r["bound_s"], "{:.2f}"),
+                    fmt(r["witness_s"], "{:.2f}"), fmt(ratio, "{:.4f}"), fmt(r["shortfall_m"], "{:.2f}"),
+                    fmt(r["short_at_m"], "{:.0f}"))
+    console().print(tab)
+    if res.feasible:
+        verdict = "feasible: every vehicle can cross every light in the bound's green, all at once"
+    elif res.status != "Solve_Succeeded":
+        verdict = f"no answer: IPOPT ended with {res.status}"
+    else:
+        late = [r["vehicle_id"] for r in rows if r["shortfall_m"] > SHORTFALL_TOL_M]
+        verdict = (f"infeasible: {', '.join(late)} cannot reach the bound's green (shortfall above); the bound "
+                   f"admits {'them' if len(late) > 1 else 'it'} to a green no trajectory under {rules} reaches")
+        if args.mpc_rules:
+            verdict += " (a local answer: the braking condition is not convex)"
+    console().print(verdict, highlight=False)
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("joint-check", help="can the platoon-aware bound's schedule of a run be driven, every "
+                                           "vehicle at once? (a convex program on SUMO's steps)")
+    p.add_argument("run", help="run folder of a generated corridor (cosim run ... --out RUN)")
+    p.add_argument("--mpc-rules", action="store_true", help="the MPC's constraints (S0 + gap margin, its braking "
+                                                            "condition) instead of the bound's gap rule")
+    p.set_defaults(func=_cmd)

@@ -93,7 +93,7 @@ def _first_past(t: np.ndarray, x: np.ndarray, line_m: float) -> float:
 
 def joint_schedule(starts: Sequence[tuple[float, float]], t0_s: float, lights: Sequence[Light],
                    windows: Sequence[Sequence[int]], segment_end_m: float, lim: JointLimits,
-                   tail_s: float = 20.0) -> JointResult:
+                   tail_s: float = 20.0, guess: tuple[np.ndarray, np.ndarray] | None = None) -> JointResult:
     """Solve the joint program of the module docstring.
 
     ``starts``: (x [m], v [m/s]) of each vehicle at ``t0_s``, front first; ``lights``: stop line and
@@ -104,7 +104,9 @@ def joint_schedule(starts: Sequence[tuple[float, float]], t0_s: float, lights: S
     an answer and says who cannot make it, by how much, where (an infeasible hard program would only
     say that). The horizon ends ``tail_s`` after the last assigned window; the objective then maximises
     the final positions (less a tiny penalty on speed changes), so the witness's exits are as early
-    as the schedule allows."""
+    as the schedule allows. ``guess``: (times [s], positions [m] per vehicle and time, speeds [m/s])
+    of a trajectory to start IPOPT from, e.g. the run's own (held at its last speed beyond its end);
+    else every vehicle at v_max / 2."""
     import casadi as ca
 
     dt, n = lim.step_s, len(starts)
@@ -145,8 +147,15 @@ def joint_schedule(starts: Sequence[tuple[float, float]], t0_s: float, lights: S
                 opti.subject_to(X[i, kb] + S[i, j] >= light.stop_line_m + 1e-3)
     dv = V[:, 1:] - V[:, :-1]
     opti.minimize(SHORTFALL_WEIGHT * ca.sum1(ca.vec(S)) - ca.sum1(X[:, K]) / n + 1e-4 * ca.sumsqr(dv))
-    opti.set_initial(V, lim.vmax_mps / 2)
-    opti.set_initial(X, np.array([x for x, _ in starts])[:, None] + lim.vmax_mps / 2 * (t - t0_s)[None, :])
+    if guess is None:
+        opti.set_initial(V, lim.vmax_mps / 2)
+        opti.set_initial(X, np.array([x for x, _ in starts])[:, None] + lim.vmax_mps / 2 * (t - t0_s)[None, :])
+    else:
+        tg, xg, vg = guess
+        vi = np.array([np.interp(t, tg, row) for row in vg])
+        xi = np.array([np.interp(t, tg, row) + np.maximum(t - tg[-1], 0.0) * row_v[-1] for row, row_v in zip(xg, vg)])
+        opti.set_initial(V, vi)
+        opti.set_initial(X, xi)
     opti.set_initial(S, 0.0)
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "max_iter": 3000, "sb": "yes"})
     try:
@@ -215,7 +224,15 @@ def check_run(run_dir: Path, mpc_rules: bool = False) -> tuple[JointResult, list
     if mpc_rules:
         lim = replace(lim, min_gap_m=v.min_gap_m + sc.mpc.gap_margin_m, time_headway_s=sc.mpc.time_headway_s,
                       braking=True)
-    res = joint_schedule(starts, t0, lights, windows, sc.segment_end_m, lim)
+    # the run's own trajectory as IPOPT's start (a vehicle gone from the log holds its last state)
+    sub = steps[steps.vehicle_id.isin(ids) & (steps.time_s >= t0)]
+    px = sub.pivot_table(index="time_s", columns="vehicle_id", values="x_m")[ids]
+    pv = sub.pivot_table(index="time_s", columns="vehicle_id", values="speed_mps")[ids].ffill()
+    last = pv.iloc[-1]
+    px = px.fillna(px.ffill() + (px.index.to_numpy()[:, None] - px.apply(pd.Series.last_valid_index).to_numpy()[None, :])
+                   * last.to_numpy()[None, :])
+    guess = (px.index.to_numpy(), px.to_numpy().T, pv.to_numpy().T)
+    res = joint_schedule(starts, t0, lights, windows, sc.segment_end_m, lim, guess=guess)
     by_id = veh.set_index("vehicle_id")
     rows = [{"vehicle_id": vid, "exit_s": float(by_id.exit_time_s[vid]), "bound_s": lb[i][0],
              "witness_s": res.exits_s[i], "shortfall_m": res.shortfall_m[i], "short_at_m": res.short_at_m[i]}

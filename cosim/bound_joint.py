@@ -189,7 +189,7 @@ def check_run(run_dir: Path, mpc_rules: bool = False) -> tuple[JointResult, list
     (S0 = minGap + ``mpc.gap_margin_m``, t_hw = ``mpc.time_headway_s``, and its braking condition)."""
     import pandas as pd
 
-    from cosim.config import from_dict
+    from cosim.config import ScenarioError, from_dict
     from cosim.metrics import platoon_headway_s
 
     m = json.loads((run_dir / MANIFEST).read_text())
@@ -198,6 +198,9 @@ def check_run(run_dir: Path, mpc_rules: bool = False) -> tuple[JointResult, list
     steps = pd.read_parquet(run_dir / "steps.parquet", columns=["time_s", "vehicle_id", "x_m", "speed_mps",
                                                                  "tls_id", "signal_distance_m"])
     ids = [f"v{i}" for i in range(sc.platoon.vehicles) if f"v{i}" in set(veh.vehicle_id)]
+    if not ids:
+        raise ScenarioError(f"{run_dir}: no generated platoon (v0, v1, ...) to check: the bound chains only "
+                            f"the platoon (platoon.vehicles = {sc.platoon.vehicles})")
     t0 = float(steps[steps.vehicle_id.isin(ids)].groupby("vehicle_id").time_s.min().max())
     at0 = steps[steps.time_s == t0].set_index("vehicle_id")
     starts = [(float(at0.x_m[v]), float(at0.speed_mps[v])) for v in ids]
@@ -251,8 +254,6 @@ def _cmd(args) -> int:
         raise ScenarioError(f"not a run folder (no {MANIFEST} or steps.parquet): {run_dir}")
     with console().status(f"solving the joint program of {run_dir} (seconds to minutes: one row per step and vehicle)"):
         res, rows = check_run(run_dir, args.mpc_rules)
-    if not rows:
-        raise ScenarioError(f"{run_dir}: no generated platoon (v0, v1, ...) to check")
     rules = "the MPC's constraints" if args.mpc_rules else "the bound's gap rule"
     tab = Table(title=f"the platoon-aware bound's schedule driven jointly under {rules} (IPOPT: {res.status})")
     for head in ("vehicle", "logged exit [s]", "bound [s]", "witness exit [s]", "logged / witness",

@@ -71,3 +71,15 @@ def test_a_real_run_is_a_witness(corridor8, tmp_path):
     # the command prints the verdict; a folder that is not a run gets one line and exit code 2
     assert main(["joint-check", str(out)]) == 0
     assert main(["joint-check", str(tmp_path)]) == 2
+
+
+def test_a_run_without_platoon_gets_a_clear_error(tmp_path, capsys):
+    from cosim.config import load_scenario
+    from tests.conftest import ROOT
+
+    sc = load_scenario(ROOT / "scenarios" / "corridor_demand.toml").with_overrides(
+        {"corridor.signal_count": 2, "demand.duration_s": 60.0, "sim.duration_s": 200.0})
+    out = tmp_path / "demand"
+    run_once(sc, "sumo", out, keep_sumo_outputs=False)
+    assert main(["joint-check", str(out)]) == 2
+    assert "no generated platoon" in capsys.readouterr().err

@@ -97,17 +97,17 @@ def _glosa(sc, out):
     return _in_fresh_interpreter((sc, "glosa", out, 300.0, True, False, True))
 
 
-# seed 1, 3 lights, measured: mpc 121.6 s / 83.8 g against glosa@300 123.1 s / 99.1 g (12 vehicles);
-# 125.9 s / 87.1 g against 130.0 s / 103.8 g (16 vehicles); 128.3 s / 89.5 g against 130.0 s / 110.6 g
-# (green 10 s); 131.7 s / 97.5 g against 132.1 s / 116.5 g (600 m, yellow 3 s, 14 vehicles: the first
-# light is not reached at its onset in formation, so the 9th vehicle waits a cycle there with one
-# stop, as GLOSA's tail does on this seed)
+# seed 1, 3 lights, measured: mpc 121.7 s / 83.7 g against glosa@300 123.1 s / 99.1 g (12 vehicles);
+# 125.9 s / 87.1 g against 130.0 s / 103.8 g (16 vehicles); 128.3 s / 89.8 g against 130.0 s / 110.6 g
+# (green 10 s); 125.7 s / 96.1 g against 132.1 s / 116.5 g (600 m, yellow 3 s, 14 vehicles; 131.7 s /
+# 97.5 g and one stop of the 9th vehicle before its followers took the group front's planned launch
+# delay for their leader's crossing, cosim.planner.mpc_reference.Planner._aligned)
 PLANS = {
     "12 vehicles, green 15 s": ({"platoon.vehicles": 12}, 0),
     "16 vehicles, green 15 s": ({"platoon.vehicles": 16}, 0),
     "8 vehicles, green 10 s": ({"platoon.vehicles": 8, "signals.red_s": 35.0, "signals.green_s": 10.0}, 0),
     "14 vehicles, 600 m, yellow 3 s": ({"platoon.vehicles": 14, "corridor.signal_spacing_m": 600.0,
-                                        "signals.yellow_s": 3.0}, 1),
+                                        "signals.yellow_s": 3.0}, 0),
 }
 
 

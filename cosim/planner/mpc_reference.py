@@ -210,8 +210,13 @@ class Planner:
         before = lead_slot.before_s
         if self.overflow:
             before = min(before, leader_offset_s(self, t, x_l, v_l))
+        # the leader's own chain: in an overflowing platoon its group front launches on the stop
+        # envelope, front_delay_s after the onset (0.84 s at 15 m/s); the cruise estimate of
+        # chain_gates (1.28 s on the 600 m plan) put the leader late and sent its follower to the
+        # next green after it had planned the first (14 vehicles, 600 m, yellow 3 s: one stop)
         own = {g.stop_line_m: (g.number, g.lo_s)
-               for g in chain_gates(t, x_l, v_l, ahead, self.kin, lead_slot.behind, before_s=before)}
+               for g in chain_gates(t, x_l, v_l, ahead, self.kin, lead_slot.behind, before_s=before,
+                                    front_delay_s=self.front_delay_s if self.overflow else None)}
         heads_group = self.slot.rank == 0 and self.slot.group > 0
         plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
         announced = ({round(line, 3): (n, tc) for line, n, tc in ld.plan_gates}

@@ -203,7 +203,8 @@ class Kinematics:
 def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProgram], kin: Kinematics,
                 behind: int, aligned: Sequence[tuple[int, float | None] | None] | None = None,
                 committed: bool = False, before_s: float = 0.0, keep: int | None = None,
-                keep_margin_s: float = 0.0, strict: bool = False) -> list[Gate]:
+                keep_margin_s: float = 0.0, strict: bool = False,
+                front_delay_s: float | None = None) -> list[Gate]:
     """Earliest feasible gate at each light ahead (``lights`` ascending, all ahead of x).
 
     Window choice: the first window reachable (free flow) before its effective end, and not before
@@ -215,7 +216,10 @@ def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProg
     the effective end minus the room kept for the ``behind`` vehicles of the group, one crossing
     headway each at the speed of the approach leg. ``strict``: a window is taken only if that room
     fits too (the planner does not use it: on corridor8 at red 15 s / green 30 s it kept the front at
-    one light per cycle, mean travel 420.5 s against a 290 s bound). ``committed``: the vehicle can no
+    one light per cycle, mean travel 420.5 s against a 290 s bound). ``front_delay_s``: the group
+    front's crossing after the onset when it is planned (an overflowing platoon's launch,
+    :func:`cosim.planner.mpc_overflow.launch_delay_s`) instead of :func:`onset_delay_s` at the leg's
+    speed, which assumes a front that cruises into the line. ``committed``: the vehicle can no
     longer stop before the first line, so the current green is used up to its real end. Like
     :func:`cosim.bound.exit_time_lb`, after waiting the vehicle is credited with v_max."""
     # the loop below is the hot path of the reference planner (two calls per vehicle and step):
@@ -256,8 +260,8 @@ def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProg
                 # approach speed = the leg's own speed d / (a + delay - t): a fixed point, since the
                 # delay depends on the speed; aiming at the bare onset instead would overestimate
                 # the speed near the line and let the plan drift late step after step
-                delay = floor_s
-                for _ in range(3 if j == 0 else 2):
+                delay = floor_s if front_delay_s is None else front_delay_s
+                for _ in range(0 if front_delay_s is not None else (3 if j == 0 else 2)):
                     left = a + delay - tc
                     v_est = min(vmax, (line - xc) / left) if left > _EPS else vc
                     delay = onset_delay_s(v_est, dec, step, stop_m, floor_s)

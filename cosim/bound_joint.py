@@ -11,8 +11,8 @@ dt of the run):
 
 - Euler motion as SUMO steps it: x_{k+1} = x_k + v_{k+1} dt, 0 <= v <= v_max, v_{k+1} - v_k <= a_max dt
   (braking is not limited: relaxation, as in the bound);
-- the gap rule of the bound: x_{i-1} - L - x_i >= S0 + t_hw v_i at every row but the given first, with S0 the vType's minGap
-  less :data:`cosim.bound.GAP_TOLERANCE_M` and t_hw = min(mpc.time_headway_s, tau)
+- the gap rule of the bound: x_{i-1} - L - x_i >= S0 + t_hw v_i at every row but the given first, with
+  S0 the vType's minGap less :data:`cosim.bound.GAP_TOLERANCE_M` and t_hw = min(mpc.time_headway_s, tau)
   (:func:`cosim.metrics.platoon_headway_s` says why this holds for the MPC; for Krauss it is measured);
 - SUMO's red-light rule: at every row labelled red at a light the vehicle has not passed, it can still
   stop before the line at its decel b: x + v^2 / (2 b) - v dt / 2 - b dt^2 / 8 <= line (a lower bound
@@ -23,14 +23,23 @@ dt of the run):
 - the start: every vehicle's first logged state (position, speed).
 
 Every constraint is linear or a convex quadratic, so the program is convex and IPOPT's answer is
-global: "infeasible" means no trajectory at all (of any controller that keeps the gap rule and SUMO's
-red-light rule) realises the bound's schedule, and the bound is loose there; "feasible" gives a
-witness, and its exits (the objective pushes every vehicle as far as it can get by the end) are what
-a perfect controller could reach. The witness ignores the MPC's braking condition and comfort, so it
-shows what is possible, not what is wise.
+global. The last green row of each assigned window is soft: a vehicle may stay s >= 0 short of the
+line there, at an exact penalty far above the rest of the objective. So the least total shortfall is
+found. A vehicle with s > 0 cannot reach the green the bound gives it, under any controller that
+keeps the gap rule and SUMO's red-light rule: the bound is loose there. With every s = 0 the program
+gives a witness trajectory. Its exits are what a perfect controller could reach on the bound's
+schedule (the objective pushes every vehicle as far as it can get by the end). The witness ignores
+comfort and fuel, so it shows what is possible, not what is wise. ``--mpc-rules`` adds the MPC's gap
+margin and braking condition, which is not convex: then a witness still proves the schedule
+drivable, but a shortfall is only a local answer.
 
-Command: ``cosim joint-check RUN_DIR`` prints, per platoon vehicle, the logged exit, the bound and the
-witness's exit. Units: times absolute [s], positions front bumper x [m], speeds [m/s].
+Measured on seed 1 (22 Dec 2026), gap rule: drivable on corridor8 and with 12 vehicles, with greens
+of 10 s and 30 s, and at 600 m with a 3 s yellow and 14 vehicles. The witness exits there are 0.2-2 s
+after the bound. With 16 vehicles on 15 s greens the bound admits 15 to the first green; the program
+gets 13 through, and v13 and v14 stay 11.0 and 31.0 m short of light 1.
+
+Command: ``cosim joint-check RUN_DIR`` prints, per platoon vehicle, the logged exit, the bound, the
+witness's exit and any shortfall. Units: times absolute [s], positions front bumper x [m], speeds [m/s].
 """
 
 from __future__ import annotations
@@ -153,7 +162,8 @@ def joint_schedule(starts: Sequence[tuple[float, float]], t0_s: float, lights: S
     else:
         tg, xg, vg = guess
         vi = np.array([np.interp(t, tg, row) for row in vg])
-        xi = np.array([np.interp(t, tg, row) + np.maximum(t - tg[-1], 0.0) * row_v[-1] for row, row_v in zip(xg, vg)])
+        beyond = np.maximum(t - tg[-1], 0.0)
+        xi = np.array([np.interp(t, tg, row) + beyond * row_v[-1] for row, row_v in zip(xg, vg)])
         opti.set_initial(V, vi)
         opti.set_initial(X, xi)
     opti.set_initial(S, 0.0)
@@ -232,8 +242,8 @@ def check_run(run_dir: Path, mpc_rules: bool = False) -> tuple[JointResult, list
     px = sub.pivot_table(index="time_s", columns="vehicle_id", values="x_m")[ids]
     pv = sub.pivot_table(index="time_s", columns="vehicle_id", values="speed_mps")[ids].ffill()
     last = pv.iloc[-1]
-    px = px.fillna(px.ffill() + (px.index.to_numpy()[:, None] - px.apply(pd.Series.last_valid_index).to_numpy()[None, :])
-                   * last.to_numpy()[None, :])
+    gone_s = px.index.to_numpy()[:, None] - px.apply(pd.Series.last_valid_index).to_numpy()[None, :]
+    px = px.fillna(px.ffill() + gone_s * last.to_numpy()[None, :])
     guess = (px.index.to_numpy(), px.to_numpy().T, pv.to_numpy().T)
     res = joint_schedule(starts, t0, lights, windows, sc.segment_end_m, lim, guess=guess)
     by_id = veh.set_index("vehicle_id")
@@ -252,7 +262,7 @@ def _cmd(args) -> int:
     run_dir = Path(args.run)
     if not (run_dir / MANIFEST).is_file() or not (run_dir / "steps.parquet").is_file():
         raise ScenarioError(f"not a run folder (no {MANIFEST} or steps.parquet): {run_dir}")
-    with console().status(f"solving the joint program of {run_dir} (seconds to minutes: one row per step and vehicle)"):
+    with console().status(f"solving the joint program of {run_dir} (seconds to minutes: a row per step and vehicle)"):
         res, rows = check_run(run_dir, args.mpc_rules)
     rules = "the MPC's constraints" if args.mpc_rules else "the bound's gap rule"
     tab = Table(title=f"the platoon-aware bound's schedule driven jointly under {rules} (IPOPT: {res.status})")

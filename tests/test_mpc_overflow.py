@@ -35,6 +35,14 @@ def test_launch_delay_and_capacity_by_hand():
     # 15 s -> floor(10.487) + 1 = 11; 10 s -> floor(6.502) + 1 = 7; 12 s -> floor(8.096) + 1 = 9
     for green, cap in ((15.0, 11), (10.0, 7), (12.0, 9)):
         assert overflow_sizing(16, green, 18.5, 15.0, 2.6, 4.5, 0.5, 1.1, 0.8, 5.0, 2.0, 0.3, 0.0, 1.0, 0.06)[2] == cap
+    # the defaults (mpc.overflow_*): launch at 12.7 m/s, ramp 2.2 m/s^2, end margin 0.6 s, lag 0.02 s.
+    # Envelope (12.7 - 1.125)^2 / 9 + 1.1 = 15.98674 m; the line inside the ramp after
+    # (-12.7 + sqrt(12.7^2 + 4.4 * 15.98674)) / 2.2 = 1.14520 s, 0.64520 s after the onset; h + lag =
+    # 1.214595 s: 15 s -> floor(11.325) + 1 = 12; 10 s -> floor(7.208) + 1 = 8; 12 s -> floor(8.855) + 1 = 9
+    d = launch_delay_s(12.7, 2.2, 4.5, 0.5, 1.1, 18.5)
+    assert d == pytest.approx(0.64520, abs=2e-5)
+    for green, cap in ((15.0, 12), (10.0, 8), (12.0, 9)):
+        assert overflow_sizing(16, green, 18.5, 12.7, 2.2, 4.5, 0.5, 1.1, 0.8, 5.0, 2.0, 0.3, 0.0, 0.6, 0.02)[2] == cap
     # never more than the platoon
     assert overflow_sizing(5, 15.0, 18.5, 15.0, 2.6, 4.5, 0.5, 1.1, 0.8, 5.0, 2.0, 0.3, 0.0, 1.0)[2] == 5
 
@@ -57,14 +65,15 @@ def test_group_sizing_only_changes_when_the_platoon_overflows(corridor8):
     h = crossing_headway_s(0.8, 5.0, 2.0, 0.0, 500.0 / 45.0)
     assert p.headway_s == pytest.approx(h)
     assert p.slot == slot(7, 8, 15.0, h, 0.25, 1.0, True, h + 0.2) and p.slot.group == 0
-    # 12 vehicles: 12 > 9 overflows; at 0.925 x 20 = 18.5 m/s with the 0.06 s lag the capacity is 11
-    # (by hand above): 11 + 1, the slots one headway t_hw + 7 / 18.5 = 1.178 s apart
+    # 12 vehicles: 12 > 9 overflows; at 0.925 x 20 = 18.5 m/s under the defaults the capacity is 12
+    # (by hand above): one group, the slots one headway t_hw + 7 / 18.5 = 1.178 s apart
     p = _planner(corridor8, 10, **{"platoon.vehicles": 12})
     assert p.overflow and p.v_fast == pytest.approx(18.5) and p.hard_headway_s == pytest.approx(0.8 + 7.3 / 18.5)
     assert p.slot.group == 0 and p.slot.rank == 10 and p.slot.before_s == pytest.approx(10 * (0.8 + 7 / 18.5))
-    # 16 vehicles: 11 + 5; green 10 s (red 35 s), 8 vehicles: 7 + 1; 600 m, yellow 3 s, 14 vehicles: 9 + 5
-    for over, idx, group, rank in (({"platoon.vehicles": 16}, 11, 1, 0),
-                                   ({"signals.red_s": 35.0, "signals.green_s": 10.0}, 7, 1, 0),
+    # 16 vehicles: 12 + 4; green 10 s (red 35 s), 8 vehicles: one group of 8; 600 m, yellow 3 s, 14
+    # vehicles: 9 + 5
+    for over, idx, group, rank in (({"platoon.vehicles": 16}, 12, 1, 0),
+                                   ({"signals.red_s": 35.0, "signals.green_s": 10.0}, 7, 0, 7),
                                    ({"platoon.vehicles": 14, "corridor.signal_spacing_m": 600.0,
                                      "signals.yellow_s": 3.0}, 9, 1, 0)):
         p = _planner(corridor8, idx, **over)
@@ -97,11 +106,11 @@ def _glosa(sc, out):
     return _in_fresh_interpreter((sc, "glosa", out, 300.0, True, False, True))
 
 
-# seed 1, 3 lights, measured: mpc 121.7 s / 83.7 g against glosa@300 123.1 s / 99.1 g (12 vehicles);
-# 125.9 s / 87.1 g against 130.0 s / 103.8 g (16 vehicles); 128.3 s / 89.8 g against 130.0 s / 110.6 g
-# (green 10 s); 125.7 s / 96.1 g against 132.1 s / 116.5 g (600 m, yellow 3 s, 14 vehicles; 131.7 s /
-# 97.5 g and one stop of the 9th vehicle before its followers took the group front's planned launch
-# delay for their leader's crossing, cosim.planner.mpc_reference.Planner._aligned)
+# seed 1, 3 lights, measured 22 Dec 2026: mpc 119.8 s / 82.4 g against glosa@300 123.1 s / 99.1 g
+# (12 vehicles); 124.5 s / 85.8 g against 130.0 s / 103.8 g (16 vehicles); 124.7 s / 88.0 g against
+# 130.0 s / 110.6 g (green 10 s); 129.2 s / 96.0 g against 132.1 s / 116.5 g (600 m, yellow 3 s, 14
+# vehicles; 131.7 s / 97.5 g and one stop of the 9th vehicle before its followers took the group
+# front's planned launch delay for their leader's crossing, cosim.planner.mpc_reference.Planner._aligned)
 PLANS = {
     "12 vehicles, green 15 s": ({"platoon.vehicles": 12}, 0),
     "16 vehicles, green 15 s": ({"platoon.vehicles": 16}, 0),

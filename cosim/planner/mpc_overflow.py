@@ -137,14 +137,6 @@ def overflow_speeds(t_s: float, x_m: float, v_mps: float, hold: tuple[float, flo
     return [min(v_top_mps, v1 + accel_mps2 * (t - t1)) if t > t1 else s for s, t in zip(sp, times_s)]
 
 
-def string_time(pts, line_m: float) -> float:
-    """Time at which the taut string's breakpoints ``pts`` (t, x) pass ``line_m`` [s]."""
-    for (ta, xa), (tb, xb) in zip(pts, pts[1:]):
-        if xb >= line_m - _EPS:
-            return tb if xb - xa <= _EPS else ta + (tb - ta) * (line_m - xa) / (xb - xa)
-    return pts[-1][0]
-
-
 def leader_offset_s(pl, t: float, x_l: float, v_l: float) -> float:
     """Planner ``pl`` of an overflowing platoon: the leader's measured offset behind its window's group
     front at the last light it passed: its crossing (recorded the first step it is seen past the
@@ -162,14 +154,13 @@ def leader_offset_s(pl, t: float, x_l: float, v_l: float) -> float:
     return max(0.0, tc - lp.window(n)[0] - pl.front_delay_s)
 
 
-def overflow_reference(pl, obs, gates, pts, taus: np.ndarray, v_ref: np.ndarray,
-                       heads: bool) -> np.ndarray | None:
+def overflow_reference(pl, obs, gates, taus: np.ndarray, v_ref: np.ndarray, heads: bool) -> np.ndarray | None:
     """Target speeds [m/s] at ``taus`` of planner ``pl`` (:class:`cosim.planner.mpc_reference.Planner`)
     in an overflowing platoon (module docstring): hold v_fast after a crossing until the group's tail
     has crossed, slow in a planned way, then launch (``heads``: no leader in this green) or sprint
-    (follower) into the next light at v_fast; into the last light at the exit sprint's launch speed,
-    up to v_max. ``pts``: the taut string, ``v_ref``: its speeds. None: keep the taut string (the
-    last green is open)."""
+    (follower, to its gate's earliest slot) into the next light at v_fast, ramping at
+    ``mpc.overflow_ramp_mps2``; into the last light at the exit sprint's launch speed, up to v_max.
+    ``v_ref``: the taut string's speeds. None: keep the taut string (the last green is open)."""
     t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
     cfg, g = pl.cfg, gates[0]
     last = len(gates) == 1 and cfg.exit_sprint and g.stop_line_m >= obs.segment_end_m - 0.5
@@ -187,12 +178,12 @@ def overflow_reference(pl, obs, gates, pts, taus: np.ndarray, v_ref: np.ndarray,
         t_cross = g.onset_s + pl.front_delay_s
         if t1 <= t + _EPS or x1 <= x + _EPS:      # launched: keep ramping
             t1, x1, v1 = t, x, min(max(v, v1), v_top)
-    else:                                         # the follower's slot at the line
-        t_cross = t1 = string_time(pts, line)
+    else:                                         # the follower's slot at the line: its gate's earliest
+        t_cross = t1 = g.lo_s                     # (the far edge, mpc.gate_flex_s, cost 0.05-0.09 s each)
         x1, v1 = line, v_top
     end = t_cross + pl.slot.behind * pl.hard_headway_s
     pl._holds[line] = (end, v_top)
-    sp = overflow_speeds(t, x, v, hold, (t1, x1, v1), taus, v_top, pl.sprint_accel,
+    sp = overflow_speeds(t, x, v, hold, (t1, x1, v1), taus, v_top, pl.overflow_ramp,
                          cfg.reference_firm_decel_mps2, pl.vmax, dt)
     out = np.asarray(sp)
     if not last:                                  # beyond this crossing: hold, then slow down

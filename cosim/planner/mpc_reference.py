@@ -91,6 +91,7 @@ class Planner:
         self._head_window: dict[float, int] = {}   # a group front's first window estimate, by stop line
         self.programs: dict[float, LightProgram] = {}   # by stop line: the programs last received
         self.sprint_accel = min(self.cfg.exit_accel_mps2, self.amax)
+        self.overflow_ramp = min(self.cfg.overflow_ramp_mps2, self.amax)
         self.go_accel = min(self.cfg.exit_go_accel_mps2, self.amax)
         self.v_cross = self.headway_s = math.nan
         self.slots: list[Slot] = []
@@ -134,6 +135,7 @@ class Planner:
         n = max(self.ctx.platoon_vehicles, self.index + 1)
         delay = self.cfg.onset_delay_s
         cfg = self.cfg
+        end_margin = cfg.end_margin_s
         # a corridor on one clock (every light on the same cycle: v_cross is its green wave) whose
         # platoon overflows one green at v_cross
         if (cfg.overflow and not self.traffic and cfg.lookahead and len(programs) >= 2
@@ -144,23 +146,23 @@ class Planner:
             self.overflow = True
             self.v_fast = min(self.vmax, max(self.v_cross, cfg.overflow_cross_share * self.vmax))
             self.launch_mps = min(cfg.overflow_launch_mps, self.v_fast)
-            delay, sizing, _ = overflow_sizing(n, green, self.v_fast, self.launch_mps, self.sprint_accel,
+            end_margin = min(end_margin, cfg.overflow_end_margin_s)
+            delay, sizing, _ = overflow_sizing(n, green, self.v_fast, self.launch_mps, self.overflow_ramp,
                                                self.decel, self.ctx.step_s, cfg.stop_margin_m,
                                                cfg.time_headway_s, v.length_m, v.min_gap_m, cfg.gap_margin_m,
-                                               cfg.spacing_buffer_m, cfg.end_margin_s, cfg.overflow_follow_lag_s)
+                                               cfg.spacing_buffer_m, end_margin, cfg.overflow_follow_lag_s)
             self.front_delay_s, self.hard_headway_s = delay, sizing
             sizing += cfg.overflow_follow_lag_s
             self.headway_s = crossing_headway_s(cfg.time_headway_s, v.length_m, v.min_gap_m,
                                                 cfg.spacing_buffer_m, self.v_fast)
-        key = (n, green, self.headway_s, delay, self.cfg.end_margin_s, self.cfg.group_fill, sizing)
+        key = (n, green, self.headway_s, delay, end_margin, self.cfg.group_fill, sizing)
         if key not in _SLOTS:                # the same for every vehicle of the chain: built once
             if len(_SLOTS) > 256:
                 _SLOTS.clear()
-            _SLOTS[key] = [slot(i, n, green, self.headway_s, delay, self.cfg.end_margin_s,
+            _SLOTS[key] = [slot(i, n, green, self.headway_s, delay, end_margin,
                                 self.cfg.group_fill, sizing) for i in range(n)]
         self.slots = _SLOTS[key]
         self.slot = self.slots[self.index]
-        end_margin = self.cfg.end_margin_s
         if self.traffic:
             end_margin = min(end_margin, self.cfg.traffic_end_margin_s)
         self.kin = Kinematics(self.vmax, self.amax, self.decel, self.ctx.step_s, self.cfg.stop_margin_m,
@@ -303,7 +305,7 @@ class Planner:
                     v_ref = np.where(leg, np.asarray(sp), v_ref)
             if self.overflow:
                 al = aligned[0] if aligned else None
-                v_ov = overflow_reference(self, obs, gates, pts, taus, v_ref,
+                v_ov = overflow_reference(self, obs, gates, taus, v_ref,
                                           al is None or al[1] is None or gates[0].number > al[0])
                 if v_ov is not None:
                     v_ref, over = v_ov, True

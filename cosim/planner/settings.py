@@ -109,14 +109,28 @@ class MPCConfig:
                                        "there (0.925: 18.5 m/s at 20 m/s, where GLOSA's followers cross; the "
                                        "margin below v_max lets followers close up): the fuel/travel trade of "
                                        "issue 14, faster = more vehicles per green, more fuel per light [-]")
-    overflow_launch_mps: float = spec(15.0, 1.0, 60.0, "in such a platoon, a group front's speed at the last red "
+    overflow_launch_mps: float = spec(12.7, 1.0, 60.0, "in such a platoon, a group front's speed at the last red "
                                                        "instant before every light but the last (on SUMO's stop "
-                                                       "envelope, as exit_launch_mps), then it ramps [m/s]")
-    overflow_follow_lag_s: float = spec(0.06, 0.0, 2.0, "in such a platoon, the followers' lag behind the hard-gap "
-                                        "headway at the crossing speed when sizing its groups; measured 0.03-0.09 s "
-                                        "(1.23-1.29 s against 1.195-1.21 s at 17.8-18.5 m/s, corridor8, 12 vehicles); "
-                                        "0 sized 12 per 15 s green where 11 pass, and the spilled vehicle cost the "
-                                        "next group a cycle (16 vehicles: 445.4 s, 0.06: 440.9 s, seed 1) [s]")
+                                                       "envelope, as exit_launch_mps), then it ramps; 12.7 = "
+                                                       "v_max b / (a_max + b), the launch that reaches the line "
+                                                       "soonest after the onset (cosim.bound.launch_time_s; 15 "
+                                                       "crossed 0.26 s later, 0.84 against 0.58 s) [m/s]")
+    overflow_follow_lag_s: float = spec(0.02, 0.0, 2.0, "in such a platoon, the followers' lag behind the hard-gap "
+                                        "headway at the crossing speed when sizing its groups; measured 0.00-0.01 s "
+                                        "(1.185-1.198 s against 1.195 s at 18.5 m/s, corridor8 at green 10 s and with "
+                                        "12 vehicles, seed 1), 0.05-0.09 s while followers aimed at the far edge of "
+                                        "their gate (mpc.gate_flex_s) [s]")
+    overflow_ramp_mps2: float = spec(2.2, 0.1, 5.0, "in such a platoon, the ramp of the crossing profile's target "
+                                                    "into a crossing (the front's launch, a follower's sprint): "
+                                                    "below a_max (2.6), so that a vehicle that starts it a step "
+                                                    "late can still catch up (at 2.6 the 7th of 12 vehicles came "
+                                                    "to the second light 0.08 s behind its slot, and the 12th "
+                                                    "missed the green, corridor8, seed 1) [m/s^2]")
+    overflow_end_margin_s: float = spec(0.6, 0.0, 10.0, "in such a platoon, end_margin_s (at most end_margin_s): "
+                                                        "SUMO's log closes a green one 0.5 s step before its end "
+                                                        "(cosim.bound.crossing_windows), so 0.6 keeps 0.1 s; sizes "
+                                                        "8 vehicles per 10 s green and 12 per 15 s on corridor8's "
+                                                        "road (end_margin_s = 1.0: 7 and 11) [s]")
     overflow_band_mps: float = spec(0.2, 0.05, 20.0, "in such a platoon, half-width of the eq. 4 window around "
                                                      "the crossing profile's target while it applies: a narrow "
                                                      "window weights tracking over fuel (mpc.py), so the profile "

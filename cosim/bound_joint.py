@@ -36,7 +36,9 @@ drivable, but a shortfall is only a local answer.
 Measured on seed 1 (22 Dec 2026), gap rule: drivable on corridor8 and with 12 vehicles, with greens
 of 10 s and 30 s, and at 600 m with a 3 s yellow and 14 vehicles. The witness exits there are 0.2-2 s
 after the bound. With 16 vehicles on 15 s greens the bound admits 15 to the first green; the program
-gets 13 through, and v13 and v14 stay 11.0 and 31.0 m short of light 1.
+gets 13 through, and v13 and v14 stay 11.0 and 31.0 m short of light 1. The MPC's runs, after its
+overflow profile of 22 Dec: within 0.2 % of the witness at green 10 s and with 12 vehicles; at green
+30 s its 4th vehicle exits 17 s after the witness's.
 
 Command: ``cosim joint-check RUN_DIR`` prints, per platoon vehicle, the logged exit, the bound, the
 witness's exit and any shortfall. Units: times absolute [s], positions front bumper x [m], speeds [m/s].

@@ -158,3 +158,19 @@ def test_two_lights_in_one_green_keeps_the_split_group_together(corridor8, tmp_p
     assert v["travel_time_s"].mean() < g["travel_time_s"].mean() - 1.0, (v["travel_time_s"].mean(),
                                                                           g["travel_time_s"].mean())
     assert v["fuel_sumo_g"].mean() <= 0.90 * g["fuel_sumo_g"].mean()
+
+
+@pytest.mark.parametrize("name", ["12 vehicles, green 15 s", "8 vehicles, green 10 s",
+                                  "14 vehicles, 600 m, yellow 3 s"])
+def test_full_corridor_overflow_within_one_percent_of_the_bound(name, corridor8, tmp_path):
+    # The full corridor (10 lights), seed 1: every vehicle's travel time within 1 % of its platoon-aware
+    # bound (issue 14). Measured 22 Dec 2026, worst vehicle: 1.0064 (v11), 1.0051 (v7), 1.0053 (v8);
+    # before the overflow profile aimed followers at their gate's earliest slot and sized groups at the
+    # log's green end: 1.0060 with 11 + 1 vehicles, 1.0904 (v7 a cycle behind), 1.0874 (v8: one stop).
+    over, _ = PLANS[name]
+    res = run_once(corridor8.with_overrides(over), "mpc", tmp_path / "mpc", keep_sumo_outputs=False)
+    v = res.vehicles
+    assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all() and v["stops"].sum() == 0
+    assert res.summary["total_platoon_bound_violations"] == 0
+    ratio = v["travel_time_s"] / v["platoon_travel_time_lb_s"]
+    assert (ratio <= 1.01).all(), (name, ratio.round(4).tolist())

@@ -93,13 +93,11 @@ SHORTFALL_TOL_M = 0.01   # a vehicle this close to the line at the last green ro
 SHORTFALL_WEIGHT = 1e3   # exact penalty on the shortfall [1/m], far above the objective's scale
 
 
-def _first_past(t: np.ndarray, x: np.ndarray, line_m: float) -> float:
-    """Interpolated crossing of ``line_m`` (NaN if never)."""
-    idx = np.flatnonzero(x > line_m)
-    if idx.size == 0 or idx[0] == 0:
-        return math.nan if idx.size == 0 else float(t[0])
-    k = int(idx[0])
-    return float(t[k - 1] + (t[k] - t[k - 1]) * (line_m - x[k - 1]) / max(x[k] - x[k - 1], 1e-12))
+def _brake_gap_lb(v, decel_mps2: float, step_s: float):
+    """A lower bound of SUMO's Euler braking distance from speed v [m]: v^2/(2b) - v dt/2 - b dt^2/8
+    (:func:`cosim.planner.mpc_predict.brake_gap_lower_m` is exact but not smooth); plain arithmetic,
+    so it serves CasADi expressions."""
+    return v ** 2 / (2 * decel_mps2) - v * step_s / 2 - decel_mps2 * step_s * step_s / 8
 
 
 def joint_schedule(starts: Sequence[tuple[float, float]], t0_s: float, lights: Sequence[Light],
@@ -119,6 +117,9 @@ def joint_schedule(starts: Sequence[tuple[float, float]], t0_s: float, lights: S
     of a trajectory to start IPOPT from, e.g. the run's own (held at its last speed beyond its end);
     else every vehicle at v_max / 2."""
     import casadi as ca
+
+    from cosim.metrics import crossing_time
+    from cosim.planner.mpc_schedule import brake_distance
 
     dt, n = lim.step_s, len(starts)
     last_b = max(lights[j].green_windows[windows[i][j]][1] for i in range(n) for j in range(len(lights)))
@@ -140,8 +141,8 @@ def joint_schedule(starts: Sequence[tuple[float, float]], t0_s: float, lights: S
             opti.subject_to(gap[1:] >= lim.min_gap_m + lim.time_headway_s * V[i, 1:])
             if lim.braking:      # the MPC's: stop behind a leader braking at b (mpc_problem, one step reaction)
                 vf, vl = V[i, 1:], V[i - 1, :-1]
-                opti.subject_to(dt * vf + (vf - b * dt / 2) ** 2 / (2 * b)
-                                <= gap[:-1] - lim.min_gap_m + vl ** 2 / (2 * b) - vl * dt / 2 - b * dt * dt / 8)
+                opti.subject_to(dt * vf + brake_distance(vf, b, dt)
+                                <= gap[:-1] - lim.min_gap_m + _brake_gap_lb(vl, b, dt))
         for j, light in enumerate(lights):
             a_w, b_w = light.green_windows[windows[i][j]]
             ga, gb = crossing_windows([(a_w, b_w)], dt)[0]
@@ -152,7 +153,7 @@ def joint_schedule(starts: Sequence[tuple[float, float]], t0_s: float, lights: S
                 opti.subject_to(X[i, before] <= light.stop_line_m)
             if red:
                 vr = V[i, red]
-                opti.subject_to(X[i, red] + vr ** 2 / (2 * b) - vr * dt / 2 - b * dt * dt / 8 <= light.stop_line_m)
+                opti.subject_to(X[i, red] + _brake_gap_lb(vr, b, dt) <= light.stop_line_m)
             kb = int(round((gb - t0_s) / dt))
             if kb <= K:
                 opti.subject_to(X[i, kb] + S[i, j] >= light.stop_line_m + 1e-3)
@@ -181,7 +182,7 @@ def joint_schedule(starts: Sequence[tuple[float, float]], t0_s: float, lights: S
     worst = [int(np.argmax(sh[i])) for i in range(n)]
     short = tuple(float(max(sh[i, w], 0.0)) for i, w in enumerate(worst))
     at = tuple(lights[w].stop_line_m if s > SHORTFALL_TOL_M else math.nan for w, s in zip(worst, short))
-    exits = tuple(_first_past(t, xs[i], segment_end_m) for i in range(n))
+    exits = tuple(crossing_time(t, xs[i], segment_end_m) for i in range(n))
     return JointResult(status, short, at, exits, t, xs, vs)
 
 
@@ -202,6 +203,7 @@ def check_run(run_dir: Path, mpc_rules: bool = False) -> tuple[JointResult, list
     import pandas as pd
 
     from cosim.config import ScenarioError, from_dict
+    from cosim.figures.timespace import link_intervals
     from cosim.metrics import platoon_headway_s
 
     m = json.loads((run_dir / MANIFEST).read_text())
@@ -218,14 +220,14 @@ def check_run(run_dir: Path, mpc_rules: bool = False) -> tuple[JointResult, list
     starts = [(float(at0.x_m[v]), float(at0.speed_mps[v])) for v in ids]
     line_of = (steps.x_m + steps.signal_distance_m).groupby(steps.tls_id).median()
     sig = pd.read_csv(run_dir / "signals.csv")
+    crossed = pd.read_csv(run_dir / "crossings.csv")
+    link_of = crossed[crossed.vehicle_id.isin(ids)].groupby("tls_id").link_index.first()
     lights = []
     horizon = float(steps.time_s.max()) + 200.0
     for tls, line in sorted(line_of.items(), key=lambda kv: kv[1]):
-        ch = sig[sig.tls_id == tls].sort_values("time_s")
-        times, states = ch.time_s.to_list() + [horizon], ch.state.to_list()
         wins: list[tuple[float, float]] = []
-        for a, b, st in zip(times, times[1:], states):
-            if st.lower() != "r":      # green and yellow: one not-red window (cosim.bound.not_red_windows)
+        for a, b, ch in link_intervals(sig, tls, int(link_of.get(tls, 0)), horizon):
+            if ch.lower() != "r":      # green and yellow: one not-red window (cosim.bound.not_red_windows)
                 wins[-1:] = [(wins[-1][0], b)] if wins and abs(wins[-1][1] - a) < 1e-9 else wins[-1:] + [(a, b)]
         if line > max(x for x, _ in starts) and wins:
             lights.append(Light(float(line), tuple(wins)))

@@ -257,14 +257,17 @@ def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProg
             if al is not None and n == al[0] and al[1] is not None:
                 lo = max(arrive, al[1])
             else:
-                # approach speed = the leg's own speed d / (a + delay - t): a fixed point, since the
-                # delay depends on the speed; aiming at the bare onset instead would overestimate
-                # the speed near the line and let the plan drift late step after step
-                delay = floor_s if front_delay_s is None else front_delay_s
-                for _ in range(0 if front_delay_s is not None else (3 if j == 0 else 2)):
-                    left = a + delay - tc
-                    v_est = min(vmax, (line - xc) / left) if left > _EPS else vc
-                    delay = onset_delay_s(v_est, dec, step, stop_m, floor_s)
+                if front_delay_s is not None:
+                    delay = front_delay_s
+                else:
+                    # approach speed = the leg's own speed d / (a + delay - t): a fixed point, since
+                    # the delay depends on the speed; aiming at the bare onset instead would
+                    # overestimate the speed near the line and let the plan drift late step after step
+                    delay = floor_s
+                    for _ in range(3 if j == 0 else 2):
+                        left = a + delay - tc
+                        v_est = min(vmax, (line - xc) / left) if left > _EPS else vc
+                        delay = onset_delay_s(v_est, dec, step, stop_m, floor_s)
                 lo = max(arrive, a + delay + before_s)
             if strict:
                 after = _room_after(kin, room, lo, tc, line, xc, vc)

@@ -7,16 +7,17 @@ the hard-gap headway is 1.195 s. Only when the platoon overflows one green at v_
 fits keeps the taut-string schedule exactly), every light is crossed so:
 
 - **sizing** (:func:`overflow_sizing`): the group front launches on SUMO's stop envelope at
-  ``mpc.overflow_launch_mps`` at the last red instant and ramps at ``mpc.exit_accel_mps2`` up to
-  v_fast: it crosses :func:`launch_delay_s` after the onset (0.79 s at 15 m/s); the followers
-  cross one hard-gap headway h apart at v_fast (gap margin included) plus the measured lag
-  ``mpc.overflow_follow_lag_s``. Capacity = floor((green - end margin - delay) / (h + lag)) + 1: 11
-  at a 15 s green, 7 at 10 s, 9 at 12 s usable (600 m, yellow 3 s) on corridor8's road;
+  ``mpc.overflow_launch_mps`` (12.7 m/s) at the last red instant and ramps at
+  ``mpc.overflow_ramp_mps2`` (2.2 m/s^2) up to v_fast: it crosses :func:`launch_delay_s` after the
+  onset (0.645 s); the followers cross one hard-gap headway h apart at v_fast (gap margin included)
+  plus the measured lag ``mpc.overflow_follow_lag_s``. Capacity = floor((green - end margin - delay)
+  / (h + lag)) + 1 with ``mpc.overflow_end_margin_s``: 12 at a 15 s green, 8 at 10 s, 9 at 12 s
+  usable (600 m, yellow 3 s) on corridor8's road;
 - **profile** (:func:`valley_speeds`): after its crossing every vehicle holds v_fast until its
   group's tail has crossed (its own crossing + ``behind`` headways), so nobody brakes a follower
   before its line; then it slows at ``mpc.reference_firm_decel_mps2`` to the cruise speed that,
   with the ramp at the end, meets the next crossing: the front's launch point (onset - dt, on the
-  stop envelope, at the launch speed) or a follower's slot at the line at v_fast.
+  stop envelope, at the launch speed) or a follower's earliest slot at the line at v_fast.
 
 Units: times absolute [s], positions front-bumper x [m], speeds [m/s], rates [m/s^2].
 """

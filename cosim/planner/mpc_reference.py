@@ -213,7 +213,7 @@ class Planner:
         if self.overflow:
             before = min(before, leader_offset_s(self, t, x_l, v_l))
         # the leader's own chain: in an overflowing platoon its group front launches on the stop
-        # envelope, front_delay_s after the onset (0.84 s at 15 m/s); the cruise estimate of
+        # envelope, front_delay_s after the onset (0.645 s at the defaults); the cruise estimate of
         # chain_gates (1.28 s on the 600 m plan) put the leader late and sent its follower to the
         # next green after it had planned the first (14 vehicles, 600 m, yellow 3 s: one stop)
         own = {g.stop_line_m: (g.number, g.lo_s)

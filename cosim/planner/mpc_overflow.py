@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from cosim.planner.mpc_exit import exit_speed_mps
 from cosim.planner.mpc_schedule import crossing_headway_s, group_capacity, launch_point
 
 _EPS = 1e-6
@@ -160,7 +161,7 @@ def overflow_reference(pl, obs, gates, taus: np.ndarray, v_ref: np.ndarray, head
     in an overflowing platoon (module docstring): hold v_fast after a crossing until the group's tail
     has crossed, slow in a planned way, then launch (``heads``: no leader in this green) or sprint
     (follower, to its gate's earliest slot) into the next light at v_fast, ramping at
-    ``mpc.overflow_ramp_mps2``; into the last light at the exit sprint's launch speed, up to v_max.
+    ``mpc.overflow_ramp_mps2``; into the last light at the exit sprint's launch speed, up to v_exit.
     ``v_ref``: the taut string's speeds. None: keep the taut string (the last green is open)."""
     t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
     cfg, g = pl.cfg, gates[0]
@@ -171,7 +172,7 @@ def overflow_reference(pl, obs, gates, taus: np.ndarray, v_ref: np.ndarray, head
     for p in [p for p in pl._holds if p < x]:     # the light just crossed: hold for the group's tail
         h = pl._holds.pop(p) if t >= pl._holds[p][0] else pl._holds[p]
         hold = h if t < h[0] else hold
-    v_top = pl.vmax if last else pl.v_fast
+    v_top = exit_speed_mps(pl) if last else pl.v_fast
     line = g.stop_line_m
     if heads:                                     # launch on the stop envelope at onset - dt
         v1 = min(cfg.exit_launch_mps if last else pl.launch_mps, v_top)

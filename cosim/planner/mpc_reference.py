@@ -11,22 +11,9 @@ For the stage that ends at label tau_k = t + (k+1) dt:
   ``mpc.stop_margin_m`` (+inf if none), with ``stop_env[k] = 1``: the front bumper stays behind it
   and can still stop before it (SUMO's red-light check for the move into label tau_k).
 
-**Exit sprint** (``mpc.exit_sprint``). The measured segment ends at the last stop line, so the
-platoon's mean exit time is the front's crossing plus the followers' time gaps *at that line*, and
-a time gap is t + (L + gap) / v: crossing the last light at 11 m/s instead of ~18.5 m/s costs every
-follower ~0.4 s. On the leg into the last light:
-
-- the group front cruises, then ramps at ``exit_accel_mps2`` so that at the last red instant
-  (onset - dt) it sits on SUMO's stop envelope x + D(v) = line - stop_margin at ``exit_launch_mps``
-  (SUMO's red-light check only binds the last red move), then keeps ramping through the green
-  (:func:`cosim.planner.mpc_schedule.launch_speeds`); a launch at 15 m/s crosses ~0.8 s after the
-  onset at ~17 m/s and accelerating, measured as the best of 13-17 m/s on corridor8;
-- followers cruise, then ramp so as to reach their slot at the line at v_max
-  (:func:`cosim.planner.mpc_schedule.sprint_speeds`);
-- once that green is open, and past the segment end, the target ramps to v_max at
-  ``exit_go_accel_mps2`` (a leader that holds its speed past the line would hold its followers).
-
-Measured on corridor8 (5 seeds): mean exit 441.95 -> 440.38 s, fuel 260.5 -> 267 g per vehicle.
+**Exit sprint** (``mpc.exit_sprint``): on the leg into the last light, the profile of
+:mod:`cosim.planner.mpc_exit` (front launch on the stop envelope, followers at ``exit_speed_share`` x
+v_max at the line).
 
 **Overflow** (issue 14): a platoon that does not fit one green at v_cross crosses every light at
 v_fast = ``mpc.overflow_cross_share`` x v_max instead, its groups sized at the hard-gap headway
@@ -54,11 +41,12 @@ import numpy as np
 from cosim.observation import Observation
 from cosim.planner import spat_shared
 from cosim.planner.context import ControllerContext
+from cosim.planner.mpc_exit import exit_speeds
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_overflow import leader_offset_s, overflow_reference, overflow_sizing
 from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, brake_distance, chain_gates,
-                                        crossing_headway_s, group_capacity, launch_speeds, leg_speeds,
-                                        settle_speed, slot, sprint_speeds, taut_string)
+                                        crossing_headway_s, group_capacity, leg_speeds, settle_speed, slot,
+                                        taut_string)
 from cosim.planner.window import speed_window
 
 _EPS = 1e-6
@@ -288,21 +276,7 @@ class Planner:
             last = (pts[-1][1] - pts[-2][1]) / max(pts[-1][0] - pts[-2][0], _EPS) if len(pts) > 1 else v
             v_ref = np.asarray(leg_speeds(pts, taus, self.vmax, min(last, self.vmax)))
             if self.cfg.exit_sprint and len(pts) > 1 and gates[-1].stop_line_m >= obs.segment_end_m - 0.5:
-                (ta, xa), (tb, xb) = pts[-2], pts[-1]
-                sp = None
-                g = gates[-1]
-                if self.slot.rank == 0 and g.onset_s > t + dt + _EPS:
-                    sp = launch_speeds(ta, xa, g.onset_s, xb, taus, min(self.cfg.exit_launch_mps, self.vmax),
-                                       self.sprint_accel, self.decel, dt, self.cfg.stop_margin_m,
-                                       self.vmax)
-                if sp is None:
-                    sp = sprint_speeds(ta, xa, tb, xb, taus, self.vmax, self.sprint_accel)
-                if len(gates) == 1 and g.onset_s <= t + dt + _EPS:
-                    sprint = True
-                    sp = list(np.minimum(self.vmax, v + self.go_accel * (taus - t)))
-                if sp is not None:
-                    leg = taus > ta
-                    v_ref = np.where(leg, np.asarray(sp), v_ref)
+                v_ref, sprint = exit_speeds(self, t, x, v, dt, pts, gates, taus, v_ref)
             if self.overflow:
                 al = aligned[0] if aligned else None
                 v_ov = overflow_reference(self, obs, gates, taus, v_ref,

@@ -94,9 +94,17 @@ class MPCConfig:
     follow_lag_s: float = spec(0.2, 0.0, 2.0, "extra crossing headway per follower when checking that a group "
                                               "fits a green (measured lag behind the ideal headway) [s]")
     exit_sprint: bool = spec(True, doc="on the leg into the last light (the segment end) the target cruises, "
-                                       "then ramps up to v_max so as to cross at v_max (compresses the platoon)")
+                                       "then ramps up so as to cross at exit_speed_share x v_max (compresses "
+                                       "the platoon)")
     exit_launch_mps: float = spec(13.0, 1.0, 60.0, "group front's speed at the last red instant before the "
                                                    "last light: it sits on SUMO's stop envelope, then ramps [m/s]")
+    exit_speed_share: float = spec(0.94, 0.5, 1.0, "the exit sprint crosses the last light at this share of "
+                                   "the speed limit (18.8 m/s at 20): the speed is gained for the followers' "
+                                   "time gaps at the line and spent past the measured segment, and below v_max "
+                                   "a follower that fell behind can still close up; the fuel/travel trade of "
+                                   "the exit (corridor8, seeds 1-5, mean travel / HBEFA4 fuel: 1.0 435.007 s / "
+                                   "266.96 g, 0.96 434.998 / 266.49, 0.94 435.001 / 266.21, 0.925 435.012 / "
+                                   "266.01, 0.9 435.040 / 265.47, 0.8 435.222 / 263.84) [-]")
     exit_accel_mps2: float = spec(2.6, 0.1, 5.0, "ramp of the exit sprint's target speed [m/s^2]")
     exit_go_accel_mps2: float = spec(2.6, 0.1, 50.0, "ramp of the target once the last light's green is open "
                                                      "and past the segment end [m/s^2]")

@@ -1,0 +1,67 @@
+"""Exit sprint into the last light (``mpc.exit_sprint``), the reference of the leg that ends the
+measured segment.
+
+The measured segment ends at the last stop line, so the
+platoon's mean exit time is the front's crossing plus the followers' time gaps *at that line*, and
+a time gap is t + (L + gap) / v: crossing the last light at 11 m/s instead of ~18.5 m/s costs every
+follower ~0.4 s. On the leg into the last light:
+
+- the group front cruises, then ramps at ``exit_accel_mps2`` so that at the last red instant
+  (onset - dt) it sits on SUMO's stop envelope x + D(v) = line - stop_margin at ``exit_launch_mps``
+  (SUMO's red-light check only binds the last red move), then keeps ramping through the green
+  (:func:`cosim.planner.mpc_schedule.launch_speeds`); the fastest legal crossing at that launch
+  speed;
+- followers cruise, then ramp so as to reach their slot at the line at v_exit =
+  ``exit_speed_share`` x v_max (:func:`cosim.planner.mpc_schedule.sprint_speeds`);
+- once that green is open the target ramps at ``exit_go_accel_mps2`` to v_exit (to v_max if only
+  v_max still reaches the line inside the gate), and past the segment end to v_max (a leader that
+  holds its speed past the line would hold its followers).
+
+Measured on corridor8 (5 seeds): mean exit 441.95 -> 440.38 s, fuel 260.5 -> 267 g per vehicle
+(crossing at v_max); v_exit = 0.94 v_max then took 0.75 g off and 0.007 s of travel (the speed
+gained at the last light is spent past the segment; below v_max a follower can still close up).
+
+Units: times absolute [s], positions front-bumper x [m], speeds [m/s], rates [m/s^2].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.planner.mpc_schedule import launch_speeds, sprint_speeds
+
+_EPS = 1e-6
+
+
+def exit_speed_mps(pl) -> float:
+    """v_exit of planner ``pl``: ``mpc.exit_speed_share`` x the road's v_max [m/s]."""
+    return pl.cfg.exit_speed_share * pl.vmax
+
+
+def exit_speeds(pl, t: float, x: float, v: float, dt: float, pts, gates, taus: np.ndarray,
+                v_ref: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(target speeds at ``taus``, sprinting) of planner ``pl``
+    (:class:`cosim.planner.mpc_reference.Planner`) at (t, x, v) on the leg into the last light,
+    whose taut string ends with the points ``pts`` (time [s], position [m]) at the ``gates``;
+    ``v_ref`` (the taut string's speeds) is kept before the leg and where no sprint fits.
+    ``sprinting``: the last green is open, and the target ramps at ``exit_go_accel_mps2``."""
+    cfg = pl.cfg
+    (ta, xa), (tb, xb) = pts[-2], pts[-1]
+    sp, g, sprint = None, gates[-1], False
+    v_exit = exit_speed_mps(pl)
+    if pl.slot.rank == 0 and g.onset_s > t + dt + _EPS:
+        sp = launch_speeds(ta, xa, g.onset_s, xb, taus, min(cfg.exit_launch_mps, v_exit), pl.sprint_accel,
+                           pl.decel, dt, cfg.stop_margin_m, v_exit)
+    if sp is None:
+        sp = sprint_speeds(ta, xa, tb, xb, taus, v_exit, pl.sprint_accel)
+    if len(gates) == 1 and g.onset_s <= t + dt + _EPS:
+        sprint = True
+        # up to v_exit, unless only v_max still reaches the line inside the gate (a group passing
+        # two lights per green: at v_exit the 6th of 8 missed the last one, corridor8 at green 30 s)
+        T, a_go = max(g.hi_s - t, dt), pl.go_accel
+        reach = v_exit * T - max(v_exit - v, 0.0) ** 2 / (2.0 * a_go)
+        cap = v_exit if reach >= g.stop_line_m - x else pl.vmax
+        sp = list(np.minimum(cap, v + a_go * (taus - t)))
+    if sp is None:
+        return v_ref, sprint
+    return np.where(taus > ta, np.asarray(sp), v_ref), sprint

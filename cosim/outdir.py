@@ -33,6 +33,9 @@ def _protected(path: Path) -> str | None:
     """Why ``path`` (resolved) must never be replaced or written into as an output folder, or None."""
     cwd = Path.cwd().resolve()
     home = Path.home().resolve()
+    if "," in str(path):
+        # netconvert and sumo split their file options at commas (a run's net and routes would not load)
+        return "its path holds a ',', which SUMO reads as a list separator in its file options"
     if path == Path(path.anchor):
         return "it is the file-system root"
     if path == cwd:

@@ -106,9 +106,9 @@ def _glosa(sc, out):
     return _in_fresh_interpreter((sc, "glosa", out, 300.0, True, False, True))
 
 
-# seed 1, 3 lights, measured 22 Dec 2026: mpc 119.8 s / 82.4 g against glosa@300 123.1 s / 99.1 g
-# (12 vehicles); 124.5 s / 85.8 g against 130.0 s / 103.8 g (16 vehicles); 124.7 s / 88.0 g against
-# 130.0 s / 110.6 g (green 10 s); 129.2 s / 96.0 g against 132.1 s / 116.5 g (600 m, yellow 3 s, 14
+# seed 1, 3 lights, measured 22 Dec 2026: mpc 119.8 s / 81.6 g against glosa@300 123.1 s / 99.1 g
+# (12 vehicles); 124.5 s / 85.0 g against 130.0 s / 103.8 g (16 vehicles); 124.7 s / 87.2 g against
+# 130.0 s / 110.6 g (green 10 s); 129.1 s / 95.4 g against 132.1 s / 116.5 g (600 m, yellow 3 s, 14
 # vehicles; 131.7 s / 97.5 g and one stop of the 9th vehicle before its followers took the group
 # front's planned launch delay for their leader's crossing, cosim.planner.mpc_reference.Planner._aligned)
 PLANS = {
@@ -164,7 +164,7 @@ def test_two_lights_in_one_green_keeps_the_split_group_together(corridor8, tmp_p
                                   "14 vehicles, 600 m, yellow 3 s"])
 def test_full_corridor_overflow_within_one_percent_of_the_bound(name, corridor8, tmp_path):
     # The full corridor (10 lights), seed 1: every vehicle's travel time within 1 % of its platoon-aware
-    # bound (issue 14). Measured 22 Dec 2026, worst vehicle: 1.0064 (v11), 1.0051 (v7), 1.0053 (v8);
+    # bound (issue 14). Measured 22 Dec 2026, worst vehicle: 1.0066 (v11), 1.0051 (v7), 1.0053 (v8);
     # before the overflow profile aimed followers at their gate's earliest slot and sized groups at the
     # log's green end: 1.0060 with 11 + 1 vehicles, 1.0904 (v7 a cycle behind), 1.0874 (v8: one stop).
     over, _ = PLANS[name]

@@ -65,6 +65,19 @@ def test_dot_and_parents_and_home_are_refused(tmp_path, monkeypatch, capsys):
     assert snapshot(tmp_path) == before
 
 
+def test_a_comma_in_the_path_is_refused_before_sumo_sees_it(tmp_path, monkeypatch, capsys):
+    # netconvert and sumo split file options at commas: "a,b/run/net.net.xml" would be two files
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = run(capsys, "--out", "a,b/run")
+    refused(rc, err, "a,b/run")
+    assert "list separator" in err and not any(tmp_path.iterdir())
+    (tmp_path / "c,d").mkdir()
+    monkeypatch.chdir(tmp_path / "c,d")                 # a relative --out inside such a folder, too
+    rc, _, err = run(capsys, "--out", "run")
+    refused(rc, err, "run")
+    assert not any((tmp_path / "c,d").iterdir())
+
+
 @pytest.mark.parametrize("name", ["../../etc", "a/b", "..", ".hidden"])
 def test_scenario_name_is_one_plain_folder_name(tmp_path, monkeypatch, capsys, name):
     monkeypatch.chdir(tmp_path)

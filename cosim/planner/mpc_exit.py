@@ -1,10 +1,10 @@
 """Exit sprint into the last light (``mpc.exit_sprint``), the reference of the leg that ends the
 measured segment.
 
-The measured segment ends at the last stop line, so the
-platoon's mean exit time is the front's crossing plus the followers' time gaps *at that line*, and
-a time gap is t + (L + gap) / v: crossing the last light at 11 m/s instead of ~18.5 m/s costs every
-follower ~0.4 s. On the leg into the last light:
+The measured segment ends at the last stop line, so the platoon's mean exit time is the front's
+crossing plus the followers' time gaps *at that line*, and a time gap is t + (L + gap) / v: crossing
+the last light at 11 m/s instead of ~18.5 m/s costs every follower ~0.4 s. On the leg into the last
+light:
 
 - the group front cruises, then ramps at ``exit_accel_mps2`` so that at the last red instant
   (onset - dt) it sits on SUMO's stop envelope x + D(v) = line - stop_margin at ``exit_launch_mps``

@@ -114,10 +114,14 @@ def test_sigint_stops_a_sweep(tmp_path):
     if not COSIM.is_file():
         pytest.skip("needs the .venv's cosim entry point")
     sweep = tmp_path / "s.toml"
-    sweep.write_text(f'base = "{CORRIDOR8}"\ncontrollers = ["mpc"]\nseeds = [1, 2, 3, 4]\n[grid]\n'
-                     '"corridor.signal_count" = [4]\n"platoon.vehicles" = [4]\n')
+    # 8 points: 6.6 s uninterrupted on 2 workers here. The workers are stopped too: under a loaded
+    # machine (the suite's own 2 workers) one was still importing when the signal came and took 2.4 s
+    # to exit, so the test asks for 5 s and for the sweep not to have finished its points
+    sweep.write_text(f'base = "{CORRIDOR8}"\ncontrollers = ["mpc"]\nseeds = [1, 2, 3, 4, 5, 6, 7, 8]\n[grid]\n'
+                     '"corridor.signal_count" = [6]\n"platoon.vehicles" = [4]\n')
     out = tmp_path / "sw"
     rc, elapsed, err = _interrupt([str(COSIM), "sweep", str(sweep), "--workers", "2", "--out", str(out)], tmp_path,
                                   lambda: any((out / "runs").glob(".*.tmp-*")))
-    assert rc == 130 and elapsed < 2.0, (rc, elapsed, err)
+    assert rc == 130 and elapsed < 5.0, (rc, elapsed, err)
+    assert len(list(out.glob("runs/*/manifest.json"))) < 8
     assert _hidden(out) == []

@@ -37,11 +37,16 @@ Measured on seed 1 (22 Dec 2026), gap rule: drivable on corridor8 and with 12 ve
 of 10 s and 30 s, and at 600 m with a 3 s yellow and 14 vehicles. The witness exits there are 0.2-2 s
 after the bound. With 16 vehicles on 15 s greens the bound admits 15 to the first green; the program
 gets 13 through, and v13 and v14 stay 11.0 and 31.0 m short of light 1. The MPC's runs, after its
-overflow profile of 22 Dec: within 0.2 % of the witness at green 10 s and with 12 vehicles; at green
-30 s its 4th vehicle exits 17 s after the witness's.
+overflow profile of 22 Dec: within 0.21 % of the witness at green 10 s and with 12 vehicles; at green
+30 s its 4th vehicle exits 17 s after the witness's. That witness crosses light 3 on the last row the
+green admits: with ``--end-margin 0.5`` (every green one step shorter, the least margin SUMO's grid
+knows) v3 and v7 stay 0.59 m short of lights 3 and 4, and with the MPC's own 1 s
+(``mpc.end_margin_s``) the bound's split is the MPC's 3 + 3 + 2 and the MPC exits within 0.33 % of
+the witness.
 
-Command: ``cosim joint-check RUN_DIR`` prints, per platoon vehicle, the logged exit, the bound, the
-witness's exit and any shortfall. Units: times absolute [s], positions front bumper x [m], speeds [m/s].
+Command: ``cosim joint-check RUN_DIR [--mpc-rules] [--end-margin S]`` prints, per platoon vehicle, the
+logged exit, the bound, the witness's exit and any shortfall; ``--end-margin`` ends every not-red
+window S s early for the bound and the program alike. Units: times absolute [s], positions front bumper x [m], speeds [m/s].
 """
 
 from __future__ import annotations
@@ -195,11 +200,15 @@ def window_index(light: Light, t_s: float, step_s: float) -> int:
     raise ValueError(f"no window of the light at {light.stop_line_m} m holds {t_s} s")
 
 
-def check_run(run_dir: Path, mpc_rules: bool = False) -> tuple[JointResult, list[dict]]:
+def check_run(run_dir: Path, mpc_rules: bool = False,
+              end_margin_s: float = 0.0) -> tuple[JointResult, list[dict]]:
     """The joint program for a run folder's generated platoon, on the bound's schedule from every
     vehicle's first logged state (the bound ``platoon_start_exit_time_lb_s``); and the rows of the
     table the command prints. ``mpc_rules``: the MPC's own constraints instead of the bound's gap rule
-    (S0 = minGap + ``mpc.gap_margin_m``, t_hw = ``mpc.time_headway_s``, and its braking condition)."""
+    (S0 = minGap + ``mpc.gap_margin_m``, t_hw = ``mpc.time_headway_s``, and its braking condition).
+    ``end_margin_s``: every not-red window ends that much earlier, for the bound and the program alike
+    (what a controller that keeps a margin before a green's end can reach; the MPC keeps
+    ``mpc.end_margin_s``) [s]."""
     import pandas as pd
 
     from cosim.config import ScenarioError, from_dict
@@ -229,6 +238,7 @@ def check_run(run_dir: Path, mpc_rules: bool = False) -> tuple[JointResult, list
         for a, b, ch in link_intervals(sig, tls, int(link_of.get(tls, 0)), horizon):
             if ch.lower() != "r":      # green and yellow: one not-red window (cosim.bound.not_red_windows)
                 wins[-1:] = [(wins[-1][0], b)] if wins and abs(wins[-1][1] - a) < 1e-9 else wins[-1:] + [(a, b)]
+        wins = [(a, b - end_margin_s) for a, b in wins if b - end_margin_s > a]
         if line > max(x for x, _ in starts) and wins:
             lights.append(Light(float(line), tuple(wins)))
     v = sc.vehicle
@@ -267,8 +277,10 @@ def _cmd(args) -> int:
     if not (run_dir / MANIFEST).is_file() or not (run_dir / "steps.parquet").is_file():
         raise ScenarioError(f"not a run folder (no {MANIFEST} or steps.parquet): {run_dir}")
     with console().status(f"solving the joint program of {run_dir} (seconds to minutes: a row per step and vehicle)"):
-        res, rows = check_run(run_dir, args.mpc_rules)
+        res, rows = check_run(run_dir, args.mpc_rules, args.end_margin)
     rules = "the MPC's constraints" if args.mpc_rules else "the bound's gap rule"
+    if args.end_margin > 0.0:
+        rules += f", every green ending {args.end_margin:g} s early"
     tab = Table(title=f"the platoon-aware bound's schedule driven jointly under {rules} (IPOPT: {res.status})")
     for head in ("vehicle", "logged exit [s]", "bound [s]", "witness exit [s]", "logged / witness",
                  "short of a line [m]", "at line [m]"):
@@ -299,4 +311,19 @@ def register(sub) -> None:
     p.add_argument("run", help="run folder of a generated corridor (cosim run ... --out RUN)")
     p.add_argument("--mpc-rules", action="store_true", help="the MPC's constraints (S0 + gap margin, its braking "
                                                             "condition) instead of the bound's gap rule")
+    p.add_argument("--end-margin", type=_margin, default=0.0, metavar="S",
+                   help="every green ends S seconds early, for the bound and the program alike: what a controller "
+                        "that keeps S before a green's end can reach (the MPC keeps mpc.end_margin_s = 1 s)")
     p.set_defaults(func=_cmd)
+
+
+def _margin(text: str) -> float:
+    import argparse
+
+    try:
+        s = float(text)
+    except ValueError:
+        s = math.nan
+    if not 0.0 <= s <= 60.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed a number of seconds in [0, 60]")
+    return s

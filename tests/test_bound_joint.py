@@ -83,3 +83,31 @@ def test_a_run_without_platoon_gets_a_clear_error(tmp_path, capsys):
     run_once(sc, "sumo", out, keep_sumo_outputs=False)
     assert main(["joint-check", str(out)]) == 2
     assert "no generated platoon" in capsys.readouterr().err
+
+
+def test_two_lights_per_green_only_on_a_green_s_last_row(corridor8, tmp_path, capsys):
+    # Red 15 s / green 30 s, 500 m, 5 lights, 8 vehicles: the bound lets 4 vehicles pass lights 2 and
+    # 3 in one green (4 + 4), the MPC 3 (3 + 3 + 2). The 4th crosses light 3 on the last row its green
+    # admits: with every green one step (0.5 s) shorter, v3 and v7 stay short of lights 3 and 4
+    # (measured 0.59 m). With the MPC's own 1 s margin (mpc.end_margin_s) the bound's split is the
+    # MPC's, and every MPC vehicle exits within 1 % of that witness (measured: 0.12-0.61 %; 0.11-0.33 %
+    # on the full corridor).
+    sc = corridor8.with_overrides({"corridor.signal_count": 5, "sim.duration_s": 400.0,
+                                   "signals.red_s": 15.0, "signals.green_s": 30.0})
+    out = tmp_path / "mpc"
+    run_once(sc, "mpc", out, keep_sumo_outputs=False)
+    res, rows = check_run(out)
+    assert res.feasible, rows
+    step, rows_step = check_run(out, end_margin_s=0.5)
+    assert not step.feasible
+    short = {r["vehicle_id"]: r["short_at_m"] for r in rows_step if r["shortfall_m"] > 0.1}
+    assert short == {"v3": 1500.0, "v7": 2000.0}, rows_step
+    mpc_margin, rows_mpc = check_run(out, end_margin_s=sc.mpc.end_margin_s)
+    assert mpc_margin.feasible, rows_mpc
+    for r0, r1 in zip(rows, rows_mpc):
+        assert r1["bound_s"] >= r0["bound_s"] - 1e-9
+        assert r1["bound_s"] - 0.01 <= r1["witness_s"] <= r1["exit_s"] <= 1.01 * r1["witness_s"], r1
+    assert rows_mpc[3]["bound_s"] > rows[3]["bound_s"] + 2.0          # v3 heads the next group
+    with pytest.raises(SystemExit) as bad:
+        main(["joint-check", str(out), "--end-margin", "-1"])
+    assert bad.value.code == 2 and "allowed a number of seconds in [0, 60]" in capsys.readouterr().err

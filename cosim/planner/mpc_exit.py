@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cosim.bound import free_flow
 from cosim.planner.mpc_schedule import launch_speeds, sprint_speeds
 
 _EPS = 1e-6
@@ -58,10 +59,9 @@ def exit_speeds(pl, t: float, x: float, v: float, dt: float, pts, gates, taus: n
         sprint = True
         # up to v_exit, unless only v_max still reaches the line inside the gate (a group passing
         # two lights per green: at v_exit the 6th of 8 missed the last one, corridor8 at green 30 s)
-        T, a_go = max(g.hi_s - t, dt), pl.go_accel
-        reach = v_exit * T - max(v_exit - v, 0.0) ** 2 / (2.0 * a_go)
-        cap = v_exit if reach >= g.stop_line_m - x else pl.vmax
-        sp = list(np.minimum(cap, v + a_go * (taus - t)))
+        T = max(g.hi_s - t, dt)
+        cap = v_exit if free_flow(g.stop_line_m - x, v, v_exit, pl.go_accel)[0] <= T else pl.vmax
+        sp = list(np.minimum(cap, v + pl.go_accel * (taus - t)))
     if sp is None:
         return v_ref, sprint
     return np.where(taus > ta, np.asarray(sp), v_ref), sprint

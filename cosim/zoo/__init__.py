@@ -1,0 +1,1 @@
+"""IntersectionZoo benchmark: import its intersections, run and score them as its authors do."""

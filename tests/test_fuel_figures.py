@@ -1,0 +1,75 @@
+"""Defect 3 of issue 30: one run, one fuel figure per definition.
+
+The shipped arterial cut at 150 s leaves most vehicles on their way (real netconvert, real SUMO, the
+``sumo`` and ``mpc`` controllers). Before the fix ``cosim compare`` showed the ``sumo`` run's fuel as
+the mean over every vehicle, finished or not (109.4 g on a 300 s run) beside the class table's mean
+over the finished ones (127.9 g), and its fuel per km once from SUMO's route lengths in g/km (105.0)
+and once from the step log in g/100 km (10528). Now every "per vehicle" figure is over the vehicles
+that finished, every "per km" figure is the finished vehicles' fuel over their distance in g/km, and
+the headings say so.
+"""
+
+from __future__ import annotations
+
+import json
+import pandas as pd
+import pytest
+
+from cosim.class_table import METRICS, read_class_rows
+from cosim.config import load_scenario
+from cosim.console import COMPARE_COLUMNS, compare_table
+from cosim.runner import run_once
+from tests.conftest import ROOT
+
+END_S = 150.0
+
+
+@pytest.fixture(scope="module")
+def arterial_runs(tmp_path_factory):
+    sc = load_scenario(ROOT / "scenarios" / "arterial.toml", {"sim.end_s": END_S})
+    base = tmp_path_factory.mktemp("fuel")
+    dirs = []
+    for ctrl in ("sumo", "mpc"):
+        run_once(sc, ctrl, base / ctrl, keep_sumo_outputs=True)
+        dirs.append(base / ctrl)
+    return dirs
+
+
+def test_the_runs_leave_vehicles_on_their_way(arterial_runs):
+    for d in arterial_runs:
+        summ = json.loads((d / "summary.json").read_text())
+        assert summ["unfinished_vehicles"] > 0 and summ["completed_vehicles"] > 0
+
+
+def test_fuel_per_vehicle_is_one_figure_in_the_run_table_the_class_table_and_the_summary(arterial_runs):
+    table = compare_table(arterial_runs)
+    rows = read_class_rows(arterial_runs)
+    for d, run in zip(arterial_runs, table.to_dict("records")):
+        summ = json.loads((d / "summary.json").read_text())
+        veh = pd.read_csv(d / "vehicles.csv")
+        done = veh[veh["exit_time_s"].notna()]
+        per_vehicle = float(done["fuel_sumo_g"].mean())
+        net = rows[(rows["controller"] == summ["controller"]) & (rows["class"] == "network")].iloc[0]
+        assert summ["mean_fuel_sumo_g"] == pytest.approx(per_vehicle, rel=1e-12)
+        assert net["fuel_per_vehicle_g"] == pytest.approx(per_vehicle, rel=1e-12)
+        assert run["fuel_sumo_g"] == pytest.approx(per_vehicle, rel=1e-12), "run table averages other vehicles"
+
+
+def test_fuel_per_km_is_one_figure_in_one_unit(arterial_runs):
+    for d in arterial_runs:
+        summ = json.loads((d / "summary.json").read_text())
+        veh = pd.read_csv(d / "vehicles.csv")
+        done = veh[veh["exit_time_s"].notna()]
+        per_km = float(done["fuel_sumo_g"].sum() / (done["route_length_m"].sum() / 1000.0))
+        assert summ["fuel_per_km_g"] == pytest.approx(per_km, rel=1e-12)
+        for group in [summ["network"], *summ["classes"].values()]:
+            assert "fuel_per_100km_g" not in group
+        assert summ["network"]["fuel_per_km_g"] == pytest.approx(per_km, rel=1e-12)
+
+
+def test_every_fuel_heading_says_what_it_averages_over():
+    heads = {key: head for key, head, _ in METRICS}
+    heads.update({f"compare:{key}": head for key, head, _ in COMPARE_COLUMNS})
+    assert "finished vehicle" in heads["fuel_per_vehicle_g"]
+    assert "[g/km]" in heads["fuel_per_km_g"] and "finished" in heads["fuel_per_km_g"]
+    assert "finished vehicle" in heads["compare:fuel_sumo_g"]

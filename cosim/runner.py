@@ -15,6 +15,7 @@ import os
 import shutil
 import time
 from dataclasses import dataclass
+from fnmatch import fnmatch
 from functools import lru_cache
 from pathlib import Path
 
@@ -49,26 +50,62 @@ class RunResult:
     removed_tmp: tuple[Path, ...] = ()          # stale temporary folders of this target that were removed
 
 
-# The sources a co-simulation run depends on; editing figures, reports, sweeps or the energy stage
-# must not throw away finished SUMO runs.
-RUN_SOURCES = ("cosim/config.py", "cosim/schema.py", "cosim/observation.py", "cosim/plant.py", "cosim/v2x.py",
-               "cosim/loop.py", "cosim/bound.py", "cosim/metrics.py", "cosim/runner.py", "cosim/planner",
-               "sumo_net")
+# The cache key of a run folder is every source file of the packages (``.py`` and ``.c``: the default MPC
+# solver is C) except those that cannot change a run: commands, tables, reports, figures, replay, sweeps
+# (they call run_once or read finished folders), the offline energy stage and gym. A new or forgotten
+# module is therefore keyed (it fails safe: runs are recomputed). Patterns are fnmatch globs relative to
+# the repository; a leading "!" keys a file that an earlier pattern left out. tests/test_run_cache_key.py
+# checks that every module a run imports is keyed and that each pattern still matches a file.
+KEY_PACKAGES = ("cosim", "sumo_net")
+KEY_SUFFIXES = (".py", ".c", ".h")
+NOT_RUN_SOURCES = (
+    "cosim/cli.py", "cosim/console.py", "cosim/class_table.py",            # CLI only
+    "cosim/scenario_cmd.py", "cosim/scenario_pool.py", "cosim/bound_joint.py",
+    "cosim/report_md.py", "cosim/traffic_report.py", "cosim/figures/*",   # reports and figures
+    "cosim/export.py", "cosim/replay_*.py",                                # replay of finished runs
+    "cosim/sweep/*", "cosim/gym/*", "cosim/zoo/*",
+    "cosim/energy/*", "!cosim/energy/__init__.py", "!cosim/energy/settings.py",   # offline energy stage;
+    # its settings (and so the package) load with every scenario
+)
 # Scenario sections that do not change a run: what to run, the offline energy stage, free text.
 NON_RUN_KEYS = ("run", "energy", "description", "name")
 
 
+def _not_run_source(rel: str) -> bool:
+    out = False
+    for pattern in NOT_RUN_SOURCES:
+        if fnmatch(rel, pattern.lstrip("!")):
+            out = not pattern.startswith("!")
+    return out
+
+
+def keyed_files(root: Path | None = None) -> tuple[Path, ...]:
+    """The files whose bytes key cached runs (see :data:`NOT_RUN_SOURCES`), sorted, under ``root`` (the
+    repository holding ``cosim/`` and ``sumo_net/``; default: this installation's)."""
+    root = Path(__file__).resolve().parents[1] if root is None else Path(root)
+    files = []
+    for pkg in KEY_PACKAGES:
+        for p in (root / pkg).rglob("*"):
+            rel = p.relative_to(root).as_posix()
+            if p.suffix in KEY_SUFFIXES and "__pycache__" not in p.parts and p.is_file() and not _not_run_source(rel):
+                files.append(p)
+    return tuple(sorted(files, key=lambda p: p.relative_to(root).as_posix()))
+
+
+def code_hash_of(root: Path) -> str:
+    """Hash of :func:`keyed_files` under ``root`` (relative paths and contents) [hex, 16 chars]."""
+    h = hashlib.sha256()
+    root = Path(root)
+    for p in keyed_files(root):
+        h.update(p.relative_to(root).as_posix().encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
 @lru_cache(maxsize=1)
 def code_hash() -> str:
-    """Hash of the sources a run depends on (:data:`RUN_SOURCES`): a change there invalidates cached runs."""
-    h = hashlib.sha256()
-    root = Path(__file__).resolve().parents[1]
-    for rel in RUN_SOURCES:
-        path = root / rel
-        for p in sorted(path.rglob("*.py")) if path.is_dir() else [path]:
-            h.update(p.relative_to(root).as_posix().encode())
-            h.update(p.read_bytes())
-    return h.hexdigest()[:16]
+    """Hash of the sources a run depends on (:func:`keyed_files`): a change there invalidates cached runs."""
+    return code_hash_of(Path(__file__).resolve().parents[1])
 
 
 @lru_cache(maxsize=1)
@@ -216,7 +253,8 @@ def _run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float
     ctx = ControllerContext.from_scenario(sc)          # what the controllers get of the scenario
     spec = controller_spec(controller, ctx, glosa_range_m)
     ihash = input_hash(sc, controller, spec.options)
-    if reuse and is_complete(out_dir, ihash):
+    # a folder made without SUMO's outputs (keep_sumo_outputs=False) is not reused when they are asked for
+    if reuse and is_complete(out_dir, ihash) and (not keep_sumo_outputs or (out_dir / "fcd.xml").is_file()):
         return load_run(out_dir)
     check_run_dir(out_dir)
     if not replace:

@@ -108,3 +108,10 @@ def moves_model_key(mix_name: str) -> tuple[str, int, int]:
     ``mapping_moves`` in ``code/sumo/physical_models.py`` (ages over 10 use the 10-year-old model)."""
     source, fuel, age = parse_mix_name(mix_name)
     return fuel, EVALUATION_YEAR - min(age, MOVES_MAX_AGE_YEARS), source
+
+
+def mix_name_of(vehicle_id: str) -> str:
+    """The vehicle-mix entry IntersectionZoo encodes in a vehicle id (``human_21.gas.3_A..`` -> ``21.gas.3``;
+    its ``get_vehicle_emissions_type``); '' when the id has none."""
+    parts = vehicle_id.split("_")
+    return parts[1] if len(parts) > 2 and parts[1].count(".") == 2 else ""

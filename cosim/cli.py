@@ -193,9 +193,10 @@ def _registrars():
     from cosim import bound_joint, export, scenario_cmd
     from cosim.energy import command as energy_command
     from cosim.sweep import command as sweep_command
+    from cosim.zoo import command as zoo_command
 
     return [scenario_cmd.register, energy_command.register, sweep_command.register, export.register,
-            bound_joint.register]
+            bound_joint.register, zoo_command.register]
 
 
 def _version() -> str:

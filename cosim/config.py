@@ -279,9 +279,15 @@ def _build(cls: type, data: Any, prefix: str, source: str) -> Any:
     return cls(**kwargs)
 
 
-def _cross_checks(sc: Scenario, source: str) -> None:
-    from cosim.outdir import check_name
+def check_name(name: str, source: str) -> None:
+    """A scenario name becomes a folder name: one plain path component."""
+    if (not name or name in (".", "..") or "/" in name or "\\" in name or "\0" in name
+            or name.startswith(".") or name != name.strip()):
+        raise ScenarioError(f"{source}: name = {name!r}: allowed one plain folder name (no '/', '\\', no "
+                            f"leading '.', not '.' or '..')")
 
+
+def _cross_checks(sc: Scenario, source: str) -> None:
     check_name(sc.name, source)      # it becomes a folder name: one plain path component
     p, c, v = sc.platoon, sc.corridor, sc.vehicle
     if sc.signals.min_green_s > sc.signals.max_green_s:

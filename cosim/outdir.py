@@ -201,11 +201,3 @@ def unwritable(target: Path, exc: OSError) -> ScenarioError:
     why = reason.get(exc.errno, exc.strerror or str(exc))
     where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(target) else ""
     return ScenarioError(f"{target}: cannot write there: {why}{where}")
-
-
-def check_name(name: str, source: str) -> None:
-    """A scenario name becomes a folder name: one plain path component."""
-    if (not name or name in (".", "..") or "/" in name or "\\" in name or "\0" in name
-            or name.startswith(".") or name != name.strip()):
-        raise ScenarioError(f"{source}: name = {name!r}: allowed one plain folder name (no '/', '\\', no "
-                            f"leading '.', not '.' or '..')")

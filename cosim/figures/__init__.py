@@ -7,16 +7,9 @@ drew and, for each figure it could not draw, a line saying why (never silently).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
-
-@dataclass(frozen=True)
-class Figure:
-    stem: str
-    paper: str                     # 'Fig. 6', ... or 'new'
-    caption: str
-    paths: list[Path] = field(default_factory=list)
+from cosim.figures.figure import Figure
 
 
 def _title(name: str) -> str:

@@ -17,6 +17,7 @@ import pandas as pd
 
 from cosim.energy.names import label as strategy_label
 from cosim.figures import style
+from cosim.figures.figure import Figure
 from cosim.figures.trajectories import pick_vehicles
 
 PAPER_ENERGY_VEHICLES = (2, 7)            # 1-based, Figs. 9-12 and Table III
@@ -187,9 +188,7 @@ def _starts_per_km(run_dir: Path) -> dict:
     return {(str(r.vehicle_id), str(r.strategy)): float(r.engine_starts_per_km) for r in t.itertuples()}
 
 
-def make_energy_figures(sc, run_dir: Path, out_dir: Path, notes: list[str]) -> list:
-    from cosim.figures import Figure
-
+def make_energy_figures(sc, run_dir: Path, out_dir: Path, notes: list[str]) -> list[Figure]:
     en = read_energy(run_dir)
     need = {"time_s", "vehicle_id", "strategy", "soc", "p_dem_w", "p_en_w", "p_b_w", "throttle",
             "engine_speed_radps", "engine_torque_nm"}

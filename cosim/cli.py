@@ -11,8 +11,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from cosim.config import CONTROLLER_NAMES, ScenarioError
-from cosim.console import COMPARE_COLUMNS, compare_table, console, escape, fmt, front_bound_s, parse_sets
+from cosim import controllers
+from cosim.config import ScenarioError
+from cosim.console import (COMPARE_COLUMNS, VEHICLE_COLUMNS, compare_table, console, escape, fmt, front_bound_s,
+                           parse_sets)
 
 __all__ = ["main", "build_parser", "console", "escape", "parse_sets", "compare_table", "print_vehicles"]
 
@@ -92,10 +94,10 @@ def print_vehicles(veh, title: str, summ: dict) -> None:
 
     tab = Table(title=escape(title))
     tab.add_column("vehicle")
-    for _, head, _ in COMPARE_COLUMNS:
+    for _, head, _ in VEHICLE_COLUMNS:
         tab.add_column(escape(head), justify="right")
     for r in veh.to_dict("records"):
-        tab.add_row(str(r["vehicle_id"]), *[fmt(r.get(c), f) for c, _, f in COMPARE_COLUMNS])
+        tab.add_row(str(r["vehicle_id"]), *[fmt(r.get(c), f) for c, _, f in VEHICLE_COLUMNS])
     console().print(tab)
     print_totals(summ)
 
@@ -105,14 +107,15 @@ def print_totals(summ: dict) -> None:
     con = console()
     if summ.get("network") == "external" or "lower_bound" not in summ:
         con.print(f"mean travel {fmt(summ.get('mean_travel_time_s'), '{:.1f}')} s, mean time loss "
-                  f"{fmt(summ.get('mean_time_loss_s'), '{:.1f}')} s, fuel {fmt(summ.get('fuel_per_km_g'), '{:.1f}')} "
-                  f"g/km, stops {summ['total_stops']}, red-light violations {summ['total_red_light_violations']}, "
+                  f"{fmt(summ.get('mean_time_loss_s'), '{:.1f}')} s, fuel per finished vehicle "
+                  f"{fmt(summ.get('mean_fuel_sumo_g'), '{:.1f}')} g and per km over their km "
+                  f"{fmt(summ.get('fuel_per_km_g'), '{:.1f}')} g/km, stops {summ['total_stops']}, red-light violations {summ['total_red_light_violations']}, "
                   f"collisions {summ['total_collisions']}, overrides {summ['total_overrides']}, teleports "
                   f"{summ.get('teleports', 0)}, finished {summ['completed_vehicles']} of {summ['vehicles']}",
                   highlight=False)
         return
     con.print(f"front vehicle's travel-time lower bound {fmt(front_bound_s(summ), '{:.1f}')} s, mean travel "
-              f"{fmt(summ['mean_travel_time_s'], '{:.1f}')} s, mean fuel {fmt(summ['mean_fuel_sumo_g'], '{:.1f}')} g, "
+              f"{fmt(summ['mean_travel_time_s'], '{:.1f}')} s, fuel per finished vehicle {fmt(summ['mean_fuel_sumo_g'], '{:.1f}')} g, "
               f"stops {summ['total_stops']}, red-light violations {summ['total_red_light_violations']}, "
               f"collisions {summ['total_collisions']}, overrides {summ['total_overrides']}, finished "
               f"{summ['completed_vehicles']} of {summ['vehicles']}", highlight=False)
@@ -126,23 +129,34 @@ def _cmd_compare(args) -> int:
     if missing:
         raise ScenarioError(f"not a run folder (no vehicles.csv): {missing[0]}")
     df = compare_table(dirs)
-    tab = Table(title="controllers side by side (means over vehicles; violations, collisions, overrides summed)")
+    tab = Table(title="controllers side by side (means over the vehicles that finished in every run of the same "
+                      "scenario and seed; violations, collisions, overrides summed over all vehicles)")
     tab.add_column("run")
     tab.add_column("controller")
     tab.add_column("seed", justify="right")
+    tab.add_column("paired", justify="right")
+    tab.add_column("left out", justify="right")
     tab.add_column(escape("front bound [s]"), justify="right")
     for _, head, _ in COMPARE_COLUMNS:
         tab.add_column(escape(head), justify="right")
     for r in df.to_dict("records"):
-        tab.add_row(escape(Path(r["run"]).name), r["controller"], str(r["seed"]), fmt(r["lower_bound_s"], "{:.1f}"),
+        tab.add_row(escape(Path(r["run"]).name), r["controller"], str(r["seed"]), str(r["paired_vehicles"]),
+                    str(r["left_out_vehicles"]), fmt(r["lower_bound_s"], "{:.1f}"),
                     *[fmt(r[c], f) for c, _, f in COMPARE_COLUMNS])
     console().print(tab)
+    from cosim.pairing import describe, pair_runs
+
+    for line in describe(pair_runs(dirs)):          # issue 30: say what was paired and what was left out
+        console().print(escape(line), highlight=False)
     from cosim.class_table import aggregate, read_class_rows, print_class_table
 
     rows = read_class_rows(dirs)
     if not rows.empty and rows["class"].nunique() > 2:     # mixed traffic: humans beside connected vehicles
-        print_class_table(aggregate(rows), "per vehicle class, over the runs of each controller "
-                                           "(mean ± 95 % CI half-width over seeds)")
+        seeds = rows["seed"].nunique()
+        print_class_table(aggregate(rows), "per vehicle class, on the vehicles that finished with that class in "
+                                           "every run of their seed (left out: finished in a run, not paired), "
+                                           + ("mean ± 95 % CI half-width over seeds" if seeds > 1
+                                              else "1 seed, no interval"))
     return 0
 
 
@@ -166,9 +180,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run one controller on one scenario")
     r.add_argument("file", help="scenario TOML file")
-    r.add_argument("--controller", "-c", default="sumo", choices=CONTROLLER_NAMES,
-                   help="higher-level controller: sumo (Krauss, no V2X), glosa (SUMO's device.glosa), ccc "
-                        "(eq. 3 + connected cruise control), mpc (the paper's planner); default: %(default)s")
+    r.add_argument("--controller", "-c", default="sumo", choices=controllers.names(),
+                   help="higher-level controller (cosim.controllers): sumo (Krauss, no V2X), glosa (SUMO's "
+                        "device.glosa), ccc (eq. 3 + connected cruise control), mpc (the paper's planner); "
+                        "default: %(default)s")
     r.add_argument("--out", "-o", help="run folder (default runs/<scenario>/<controller>-seed<seed>, plus "
                                        "-set-<digest> with --set overrides; GLOSA as glosa-<R>m-seed<seed>). "
                                        "Only a run folder that cosim wrote is ever replaced")

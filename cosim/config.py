@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cosim import controllers
 from cosim.energy.settings import EnergyConfig
 from cosim.network_settings import NetworkConfig, resolve_paths
 from cosim.planner.settings import MPCConfig
@@ -310,9 +311,9 @@ def _cross_checks(sc: Scenario, source: str) -> None:
         raise ScenarioError(f"{source}: platoon.connected = {p.connected}: allowed -1 or 0..{p.vehicles}")
     _traffic_checks(sc, source)
     for name in sc.run.controllers:
-        if name not in CONTROLLER_NAMES:
+        if name not in controllers.names():         # read at check time: the table may be extended
             raise ScenarioError(f"{source}: run.controllers contains {name!r}: allowed "
-                                f"{', '.join(CONTROLLER_NAMES)}")
+                                f"{', '.join(controllers.names())}")
 
 
 def _traffic_checks(sc: Scenario, source: str) -> None:
@@ -333,7 +334,7 @@ def _traffic_checks(sc: Scenario, source: str) -> None:
                             f"{t.tau_s:g} s (one vehicle per tau + (length + minGap) / v)")
 
 
-CONTROLLER_NAMES = ("sumo", "glosa", "ccc", "mpc")
+CONTROLLER_NAMES = controllers.names()       # the shipped families (cosim.controllers is the table)
 
 
 def from_dict(data: dict, source: str = "<dict>") -> Scenario:

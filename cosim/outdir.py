@@ -7,7 +7,8 @@ directory, a home folder or ``/``, and never into a folder holding files it did 
 is a :class:`~cosim.config.ScenarioError` naming the folder and the reason (the CLI prints one line,
 exit 2) and nothing is touched.
 
-Temporary folders are siblings named ``.<target>.tmp-<pid>`` (and ``.<target>.old-<pid>``); :func:`clean_stale_tmp` removes those
+Temporary folders are siblings named ``.<target>.tmp-<pid>`` (and ``.<target>.old-<pid>``; see
+:func:`cosim.atomic.tmp_name`); :func:`clean_stale_tmp` removes those
 of ``target`` whose pid is no longer alive (left behind by SIGKILL).
 """
 
@@ -47,12 +48,6 @@ def _protected(path: Path) -> str | None:
     if path.parent == Path("/home") or path.parent == Path("/Users"):
         return "it is a home folder"
     return None
-
-
-def tmp_name(target: Path, pid: int | None = None, kind: str = "tmp") -> Path:
-    """The temporary sibling in which ``target`` is written before it is renamed into place (``kind``
-    "tmp"), or to which the folder it replaces is moved before it is deleted ("old")."""
-    return target.parent / f".{target.name}.{kind}-{os.getpid() if pid is None else pid}"
 
 
 def pid_alive(pid: int) -> bool:
@@ -201,3 +196,4 @@ def unwritable(target: Path, exc: OSError) -> ScenarioError:
     why = reason.get(exc.errno, exc.strerror or str(exc))
     where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(target) else ""
     return ScenarioError(f"{target}: cannot write there: {why}{where}")
+

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import time
 from dataclasses import dataclass
@@ -29,7 +28,8 @@ from cosim.network_metrics import network_summary, network_vehicle_metrics, read
 from cosim.spat import write_spat
 from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, SIGNAL_COLUMNS, add_power_demand, run_loop
 from cosim.metrics import json_safe, solver_timing, summary, vehicle_metrics
-from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifest, run_files, tmp_name, unwritable
+from cosim.atomic import replace_folder, tmp_name
+from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifest, run_files, unwritable
 from cosim.plant import SumoPlant, glosa_explicit_fits
 from cosim.planner.context import ControllerContext
 from cosim.planner.registry import controller_spec, make_fleet
@@ -322,11 +322,7 @@ def _run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float
                     "created": timing["created"], "files": sorted(run_files(tmp) + [MANIFEST])}
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
         check_run_dir(out_dir)            # again: someone may have put files there during the run
-        old = tmp_name(out_dir, kind="old")
-        if out_dir.exists():
-            os.replace(out_dir, old)
-        os.replace(tmp, out_dir)
-        shutil.rmtree(old, ignore_errors=True)
+        replace_folder(tmp, out_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -26,6 +26,7 @@ import os
 import time
 from pathlib import Path
 
+from cosim import controllers
 from cosim.config import ScenarioError
 from cosim.outdir import allow_names, check_output_folder, is_run_folder, make_dirs
 from cosim.scenario_pool import Job, run_all, run_energy_fn, write_tables_fn
@@ -80,31 +81,30 @@ def default_out(name: str, sets: dict) -> Path:
 
 
 def make_jobs(sc, out: Path, seeds: list[int], available: set[str]) -> list[Job]:
-    """Every (controller, seed) run, slowest controllers first so the pool ends evenly."""
-    order = {"mpc": 0, "ccc": 1, "glosa": 2, "sumo": 3}
+    """Every (controller, seed) run, in the controller table's run order (slowest families first, so
+    the pool ends evenly); a family with ranges (GLOSA) gives one run per range."""
     jobs = []
-    for ctrl in sorted(sc.run.controllers, key=order.get):
+    for ctrl in sorted(sc.run.controllers, key=controllers.run_rank):
         if ctrl not in available:
             continue
+        row = controllers.entry(ctrl)
         for seed in seeds:
-            if ctrl == "glosa":
-                for r in sc.glosa.ranges_m:
-                    jobs.append(Job(f"glosa@{r:g}m", ctrl, seed, out / f"glosa-{r:g}m-seed{seed}", r))
-            else:
-                jobs.append(Job(ctrl, ctrl, seed, out / f"{ctrl}-seed{seed}"))
+            for label, stem, rng in row.variants(sc):
+                jobs.append(Job(label, ctrl, seed, out / f"{stem}-seed{seed}", rng))
     return jobs
 
 
-def controller_availability(controllers: tuple[str, ...]) -> dict[str, str]:
-    """Controllers that cannot run in this checkout, with the reason (the import error)."""
+def controller_availability(names: tuple[str, ...]) -> dict[str, str]:
+    """Controllers that cannot run in this checkout, with the reason (the import error of the module
+    their table row names)."""
     import importlib
 
-    modules = {"ccc": "cosim.planner.ccc", "mpc": "cosim.planner.mpc"}
     missing = {}
-    for ctrl in controllers:
-        if ctrl in modules:
+    for ctrl in names:
+        row = controllers.find(ctrl)
+        if row is not None and row.module:
             try:
-                importlib.import_module(modules[ctrl])
+                importlib.import_module(row.module)
             except ImportError as exc:
                 missing[ctrl] = f"{type(exc).__name__}: {exc}"
     return missing
@@ -120,7 +120,9 @@ def finish(sc, out: Path, seeds: list[int], results: list[dict], notes: list[str
     energy_done = {Path(r["out_dir"]) for r in results if r["kind"] == "energy"}
     per_run = report_md.per_run_table(runs) if runs else None
     best_glosa, glosa_tab = report_md.pick_glosa(per_run) if per_run is not None else (None, None)
-    labels = [lb for lb in ("sumo", best_glosa, "ccc", "mpc") if lb and any(k[0] == lb for k in runs)]
+    # the table's display order; GLOSA is shown at its chosen range
+    shown_names = [best_glosa if row.name == "glosa" else row.name for row in controllers.CONTROLLERS]
+    labels = [lb for lb in shown_names if lb and any(k[0] == lb for k in runs)]
     summary = report_md.controller_table(per_run, labels) if per_run is not None else None
     if per_run is not None:
         per_run.to_csv(out / "runs.csv", index=False)
@@ -165,7 +167,8 @@ def _replay_snapshot(sc, rep_runs: dict[str, Path], folder: Path) -> tuple[Path 
 
     if not rep_runs:
         return None, "replay snapshot skipped: no runs"
-    runs = {lb: rep_runs[lb] for lb in sorted(rep_runs, key=lambda lb: lb != "mpc")}
+    first = min(rep_runs, key=controllers.run_rank)          # the proposed system (mpc), then the report's order
+    runs = {lb: rep_runs[lb] for lb in sorted(rep_runs, key=lambda lb: lb != first)}
     try:
         return report_snapshot(runs, folder, sc.corridor.signal_spacing_m - 20.0)
     except Exception as exc:     # an image must not cost the report; the reason goes into it
@@ -201,7 +204,8 @@ def _cmd_scenario(args) -> int:
     if not have_energy:
         loud("energy stage: no cosim.energy module defines run_energy(run_dir); Figs. 9-12 and Tables III/IV "
              "are skipped")
-    energy_labels = {c for c in ("mpc", "ccc") if c in sc.run.controllers and c not in missing} if have_energy else set()
+    energy_labels = {c for c in sc.run.controllers if controllers.entry(c).energy_stage and c not in missing} \
+        if have_energy else set()
     if is_traffic(sc):     # the energy stage is the paper's evaluation of one platoon
         energy_labels = set()
     jobs = make_jobs(sc, out, seeds, set(sc.run.controllers) - set(missing))

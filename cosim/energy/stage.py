@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cosim.atomic import replace_folder
 from cosim.energy.correction import corrected_fuel_g, equivalent_fuel_g, implied_efficiency
 from cosim.energy.demand import Trace, read_run
 from cosim.energy.dp import DPSolution, dp_score, solve_dp
@@ -239,14 +240,7 @@ def run_energy(run_dir: str | Path) -> pd.DataFrame:
         res.table.to_csv(tmp / "energy.csv", index=False)
         res.steps.to_parquet(tmp / "steps.parquet", index=False)
         (tmp / "summary.json").write_text(json.dumps(res.summary, indent=1, default=_json_default))
-        final = run_dir / ENERGY_DIR
-        old = None
-        if final.exists():
-            old = run_dir / f".energy-old-{os.getpid()}-{time.time_ns()}"
-            final.rename(old)
-        tmp.rename(final)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        replace_folder(tmp, run_dir / ENERGY_DIR, old=run_dir / f".energy-old-{os.getpid()}-{time.time_ns()}")
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -30,8 +30,9 @@ def make_all(sc, runs: dict[str, Path], per_run, out_dir: Path, best_glosa: str 
     figs: list[Figure] = []
     notes: list[str] = []
     seed = None
-    order = {"mpc": 0, "ccc": 1, "glosa": 2, "sumo": 3}
-    for name, d in sorted(runs.items(), key=lambda kv: order.get(kv[0].split("@")[0], 9)):
+    from cosim.controllers import run_rank      # the proposed system first (the controller table's order)
+
+    for name, d in sorted(runs.items(), key=lambda kv: run_rank(kv[0])):
         paper = "Fig. 6" if name == "mpc" else "Fig. 7"
         stem = f"fig06_{name}" if name == "mpc" else f"fig07_{name.split('@')[0]}"
         paths = trajectories.distance_time(d, out_dir, stem, f"{_title(name)}: distance-time", sc.segment_end_m)

@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
+from cosim import controllers  # noqa: E402
 from cosim.energy.names import LABELS as ENERGY_LABELS  # noqa: E402
 
 COLUMN_W_IN = 3.5        # one IEEE column [in]
@@ -25,15 +26,11 @@ RC = {
     "axes.spines.top": False, "axes.spines.right": False,
 }
 
-# Okabe-Ito palette (Okabe & Ito 2008): distinguishable in every common colour-vision deficiency, and
-# each controller has its own line style too, so that the lines stay apart in greyscale print.
-CONTROLLER_COLORS = {"sumo": "#000000", "glosa": "#56B4E9", "ccc": "#009E73", "mpc": "#D55E00"}
-CONTROLLER_LINESTYLES = {"sumo": ":", "glosa": "-.", "ccc": "--", "mpc": "-"}
-CONTROLLER_MARKERS = {"sumo": "s", "glosa": "^", "ccc": "v", "mpc": "o"}
+# Controllers' colours, line styles, markers and labels are rows of the table cosim.controllers
+# (Okabe-Ito palette); energy strategies' colours are here.
 STRATEGY_COLORS = {"rl": "#D55E00", "rl_paper": "#CC79A7", "mpc_ems": "#0072B2", "dp": "#009E73",
                    "rule": "#7f7f7f"}
 STRATEGY_LABELS = dict(ENERGY_LABELS)     # one name per energy strategy: cosim.energy.names
-CONTROLLER_LABELS = {"sumo": "SUMO Krauss", "glosa": "SUMO GLOSA", "ccc": "CCC baseline", "mpc": "MPC (proposed)"}
 RED, GREEN, YELLOW = "#d62728", "#2ca02c", "#f2c80f"
 
 
@@ -43,18 +40,20 @@ def apply() -> None:
 
 def color(name: str) -> str:
     """Colour of a controller label ('glosa@300m' -> glosa) or an energy strategy."""
-    base = name.split("@")[0]
-    return CONTROLLER_COLORS.get(base) or STRATEGY_COLORS.get(base, "#333333")
+    row = controllers.find(name)
+    return row.color if row is not None else STRATEGY_COLORS.get(name.split("@")[0], "#333333")
 
 
 def linestyle(name: str) -> str:
     """Line style of a controller label ('glosa@300m' -> glosa); solid for anything else."""
-    return CONTROLLER_LINESTYLES.get(name.split("@")[0], "-")
+    row = controllers.find(name)
+    return row.linestyle if row is not None else "-"
 
 
 def marker(name: str) -> str:
     """Scatter marker of a controller label, so that points differ by shape as well as colour."""
-    return CONTROLLER_MARKERS.get(name.split("@")[0], "o")
+    row = controllers.find(name)
+    return row.marker if row is not None else "o"
 
 
 def caption(fig, text: str) -> None:
@@ -64,7 +63,8 @@ def caption(fig, text: str) -> None:
 
 def label(name: str) -> str:
     base, _, rest = name.partition("@")
-    text = CONTROLLER_LABELS.get(base) or STRATEGY_LABELS.get(base, base)
+    row = controllers.find(base)
+    text = row.label if row is not None else STRATEGY_LABELS.get(base, base)
     return f"{text} ({rest})" if rest else text
 
 

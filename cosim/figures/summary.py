@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cosim.controllers import display_rank
 from cosim.figures import style
 
 
@@ -22,8 +23,7 @@ def fuel_travel_vs_bound(per_run: pd.DataFrame, out_dir: Path, best_glosa: str |
     lb = float(per_run["travel_lb_s"].mean())
     panels = [("fuel_sumo_g", "fuel, HBEFA4 [g/veh]")] + ([("fuel_hev_g", "fuel, HEV SOC-corr. [g/veh]")] if hev else [])
     for ax, (col, ylab) in zip(axes[:, 0], panels):
-        rank = {"sumo": 0, "glosa": 1, "ccc": 2, "mpc": 3}
-        names = sorted(per_run.controller.unique(), key=lambda n: (rank.get(n.split("@")[0], 9), n != best_glosa, n))
+        names = sorted(per_run.controller.unique(), key=lambda n: (display_rank(n), n != best_glosa, n))
         for name in names:
             g = per_run[per_run.controller == name]
             g = g[g[col].notna()]

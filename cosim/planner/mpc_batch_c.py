@@ -12,14 +12,13 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import os
 import subprocess
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from cosim.atomic import build_file
 from cosim.planner import mpc_cache
 from cosim.planner.mpc_problem import Layout
 
@@ -49,15 +48,18 @@ def compile_library(layout: Layout, cache_dir: str = "") -> tuple[Path, float]:
     if lib.is_file():
         return lib, 0.0
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
-        src = Path(tmp) / "mpc_batch.c"
+
+    def build(tmp: Path) -> Path:
+        src = tmp / "mpc_batch.c"
         src.write_text(c_source(layout))
-        out = Path(tmp) / "lib.so"
-        cmd = [mpc_cache._compiler(), *CFLAGS, str(src), "-o", str(out), "-lm"]
+        out = tmp / "lib.so"
+        cmd = [mpc_cache.compiler(), *CFLAGS, str(src), "-o", str(out), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"compiling the batch MPC failed: {' '.join(cmd)}\n{proc.stderr.strip()}")
-        os.replace(out, lib)
+        return out
+
+    build_file(lib, build)
     return lib, time.perf_counter() - t0
 
 

@@ -19,7 +19,6 @@ import inspect
 import os
 import shutil
 import subprocess
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +26,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from cosim.atomic import build_file
 from cosim.planner import mpc_problem
 from cosim.planner.mpc_problem import Layout, Symbolic, build_symbolic, solver_options, variable_bounds, wrap
 
@@ -81,23 +81,27 @@ def _compile(sym: Symbolic, solver_name: str, opts: dict, folder: Path, key: str
         return lib, 0.0
     t0 = time.perf_counter()
     plain = ca.nlpsol("mpc_gen", solver_name, {"x": sym.w, "p": sym.p, "f": sym.f, "g": sym.g}, opts)
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
+
+    def build(tmp: Path) -> Path:
         name = f"mpc_{key}.c"
         gen = ca.CodeGenerator(name)
         gen.add(ca.Function("nlp", [sym.w, sym.p], [sym.f, sym.g], ["x", "p"], ["f", "g"]))
         for dep in plain.get_function():
             gen.add(plain.get_function(dep))
-        gen.generate(tmp + os.sep)
-        out = Path(tmp) / "lib.so"
-        cmd = [_compiler(), "-O2", "-fPIC", "-shared", str(Path(tmp) / name), "-o", str(out)]
+        gen.generate(str(tmp) + os.sep)
+        out = tmp / "lib.so"
+        cmd = [compiler(), "-O2", "-fPIC", "-shared", str(tmp / name), "-o", str(out)]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"compiling the MPC failed: {' '.join(cmd)}\n{proc.stderr.strip()}")
-        os.replace(out, lib)
+        return out
+
+    build_file(lib, build)
     return lib, time.perf_counter() - t0
 
 
-def _compiler() -> str:
+def compiler() -> str:
+    """The system C compiler: ``$CC`` if set and found, else gcc, cc or clang."""
     for name in (os.environ.get("CC", ""), "gcc", "cc", "clang"):
         if name and shutil.which(name):
             return name

@@ -32,9 +32,10 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any
+
+from cosim.atomic import write_file, write_json
 
 SUMMARY_KEYS = ("mean_travel_time_s", "mean_exit_time_s", "max_exit_time_s", "mean_fuel_sumo_g", "mean_stops",
                 "total_stops", "mean_stopped_time_s", "mean_max_decel_mps2", "min_gap_m", "min_time_gap_s",
@@ -88,31 +89,19 @@ def metrics_from_run(summ: dict, veh, timing: dict | None = None) -> dict[str, f
     return out
 
 
-def write_atomic(path: Path, writer) -> None:
-    """Write ``path`` by ``writer(tmp)`` into a temporary sibling, then ``os.replace`` (complete or absent)."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    writer(tmp)
-    os.replace(tmp, path)
-
-
 def write_report_csv(out_dir: Path, name: str, table, float_format: str = "%.6g") -> list[Path]:
     """``OUT/report/<name>`` from a DataFrame, atomically; [] (nothing written) when it is None or empty."""
     if table is None or table.empty:
         return []
     path = Path(out_dir) / "report" / name
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, lambda p: table.to_csv(p, index=False, float_format=float_format))
+    write_file(path, lambda p: table.to_csv(p, index=False, float_format=float_format))
     return [path]
 
 
 def write_json_atomic(path: Path, data: dict) -> None:
-    """Write ``data`` as JSON to ``path`` via a temporary sibling and ``os.replace`` (complete or absent)."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w") as fh:
-        json.dump(data, fh, indent=1, default=str)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    """A sweep's JSON file (``sweep.json``, a point file): one-space indent, flushed to disk, atomic."""
+    write_json(path, data, fsync=True, indent=1, default=str)
 
 
 def read_point(path: Path) -> dict | None:
@@ -157,6 +146,6 @@ def write_table(df, out_dir: Path) -> tuple[Path, Path]:
     """``out_dir/results.parquet`` and ``results.csv``, each written atomically."""
     out_dir = Path(out_dir)
     pq, csv = out_dir / "results.parquet", out_dir / "results.csv"
-    write_atomic(pq, lambda p: df.to_parquet(p, index=False))
-    write_atomic(csv, lambda p: df.to_csv(p, index=False))
+    write_file(pq, lambda p: df.to_parquet(p, index=False))
+    write_file(csv, lambda p: df.to_csv(p, index=False))
     return pq, csv

@@ -29,7 +29,7 @@ written as nested tables (``[grid.signals]`` / ``green_s = [...]``). With both `
 ``[[points]]`` the sweep is their product (every point with every grid combination). ``seed``,
 ``name``, ``description`` and ``run.*`` cannot be swept (use ``seeds`` / ``controllers``).
 
-Controllers are the names of :data:`cosim.config.CONTROLLER_NAMES`; ``glosa@R`` runs SUMO's GLOSA
+Controllers are the names of the table :mod:`cosim.controllers`; ``glosa@R`` runs SUMO's GLOSA
 device with ``device.glosa.range = R`` metres (plain ``glosa`` uses the scenario's ``glosa.range_m``).
 
 Every point gets a stable id: the hash of its resolved scenario (as its keys that differ from the
@@ -48,7 +48,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cosim.config import CONTROLLER_NAMES, Scenario, ScenarioError, load_scenario, schema_rows
+from cosim import controllers as controller_table
+from cosim.config import Scenario, ScenarioError, load_scenario, schema_rows
 
 TOP_KEYS = ("name", "description", "base", "controllers", "seeds", "out", "set", "grid", "points", "report")
 REPORT_KEYS = ("x", "metrics", "series")
@@ -139,11 +140,11 @@ def scenario_keys() -> list[str]:
 
 def parse_controller(text: Any, where: str) -> ControllerChoice:
     """``"ccc"`` or ``"glosa@300"`` -> :class:`ControllerChoice`; raises :class:`SweepError`."""
-    allowed = f"one of {', '.join(CONTROLLER_NAMES)}, or glosa@R with R in metres"
+    allowed = f"one of {', '.join(controller_table.names())}, or glosa@R with R in metres"
     if not isinstance(text, str):
         raise SweepError(f"{where}: controller {text!r} (wrong type): allowed {allowed}")
     name, _, rng = text.partition("@")
-    if name not in CONTROLLER_NAMES:
+    if name not in controller_table.names():
         raise SweepError(f"{where}: unknown controller {text!r}: allowed {allowed}")
     if not rng:
         if "@" in text:

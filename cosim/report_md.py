@@ -29,6 +29,8 @@ PAPER_MAP = (
     ("Fig. 11", "fig11_power_split", "engine/battery power split"),
     ("Fig. 12", "fig12_engine_points", "engine operating points on the fuel map"),
     ("Table III", "tables/ (energy stage)", "fuel (SOC-corrected) and travel time, v1 and v6 (paper: 2 and 7)"),
+    ("Table III (ablation)", "tables/table3_ablation (energy stage)", "the paper's own lower level (RL-paper): "
+     "what it is charged and why it fails; not a system row of Table III"),
     ("Table IV", "tables/ (energy stage)", "computation time"),
     ("(new)", "fig13_fuel_travel_vs_bound", "every controller against the front vehicle's travel-time bound"),
 )
@@ -228,7 +230,7 @@ def write_report(out: Path, sc, *, summary: pd.DataFrame, glosa: pd.DataFrame | 
         md += ["### GLOSA range", "", f"Selected: **{best_glosa}**: lowest HBEFA4 fuel (mean per vehicle and "
                "over seeds), ties to the shorter travel time.", "", df_markdown(glosa, "{:.2f}"), ""]
     if tables_md:
-        md += ["## Tables III and IV (energy stage)", ""]
+        md += ["## Tables III and IV (energy stage), and the paper's lower level as an ablation", ""]
         for title, body in tables_md:
             md += [f"### {title}", "", body, ""]
     md += ["## Figures", ""]

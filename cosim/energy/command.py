@@ -70,7 +70,7 @@ def _run(args) -> int:
     if args.baseline:
         out = Path(args.out) if args.out else run_dir / "energy" / "tables"
         paths = write_tables(run_dir, Path(args.baseline), out)
-        for p in ("table3_md", "table4_md"):
+        for p in ("table3_md", "ablation_md", "table4_md"):
             con.print(escape(paths[p].read_text()))
         con.print(f"[dim]wrote {', '.join(str(p) for p in paths.values())}[/]")
     return 0

@@ -8,6 +8,14 @@ fuel of :mod:`cosim.energy.correction` (engine starts included at ``engine_start
 per km come from energy.csv; travel time comes from each run's vehicles.csv. Savings are
 relative to the baseline of the same vehicle. ``table3.csv`` holds every (higher, lower) pair.
 
+The paper's own lower level (``rl_paper``: its state, reward and 10 000-transition schedule) is not a
+row of Table III: charged as every other strategy is, it is not a system anyone would run but a
+formulation that fails, and its rows read as a broken table (on corridor8 about 470 g against 90-110 g
+and 59 engine starts per km against 0.2-0.8). :func:`ablation` shows it where it belongs, in its own
+table (``table3_ablation.csv/.md``) that says what it is charged and why it fails, beside this
+project's ``rl`` design, the exact (value-iteration) policy of each MDP and the DP. ``table3.csv``
+still holds every (higher, lower) pair, ``rl_paper`` included.
+
 Table IV -- computation time per vehicle: the higher level's MPC solve time (sum of ``solve_ms`` of
 the mpc run's steps) plus the lower level's ``compute_s``, for the benchmark (mpc + MPC-EMS) and the
 proposed system (mpc + RL), measured on this machine.
@@ -17,10 +25,12 @@ The paper's numbers (its vehicles 2 and 7, i.e. our v1 and v6) are printed besid
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pandas as pd
 
+from cosim.energy.ablation import ABLATION_ONLY, ablation_table, markdown as ablation_markdown
 from cosim.energy.names import LABELS
 from cosim.energy.stage import ENERGY_DIR, run_energy
 
@@ -81,6 +91,17 @@ def table4(mpc_run: Path) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def ablation(mpc_run: Path) -> pd.DataFrame:
+    """The paper's lower level against the rl design and the DP on the mpc run (:mod:`cosim.energy.ablation`)."""
+    return ablation_table(_energy(mpc_run), mpc_run)
+
+
+def _md_ablation(ab: pd.DataFrame, mpc_run: Path) -> str:
+    path = Path(mpc_run) / ENERGY_DIR / "summary.json"
+    start_g = json.loads(path.read_text()).get("engine", {}).get("start_g") if path.is_file() else None
+    return ablation_markdown(ab, start_g)
+
+
 def _fmt(x, nd: int = 1) -> str:
     return "—" if x is None or pd.isna(x) else f"{x:.{nd}f}"
 
@@ -89,8 +110,8 @@ def _md_table3(t: pd.DataFrame) -> str:
     systems = [("ccc", "mpc_ems", f"Baseline: ccc + {LABELS['mpc_ems']}"),
                ("mpc", "rl", f"mpc + {LABELS['rl']} (proposed)"),
                ("mpc", "mpc_ems", f"mpc + {LABELS['mpc_ems']} (benchmark)"),
-               ("mpc", "rl_paper", f"mpc + {LABELS['rl_paper']}"),
                ("mpc", "dp", f"mpc + {LABELS['dp']} (optimum)"), ("mpc", "rule", f"mpc + {LABELS['rule']}")]
+    t = t[~t["lower"].isin(ABLATION_ONLY)]        # the paper's formulation: its own table (ablation)
     out = ["# Table III: fuel consumption (SOC-corrected) and travel time", "",
            "| Vehicle | System | Fuel (g) | Saving (%) | Final SOC | Engine starts/km | Travel time (s) | Saving (%) |",
            "|---|---|---|---|---|---|---|---|"]
@@ -115,7 +136,8 @@ def _md_table3(t: pd.DataFrame) -> str:
     mean = t.groupby(["higher", "lower"])[["fuel_g", "soc_final", "fuel_corrected_g", "gap_to_dp_pct",
                                             "engine_starts_per_km", "travel_time_s", "compute_s"]].mean().reset_index()
     out += ["", "Platoon means per (higher level, lower level); gap = corrected fuel above the DP optimum of the "
-            "same run.", "",
+            f"same run. The paper's own lower level ({LABELS['rl_paper']}) is in the ablation table below, not "
+            "here.", "",
             "| Higher | Lower | Raw fuel (g) | Final SOC | Corrected fuel (g) | Gap to DP (%) | Engine starts/km | "
             "Travel time (s) | Lower-level compute (s) |", "|---|---|---|---|---|---|---|---|---|"]
     for r in mean.itertuples():
@@ -144,14 +166,18 @@ def _md_table4(t: pd.DataFrame) -> str:
 
 
 def write_tables(mpc_run: Path, ccc_run: Path, out_dir: Path) -> dict[str, Path]:
-    """Write table3.csv/.md and table4.csv/.md into ``out_dir`` (runs the energy stage where missing)."""
+    """Write table3.csv/.md, table3_ablation.csv/.md (the paper's lower level, :func:`ablation`) and
+    table4.csv/.md into ``out_dir`` (runs the energy stage where missing)."""
     mpc_run, ccc_run, out_dir = Path(mpc_run), Path(ccc_run), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    t3, t4 = table3(mpc_run, ccc_run), table4(mpc_run)
+    t3, t4, ab = table3(mpc_run, ccc_run), table4(mpc_run), ablation(mpc_run)
     paths = {"table3_csv": out_dir / "table3.csv", "table3_md": out_dir / "table3.md",
+             "ablation_csv": out_dir / "table3_ablation.csv", "ablation_md": out_dir / "table3_ablation.md",
              "table4_csv": out_dir / "table4.csv", "table4_md": out_dir / "table4.md"}
     t3.to_csv(paths["table3_csv"], index=False)
+    ab.to_csv(paths["ablation_csv"], index=False)
     t4.to_csv(paths["table4_csv"], index=False)
     paths["table3_md"].write_text(_md_table3(t3))
+    paths["ablation_md"].write_text(_md_ablation(ab, mpc_run))
     paths["table4_md"].write_text(_md_table4(t4))
     return paths

@@ -143,8 +143,12 @@ class SumoPlant:
         self.tls_ids = tuple(ls.trafficlight.getIDList())
 
     def _command(self) -> list[str]:
+        # The configs cosim writes name no outputs (sumo_net.build.write_sumocfg, sumo_net.external): the
+        # run's go here, and a config's output-prefix (kept for reruns by hand) is cleared.
         cmd = [sumo_binary("sumo"), "-c", str(self.files.config), "--no-warnings", "true",
-               "--no-step-log", "true"]
+               "--no-step-log", "true", "--output-prefix", ""]
+        for option, name in getattr(self.files, "outputs", ()):      # sumo_net.external.ExternalFiles
+            cmd += [f"--{option}", str(self.out_dir / name)]
         if self.write_outputs:
             cmd += ["--fcd-output", str(self.out_dir / "fcd.xml"), "--fcd-output.acceleration", "true",
                     "--tripinfo-output", str(self.out_dir / "tripinfo.xml")]

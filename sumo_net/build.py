@@ -242,9 +242,11 @@ def cross_flows_xml(sc: Scenario) -> list[str]:
     return out
 
 
-def write_sumocfg(sc: Scenario, files: SumoFiles, fcd: str | None = "../fcd.xml",
-                  tripinfo: str | None = "../tripinfo.xml") -> None:
-    """A plain sumocfg that `sumo`/`sumo-gui -c` runs as it is (outputs relative to the config)."""
+def write_sumocfg(sc: Scenario, files: SumoFiles, fcd: str | None = None,
+                  tripinfo: str | None = None) -> None:
+    """A plain sumocfg that `sumo`/`sumo-gui -c` runs as it is. It writes no output unless ``fcd``/
+    ``tripinfo`` name one (relative to the config): the plant passes a run's outputs on its command line,
+    so that ``sumo -c`` on the config a run folder keeps never writes over what the run recorded."""
     out = ""
     if fcd:
         out += f'    <fcd-output value={quoteattr(fcd)}/>\n    <fcd-output.acceleration value="true"/>\n'

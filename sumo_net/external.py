@@ -14,8 +14,13 @@
    - dropped: the user's outputs, logs, ``--random`` and GUI settings (they would write into the user's
      folders); additional files that write outputs of their own (a ``file=`` attribute: detectors,
      ...) are copied into ``sumo/additional/`` so those outputs land in the run folder;
-   - added: cosim's outputs (fcd with accelerations, tripinfo, collisions; the plant may redirect fcd
-     and tripinfo on its command line) and the emissions device on every vehicle (fuel per vehicle).
+   - added: the emissions device on every vehicle (fuel per vehicle). The copy names **no output**:
+     the plant passes the run's (fcd, tripinfo and :data:`RUN_OUTPUTS`) on its command line, so that
+     ``sumo -c sumo/run.sumocfg`` never writes over what the run recorded. When copied additional
+     files write outputs, the copy sets ``output-prefix`` = :data:`RERUN_PREFIX` (the plant clears it),
+     so that a rerun writes ``sumo/additional/rerun-<name>`` beside the run's own. Files inside the
+     run's ``sumo/`` folder are named relative to the copy (the folder is built under a temporary
+     name and renamed into place).
 3. ``[network] netccfg`` builds the net with real netconvert into ``sumo/net.net.xml`` on every run
    and uses it instead of the sumocfg's net-file (shipped hand-written networks keep only their
    plain XML in git); without it the sumocfg's net-file must exist.
@@ -49,6 +54,8 @@ from sumo_net.routes_xml import (ExternalVehicle, NetSummary, RouteFileContent, 
 
 RESOLVED_CFG = "user.resolved.sumocfg"      # SUMO's own resolution of the user's file (read, then removed)
 CONFIG = "run.sumocfg"                      # cosim's copy, the one the plant runs
+RUN_OUTPUTS = (("collision-output", "collisions.xml"),)   # besides fcd and tripinfo (see module doc)
+RERUN_PREFIX = "rerun-"                     # output-prefix of the copy when additionals write outputs
 BUILT_NET = "net.net.xml"
 INPUT_LISTS = ("route-files", "additional-files")
 DROP = {"output": None, "gui_only": None,
@@ -63,11 +70,13 @@ _STEP_HI_S = SimConfig.__dataclass_fields__["step_s"].metadata["hi"]
 @dataclass(frozen=True)
 class ExternalFiles(SumoFiles):
     """cosim's copy of a user's scenario: ``config`` is cosim's sumocfg; ``routes``/``vtypes`` are the
-    user's first route and additional file (``config`` when there is none), for tools that show them."""
+    user's first route and additional file (``config`` when there is none), for tools that show them;
+    ``outputs``: (SUMO option, file name in the run folder) the plant adds to its command line."""
 
     user_config: Path = Path()
     route_files: tuple[Path, ...] = ()
     additional_files: tuple[Path, ...] = ()
+    outputs: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -207,14 +216,18 @@ def write_own_config(sc: Scenario, opts: dict[str, dict[str, str]], files: dict[
             continue
         sections[sec] = {k: v for k, v in values.items() if k not in drop}
     inp = sections.setdefault("input", {})
-    inp["net-file"] = str(files["net-file"][0])
+
+    def named(p: Path) -> str:         # inside the run's sumo/ folder: relative to the copy (see module doc)
+        return p.relative_to(dest.parent).as_posix() if p.is_relative_to(dest.parent) else str(p)
+
+    inp["net-file"] = named(files["net-file"][0])
     for key in INPUT_LISTS:
         if files[key]:
-            inp[key] = ",".join(str(p) for p in files[key])
+            inp[key] = ",".join(named(p) for p in files[key])
     sections.setdefault("time", {}).update({"begin": f"{begin_s:g}", "end": f"{end_s:g}",
                                             "step-length": f"{sc.sim.step_s:g}"})
-    sections["output"] = {"fcd-output": "../fcd.xml", "fcd-output.acceleration": "true",
-                          "tripinfo-output": "../tripinfo.xml", "collision-output": "../collisions.xml"}
+    if any(p.is_relative_to(dest.parent) for p in files["additional-files"]):    # copied: they write outputs
+        sections["output"] = {"output-prefix": RERUN_PREFIX}
     sections.setdefault("emissions", {})["device.emissions.probability"] = "1"
     sections.setdefault("report", {}).update({"no-step-log": "true", "duration-log.disable": "true"})
     sections.setdefault("random_number", {})["seed"] = str(sc.seed)
@@ -290,7 +303,7 @@ def build_external(sc: Scenario, folder: Path) -> tuple[ExternalFiles, RouteDema
     first = {k: (files[k][0] if files[k] else config) for k in INPUT_LISTS}
     out = ExternalFiles(folder, files["net-file"][0], first["route-files"], first["additional-files"], config,
                         user_config=cfg, route_files=tuple(files["route-files"]),
-                        additional_files=tuple(files["additional-files"]))
+                        additional_files=tuple(files["additional-files"]), outputs=RUN_OUTPUTS)
     return out, demand
 
 

@@ -82,7 +82,7 @@ def test_arterial_builds_lists_its_vehicles_and_leaves_the_users_files_alone(tmp
     assert opts["route-files"] == str(ARTERIAL_DIR / "arterial.rou.xml")
     assert (opts["seed"], opts["end"], opts["step-length"]) == (str(arterial.seed), "90", "0.5")
     assert opts["random-depart-offset"] == "20"        # the user's processing options are kept
-    assert opts["tripinfo-output"] == "../tripinfo.xml" and opts["collision-output"] == "../collisions.xml"
+    assert not {"fcd-output", "tripinfo-output", "collision-output"} & set(opts)   # on the plant's command line
     assert opts["device.emissions.probability"] == "1"
     assert input_digest(arterial) == input_digest(arterial.with_overrides({"seed": 9}))
 
@@ -269,9 +269,9 @@ def test_users_outputs_are_dropped_and_detector_outputs_land_in_the_run_folder(t
     before = _tree_digest(user)
     files, demand = build_external(_scenario(cfg, **{"sim.end_s": 30.0}), tmp_path / "run" / "sumo")
     opts = {o.tag: o.get("value") for sec in ET.parse(files.config).getroot() for o in sec}
-    assert opts["tripinfo-output"] == "../tripinfo.xml"
+    assert "tripinfo-output" not in opts and opts["output-prefix"] == "rerun-"   # a rerun by hand writes beside
     assert not {"summary-output", "log", "verbose", "random"} & set(opts)
-    assert opts["additional-files"] == str(tmp_path / "run" / "sumo" / "additional" / "0_det.add.xml")
+    assert opts["additional-files"] == "additional/0_det.add.xml"          # relative: the folder is renamed
     assert sorted(p.name for p in files.folder.iterdir()) == ["additional", "run.sumocfg"]
     _run(files, demand, tmp_path / "run", (), frozenset())
     assert (tmp_path / "run" / "sumo" / "additional" / "e1.xml").is_file()   # the detector wrote here

@@ -15,11 +15,11 @@ from pathlib import Path
 import pandas as pd
 
 from cosim.classes import mean_ci95
+from cosim.columns import CLASS_FIGURES
 
-METRICS = (("mean_travel_time_s", "travel [s]", "{:.1f}"), ("mean_delay_s", "delay [s]", "{:.1f}"),
-           ("stops_per_vehicle", "stops/veh", "{:.2f}"), ("hard_brakings_per_vehicle", "hard brakes/veh", "{:.2f}"),
-           ("fuel_per_vehicle_g", "fuel/veh [g]", "{:.1f}"), ("fuel_per_100km_g", "fuel [g/100 km]", "{:.0f}"),
-           ("red_light_violations", "red viol.", "{:.0f}"), ("collisions", "coll.", "{:.0f}"))
+# (summary.json class figure, heading, format): headings and formats from the table of output columns
+METRICS = tuple((c.name, c.label, c.fmt) for c in CLASS_FIGURES.columns
+                if c.name not in ("vehicles", "completed_vehicles", "throughput_last_light_vph"))
 GROUPS = ("connected", "human_behind_connected", "human", "network")
 
 

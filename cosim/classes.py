@@ -8,12 +8,13 @@ Classes (column ``class`` of ``vehicles.csv``):
   first logged row inside it: x >= 0 on the corridor, insertion on a user's network) is connected;
 - ``human``: every other vehicle.
 
-Per-class figures of one run (``summary.json`` -> ``classes``): vehicles, completed vehicles, mean
-travel time [s], mean delay [s] (against each vehicle's own travel-time bound on the corridor, SUMO's
-time loss on a user's network), stops per vehicle,
+Per-class figures of one run (``summary.json`` -> ``classes``; every mean over the vehicles that
+finished): vehicles, completed vehicles, mean travel time [s], mean delay [s] (against each vehicle's
+own travel-time bound on the corridor, SUMO's time loss on a user's network), stops per vehicle,
 hard brakings (decelerations above ``HARD_BRAKE_MPS2`` inside the measured segment, counted per
-braking episode) per vehicle, HBEFA4 fuel per vehicle [g] and per 100 km [g/100 km], red-light
-violations and collisions. ``network`` holds the same over all vehicles, plus the throughput at the
+braking episode) per vehicle, HBEFA4 fuel per finished vehicle [g] and per km over the finished
+vehicles' km [g/km] (:mod:`cosim.fleet`), red-light violations and collisions (summed).
+``network`` holds the same over all vehicles, plus the throughput at the
 last light [veh/h].
 """
 
@@ -23,6 +24,8 @@ import math
 
 import numpy as np
 import pandas as pd
+
+from cosim.fleet import fuel_per_km_g, fuel_per_vehicle_g
 
 CLASSES = ("connected", "human_behind_connected", "human")
 HARD_BRAKE_MPS2 = 4.5     # a braking harder than a comfortable maximum [m/s^2]
@@ -79,8 +82,9 @@ def _delay(veh: pd.DataFrame) -> pd.Series:
 
 
 def _figures(veh: pd.DataFrame) -> dict:
+    """The class figures (cosim.columns.CLASS_FIGURES): means over the vehicles that finished, the fuel
+    figures of cosim.fleet, counts summed over every vehicle."""
     done = veh[np.isfinite(veh["travel_time_s"].astype(float))]
-    km = float(done["segment_distance_m"].sum()) / 1000.0 if "segment_distance_m" in done else 0.0
 
     def mean(s) -> float | None:
         s = pd.Series(s, dtype=float).dropna()
@@ -88,9 +92,8 @@ def _figures(veh: pd.DataFrame) -> dict:
 
     return {"vehicles": int(len(veh)), "completed_vehicles": int(len(done)),
             "mean_travel_time_s": mean(done["travel_time_s"]), "mean_delay_s": mean(_delay(done)),
-            "stops_per_vehicle": mean(veh["stops"]), "hard_brakings_per_vehicle": mean(veh.get("hard_brakings")),
-            "fuel_per_vehicle_g": mean(done["fuel_sumo_g"]),
-            "fuel_per_100km_g": float(done["fuel_sumo_g"].sum() / km * 100.0) if km > 0 else None,
+            "stops_per_vehicle": mean(done["stops"]), "hard_brakings_per_vehicle": mean(done.get("hard_brakings")),
+            "fuel_per_vehicle_g": fuel_per_vehicle_g(veh), "fuel_per_km_g": fuel_per_km_g(veh),
             "red_light_violations": int(veh["red_light_violations"].sum()),
             "collisions": int(veh["collisions"].sum())}
 

@@ -8,15 +8,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-# (vehicles.csv column, heading, format) of the per-vehicle table and of `cosim compare`.
-COMPARE_COLUMNS = (("travel_time_s", "travel [s]", "{:.1f}"), ("travel_time_lb_s", "own bound [s]", "{:.1f}"),
-                   ("exit_time_s", "exit [s]", "{:.1f}"),
-                   ("stops", "stops", "{:.2f}"), ("stopped_time_s", "stopped [s]", "{:.1f}"),
-                   ("fuel_sumo_g", "fuel HBEFA4 [g]", "{:.1f}"), ("min_gap_m", "min gap [m]", "{:.2f}"),
-                   ("max_decel_mps2", "max decel [m/s2]", "{:.2f}"),
-                   ("red_light_violations", "red viol.", "{:.0f}"), ("collisions", "coll.", "{:.0f}"),
-                   ("overrides", "overrides", "{:.0f}"))
-SUMMED = ("red_light_violations", "collisions", "overrides")
+from cosim.columns import VEHICLES
+from cosim.columns_tables import COMPARE_MEANS, COMPARE_SUMMED
+
+# (vehicles.csv column, heading, format) of `cosim compare` (means over vehicles, counts summed) and of
+# the per-vehicle table of `cosim run`: headings and formats from the table of output columns
+COMPARE_COLUMNS = tuple((c.name, c.label, c.fmt) for c in COMPARE_MEANS)
+VEHICLE_COLUMNS = tuple((c.name, VEHICLES.column(c.name).label or c.label, c.fmt) for c in COMPARE_MEANS)
+SUMMED = COMPARE_SUMMED
 
 
 def console():
@@ -64,19 +63,23 @@ def front_bound_s(summ: dict) -> float:
 
 
 def compare_table(dirs: list[Path]):
-    """Mean metrics per run folder (one row each) as a DataFrame."""
+    """Mean metrics per run folder (one row each) as a DataFrame: means over the vehicles that finished
+    (cosim.fleet), counts summed over all."""
     import pandas as pd
+
+    from cosim.fleet import finished
 
     rows = []
     for d in dirs:
-        veh = pd.read_csv(d / "vehicles.csv")
+        every = pd.read_csv(d / "vehicles.csv")
+        veh = finished(every)
         summ = json.loads((d / "summary.json").read_text())
         opts = summ.get("controller_options") or {}
         label = summ["controller"] + (f"@{opts['range_m']:g}m" if "range_m" in opts else "")
         row = {"run": str(d), "controller": label, "seed": summ["seed"], "lower_bound_s": front_bound_s(summ)}
         for c, _, _ in COMPARE_COLUMNS:
             if c in veh:
-                row[c] = float(veh[c].sum()) if c in SUMMED else float(veh[c].mean())
+                row[c] = float(every[c].sum()) if c in SUMMED else float(veh[c].mean())
             else:
                 row[c] = float("nan")
         rows.append(row)

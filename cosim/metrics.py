@@ -36,8 +36,9 @@ output time (see :mod:`cosim.plant`). Definitions:
   front vehicle (at x = 0 at t = 0) in continuous time (:func:`cosim.bound.exit_time_lb`).
 
 Wall-clock figures (solve times, loop time) are not here but in the run's ``timing.json``
-(:func:`solver_timing`), so that two runs of one seed give byte-identical files. Every column is
-documented in docs/outputs.md.
+(:func:`solver_timing`), so that two runs of one seed give byte-identical files. Every column and key,
+with its unit and meaning, is in the table of output columns (:mod:`cosim.columns`, checked here before
+anything is written), and docs/outputs.md is generated from it.
 """
 
 from __future__ import annotations
@@ -49,11 +50,17 @@ import pandas as pd
 
 from cosim.bound import (GAP_TOLERANCE_M, Light, beats_bound, exit_time_lb, min_crossing_headway_s, not_red_windows,
                          own_exit_time_lb, platoon_exit_times_lb)
+from cosim.columns import SUMMARY, VEHICLES, check
 from cosim.config import Scenario
 from cosim.v2x import Corridor
 
 HALTING_SPEED_MPS = 0.1
 SETTLE_S = 10.0   # the initial gaps are random: time gaps are also reported from this time on [s]
+# summary.json's means over the finished vehicles: (vehicles.csv column, summary key); the mean of the
+# vehicles' own largest decelerations says so in its name (it is not the fleet's largest)
+MEANS = (("travel_time_s", "mean_travel_time_s"), ("exit_time_s", "mean_exit_time_s"),
+         ("fuel_sumo_g", "mean_fuel_sumo_g"), ("stops", "mean_stops"), ("stopped_time_s", "mean_stopped_time_s"),
+         ("max_decel_mps2", "mean_vehicle_max_decel_mps2"))
 
 
 def crossing_time(t: np.ndarray, x: np.ndarray, x_star: float) -> float:
@@ -170,7 +177,9 @@ def vehicle_metrics(df: pd.DataFrame, sc: Scenario, corridor: Corridor, controll
         row["_crossings"] = [crossing_time(t, x, line) for line in lines_m]
         row["_start"] = (float(t[0]), float(x[0]), float(v[0]))
     apply_platoon_bound(rows, sc, passable)
-    return pd.DataFrame(rows).sort_values("index").reset_index(drop=True)
+    out = pd.DataFrame(rows).sort_values("index").reset_index(drop=True)
+    check(VEHICLES, out.columns)
+    return out
 
 
 def platoon_headway_s(sc: Scenario) -> float:
@@ -296,9 +305,9 @@ def summary(veh: pd.DataFrame, sc: Scenario, controller: str, extra: dict,
         lb["platoon"] = platoon_figures(veh, sc)
     agg = {}
     done = np.isfinite(veh["exit_time_s"].to_numpy(dtype=float))
-    for col in ("travel_time_s", "exit_time_s", "fuel_sumo_g", "stops", "stopped_time_s", "max_decel_mps2"):
+    for col, key in MEANS:
         vals = veh[col].to_numpy(dtype=float)[done]
-        agg[f"mean_{col}"] = float(vals.mean()) if vals.size else math.nan
+        agg[key] = float(vals.mean()) if vals.size else math.nan
     agg["max_exit_time_s"] = float(veh["exit_time_s"].max()) if done.all() else math.nan
     for col in ("stops", "red_light_violations", "collisions", "overrides", "platoon_bound_violations"):
         if col in veh:
@@ -312,6 +321,7 @@ def summary(veh: pd.DataFrame, sc: Scenario, controller: str, extra: dict,
         agg["total_solver_failures"] = int(veh["solver_failures"].sum())
     out = {"scenario": sc.name, "controller": controller, "seed": sc.seed, "vehicles": len(veh),
            "lower_bound": lb, **agg, **extra}
+    check(SUMMARY, out)
     return json_safe(out)
 
 

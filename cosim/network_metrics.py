@@ -10,13 +10,14 @@ same thing, so tables, comparisons and sweeps treat both alike. Sources:
   ``sumo_waiting_count``;
 - the step log: ``stops`` (speed falling below 0.1 m/s after moving, as in :mod:`cosim.metrics`),
   ``stopped_time_s``, ``min_gap_m``, ``max_decel_mps2``, ``fuel_sumo_g`` (HBEFA4, every logged row) and
-  ``fuel_per_km_g`` [g/km], ``overrides`` and the solver columns;
+  ``fuel_per_km_g`` [g/km] (over ``route_length_m``), ``overrides`` and the solver columns;
 - the loop's stop-line crossings (``crossings.csv``): ``red_light_violations`` = crossings made while
   the vehicle's *own* link showed red (``r``) or red-yellow (``u``);
 - SUMO's collision events: ``collisions``.
 
 A vehicle still in the network when the run ends has ``finished = false`` and NaN trip figures; the
-summary counts it and writes ``null`` for a mean over no vehicle.
+summary counts it and writes ``null`` for a mean over no vehicle. Every column and key, with its unit and
+meaning, is in the table of output columns (:mod:`cosim.columns`, checked here before anything is written).
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cosim.columns import SUMMARY_NETWORK, VEHICLES_NETWORK, check
+from cosim.fleet import fuel_per_km_g, fuel_per_vehicle_g
 from cosim.metrics import HALTING_SPEED_MPS, count_stops
 
 RED_STATES = ("r", "u")   # SUMO link states that forbid crossing the stop line
@@ -100,7 +103,9 @@ def network_vehicle_metrics(df: pd.DataFrame, trips: pd.DataFrame, crossings: pd
         if np.isfinite(g["solve_ms"].to_numpy()).any():
             row["solver_failures"] = int(((fb != "") & (status != "")).sum())
         rows.append(row)
-    return pd.DataFrame(rows).sort_values(["index", "vehicle_id"]).reset_index(drop=True)
+    out = pd.DataFrame(rows).sort_values(["index", "vehicle_id"]).reset_index(drop=True)
+    check(VEHICLES_NETWORK, out.columns)
+    return out
 
 
 def _mean(s: pd.Series) -> float | None:
@@ -109,19 +114,21 @@ def _mean(s: pd.Series) -> float | None:
 
 
 def network_summary(veh: pd.DataFrame, sc, controller: str, extra: dict) -> dict:
-    """``summary.json`` of a run on a user's network: means over finished vehicles, totals over all."""
+    """``summary.json`` of a run on a user's network: means over finished vehicles, totals over all, the
+    fuel figures of :mod:`cosim.fleet`, and ``fleet_max_decel_mps2``, the largest deceleration of any
+    vehicle (every key: :data:`cosim.columns.SUMMARY_NETWORK`)."""
     done = veh[veh["finished"]]
-    km = float(done["route_length_m"].sum()) / 1000.0
     out = {"scenario": sc.name, "controller": controller, "seed": sc.seed, "network": "external",
            "vehicles": int(len(veh)), "completed_vehicles": int(len(done)),
            "unfinished_vehicles": int(len(veh) - len(done)),
            "mean_travel_time_s": _mean(done["travel_time_s"]), "mean_time_loss_s": _mean(done["time_loss_s"]),
-           "mean_fuel_sumo_g": _mean(done["fuel_sumo_g"]),
-           "fuel_per_km_g": float(done["fuel_sumo_g"].sum() / km) if km > 0 else None,
-           "mean_stops": _mean(veh["stops"]), "max_decel_mps2": _mean(pd.Series([veh["max_decel_mps2"].max()]))}
+           "mean_fuel_sumo_g": fuel_per_vehicle_g(veh), "fuel_per_km_g": fuel_per_km_g(veh),
+           "mean_stops": _mean(done["stops"]),
+           "fleet_max_decel_mps2": _mean(pd.Series([veh["max_decel_mps2"].max()]))}
     for col in ("stops", "red_light_violations", "collisions", "overrides"):
         out[f"total_{col}"] = int(veh[col].sum())
     if "solver_failures" in veh:
         out["total_solver_failures"] = int(veh["solver_failures"].fillna(0).sum())
     out.update(extra)
+    check(SUMMARY_NETWORK, out)
     return out

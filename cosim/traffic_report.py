@@ -19,7 +19,7 @@ from cosim.class_table import METRICS, aggregate, cell, read_class_rows
 
 
 # what the terminal summary shows (report.md and classes.csv have every metric)
-TERMINAL = ("mean_travel_time_s", "mean_delay_s", "stops_per_vehicle", "fuel_per_100km_g", "red_light_violations",
+TERMINAL = ("mean_travel_time_s", "mean_delay_s", "stops_per_vehicle", "fuel_per_km_g", "red_light_violations",
             "collisions")
 
 
@@ -71,8 +71,9 @@ def finish_traffic(sc, out: Path, seeds: list[int], results: list[dict], notes: 
              sc.description or "", "",
              f"Seeds {seeds}; controllers {', '.join(labels)}; classes: `connected` (equipped: commanded by "
              "ccc/mpc, advised by GLOSA), `human_behind_connected` (its leader when it entered was connected), "
-             "`human`; `network` = every vehicle. Cells: mean ± 95 % t half-width over seeds; red-light "
-             "violations and collisions are summed over every run.", ""]
+             "`human`; `network` = every vehicle. Cells: mean ± 95 % t half-width over seeds of each run's means "
+             "over the vehicles that finished (fuel per finished vehicle; fuel per km = the finished vehicles' "
+             "fuel over their km); red-light violations and collisions are summed over every run.", ""]
     if agg is not None:
         lines += _md_table(agg) + [""]
     lines += ["Safety (summed over every run): " + ", ".join(
@@ -95,7 +96,8 @@ def finish_traffic(sc, out: Path, seeds: list[int], results: list[dict], notes: 
                               + [cell(r[k], r[f"{k}_ci95"], f) for k, _, f in shown])
     return {"scenario": sc.name, "seeds": seeds, "summary_columns": heads, "summary_rows": table_rows,
             "glosa_note": None, "timing": timing, "figures": figures, "energy_lines": [],
-            "caption": "per vehicle class, mean ± 95 % CI over seeds; travel and delay in s (delay against each "
-                       "vehicle's own bound, or SUMO's time loss on a user's network), fuel per vehicle in g "
-                       "and per 100 km in g; red-light violations and collisions summed",
+            "caption": "per vehicle class, mean ± 95 % CI over seeds of the means over the vehicles that "
+                       "finished; travel and delay in s (delay against each vehicle's own bound, or SUMO's time "
+                       "loss on a user's network), fuel per km over the finished vehicles' km in g/km; red-light "
+                       "violations and collisions summed",
             "safe": all(red == 0 and coll == 0 for red, coll in safety.values())}

@@ -37,7 +37,7 @@ def test_hard_brakings_counts_episodes():
     assert hard_brakings(np.array([])) == 0
 
 
-def test_class_summary_fuel_per_100km_and_delay():
+def test_class_summary_fuel_per_km_and_delay():
     veh = pd.DataFrame({"vehicle_id": ["a", "b", "c"], "travel_time_s": [100.0, 110.0, math.nan],
                         "travel_time_lb_s": [90.0, 100.0, 95.0], "stops": [0, 2, 1],
                         "fuel_sumo_g": [50.0, 70.0, 10.0], "red_light_violations": [0, 0, 0],
@@ -50,11 +50,11 @@ def test_class_summary_fuel_per_100km_and_delay():
     summ = class_summary(veh)
     hbc = summ["classes"]["human_behind_connected"]
     assert hbc["vehicles"] == 1 and hbc["mean_delay_s"] == pytest.approx(10.0)
-    assert hbc["fuel_per_100km_g"] == pytest.approx(70.0 / 1.0 * 100.0)
+    assert hbc["fuel_per_km_g"] == pytest.approx(70.0 / 1.0)
     assert hbc["hard_brakings_per_vehicle"] == 1.0
     net = summ["network"]
     assert net["vehicles"] == 3 and net["completed_vehicles"] == 2       # c never finished
-    assert net["fuel_per_100km_g"] == pytest.approx(120.0 / 2.0 * 100.0)
+    assert net["fuel_per_km_g"] == pytest.approx(120.0 / 2.0)      # finished vehicles' fuel / km
     assert net["stops_per_vehicle"] == pytest.approx(1.0)
 
 
@@ -77,7 +77,7 @@ def test_class_table_aggregates_over_seeds_with_t_intervals():
 
     def summ(seed, travel):
         fig = {"vehicles": 10, "mean_travel_time_s": travel, "mean_delay_s": None, "stops_per_vehicle": 1.0,
-               "hard_brakings_per_vehicle": 0.0, "fuel_per_vehicle_g": 100.0, "fuel_per_100km_g": 2000.0,
+               "hard_brakings_per_vehicle": 0.0, "fuel_per_vehicle_g": 100.0, "fuel_per_km_g": 20.0,
                "red_light_violations": 0, "collisions": 1}
         return {"controller": "glosa", "controller_options": {"range_m": 300.0}, "seed": seed,
                 "classes": {"connected": fig}, "network": dict(fig, vehicles=30)}

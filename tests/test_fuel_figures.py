@@ -42,17 +42,23 @@ def test_the_runs_leave_vehicles_on_their_way(arterial_runs):
 
 
 def test_fuel_per_vehicle_is_one_figure_in_the_run_table_the_class_table_and_the_summary(arterial_runs):
-    table = compare_table(arterial_runs)
-    rows = read_class_rows(arterial_runs)
-    for d, run in zip(arterial_runs, table.to_dict("records")):
+    # one run alone: the run table, the class table and the summary give the fuel per finished vehicle
+    for d in arterial_runs:
         summ = json.loads((d / "summary.json").read_text())
         veh = pd.read_csv(d / "vehicles.csv")
-        done = veh[veh["exit_time_s"].notna()]
-        per_vehicle = float(done["fuel_sumo_g"].mean())
-        net = rows[(rows["controller"] == summ["controller"]) & (rows["class"] == "network")].iloc[0]
+        per_vehicle = float(veh[veh["exit_time_s"].notna()]["fuel_sumo_g"].mean())
+        run = compare_table([d]).iloc[0]
+        net = read_class_rows([d]).set_index("class").loc["network"]
         assert summ["mean_fuel_sumo_g"] == pytest.approx(per_vehicle, rel=1e-12)
+        assert summ["network"]["fuel_per_vehicle_g"] == pytest.approx(per_vehicle, rel=1e-12)
         assert net["fuel_per_vehicle_g"] == pytest.approx(per_vehicle, rel=1e-12)
         assert run["fuel_sumo_g"] == pytest.approx(per_vehicle, rel=1e-12), "run table averages other vehicles"
+    # compared side by side (paired on the vehicles that finished in both): the two tables still agree
+    table = compare_table(arterial_runs).set_index("controller")
+    rows = read_class_rows(arterial_runs)
+    for ctrl in ("sumo", "mpc"):
+        net = rows[(rows["controller"] == ctrl) & (rows["class"] == "network")].iloc[0]
+        assert table.loc[ctrl, "fuel_sumo_g"] == pytest.approx(net["fuel_per_vehicle_g"], rel=1e-12)
 
 
 def test_fuel_per_km_is_one_figure_in_one_unit(arterial_runs):

@@ -22,10 +22,10 @@ def test_paired_effect_is_against_the_all_human_network_of_the_same_seed():
     rows = []
     for seed, base in ((1, 1000.0), (2, 1200.0)):
         rows.append({"controller": "ccc", "demand.flow_vph": 600.0, "seed": seed, "traffic.connected_share": 0.0,
-                     "network_fuel_per_100km_g": base, "connected_fuel_per_100km_g": math.nan})
+                     "network_fuel_per_km_g": base, "connected_fuel_per_km_g": math.nan})
         rows.append({"controller": "ccc", "demand.flow_vph": 600.0, "seed": seed, "traffic.connected_share": 0.5,
-                     "network_fuel_per_100km_g": base * 0.95, "connected_fuel_per_100km_g": base * 0.9,
-                     "human_behind_connected_fuel_per_100km_g": base})
+                     "network_fuel_per_km_g": base * 0.95, "connected_fuel_per_km_g": base * 0.9,
+                     "human_behind_connected_fuel_per_km_g": base})
     eff = paired_effects(pd.DataFrame(rows), ["demand.flow_vph"], "fuel_saving")
     assert eff[eff["share"] == 0.0]["effect"].tolist() == [0.0, 0.0]       # the reference itself
     eff = eff[eff["share"] == 0.5]
@@ -61,20 +61,20 @@ def test_small_penetration_sweep_reports_per_class(tmp_path):
 
 
 def test_effects_table_by_hand():
-    # two seeds; all-human network 1000 / 1200 g/100km and delay 10 / 20 s at share 0; mpc saves 20 % at
+    # two seeds; all-human network 1000 / 1200 (fuel per km, any unit) and delay 10 / 20 s at share 0; mpc saves 20 % at
     # share 1 and 6 / 4 % at share 0.1 (so 30 % and 20 % of the full saving); glosa at 0.1 uses 980 / 1180
     rows = []
     for seed, base, d0 in ((1, 1000.0, 10.0), (2, 1200.0, 20.0)):
         for ctrl in ("glosa", "mpc"):
             rows.append({"controller": ctrl, "demand.flow_vph": 600.0, "seed": seed, "traffic.connected_share": 0.0,
-                         "network_fuel_per_100km_g": base, "network_mean_delay_s": d0})
+                         "network_fuel_per_km_g": base, "network_mean_delay_s": d0})
         cut = {1: 0.06, 2: 0.04}[seed]
         rows.append({"controller": "mpc", "demand.flow_vph": 600.0, "seed": seed, "traffic.connected_share": 0.1,
-                     "network_fuel_per_100km_g": base * (1 - cut), "network_mean_delay_s": d0 + 1.0})
+                     "network_fuel_per_km_g": base * (1 - cut), "network_mean_delay_s": d0 + 1.0})
         rows.append({"controller": "mpc", "demand.flow_vph": 600.0, "seed": seed, "traffic.connected_share": 1.0,
-                     "network_fuel_per_100km_g": base * 0.8, "network_mean_delay_s": d0 - 2.0})
+                     "network_fuel_per_km_g": base * 0.8, "network_mean_delay_s": d0 - 2.0})
         rows.append({"controller": "glosa", "demand.flow_vph": 600.0, "seed": seed, "traffic.connected_share": 0.1,
-                     "network_fuel_per_100km_g": base - 20.0, "network_mean_delay_s": d0 + 3.0})
+                     "network_fuel_per_km_g": base - 20.0, "network_mean_delay_s": d0 + 3.0})
     tab = effects_table(pd.DataFrame(rows), ("traffic.connected_share", "demand.flow_vph"))
     m = tab[(tab["controller"] == "mpc") & (tab["share"] == 0.1)].iloc[0]
     assert m["network_fuel_saving_pct"] == pytest.approx(5.0) and m["seeds"] == 2

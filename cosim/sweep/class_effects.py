@@ -11,7 +11,7 @@ connected share:
   at share 1 with the same seed (the published figure: 10 % adoption gives 25-50 % of the full cut),
   mean over the seeds that have both, and its 95 % half-width;
 - ``fuel_vs_glosa`` / ``delay_vs_glosa_s`` (when ``glosa`` is in the sweep): the network fuel per
-  100 km over GLOSA's at the same share, seed and flow (so the same equipped vehicles), and the mean
+  km over GLOSA's at the same share, seed and flow (so the same equipped vehicles), and the mean
   delay minus GLOSA's [s], mean over seeds and 95 % half-width (NaN on GLOSA's own rows).
 
 Only a sweep over ``traffic.connected_share`` with share-0 points writes it.
@@ -26,7 +26,7 @@ from cosim.classes import mean_ci95
 from cosim.sweep.class_plots import ROWS, SHARE, paired_effects
 from cosim.sweep.results import write_report_csv
 
-NETWORK_FUEL = "network_fuel_per_100km_g"
+NETWORK_FUEL = "network_fuel_per_km_g"
 NETWORK_DELAY = "network_mean_delay_s"
 NAN2 = (math.nan, math.nan)
 

@@ -3,7 +3,8 @@
 For a sweep over ``traffic.connected_share``, each other swept key (e.g. ``demand.flow_vph``) gives one
 panel column, and each class a row (``connected``, ``human_behind_connected``, ``network``):
 
-- fuel saving [%] = 100 (1 - f_class(share) / f_network(share 0)), with f the HBEFA4 fuel per 100 km;
+- fuel saving [%] = 100 (1 - f_class(share) / f_network(share 0)), with f the HBEFA4 fuel per km over the
+  finished vehicles' km (:mod:`cosim.fleet`);
 - delay change [s] = d_class(share) - d_network(share 0), with d the mean delay against each vehicle's
   own bound.
 
@@ -23,7 +24,7 @@ from cosim.figures import style
 
 SHARE = "traffic.connected_share"
 ROWS = ("connected", "human_behind_connected", "network")
-QUANTITIES = {"fuel_saving": ("fuel_per_100km_g", "fuel saving [%]"),
+QUANTITIES = {"fuel_saving": ("fuel_per_km_g", "fuel saving [%]"),
               "delay_change": ("mean_delay_s", "delay change [s]")}
 
 
@@ -55,7 +56,7 @@ def class_figures(ok, swept_keys: tuple[str, ...], order: list[str], report: Pat
     has share-0 reference points."""
     from matplotlib.figure import Figure
 
-    if SHARE not in swept_keys or not (ok[SHARE] == 0.0).any() or "network_fuel_per_100km_g" not in ok:
+    if SHARE not in swept_keys or not (ok[SHARE] == 0.0).any() or "network_fuel_per_km_g" not in ok:
         return []
     facet = [k for k in swept_keys if k != SHARE]
     files = []

@@ -14,9 +14,11 @@ key), its status and error text, and the run's metrics. The metrics are platoon 
   ``vehicles_beating_bound``: vehicles whose exit is earlier than their own bound, or that crossed a
   line before their platoon-aware bound (always 0 unless a bound or the simulation is wrong;
   `cosim sweep` reports such points);
-- ``mean_fuel_sumo_g`` (HBEFA4 fuel inside the measured segment), ``mean_fuel_trip_g`` (whole trip) [g];
+- ``mean_fuel_sumo_g`` (HBEFA4 fuel inside the measured segment), ``mean_fuel_trip_g`` (whole trip) [g],
+  both per finished vehicle;
 - ``mean_stops``, ``total_stops``, ``mean_stopped_time_s`` [s];
-- ``min_gap_m`` [m], ``min_time_gap_s`` [s], ``mean_max_decel_mps2`` [m/s^2];
+- ``min_gap_m`` [m], ``min_time_gap_s`` [s], ``mean_vehicle_max_decel_mps2`` [m/s^2] (mean of each
+  vehicle's own largest deceleration);
 - ``total_red_light_violations``, ``total_collisions``, ``total_overrides``, ``completed_vehicles``;
 - ``total_solver_failures``, ``solve_ms_p50``, ``solve_ms_p95`` [ms] (NaN for controllers without a solver;
   the times come from the run's timing.json);
@@ -24,8 +26,10 @@ key), its status and error text, and the run's metrics. The metrics are platoon 
 - mixed traffic, per class (``connected``, ``human_behind_connected``, ``human``) and over the ``network``
   (:mod:`cosim.classes`): ``<class>_vehicles``, ``_mean_travel_time_s``, ``_mean_delay_s`` [s],
   ``_stops_per_vehicle``, ``_hard_brakings_per_vehicle``, ``_fuel_per_vehicle_g`` [g],
-  ``_fuel_per_100km_g`` [g/100 km], ``_red_light_violations``, ``_collisions`` (NaN where a class has
+  ``_fuel_per_km_g`` [g/km], ``_red_light_violations``, ``_collisions`` (NaN where a class has
   no vehicle).
+
+Every column, with its unit and meaning: :data:`cosim.columns_tables.SWEEP` (docs/outputs.md).
 """
 
 from __future__ import annotations
@@ -36,21 +40,17 @@ from pathlib import Path
 from typing import Any
 
 from cosim.atomic import write_file, write_json
+from cosim.columns_tables import (SWEEP_CLASS_COLUMNS, SWEEP_CLASS_FIGURES, SWEEP_CLASS_GROUPS, SWEEP_METRICS,
+                                  SWEEP_SUMMARY_KEYS, SWEEP_TIMING_KEYS)
 
-SUMMARY_KEYS = ("mean_travel_time_s", "mean_exit_time_s", "max_exit_time_s", "mean_fuel_sumo_g", "mean_stops",
-                "total_stops", "mean_stopped_time_s", "mean_max_decel_mps2", "min_gap_m", "min_time_gap_s",
-                "total_red_light_violations", "total_collisions", "total_overrides", "completed_vehicles",
-                "unfinished_vehicles", "total_solver_failures", "steps", "total_platoon_bound_violations")
-TIMING_KEYS = ("solve_ms_p50", "solve_ms_p95")
-METRIC_COLUMNS = SUMMARY_KEYS + TIMING_KEYS + ("vehicles_beating_bound", "lb_travel_time_s", "lb_exit_time_s",
-                                               "mean_travel_time_lb_s", "mean_platoon_travel_time_lb_s",
-                                 "mean_excess_travel_time_s", "mean_fuel_trip_g", "vehicles", "wall_s", "worker_s")
+# the metric lists come from the table of output columns (cosim.columns_tables: names, units, meanings)
+SUMMARY_KEYS = SWEEP_SUMMARY_KEYS
+TIMING_KEYS = SWEEP_TIMING_KEYS
 # Mixed traffic (cosim.classes): per class and over the network, "<class>_<metric>", from summary.json
-CLASS_GROUPS = ("connected", "human_behind_connected", "human", "network")
-CLASS_METRICS = ("vehicles", "mean_travel_time_s", "mean_delay_s", "stops_per_vehicle", "hard_brakings_per_vehicle",
-                 "fuel_per_vehicle_g", "fuel_per_100km_g", "red_light_violations", "collisions")
-CLASS_COLUMNS = tuple(f"{g}_{m}" for g in CLASS_GROUPS for m in CLASS_METRICS)
-METRIC_COLUMNS = METRIC_COLUMNS + CLASS_COLUMNS
+CLASS_GROUPS = SWEEP_CLASS_GROUPS
+CLASS_METRICS = SWEEP_CLASS_FIGURES
+CLASS_COLUMNS = SWEEP_CLASS_COLUMNS
+METRIC_COLUMNS = SWEEP_METRICS
 ID_COLUMNS = ("point_id", "index", "status", "controller", "controller_name", "glosa_range_m", "seed")
 TAIL_COLUMNS = ("error", "scenario_digest", "code_hash", "host", "pid", "started", "finished", "reused_run")
 
@@ -64,6 +64,7 @@ def _num(x: Any) -> float:
 
 def metrics_from_run(summ: dict, veh, timing: dict | None = None) -> dict[str, float]:
     """The metrics of one run from its summary dict, vehicles DataFrame and timing.json (see the module doc)."""
+    from cosim.fleet import mean_over_finished
     from cosim.metrics import bound_violations
 
     out = {k: _num(summ.get(k)) for k in SUMMARY_KEYS}
@@ -76,7 +77,7 @@ def metrics_from_run(summ: dict, veh, timing: dict | None = None) -> dict[str, f
     out["mean_excess_travel_time_s"] = out["mean_travel_time_s"] - out["mean_travel_time_lb_s"]
     out["mean_platoon_travel_time_lb_s"] = (float(veh["platoon_travel_time_lb_s"].mean())
                                             if "platoon_travel_time_lb_s" in veh else math.nan)
-    out["mean_fuel_trip_g"] = float(veh["fuel_trip_g"].mean()) if "fuel_trip_g" in veh else math.nan
+    out["mean_fuel_trip_g"] = _num(mean_over_finished(veh, "fuel_trip_g")) if "fuel_trip_g" in veh else math.nan
     out["vehicles"] = float(len(veh))
     out["vehicles_beating_bound"] = float(len(bound_violations(veh))) if "exit_time_lb_s" in veh else math.nan
     groups = dict(summ.get("classes") or {})

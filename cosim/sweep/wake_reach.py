@@ -11,7 +11,7 @@ reachable vehicles hold,
 with f0 and f1 each vehicle's HBEFA4 fuel in the measured segment [g] at share 0 (all human) and at
 share 1 (all connected, same controller) of the same seed, over the vehicles present in all three
 runs; *achieved* is 100 sum_all (f0 - f_s) / sum_all (f0 - f1) at the share s (the same figure as
-``share_of_full_saving_pct`` of :mod:`cosim.sweep.class_effects`, on totals instead of per 100 km).
+``share_of_full_saving_pct`` of :mod:`cosim.sweep.class_effects`, on totals instead of per km).
 
 Why a ceiling, and where: on a corridor whose lights share one phase and sit farther apart than a
 green lasts at the limit (corridor8: 500 m, 15 s at 20 m/s), a human that crossed its first light in

@@ -3,7 +3,8 @@
 ``summary.json`` carries ``classes`` (``connected``, ``human_behind_connected``, ``human``) and
 ``network`` figures of one run (:mod:`cosim.classes`). Here they are gathered over run folders and
 aggregated per (controller, class) as mean and the half-width of its 95 % t-interval over the runs
-(seeds); tables print ``mean ± half-width``.
+(seeds); tables print ``mean ± half-width``. Run folders are read paired (:func:`read_class_rows`,
+:mod:`cosim.pairing`): every run of a scenario and seed on the same finished vehicles.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from cosim.columns import CLASS_FIGURES
 METRICS = tuple((c.name, c.label, c.fmt) for c in CLASS_FIGURES.columns
                 if c.name not in ("vehicles", "completed_vehicles", "throughput_last_light_vph"))
 GROUPS = ("connected", "human_behind_connected", "human", "network")
+SAFETY = ("red_light_violations", "collisions")          # summed, over every vehicle of a run
 
 
 def controller_label(summ: dict) -> str:
@@ -46,7 +48,42 @@ def class_rows(summaries: list[dict]) -> pd.DataFrame:
 
 
 def read_class_rows(dirs: list[Path]) -> pd.DataFrame:
-    return class_rows([json.loads((Path(d) / "summary.json").read_text()) for d in dirs])
+    """:func:`class_rows` of run folders, paired (:mod:`cosim.pairing`): each run's figures per class
+    over the vehicles that finished, with that class, in every run of its scenario and seed (a run
+    without a partner keeps its ``summary.json`` figures), and ``left_out_vehicles`` per row (finished
+    in this run, not paired)."""
+    from cosim.classes import class_summary
+    from cosim.pairing import pair_runs, paired_vehicles, read_vehicles
+
+    pairs = pair_runs(dirs)
+    frames = []
+    for d in dirs:
+        summ = json.loads((Path(d) / "summary.json").read_text())
+        pair = pairs[Path(d)]
+        veh = read_vehicles(d)
+        if pair.group_runs > 1:
+            same = paired_vehicles(veh, pair).copy()
+            if "class" in same:          # a vehicle of another class in another run counts in no class
+                of = {v: c for c, ids in pair.class_ids.items() for v in ids}
+                same["class"] = same["vehicle_id"].map(of).fillna("")
+            own = class_rows([summ]).set_index("class")
+            paired = class_rows([{**summ, **class_summary(same)}]).set_index("class")
+            # every class of the run keeps its row (0 paired vehicles: no figures, but still counted)
+            rows = paired.reindex(own.index).reset_index()
+            rows[["controller", "seed"]] = own[["controller", "seed"]].to_numpy()
+            rows["vehicles"] = rows["vehicles"].fillna(0).astype(int)
+            for key in SAFETY:         # safety counts stay over all of the run's vehicles: none is hidden
+                rows[key] = rows["class"].map(own[key]).fillna(0.0)
+        else:
+            rows = class_rows([summ])
+        done = veh[veh["vehicle_id"].isin(pair.finished)]
+        left = []
+        for cls in rows["class"] if not rows.empty else []:
+            here = len(done) if cls == "network" else int((done["class"] == cls).sum()) if "class" in done else 0
+            kept = len(pair.ids) if cls == "network" else len(pair.class_ids.get(cls, ()))
+            left.append(here - kept if pair.group_runs > 1 else 0)
+        frames.append(rows.assign(left_out_vehicles=left))
+    return pd.concat(frames, ignore_index=True) if frames else class_rows([])
 
 
 def aggregate(rows: pd.DataFrame) -> pd.DataFrame:
@@ -55,8 +92,10 @@ def aggregate(rows: pd.DataFrame) -> pd.DataFrame:
     out = []
     for (ctrl, cls), g in rows.groupby(["controller", "class"], sort=False):
         rec = {"controller": ctrl, "class": cls, "runs": len(g), "vehicles": float(g["vehicles"].mean())}
+        if "left_out_vehicles" in g:
+            rec["left_out_vehicles"] = float(g["left_out_vehicles"].mean())
         for key, _, _ in METRICS:
-            if key in ("red_light_violations", "collisions"):
+            if key in SAFETY:
                 rec[key], rec[f"{key}_ci95"] = float(g[key].sum()), 0.0
             else:
                 rec[key], rec[f"{key}_ci95"] = mean_ci95(g[key].tolist())
@@ -84,12 +123,14 @@ def print_class_table(agg: pd.DataFrame, title: str) -> None:
 
     from cosim.console import console, escape
 
+    left = "left_out_vehicles" in agg
     tab = Table(title=escape(title))
-    for head in ("controller", "class", "runs", "vehicles"):
-        tab.add_column(head, justify="right" if head in ("runs", "vehicles") else "left", no_wrap=True)
+    for head in ("controller", "class", "runs", "vehicles") + (("left out",) if left else ()):
+        tab.add_column(head, justify="left" if head in ("controller", "class") else "right", no_wrap=True)
     for _, head, _ in METRICS:
         tab.add_column(escape(head), justify="right")
     for r in agg.to_dict("records"):
         tab.add_row(r["controller"], r["class"], str(r["runs"]), f"{r['vehicles']:.0f}",
+                    *([f"{r['left_out_vehicles']:.0f}"] if left else []),
                     *[escape(cell(r[k], r[f"{k}_ci95"], f)) for k, _, f in METRICS])
     console().print(tab)

@@ -64,15 +64,19 @@ def front_bound_s(summ: dict) -> float:
 
 def compare_table(dirs: list[Path]):
     """Mean metrics per run folder (one row each) as a DataFrame: means over the vehicles that finished
-    (cosim.fleet), counts summed over all."""
+    in every run of the same scenario and seed (:mod:`cosim.pairing`), the SUMMED counts over all of
+    the run's vehicles (none is hidden); ``paired_vehicles``, ``left_out_vehicles`` (finished here, not
+    in every run) and ``unfinished_vehicles``."""
     import pandas as pd
 
-    from cosim.fleet import finished
+    from cosim.pairing import pair_runs, paired_vehicles, read_vehicles
 
+    pairs = pair_runs(dirs)
     rows = []
     for d in dirs:
-        every = pd.read_csv(d / "vehicles.csv")
-        veh = finished(every)
+        every = read_vehicles(d)
+        pair = pairs[Path(d)]
+        veh = paired_vehicles(every, pair)
         summ = json.loads((d / "summary.json").read_text())
         opts = summ.get("controller_options") or {}
         label = summ["controller"] + (f"@{opts['range_m']:g}m" if "range_m" in opts else "")
@@ -82,5 +86,7 @@ def compare_table(dirs: list[Path]):
                 row[c] = float(every[c].sum()) if c in SUMMED else float(veh[c].mean())
             else:
                 row[c] = float("nan")
+        row.update(paired_vehicles=len(pair.ids), left_out_vehicles=pair.left_out,
+                   unfinished_vehicles=pair.unfinished)
         rows.append(row)
     return pd.DataFrame(rows)

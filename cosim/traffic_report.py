@@ -29,10 +29,10 @@ def is_traffic(sc) -> bool:
 
 
 def _md_table(agg) -> list[str]:
-    heads = ["controller", "class", "runs", "vehicles"] + [h for _, h, _ in METRICS]
+    heads = ["controller", "class", "runs", "vehicles", "left out"] + [h for _, h, _ in METRICS]
     lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for r in agg.to_dict("records"):
-        cells = [r["controller"], r["class"], str(r["runs"]), f"{r['vehicles']:.0f}"]
+        cells = [r["controller"], r["class"], str(r["runs"]), f"{r['vehicles']:.0f}", f"{r['left_out_vehicles']:.0f}"]
         cells += [cell(r[k], r[f"{k}_ci95"], f) for k, _, f in METRICS]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -75,6 +75,10 @@ def finish_traffic(sc, out: Path, seeds: list[int], results: list[dict], notes: 
              "over the vehicles that finished (fuel per finished vehicle; fuel per km = the finished vehicles' "
              "fuel over their km); red-light violations and collisions are summed over every run.", ""]
     if agg is not None:
+        lines += ["Paired (issue 30): on each seed every controller is measured on the vehicles that finished, "
+                  "with the same class, under every controller (`vehicles`: their number, mean over seeds); "
+                  "`left out`: finished in that run but not under every controller (mean over seeds); red-light "
+                  "violations and collisions count every vehicle.", ""]
         lines += _md_table(agg) + [""]
     lines += ["Safety (summed over every run): " + ", ".join(
         f"{cls} {red} red-light violations / {coll} collisions" for cls, (red, coll) in sorted(safety.items())), ""]

@@ -17,7 +17,7 @@ from cosim.loop import run_loop
 from cosim.planner.context import ControllerContext
 from cosim.plant import SumoPlant
 from cosim.planner.registry import controller_spec, make_fleet
-from sumo_net.build import build
+from cosim.sumo_inputs import build
 
 ROOT = Path(__file__).resolve().parents[1]
 REPEATS = 5

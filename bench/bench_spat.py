@@ -60,7 +60,7 @@ def forecast_run(flow_vph: float, seed: int, quick: bool, model: dict | None, fo
     from cosim.spat import SPAT_COLUMNS, SpatProvider
     from cosim.v2x import WINDOW_HORIZON_S
     from cosim.v2x_info import spat_risk
-    from sumo_net.build import build
+    from cosim.sumo_inputs import build
 
     t0 = time.perf_counter()
     sc = load_scenario(SCENARIO, _overrides(flow_vph, seed, quick))

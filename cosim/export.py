@@ -127,7 +127,7 @@ def export_run(run_dir: Path, dest: Path) -> Path:
     for name, src in COPIED.items():
         shutil.copyfile(run_dir / src, dest / name)
     files = SumoFiles(dest, dest / "net.net.xml", dest / "routes.rou.xml", dest / "vtypes.add.xml", dest / PLAIN_CFG)
-    write_sumocfg(sc, files, fcd=None, tripinfo=None)
+    write_sumocfg(files, sc.sim.duration_s, sc.sim.step_s, sc.seed, fcd=None, tripinfo=None)
     if m["controller"] == "glosa":
         opts = {"device.glosa.probability": "1", "device.glosa.range": f"{m['controller_options']['range_m']:g}"}
         if getattr(getattr(sc, "glosa", None), "ignore_cfmodel", False):

@@ -33,7 +33,7 @@ from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifes
 from cosim.plant import SumoPlant, glosa_explicit_fits
 from cosim.planner.context import ControllerContext
 from cosim.planner.registry import controller_spec, make_fleet
-from sumo_net import build_any
+from cosim.sumo_inputs import build_any
 
 MANIFEST = "manifest.json"
 TIMING = "timing.json"
@@ -126,7 +126,7 @@ def input_hash(sc: Scenario, controller: str, options: dict) -> str:
     scen = {k: v for k, v in sc.to_dict().items() if k not in NON_RUN_KEYS}
     files = ""
     if sc.network.external:         # a user's files may change while the Scenario does not
-        from sumo_net.external import input_digest
+        from cosim.sumo_inputs import input_digest
 
         try:
             files = input_digest(sc)

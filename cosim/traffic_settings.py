@@ -22,7 +22,7 @@ vehicles than the car-following headway allows, ``3600 / (tau + (length + minGap
 (2,667 veh/h at 20 m/s, tau 1 s, 5 m + 2 m: noise-free drivers reach it; a flow above it is an error).
 SUMO's default noisy drivers insert about 1,900 veh/h, so above 1,800 veh/h (HCM's base saturation
 flow) cosim warns; a fixed-time light serves ``saturation_flow * green / cycle`` (about 600 veh/h at
-a 15/45 s split; above it cosim warns too). Measurements: :func:`sumo_net.demand.capacity_warnings`.
+a 15/45 s split; above it cosim warns too). Measurements: :func:`cosim.sumo_inputs.capacity_warnings`.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
-"""Scenario -> SUMO input files: plain node/edge/tlLogic XML, real netconvert, routes, vTypes, sumocfg.
+"""Corridor -> SUMO input files: plain node/edge/tlLogic XML, real netconvert, routes, vTypes, sumocfg.
 
-The corridor is one straight lane along +x from ``-corridor.lead_in_m`` to the last stop line plus
-``corridor.runout_m``; light k (k = 1..N) is a traffic-light junction ``J{k}`` at x = k * spacing.
+The corridor (a :class:`sumo_net.spec.CorridorSpec`, plain data) is one straight lane along +x from
+``-lead_in_m`` to the last stop line plus ``runout_m``; light k (k = 1..N) is a traffic-light junction
+``J{k}`` at its stop line ``light_positions_m[k - 1]``.
 Each light runs a static program: red ``red_s``, then green ``green_s - yellow_s``, then yellow
 ``yellow_s`` (omitted when 0, as in the paper). ``offset`` = the time at which phase 0 (red) starts,
 so the state follows mod(t - offset, cycle); see ../shared/NOTES.md.
@@ -18,10 +19,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from cosim.config import Scenario
-from cosim.equipment import scenario_connected
-from sumo_net.demand import (CONNECTED_VTYPE, HUMAN_VTYPE, RouteVehicle, arrival_times_s, capacity_warnings,
-                             demand_ids, vehicle_xml, vtypes_xml)
+from sumo_net.demand import CONNECTED_VTYPE, HUMAN_VTYPE, RouteVehicle, arrival_times_s, demand_ids, vehicle_xml, vtypes_xml
+from sumo_net.spec import ChooseConnected, CorridorSpec
 
 VTYPE_ID = "hev"
 CROSS_VTYPE = "cross"          # SUMO's default passenger car: the cross streets' drivers
@@ -51,8 +50,8 @@ class InitialState:
     """The platoon at t = 0: front-bumper x [m] and speed [m/s], front vehicle first.
 
     ``vehicles`` lists every vehicle written to the route file, platoon then demand, in depart order;
-    ``connected`` is :func:`cosim.equipment.scenario_connected` of them (what the runner uses);
-    ``warnings`` are one-line capacity warnings for the CLI (:func:`sumo_net.demand.capacity_warnings`).
+    ``connected`` are those the caller's rule chose (what the runner uses); ``warnings`` are one-line
+    warnings for the CLI (the caller adds them: :func:`cosim.sumo_inputs.capacity_warnings`).
     """
 
     position_m: tuple[float, ...]
@@ -72,33 +71,33 @@ def sumo_binary(name: str) -> str:
     return str(sumo_home() / "bin" / name)
 
 
-def initial_state(sc: Scenario) -> InitialState:
-    """Draw gaps ~ U(gap_m) and speeds ~ U(speed_mps) with the scenario's seed; front at x = 0."""
-    rng = np.random.default_rng([sc.seed, 0x5EED])
-    n = sc.platoon.vehicles
-    gaps = rng.uniform(*sc.platoon.gap_m, size=max(n - 1, 0))
-    speeds = rng.uniform(*sc.platoon.speed_mps, size=n)
+def initial_state(c: CorridorSpec) -> InitialState:
+    """Draw gaps ~ U(platoon_gap_m) and speeds ~ U(platoon_speed_mps) with the seed; front at x = 0."""
+    rng = np.random.default_rng([c.seed, 0x5EED])
+    n = c.platoon_vehicles
+    gaps = rng.uniform(*c.platoon_gap_m, size=max(n - 1, 0))
+    speeds = rng.uniform(*c.platoon_speed_mps, size=n)
     pos = [0.0] if n else []
     for g in gaps:
-        pos.append(pos[-1] - g - sc.vehicle.length_m)
+        pos.append(pos[-1] - g - c.chassis.length_m)
     return InitialState(tuple(float(p) for p in pos), tuple(float(v) for v in speeds))
 
 
-def phases(sc: Scenario) -> list[tuple[float, str]]:
+def phases(c: CorridorSpec) -> list[tuple[float, str]]:
     """The (duration_s, state) list of one light: red, green, optional yellow."""
-    s = sc.signals
+    s = c.signals
     out = [(s.red_s, "r"), (s.green_s - s.yellow_s, "G")]
     if s.yellow_s > 0:
         out.append((s.yellow_s, "y"))
     return out
 
 
-def has_cross_streets(sc: Scenario) -> bool:
+def has_cross_streets(c: CorridorSpec) -> bool:
     """Cross streets at every light: an actuated light needs conflicting demand (issue 12)."""
-    return sc.signals.type == "actuated" or sc.demand.cross_flow_vph > 0
+    return c.signals.type == "actuated" or c.demand.cross_flow_vph > 0
 
 
-def cross_phases(sc: Scenario) -> list[tuple[float, str, float, float]]:
+def cross_phases(c: CorridorSpec) -> list[tuple[float, str, float, float]]:
     """(duration_s, state, minDur, maxDur) of a light with a cross street; state = corridor link then
     cross link (netconvert's link order at these junctions). The cross street is green while the
     corridor is red (its yellow taken from the corridor's red); the corridor's green is fixed
@@ -106,7 +105,7 @@ def cross_phases(sc: Scenario) -> list[tuple[float, str, float, float]]:
 
     netconvert numbers the links of these junctions cross straight, cross left, corridor right,
     corridor straight (:data:`CORRIDOR_LINK` = 3); a turn shares its approach's state."""
-    s, nan = sc.signals, float("nan")
+    s, nan = c.signals, float("nan")
     y = s.yellow_s
 
     def st(corridor: str, cross: str) -> str:
@@ -133,10 +132,9 @@ def _write(path: Path, text: str) -> None:
     path.write_text(text, encoding="utf-8")
 
 
-def write_plain_xml(sc: Scenario, folder: Path) -> tuple[Path, Path, Path]:
+def write_plain_xml(c: CorridorSpec, folder: Path) -> tuple[Path, Path, Path]:
     """Node, edge and tlLogic files for netconvert."""
-    c = sc.corridor
-    xs = [-c.lead_in_m] + sc.light_positions_m() + [sc.segment_end_m + c.runout_m]
+    xs = [-c.lead_in_m] + list(c.light_positions_m) + [c.segment_end_m + c.runout_m]
     nodes = ['<nodes>']
     for i, x in enumerate(xs):
         if i == 0:
@@ -145,8 +143,8 @@ def write_plain_xml(sc: Scenario, folder: Path) -> tuple[Path, Path, Path]:
             nodes.append(f'  <node id="end" x="{x:.2f}" y="0.00" type="priority"/>')
         else:
             nodes.append(f'  <node id="J{i}" x="{x:.2f}" y="0.00" type="traffic_light" tl="J{i}"/>')
-    cross = has_cross_streets(sc)
-    for k, x in enumerate(sc.light_positions_m(), start=1):
+    cross = has_cross_streets(c)
+    for k, x in enumerate(c.light_positions_m, start=1):
         if cross:
             nodes.append(f'  <node id="N{k}" x="{x:.2f}" y="{CROSS_LENGTH_M:.2f}" type="priority"/>')
             nodes.append(f'  <node id="S{k}" x="{x:.2f}" y="{-CROSS_LENGTH_M:.2f}" type="priority"/>')
@@ -163,14 +161,14 @@ def write_plain_xml(sc: Scenario, folder: Path) -> tuple[Path, Path, Path]:
                              f'speed="{CROSS_SPEED_MPS:.3f}" priority="1"/>')
     edges.append('</edges>\n')
     tll = ['<tlLogics>']
-    for k, off in enumerate(sc.light_offsets_s(), start=1):
+    for k, off in enumerate(c.light_offsets_s, start=1):
         # SUMO's offset shifts the program so that phase 0 starts at t = offset (mod cycle).
-        kind = sc.signals.type if cross else "static"
+        kind = c.signals.type if cross else "static"
         tll.append(f'  <tlLogic id="J{k}" type="{kind}" programID="cosim" offset="{off:.3f}">')
         if cross:
-            tll += [_tl_phase_xml(*ph) for ph in cross_phases(sc)]
+            tll += [_tl_phase_xml(*ph) for ph in cross_phases(c)]
         else:
-            for dur, state in phases(sc):
+            for dur, state in phases(c):
                 tll.append(f'    <phase duration="{dur:.3f}" state="{state}"/>')
         tll.append('  </tlLogic>')
     tll.append('</tlLogics>\n')
@@ -189,64 +187,66 @@ def run_netconvert(nod: Path, edg: Path, tll: Path, out: Path) -> None:
         raise NetBuildError(f"netconvert failed (exit {proc.returncode}): {' '.join(cmd)}\n{proc.stderr.strip()}")
 
 
-def write_vtypes(sc: Scenario, path: Path) -> None:
-    v = sc.vehicle
-    demand = vtypes_xml(sc) if sc.demand.flow_vph > 0 else ""
+def write_vtypes(c: CorridorSpec, path: Path) -> None:
+    v = c.chassis
+    demand = vtypes_xml(v, c.drivers) if c.demand.flow_vph > 0 else ""
     cross = (f'  <vType id="{CROSS_VTYPE}" length="{v.length_m:.3f}" minGap="{v.min_gap_m:.3f}"/>\n'
-             if has_cross_streets(sc) else "")
+             if has_cross_streets(c) else "")
     _write(path, f"""<additional>
   <!-- Table II chassis; kinematics shared by every controller. sigma=0: deterministic Krauss. -->
   <vType id="{VTYPE_ID}" length="{v.length_m:.3f}" minGap="{v.min_gap_m:.3f}" accel="{v.max_accel_mps2:.3f}"
          decel="{v.max_decel_mps2:.3f}" emergencyDecel="{v.emergency_decel_mps2:.3f}" sigma="0" tau="{v.tau_s:.3f}"
-         maxSpeed="{sc.corridor.speed_limit_mps:.3f}" speedFactor="1" speedDev="0" mass="{v.mass_kg:.1f}"/>
+         maxSpeed="{c.speed_limit_mps:.3f}" speedFactor="1" speedDev="0" mass="{v.mass_kg:.1f}"/>
 {demand}{cross}</additional>
 """)
 
 
-def write_routes(sc: Scenario, path: Path) -> InitialState:
+def write_routes(c: CorridorSpec, path: Path, choose_connected: ChooseConnected) -> InitialState:
     """The platoon (as in the paper, placed with ``insertionChecks="none"``) then the demand vehicles
-    (:mod:`sumo_net.demand`, SUMO's insertion), with the connected ones decided here."""
-    init = initial_state(sc)
-    lead_in = sc.corridor.lead_in_m
-    route = " ".join(f"E{i}" for i in range(sc.corridor.signal_count + 1))
+    (:mod:`sumo_net.demand`, SUMO's insertion), with the connected ones chosen by
+    ``choose_connected(vehicles, platoon_ids)`` (the caller's rule)."""
+    init = initial_state(c)
+    lead_in = c.lead_in_m
+    route = " ".join(f"E{i}" for i in range(c.signal_count + 1))
     lines = ['<routes>', f'  <route id="corridor" edges="{route}"/>']
     for i, (x, v) in enumerate(zip(init.position_m, init.speed_mps)):
         lines.append(f'  <vehicle id="v{i}" type="{VTYPE_ID}" route="corridor" depart="0.00" '
                      f'departPos="{x + lead_in:.3f}" departSpeed="{v:.3f}" departLane="0" '
                      f'insertionChecks="none"/>')
     platoon = [RouteVehicle(f"v{i}", VTYPE_ID, 0.0) for i in range(len(init.position_m))]
-    departs = arrival_times_s(sc)
+    departs = arrival_times_s(c.demand, c.seed)
     candidates = platoon + [RouteVehicle(vid, HUMAN_VTYPE, t) for vid, t in zip(demand_ids(len(departs)), departs)]
-    connected = scenario_connected(sc, candidates, [v.vehicle_id for v in platoon])
+    connected = choose_connected(candidates, [v.vehicle_id for v in platoon])
     demand = [RouteVehicle(v.vehicle_id, CONNECTED_VTYPE if v.vehicle_id in connected else HUMAN_VTYPE, v.depart_s)
               for v in candidates[len(platoon):]]
     lines += [vehicle_xml(v) for v in demand]
-    lines += cross_flows_xml(sc)
+    lines += cross_flows_xml(c)
     lines.append('</routes>\n')
     _write(path, "\n".join(lines))
-    return InitialState(init.position_m, init.speed_mps, tuple(platoon + demand), connected, capacity_warnings(sc))
+    return InitialState(init.position_m, init.speed_mps, tuple(platoon + demand), connected)
 
 
-def cross_flows_xml(sc: Scenario) -> list[str]:
+def cross_flows_xml(c: CorridorSpec) -> list[str]:
     """Poisson flows (SUMO's ``period="exp(rate)"``, drawn from SUMO's seed) on every cross street during
     the demand (``demand.duration_s`` if the corridor has demand, else the whole run)."""
-    q = sc.demand.cross_flow_vph
-    if not has_cross_streets(sc) or q <= 0:
+    q = c.demand.cross_flow_vph
+    if not has_cross_streets(c) or q <= 0:
         return []
-    end = sc.demand.duration_s if sc.demand.flow_vph > 0 else sc.sim.duration_s
+    end = c.demand.duration_s if c.demand.flow_vph > 0 else c.duration_s
     out = []
-    for k in range(1, sc.corridor.signal_count + 1):
+    for k in range(1, c.signal_count + 1):
         out.append(f'  <route id="cross{k}" edges="C{k}n C{k}s"/>')
         out.append(f'  <flow id="{CROSS_PREFIX}{k}" type="{CROSS_VTYPE}" route="cross{k}" begin="0" end="{end:g}" '
                    f'period="exp({q / 3600.0:.6f})" departLane="best" departSpeed="max"/>')
     return out
 
 
-def write_sumocfg(sc: Scenario, files: SumoFiles, fcd: str | None = None,
+def write_sumocfg(files: SumoFiles, end_s: float, step_s: float, seed: int, fcd: str | None = None,
                   tripinfo: str | None = None) -> None:
-    """A plain sumocfg that `sumo`/`sumo-gui -c` runs as it is. It writes no output unless ``fcd``/
-    ``tripinfo`` name one (relative to the config): the plant passes a run's outputs on its command line,
-    so that ``sumo -c`` on the config a run folder keeps never writes over what the run recorded."""
+    """A plain sumocfg that `sumo`/`sumo-gui -c` runs as it is from t = 0 to ``end_s`` with steps of
+    ``step_s`` [s] and SUMO's ``seed``. It writes no output unless ``fcd``/``tripinfo`` name one (relative
+    to the config): the plant passes a run's outputs on its command line, so that ``sumo -c`` on the
+    config a run folder keeps never writes over what the run recorded."""
     out = ""
     if fcd:
         out += f'    <fcd-output value={quoteattr(fcd)}/>\n    <fcd-output.acceleration value="true"/>\n'
@@ -260,8 +260,8 @@ def write_sumocfg(sc: Scenario, files: SumoFiles, fcd: str | None = None,
   </input>
   <time>
     <begin value="0"/>
-    <end value="{sc.sim.duration_s:g}"/>
-    <step-length value="{sc.sim.step_s:g}"/>
+    <end value="{end_s:g}"/>
+    <step-length value="{step_s:g}"/>
   </time>
   <output>
 {out}  </output>
@@ -271,7 +271,7 @@ def write_sumocfg(sc: Scenario, files: SumoFiles, fcd: str | None = None,
     <collision.check-junctions value="true"/>
   </processing>
   <random_number>
-    <seed value="{sc.seed}"/>
+    <seed value="{seed}"/>
   </random_number>
   <emissions>
     <device.emissions.probability value="1"/>
@@ -284,14 +284,15 @@ def write_sumocfg(sc: Scenario, files: SumoFiles, fcd: str | None = None,
 """)
 
 
-def build(sc: Scenario, folder: Path) -> tuple[SumoFiles, InitialState]:
-    """Write every SUMO input for ``sc`` into ``folder`` (created) and run netconvert."""
+def build(c: CorridorSpec, folder: Path, choose_connected: ChooseConnected) -> tuple[SumoFiles, InitialState]:
+    """Write every SUMO input of the corridor into ``folder`` (created) and run netconvert; the connected
+    vehicles are ``choose_connected(vehicles, platoon_ids)``."""
     folder.mkdir(parents=True, exist_ok=True)
     files = SumoFiles(folder, folder / "net.net.xml", folder / "routes.rou.xml", folder / "vtypes.add.xml",
                       folder / "run.sumocfg")
-    nod, edg, tll = write_plain_xml(sc, folder)
+    nod, edg, tll = write_plain_xml(c, folder)
     run_netconvert(nod, edg, tll, files.net)
-    write_vtypes(sc, files.vtypes)
-    init = write_routes(sc, files.routes)
-    write_sumocfg(sc, files)
+    write_vtypes(c, files.vtypes)
+    init = write_routes(c, files.routes, choose_connected)
+    write_sumocfg(files, c.duration_s, c.step_s, c.seed)
     return files, init

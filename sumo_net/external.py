@@ -26,12 +26,14 @@
    plain XML in git); without it the sumocfg's net-file must exist.
 4. The vehicles the route files define are listed as ``(vehicle_id, vtype, depart_s)`` in depart order
    (flows expanded into SUMO's ``flowid.N``; see :mod:`sumo_net.routes_xml`), and the connected ones
-   chosen among them by :func:`cosim.equipment.scenario_connected` (``traffic.connected_vtypes``,
-   ``traffic.connected_share``, the seed), as :func:`sumo_net.build.build` does on the corridor.
+   chosen among them by the caller's rule (:func:`cosim.equipment.scenario_connected`:
+   ``traffic.connected_vtypes``, ``traffic.connected_share``, the seed), as :func:`sumo_net.build.build`
+   does on the corridor.
 
-Bad input raises :class:`cosim.config.ScenarioError` (one line). What is only suspicious (no traffic
-light, flows that cannot be listed, connected routes without a light) comes back as ``warnings`` for
-the caller to print: library code prints nothing.
+The scenario comes as plain data (:class:`sumo_net.spec.ExternalSpec`). Bad input raises
+:class:`sumo_net.spec.InputError` (one line; cosim reraises it as its ``ScenarioError``). What is only
+suspicious (no traffic light, flows that cannot be listed, connected routes without a light) comes back
+as ``warnings`` for the caller to print: library code prints nothing.
 """
 
 from __future__ import annotations
@@ -46,11 +48,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from urllib.parse import unquote
 
-from cosim.config import Scenario, ScenarioError, SimConfig
-from cosim.equipment import scenario_connected
 from sumo_net.build import SumoFiles, sumo_binary
 from sumo_net.routes_xml import (ExternalVehicle, NetSummary, RouteFileContent, parse_time_s, read_net,
                                  read_route_files)
+from sumo_net.spec import ChooseConnected, ExternalSpec, InputError
 
 RESOLVED_CFG = "user.resolved.sumocfg"      # SUMO's own resolution of the user's file (read, then removed)
 CONFIG = "run.sumocfg"                      # cosim's copy, the one the plant runs
@@ -63,8 +64,6 @@ DROP = {"output": None, "gui_only": None,
                    "help", "version", "xml-validation"},
         "random_number": {"random"},
         "configuration": {"save-configuration", "save-template", "save-schema", "save-commented"}}
-_STEP_LO_S = SimConfig.__dataclass_fields__["step_s"].metadata["lo"]
-_STEP_HI_S = SimConfig.__dataclass_fields__["step_s"].metadata["hi"]
 
 
 @dataclass(frozen=True)
@@ -91,7 +90,7 @@ class RouteDemand:
     random_flows: tuple[str, ...]             # flows whose vehicles SUMO draws at random (never connected)
     light_free: frozenset[str]                # vehicles whose known route passes no traffic light
     warnings: tuple[str, ...]                 # one line each, for the CLI (includes connected_warnings)
-    connected: frozenset[str] = frozenset()   # cosim.equipment.scenario_connected of ``vehicles``
+    connected: frozenset[str] = frozenset()   # the caller's choice among ``vehicles``
     # As :class:`sumo_net.build.InitialState`: no platoon placed at t = 0 (SUMO inserts every vehicle).
     position_m: tuple[float, ...] = ()
     speed_mps: tuple[float, ...] = ()
@@ -137,7 +136,7 @@ def _paths(value: str) -> list[Path]:
 def _check_files(kind: str, paths: list[Path], cfg: Path) -> None:
     for p in paths:
         if not p.is_file():
-            raise ScenarioError(f"network.sumocfg = '{cfg}': {kind} '{p}': no such file")
+            raise InputError(f"network.sumocfg = '{cfg}': {kind} '{p}': no such file")
 
 
 def build_net(netccfg: Path, out: Path) -> None:
@@ -151,41 +150,42 @@ def _run_tool(key: str, src: Path, cmd: list[str], out: Path, failure: str) -> N
     """Run one of SUMO's tools (``cmd[0]``) on the user's ``src`` to write ``out``; a missing input or a
     failure is one line naming ``key`` with the tool's own message."""
     if not src.is_file():
-        raise ScenarioError(f"{key}: no such file")
+        raise InputError(f"{key}: no such file")
     proc = subprocess.run([sumo_binary(cmd[0]), *cmd[1:]], capture_output=True, text=True)
     if proc.returncode != 0 or not out.is_file():
-        raise ScenarioError(f"{key}: {failure}: {_sumo_error(proc.stderr)}")
+        raise InputError(f"{key}: {failure}: {_sumo_error(proc.stderr)}")
 
 
-def _step_check(sc: Scenario, opts: dict[str, dict[str, str]], cfg: Path) -> None:
+def _step_check(sc: ExternalSpec, opts: dict[str, dict[str, str]], cfg: Path) -> None:
     time = opts.get("time", {})
-    step = sc.sim.step_s
+    step = sc.step_s
+    lo_s, hi_s = sc.step_range_s
     if "step-length" in time:
         own = parse_time_s(time["step-length"])
-        if not _STEP_LO_S <= own <= _STEP_HI_S:
-            raise ScenarioError(f"network.sumocfg = '{cfg}': step-length = {own:g} s: the controllers "
-                                f"support {_STEP_LO_S:g}-{_STEP_HI_S:g} s (sim.step_s)")
+        if not lo_s <= own <= hi_s:
+            raise InputError(f"network.sumocfg = '{cfg}': step-length = {own:g} s: the controllers "
+                                f"support {lo_s:g}-{hi_s:g} s (sim.step_s)")
         if abs(own - step) > 1e-9:
-            raise ScenarioError(f"network.sumocfg = '{cfg}': step-length = {own:g} s but sim.step_s = {step:g} s: "
+            raise InputError(f"network.sumocfg = '{cfg}': step-length = {own:g} s but sim.step_s = {step:g} s: "
                                 f"set sim.step_s = {own:g} so the scenario runs at its own step (allowed "
-                                f"{_STEP_LO_S:g}-{_STEP_HI_S:g} s)")
+                                f"{lo_s:g}-{hi_s:g} s)")
     for sec in opts.values():
         if "default.action-step-length" in sec:
             act = parse_time_s(sec["default.action-step-length"])
             if act > 0 and abs(act - step) > 1e-9:
-                raise ScenarioError(f"network.sumocfg = '{cfg}': default.action-step-length = {act:g} s: the "
+                raise InputError(f"network.sumocfg = '{cfg}': default.action-step-length = {act:g} s: the "
                                     f"controllers command every step, allowed only sim.step_s = {step:g} s")
 
 
-def run_end_s(sc: Scenario, opts: dict[str, dict[str, str]], cfg: Path) -> tuple[float, float]:
+def run_end_s(sc: ExternalSpec, opts: dict[str, dict[str, str]], cfg: Path) -> tuple[float, float]:
     """(begin, end) of the run in SUMO time: ``sim.end_s``, else the sumocfg's end, else begin +
     ``sim.duration_s`` [s]."""
     time = opts.get("time", {})
     begin = parse_time_s(time.get("begin", "0"))
     own_end = parse_time_s(time["end"]) if "end" in time else -1.0
-    end = sc.sim.end_s if sc.sim.end_s > 0 else (own_end if own_end > begin else begin + sc.sim.duration_s)
+    end = sc.end_s if sc.end_s > 0 else (own_end if own_end > begin else begin + sc.duration_s)
     if end <= begin:
-        raise ScenarioError(f"sim.end_s = {end:g}: allowed > the sumocfg's begin ({begin:g} s) of '{cfg}'")
+        raise InputError(f"sim.end_s = {end:g}: allowed > the sumocfg's begin ({begin:g} s) of '{cfg}'")
     return begin, end
 
 
@@ -206,7 +206,7 @@ def _own_additionals(paths: list[Path], folder: Path) -> list[Path]:
     return out
 
 
-def write_own_config(sc: Scenario, opts: dict[str, dict[str, str]], files: dict[str, list[Path]],
+def write_own_config(sc: ExternalSpec, opts: dict[str, dict[str, str]], files: dict[str, list[Path]],
                      begin_s: float, end_s: float, dest: Path) -> None:
     """cosim's sumocfg from the user's resolved options (see module doc for what is kept and changed)."""
     sections: dict[str, dict[str, str]] = {}
@@ -225,7 +225,7 @@ def write_own_config(sc: Scenario, opts: dict[str, dict[str, str]], files: dict[
         if files[key]:
             inp[key] = ",".join(named(p) for p in files[key])
     sections.setdefault("time", {}).update({"begin": f"{begin_s:g}", "end": f"{end_s:g}",
-                                            "step-length": f"{sc.sim.step_s:g}"})
+                                            "step-length": f"{sc.step_s:g}"})
     if any(p.is_relative_to(dest.parent) for p in files["additional-files"]):    # copied: they write outputs
         sections["output"] = {"output-prefix": RERUN_PREFIX}
     sections.setdefault("emissions", {})["device.emissions.probability"] = "1"
@@ -240,7 +240,7 @@ def write_own_config(sc: Scenario, opts: dict[str, dict[str, str]], files: dict[
     ET.ElementTree(root).write(dest, encoding="utf-8", xml_declaration=True)
 
 
-def _read_demand(sc: Scenario, cfg: Path, files: dict[str, list[Path]], begin_s: float, end_s: float
+def _read_demand(sc: ExternalSpec, cfg: Path, files: dict[str, list[Path]], begin_s: float, end_s: float
                  ) -> RouteFileContent:
     content = RouteFileContent()
     for kind in INPUT_LISTS:
@@ -248,20 +248,22 @@ def _read_demand(sc: Scenario, cfg: Path, files: dict[str, list[Path]], begin_s:
             try:
                 read_route_files([p], begin_s, end_s, into=content)
             except ET.ParseError as exc:
-                raise ScenarioError(f"network.sumocfg = '{cfg}': {kind} '{p}' is not valid XML: {exc}") from None
+                raise InputError(f"network.sumocfg = '{cfg}': {kind} '{p}' is not valid XML: {exc}") from None
     content.vehicles.sort(key=lambda v: v.depart_s)
     used = {v.vtype for v in content.vehicles}
-    for vtype in sc.traffic.connected_vtypes:
+    for vtype in sc.connected_vtypes:
         if vtype not in used:
             shown = ", ".join(sorted(used)[:12]) + (", ..." if len(used) > 12 else "")
-            raise ScenarioError(f"traffic.connected_vtypes contains {vtype!r}: no vehicle of '{cfg}' in "
+            raise InputError(f"traffic.connected_vtypes contains {vtype!r}: no vehicle of '{cfg}' in "
                                 f"[{begin_s:g}, {end_s:g}) s uses it; vTypes used: {shown or 'none'}")
     return content
 
 
-def build_external(sc: Scenario, folder: Path) -> tuple[ExternalFiles, RouteDemand]:
-    """cosim's copy of the user's scenario in ``folder`` (created) and the vehicles it will insert."""
-    cfg = Path(sc.network.sumocfg)
+def build_external(sc: ExternalSpec, folder: Path, choose_connected: ChooseConnected
+                   ) -> tuple[ExternalFiles, RouteDemand]:
+    """cosim's copy of the user's scenario in ``folder`` (created) and the vehicles it will insert; the
+    connected ones are ``choose_connected(vehicles, ())``."""
+    cfg = Path(sc.sumocfg)
     folder.mkdir(parents=True, exist_ok=True)
     opts = resolve_sumocfg(cfg, folder / RESOLVED_CFG)
     _step_check(sc, opts, cfg)
@@ -270,17 +272,17 @@ def build_external(sc: Scenario, folder: Path) -> tuple[ExternalFiles, RouteDema
     files = {key: _paths(inp.get(key, "")) for key in ("net-file",) + INPUT_LISTS}
     for key in INPUT_LISTS:
         _check_files(key, files[key], cfg)
-    if sc.network.netccfg:
+    if sc.netccfg:
         files["net-file"] = [folder / BUILT_NET]
-        build_net(Path(sc.network.netccfg), files["net-file"][0])
+        build_net(Path(sc.netccfg), files["net-file"][0])
     elif not files["net-file"]:
-        raise ScenarioError(f"network.sumocfg = '{cfg}': no net-file (or set network.netccfg to build one)")
+        raise InputError(f"network.sumocfg = '{cfg}': no net-file (or set network.netccfg to build one)")
     else:
         _check_files("net-file", files["net-file"], cfg)
     try:
         net = read_net(files["net-file"][0])
     except ET.ParseError as exc:
-        raise ScenarioError(f"network.sumocfg = '{cfg}': net-file '{files['net-file'][0]}' is not valid XML: "
+        raise InputError(f"network.sumocfg = '{cfg}': net-file '{files['net-file'][0]}' is not valid XML: "
                             f"{exc}") from None
     content = _read_demand(sc, cfg, files, begin_s, end_s)
     own = dict(files, **{"additional-files": _own_additionals(files["additional-files"], folder)})
@@ -296,9 +298,9 @@ def build_external(sc: Scenario, folder: Path) -> tuple[ExternalFiles, RouteDema
                         f"connected ({shown})")
     light_free = frozenset(v.vehicle_id for v in content.vehicles
                            if (e := content.edges_of(v.vehicle_id)) is not None and not net.tls_edges.intersection(e))
-    demand = RouteDemand(tuple(content.vehicles), begin_s, end_s, sc.sim.step_s, net,
+    demand = RouteDemand(tuple(content.vehicles), begin_s, end_s, sc.step_s, net,
                          tuple(content.random_flows), light_free, ())
-    connected = scenario_connected(sc, demand.vehicles)
+    connected = choose_connected(demand.vehicles, ())
     demand = replace(demand, connected=connected, warnings=tuple(warnings) + demand.connected_warnings(connected))
     first = {k: (files[k][0] if files[k] else config) for k in INPUT_LISTS}
     out = ExternalFiles(folder, files["net-file"][0], first["route-files"], first["additional-files"], config,
@@ -307,14 +309,14 @@ def build_external(sc: Scenario, folder: Path) -> tuple[ExternalFiles, RouteDema
     return out, demand
 
 
-def input_digest(sc: Scenario) -> str:
+def input_digest(sumocfg: Path, netccfg: Path | None = None) -> str:
     """Hash of the user's files a run reads (sumocfg, netccfg and what they reference) [hex, 16 chars]:
     a cached run is stale when any of them changes, although the Scenario itself did not."""
     h = hashlib.sha256()
-    cfg = Path(sc.network.sumocfg)
+    cfg = Path(sumocfg)
     tmp_paths: list[Path] = [cfg]
-    if sc.network.netccfg:
-        ncfg = Path(sc.network.netccfg)
+    if netccfg:
+        ncfg = Path(netccfg)
         tmp_paths.append(ncfg)
         for node in ET.parse(ncfg).getroot().iter():
             if node.tag.endswith("-files") and "value" in node.attrib:

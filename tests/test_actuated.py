@@ -17,7 +17,8 @@ from cosim.planner.context import ControllerContext
 from cosim.plant import SumoPlant
 from cosim.spat import SPAT_COLUMNS, SpatProvider, forecast_errors
 from cosim.v2x import WINDOW_HORIZON_S
-from sumo_net.build import CORRIDOR_LINK, build
+from cosim.sumo_inputs import build
+from sumo_net.build import CORRIDOR_LINK
 
 BASE = {
     "name": "act", "seed": 3,

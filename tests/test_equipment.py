@@ -14,7 +14,8 @@ import pytest
 from cosim.config import load_scenario
 from cosim.equipment import choose_connected, glosa_device_options, scenario_connected
 from cosim.traffic_settings import TrafficConfig
-from sumo_net.build import build, sumo_binary
+from cosim.sumo_inputs import build
+from sumo_net.build import sumo_binary
 
 ROOT = Path(__file__).resolve().parents[1]
 CORRIDOR8 = ROOT / "scenarios" / "corridor8.toml"

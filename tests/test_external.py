@@ -19,9 +19,8 @@ import pytest
 from cosim.config import ScenarioError, from_dict, load_scenario
 from cosim.equipment import choose_connected, glosa_device_options
 from cosim.plant import SumoPlant, glosa_explicit_fits
-from sumo_net import build_any
+from cosim.sumo_inputs import build_any, build_external, input_digest
 from sumo_net.build import sumo_binary
-from sumo_net.external import build_external, input_digest
 from sumo_net.routes_xml import flow_departures_s, parse_time_s
 from tests.conftest import ROOT
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sumolib
 
 from cosim.plant import SumoPlant
-from sumo_net.build import build, initial_state
+from cosim.sumo_inputs import build, initial_state
 from tests.conftest import small
 
 

@@ -14,7 +14,7 @@ from cosim.metrics import vehicle_metrics
 from cosim.observation import Command, ControllerSpec
 from cosim.plant import SumoPlant
 from cosim.v2x import leader_view_route
-from sumo_net import build_any
+from cosim.sumo_inputs import build_any
 from tests.conftest import CORRIDOR8, ROOT, small
 
 

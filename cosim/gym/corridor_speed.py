@@ -1,7 +1,7 @@
 """``cosim/CorridorSpeed-v0``: one vehicle's acceleration with SUMO in the loop.
 
 The environment drives the same plant and loop as ``cosim run`` (:class:`cosim.plant.SumoPlant`,
-:class:`cosim.loop.CoSimLoop`, networks from :func:`sumo_net.build_any`): at every step the loop
+:class:`cosim.loop.CoSimLoop`, networks from :func:`cosim.sumo_inputs.build_any`): at every step the loop
 observes, the other commanded vehicles get their commands from the ``others`` controller family
 (``mpc`` or ``ccc``, through :func:`cosim.planner.registry.make_fleet`; ``sumo``: only the controlled
 vehicle is commanded, the rest drive with SUMO's Krauss model), the agent's acceleration becomes the
@@ -114,7 +114,7 @@ class CorridorSpeedEnv(gym.Env):
 
     # ---- session -------------------------------------------------------------------------------------
     def _session(self, sc: Scenario):
-        from sumo_net import build_any
+        from cosim.sumo_inputs import build_any
 
         seed = int(sc.seed)
         if seed not in self._files:

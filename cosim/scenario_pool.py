@@ -1,7 +1,8 @@
-"""The process pool of `cosim scenario` (:mod:`cosim.scenario_cmd`): its jobs, what each worker runs (a
-co-simulation run, or the offline energy stage on a finished run), and the pipeline that queues each
-run's energy job as the run finishes (reuse of runs and of the energy stage: :mod:`cosim.scenario_cmd`).
-Workers import cosim.runner themselves; this module never imports libsumo.
+"""The jobs of `cosim scenario` (:mod:`cosim.scenario_cmd`): what each worker runs (a co-simulation
+run, or the offline energy stage on a finished run), and the pipeline that queues each run's energy
+job as the run finishes, on the one process pool of cosim (:mod:`cosim.pool`, also used by sweeps).
+Reuse of runs and of the energy stage: :mod:`cosim.scenario_cmd`. Workers import cosim.runner
+themselves; this module never imports libsumo.
 """
 
 from __future__ import annotations
@@ -36,29 +37,22 @@ def run_job(sc, job: Job, force: bool) -> dict:
             "removed_tmp": [str(p) for p in res.removed_tmp]}
 
 
-def find_function(package: str, func: str, preferred: tuple[str, ...] = ()):
-    """``package.<module>.func`` for the first module of ``package`` that defines it (the preferred
-    module names first), or None when no module does: how optional stages are found."""
-    import importlib
-    import importlib.util
-
-    spec = importlib.util.find_spec(package)
-    if spec is None or not spec.submodule_search_locations:
-        return None
-    files = [p for folder in spec.submodule_search_locations for p in sorted(Path(folder).glob("*.py"))]
-    files.sort(key=lambda p: (p.stem not in preferred, preferred.index(p.stem) if p.stem in preferred else 0))
-    for p in files:
-        if f"def {func}(" in p.read_text():
-            return getattr(importlib.import_module(f"{package}.{p.stem}"), func)
-    return None
-
-
 def run_energy_fn():
-    return find_function("cosim.energy", "run_energy", ("stage", "run", "pipeline"))
+    """The offline energy stage (:func:`cosim.energy.stage.run_energy`), or None in a checkout without it."""
+    try:
+        from cosim.energy.stage import run_energy
+    except ImportError:
+        return None
+    return run_energy
 
 
 def write_tables_fn():
-    return find_function("cosim.energy", "write_tables", ("tables", "report", "stage"))
+    """Tables III/IV (:func:`cosim.energy.tables.write_tables`), or None in a checkout without them."""
+    try:
+        from cosim.energy.tables import write_tables
+    except ImportError:
+        return None
+    return write_tables
 
 
 ENERGY_STAMP = "cosim-scenario.stamp"
@@ -97,66 +91,41 @@ def energy_job(run_dir: str, force: bool) -> dict:
 # ---- the pipeline ------------------------------------------------------------------------------------
 def run_all(sc, jobs: list[Job], workers: int, force: bool, energy_labels: set[str], display) -> dict:
     """Run ``jobs`` and then the energy stage of the runs labelled ``energy_labels`` in one process
-    pool. ``display(total)`` is a context manager yielding ``progress(done, total, text)``, called
-    after each finished job; it is entered only after the workers are forked (no thread is running
-    when they fork). A failed job is reported and the others go on."""
+    pool (:class:`cosim.pool.WorkerPool`, workers forked from this process). ``display(total)`` is a
+    context manager yielding ``progress(done, total, text)``, called after each finished job; it is
+    entered only after the workers are forked (no thread is running when they fork). A failed job is
+    reported and the others go on; Ctrl-C stops every worker (each run removes its temporary folder)."""
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
 
-    from cosim import interrupts
+    from cosim.pool import Task, WorkerPool
 
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
     results, failures = [], []
     total = len(jobs) + sum(1 for j in jobs if j.label in energy_labels)
     t0 = time.perf_counter()
-    pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(jobs) or 1)), mp_context=ctx,
-                               initializer=interrupts.install_for_worker)
-    pending: dict = {}
-    try:
-        pending.update({pool.submit(interrupts.task, run_job, sc, j, force): j for j in jobs})   # forks
+    with WorkerPool(ctx, min(workers, len(jobs) or 1)) as pool:
+        for j in jobs:
+            pool.submit(Task(j, run_job, (sc, j, force)))
+        pool.start()                                                   # forks
         with display(total) as progress:
-            _collect(pool, pending, force, energy_labels, total, progress, results, failures, t0)
-    except BaseException:
-        # Ctrl-C (or a crash here): drop what has not started, interrupt what runs (each run cleans
-        # up its temporary folder), and wait for the workers, which then end at once.
-        for fut in pending:
-            fut.cancel()
-        interrupts.interrupt_processes(list(getattr(pool, "_processes", {}) or {}))
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
+            done = 0
+            for task, ok, res in pool.results():
+                item = task.key
+                done += 1
+                if not ok:
+                    name = item.label if isinstance(item, Job) else f"energy {Path(item).name}"
+                    failures.append({"what": name, "seed": getattr(item, "seed", None), "error": res})
+                    if isinstance(item, Job) and item.label in energy_labels:
+                        done += 1          # its energy job will never come
+                    progress(done, total, f"FAILED {name}: {res.split(':')[0]}")
+                    continue
+                res["finished_s"] = time.perf_counter() - t0
+                results.append(res)
+                if res["kind"] == "run":
+                    how = "reused" if res["reused"] else f"{res['run_wall_s']:.1f} s"
+                    progress(done, total, f"{res['label']} seed {res['seed']} ({how})")
+                    if res["label"] in energy_labels:
+                        pool.submit(Task(res["out_dir"], energy_job, (res["out_dir"], force)))
+                else:
+                    progress(done, total, f"energy {Path(res['out_dir']).name}{' (reused)' if res['reused'] else ''}")
     return {"results": results, "failures": failures, "pool_wall_s": time.perf_counter() - t0}
-
-
-def _collect(pool, pending: dict, force: bool, energy_labels: set[str], total: int, progress,
-             results: list, failures: list, t0: float) -> None:
-    """Harvest finished jobs, queue each energy job as its run finishes, record failures."""
-    from concurrent.futures import FIRST_COMPLETED, wait
-
-    from cosim import interrupts
-
-    done = 0
-    while pending:
-        finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-        for fut in finished:
-            item = pending.pop(fut)
-            done += 1
-            try:
-                res = fut.result()
-            except Exception as exc:  # noqa: BLE001 - report and go on with the other runs
-                name = item.label if isinstance(item, Job) else f"energy {Path(item).name}"
-                failures.append({"what": name, "seed": getattr(item, "seed", None),
-                                 "error": f"{type(exc).__name__}: {exc}"})
-                if isinstance(item, Job) and item.label in energy_labels:
-                    done += 1          # its energy job will never come
-                progress(done, total, f"FAILED {name}: {type(exc).__name__}")
-                continue
-            res["finished_s"] = time.perf_counter() - t0
-            results.append(res)
-            if res["kind"] == "run":
-                how = "reused" if res["reused"] else f"{res['run_wall_s']:.1f} s"
-                progress(done, total, f"{res['label']} seed {res['seed']} ({how})")
-                if res["label"] in energy_labels:
-                    pending[pool.submit(interrupts.task, energy_job, res["out_dir"], force)] = res["out_dir"]
-            else:
-                progress(done, total, f"energy {Path(res['out_dir']).name}{' (reused)' if res['reused'] else ''}")

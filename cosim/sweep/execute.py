@@ -14,8 +14,8 @@ writing into the same folder at the same time.
 
 Engines:
 
-- **local** (default): ``workers`` processes (default ``os.cpu_count()``) from a ``forkserver``
-  context whose server has imported the runner once, so each worker starts in milliseconds with
+- **local** (default): ``workers`` processes (default ``os.cpu_count()``) of :class:`cosim.pool.WorkerPool`
+  (the pool `cosim scenario` uses too) from a ``forkserver`` context whose server has imported the runner once, so each worker starts in milliseconds with
   libsumo, pandas, ... already loaded. Each process runs one simulation at a time (libsumo allows one
   per process). A worker that dies (a crash inside SUMO or a solver) is recorded as a failed point and
   replaced.
@@ -34,7 +34,6 @@ import os
 import shutil
 import time
 import uuid
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -220,109 +219,18 @@ def start_forkserver() -> None:
     forkserver.ensure_running()
 
 
-def worker_loop(conn) -> None:
-    """Local-pool worker: receive tasks over ``conn``, send back rows; stop on ``None`` or parent death.
-
-    The runner is imported here, in the worker (the forkserver has usually preloaded it already)."""
-    import multiprocessing as mp
-
-    from cosim.sweep.worker import run_point
-
-    parent = mp.parent_process()
-    try:
-        while True:
-            if not conn.poll(0.5):
-                if parent is not None and not parent.is_alive():
-                    return
-                continue
-            task = conn.recv()
-            if task is None:
-                return
-            conn.send((task["point_id"], run_point(task)))
-    except (EOFError, BrokenPipeError, KeyboardInterrupt):
-        return
-
-
 def run_local(tasks: list[dict], workers: int, finish: Callable[[str, dict], None]) -> None:
-    """Run ``tasks`` on ``workers`` fresh processes, one task per process at a time; call ``finish`` per task."""
-    from multiprocessing.connection import wait
+    """Run ``tasks`` on ``workers`` processes of the forkserver, one task per process at a time
+    (:class:`cosim.pool.WorkerPool`, the pool `cosim scenario` uses too); call ``finish`` per task, a
+    crashed worker's point with a failed row."""
+    from cosim.pool import Task, WorkerPool
 
-    ctx = _context()
-    queue = deque(tasks)
-    live: dict[Any, list] = {}          # conn -> [process, current task or None]
-
-    def spawn() -> None:
-        parent, child = ctx.Pipe()
-        proc = ctx.Process(target=worker_loop, args=(child,), daemon=True, name="cosim-sweep-worker")
-        proc.start()
-        child.close()
-        live[parent] = [proc, None]
-        feed(parent)
-
-    def feed(conn) -> None:
-        if not queue:
-            retire(conn)
-            return
-        task = queue.popleft()
-        try:
-            conn.send(task)
-            live[conn][1] = task
-        except OSError:                 # the worker just died: its sentinel will tell; the task waits
-            queue.appendleft(task)
-            live[conn][1] = None
-
-    def retire(conn) -> None:
-        proc, _ = live.pop(conn)
-        try:
-            conn.send(None)
-        except OSError:
-            pass
-        conn.close()
-        proc.join(timeout=5)
-        if proc.is_alive():
-            proc.terminate()
-
-    try:
-        for _ in range(min(workers, len(queue))):
-            spawn()
-        while live:
-            sentinels = {live[c][0].sentinel: c for c in live}
-            ready = wait(list(live) + list(sentinels))
-            for obj in ready:
-                conn = sentinels.get(obj, obj)
-                if conn not in live:
-                    continue
-                proc, task = live[conn]
-                if obj is conn or conn.poll():
-                    try:
-                        point_id, row = conn.recv()
-                    except (EOFError, OSError):
-                        row = None                  # end of file: the worker is gone
-                    if row is not None:
-                        live[conn][1] = None
-                        feed(conn)          # hand out the next task before writing this one
-                        finish(point_id, row)
-                        continue
-                proc.join(timeout=5)
-                live.pop(conn)
-                conn.close()
-                if task is not None:
-                    finish(task["point_id"], _crash_row(f"worker process died (exit code {proc.exitcode}) "
-                                                        f"while running this point"))
-                if queue:
-                    spawn()
-    finally:                            # interrupted: a worker hit by the same Ctrl-C cleans up and exits
-        from cosim.interrupts import interrupt_processes      # (also when only this process got it)
-
-        interrupt_processes([proc.pid for proc, _ in live.values() if proc.is_alive()])
-        deadline = time.monotonic() + 2.0
-        for conn in list(live):
-            proc, _ = live.pop(conn)
-            proc.join(timeout=max(0.0, deadline - time.monotonic()))
-            if proc.is_alive():
-                proc.terminate()
-                proc.join(timeout=5)
-            conn.close()
+    with WorkerPool(_context(), workers) as pool:
+        for t in tasks:     # by name: this process never imports the runner (the forkserver has it)
+            pool.submit(Task(t["point_id"], "cosim.sweep.worker:run_point", (t,)))
+        pool.start()
+        for task, ok, row in pool.results():
+            finish(task.key, row if ok else _crash_row(f"{row} while running this point"))
 
 
 # ---- Dask distributed -----------------------------------------------------------------------------

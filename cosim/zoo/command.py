@@ -134,4 +134,7 @@ def register(subparsers) -> None:
                      help="give each approach its own leg's inflows.txt line (IntersectionZoo pairs the lines "
                           "with the approaches in order, which shifts them where a leg is exit-only)")
     imp.set_defaults(func=_cmd_import)
-    # ---- Z2: `zoo bench` and `zoo score` sub-commands go here (zsub.add_parser("bench"), ...) ----
+    # ---- Z2: `zoo bench` and `zoo score` sub-commands (cosim/zoo/bench_cmd.py) ----
+    from cosim.zoo.bench_cmd import register_bench
+
+    register_bench(zsub)

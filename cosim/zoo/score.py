@@ -165,7 +165,8 @@ def vehicle_scores(run_dir: Path, counting: ZooCounting = ZooCounting(), moves=N
 
 RUN_METRICS = ("throughput_veh", "co2_per_vehicle_g", "fuel_per_vehicle_g", "trip_co2_per_vehicle_g",
                "travel_time_s", "stopping_time_s", "stops_per_vehicle", "red_light_violations", "collisions",
-               "co2_moves_per_vehicle_g", "vehicles", "completed", "warmup_vehicles")
+               "co2_moves_per_vehicle_g", "vehicles", "completed", "warmup_vehicles", "connected_vehicles",
+               "counted_connected")
 """The columns of one run's score (:func:`run_score`)."""
 
 
@@ -186,7 +187,8 @@ def run_score(run_dir: Path, counting: ZooCounting = ZooCounting(), moves=None) 
             "stops_per_vehicle": mean("stops"), "red_light_violations": int(veh["red_light_violations"].sum()),
             "collisions": int(veh["collisions"].sum()), "co2_moves_per_vehicle_g": mean("approach_co2_moves_g"),
             "vehicles": int(len(veh)), "completed": int(veh["completed"].sum()),
-            "warmup_vehicles": int(veh["warmup"].sum())}
+            "warmup_vehicles": int(veh["warmup"].sum()), "connected_vehicles": int(veh["connected"].sum()),
+            "counted_connected": int(c["connected"].sum())}
 
 
 # ---- the benchmark's score over approaches ------------------------------------------------------
@@ -220,6 +222,9 @@ def apply_throughput_rule(base: pd.DataFrame, method: pd.DataFrame, co2: str = "
 def summarize(rule: pd.DataFrame) -> dict:
     """Cells 8 and 10: mean emission benefit (ratio of sums), approaches held (share), throughput
     change (ratio of sums), approaches that emit more (cell 9's count), number of approaches."""
+    if rule.empty:
+        return {"approaches": 0, "emission_benefit": math.nan, "throughput_held": math.nan,
+                "throughput_change": math.nan, "emits_more": math.nan}
     base_e, meth_e = rule["base_co2_g"].sum(), rule["method_co2_g"].sum()
     base_n, meth_n = rule["base_throughput"].sum(), rule["method_throughput"].sum()
     n = len(rule)
@@ -273,8 +278,10 @@ def paper_table(runs: pd.DataFrame, baseline: str = "sumo", co2: str = "co2_per_
         s = summarize(rule)
         sub = runs[(runs["penetration"] == pen) & runs["controller"].isin([ctrl, baseline])]
         seeds = sorted(sub["seed"].unique())
-        per_seed = [summarize(benchmark_table(sub[sub["seed"] == sd], baseline, co2)
-                              .query("controller == @ctrl")) for sd in seeds]
+        per_seed = []
+        for sd in seeds:
+            t = benchmark_table(sub[sub["seed"] == sd], baseline, co2)
+            per_seed.append(summarize(t[t["controller"] == ctrl] if len(t) else t))
         row = {"controller": ctrl, "penetration": pen, **s, "seeds": len(seeds)}
         for key in ("emission_benefit", "throughput_held", "throughput_change"):
             vals = np.array([p[key] for p in per_seed], dtype=float)
@@ -289,3 +296,13 @@ def paper_table(runs: pd.DataFrame, baseline: str = "sumo", co2: str = "co2_per_
         row["collisions"] = int(own["collisions"].sum())
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+PUBLISHED = (
+    {"method": "DDPG", "penetration": 1 / 3, "approaches": 1048, "emission_benefit": -0.018470477731575428,
+     "throughput_held": 0.801526717557252, "throughput_change": 0.06475386025736324},
+    {"method": "PPO", "penetration": 1 / 3, "approaches": 1048, "emission_benefit": -0.09586707020784825,
+     "throughput_held": 0.12881679389312978, "throughput_change": 0.015395758904151042},
+)
+"""IntersectionZoo's published Salt Lake City rows (``benchmarking/slc_analysis.ipynb``, outputs of cells 8
+and 10; MOVES surrogate at 68 °F / 46 %, 3 evaluations per approach, 1/3 connected)."""

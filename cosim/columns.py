@@ -95,9 +95,13 @@ VEHICLES = Output("vehicles", "`vehicles.csv` on the corridor (one row per vehic
                              "not-red windows, v_max and a_max (`cosim.bound.own_exit_time_lb`): no vehicle under "
                              "any controller can beat it"),
     C("platoon_exit_time_lb_s", "s", "the platoon-aware bound: the own bound, and at every stop line and the "
-                                     "segment end no earlier than the vehicle ahead plus the least crossing headway "
-                                     "of the gap rule and SUMO's red-light launch (`cosim.bound`); a vehicle of a "
-                                     "demand flow keeps its own bound"),
+                                     "segment end no earlier than the vehicle ahead in the platoon plus the least "
+                                     "crossing headway h_min of the gap rule S0 + t_hw v "
+                                     "(`cosim.bound.platoon_exit_times_lb`; 1.05 s on corridor8), and at the line "
+                                     "after a light no earlier than SUMO's red-light rule lets a vehicle that waited "
+                                     "there launch (`cosim.bound.launch_time_s`; why both hold for every "
+                                     "controller: `cosim/bound.py`); a vehicle of a demand flow keeps its own "
+                                     "bound"),
     C("platoon_start_exit_time_lb_s", "s", "the same chain from each platoon vehicle's state at t = 0 (in the "
                                            "lead-in) instead of its entry (empty outside the platoon)"),
     *SAFETY,
@@ -108,7 +112,7 @@ VEHICLES = Output("vehicles", "`vehicles.csv` on the corridor (one row per vehic
     C("min_time_gap_settled_s", "s", "the same from t = 10 s on, after the random start gaps are recovered"),
     MAX_DECEL,
     C("max_decel_trip_mps2", "m/s²", "largest deceleration over the whole trip, including the insertion transient "
-                                     "before x = 0"),
+                                     "before x = 0 (SUMO corrects the random start gaps there, often at 4.5 m/s²)"),
     C("max_accel_mps2", "m/s²", "largest acceleration over the trip"),
     FUEL,
     C("fuel_trip_g", "g", "SUMO HBEFA4 fuel over the whole trip"),
@@ -146,13 +150,15 @@ RUN_TAIL = (C("controller_options", "-", "e.g. `range_m` [m] of GLOSA, `speed_mo
             C("warnings", "-", "one line each: what the run warned about (e.g. unfinished vehicles)"))
 HEAD = (C("scenario", "-", "the scenario's name"), C("controller", "-", "the controller that ran"),
         C("seed", "-", "the one seed of the run"), C("vehicles", "-", "rows of vehicles.csv"))
-DONE = (C("completed_vehicles", "-", "vehicles that finished"),
+DONE = (C("completed_vehicles", "-", "vehicles that finished within the run (`sim.duration_s`, or `sim.end_s` on "
+                                     "a user's network)"),
         C("unfinished_vehicles", "-", "vehicles still on their way when the run ended (cosim warns in one line)"))
 PLATOON = "lower_bound.platoon."
 
 SUMMARY = Output("summary", "`summary.json` on the corridor", HEAD + (
     C("lower_bound.front_exit_time_lb_s", "s", "scenario-level bound: the front vehicle's earliest exit from its "
-                                               "state at x = 0, in continuous time over the green windows"),
+                                               "state at x = 0, in continuous time over the green windows (435.0 s "
+                                               "on corridor8)"),
     C("lower_bound.front_travel_time_lb_s", "s", "the same as a travel time (followers enter later and faster, so "
                                                  "theirs may be below it; each vehicle's own is `travel_time_lb_s`)"),
     C("lower_bound.mean_travel_time_lb_s", "s", "mean of every vehicle's own travel-time bound"),

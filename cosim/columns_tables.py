@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from cosim.columns import SUMMARY, VEHICLES, C, Output
 
-_FIN = "mean over the vehicles that finished of vehicles.csv's"
+_FIN = "mean over the paired vehicles (finished in every compared run) of vehicles.csv's"
 
 
 def _mean_of(name: str, label: str, fmt: str) -> C:
@@ -37,6 +37,11 @@ COMPARE = Output("compare", "`cosim compare` and a scenario's `runs.csv` (one ro
     _sum_of("red_light_violations", "red viol."),
     _sum_of("collisions", "coll."),
     _sum_of("overrides", "overrides"),
+    C("paired_vehicles", "-", "vehicles the means are over: those that finished in every compared run of the same "
+                              "scenario and seed (cosim.pairing; a run compared with no other: its own finished "
+                              "ones)", "paired", "{:.0f}"),
+    C("left_out_vehicles", "-", "finished in this run but not in every compared run (not in the means)"),
+    C("unfinished_vehicles", "-", "still on their way when this run ended"),
     C("travel_lb_s", "s", "(`runs.csv`) the same as `lower_bound_s`"),
     C("travel_over_lb", "-", "(`runs.csv`) `travel_time_s` / `travel_lb_s`"),
     C("run_wall_s", "s", "(`runs.csv`) the run's wall time (timing.json)"),

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from urllib.parse import unquote
 
 import pytest
 
@@ -17,6 +18,7 @@ README_MAX_LINES = 150
 FENCE = re.compile(r"^(```|~~~).*?^\1[ \t]*$", re.S | re.M)
 INLINE_CODE = re.compile(r"`[^`\n]*`")
 LINK = re.compile(r"!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
+REFERENCE = re.compile(r"^ {0,3}\[[^\]]+\]:[ \t]*<?([^\s>]+)>?", re.M)   # [name]: target
 HEADING = re.compile(r"^#{1,6}[ \t]+(.+?)[ \t]*#*[ \t]*$", re.M)
 
 
@@ -43,8 +45,10 @@ def anchors(page: Path) -> set[str]:
 
 
 def relative_links(page: Path) -> list[str]:
+    """Targets of the inline links, images and reference definitions of ``page``, minus URLs."""
     text = INLINE_CODE.sub("", prose(page.read_text(encoding="utf-8")))
-    return [t for t in LINK.findall(text) if not re.match(r"^[a-z][a-z0-9+.-]*:", t, re.I)]
+    targets = LINK.findall(text) + REFERENCE.findall(text)
+    return [t for t in targets if not re.match(r"^[a-z][a-z0-9+.-]*:", t, re.I)]
 
 
 def broken_links(page: Path) -> list[str]:
@@ -52,9 +56,9 @@ def broken_links(page: Path) -> list[str]:
     bad = []
     for target in relative_links(page):
         path, _, anchor = target.partition("#")
-        dest = (page.parent / path).resolve() if path else page
+        dest = (page.parent / unquote(path)).resolve() if path else page
         if not dest.exists():
-            bad.append(f"{target} (no file {dest.relative_to(ROOT) if dest.is_relative_to(ROOT) else dest})")
+            bad.append(f"{target} (no file {dest})")
         elif anchor and dest.suffix == ".md" and anchor not in anchors(dest):
             bad.append(f"{target} (no heading #{anchor} in {dest.name})")
     return bad
@@ -71,11 +75,14 @@ def test_checker_finds_broken_links(tmp_path):
     page = tmp_path / "p.md"
     page.write_text("[ok](a.md#second-part) [img](a.md) [web](https://example.org/x.md) [self](#here)\n"
                     "[gone](missing.md) [bad anchor](a.md#third) `[code](nowhere.md)`\n"
-                    "```bash\n[fenced](nowhere.md)\n```\n\n## Here\n", encoding="utf-8")
+                    "```bash\n[fenced](nowhere.md)\n# not a heading\n```\n\n## Here\n\n"
+                    "[ref]: a.md\n[lost]: lost%20file.md\n", encoding="utf-8")
     bad = broken_links(page)
-    assert len(bad) == 2, bad
-    assert bad[0].startswith("missing.md (no file ")
+    assert len(bad) == 3, bad
+    assert bad[0] == f"missing.md (no file {(tmp_path / 'missing.md').resolve()})"
     assert bad[1] == "a.md#third (no heading #third in a.md)"
+    assert bad[2] == f"lost%20file.md (no file {(tmp_path / 'lost file.md').resolve()})"
+    assert anchors(page) == {"here"}
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))

@@ -22,10 +22,12 @@ from typing import Any
 from cosim import controllers
 from cosim.energy.settings import EnergyConfig
 from cosim.network_settings import NetworkConfig, resolve_paths
+from cosim.planner.baseline_settings import CCCConfig, GlosaConfig
 from cosim.planner.settings import MPCConfig
 from cosim.schema import pair_spec, spec
 from cosim.traffic_settings import DemandConfig, TrafficConfig, insertion_capacity_vph
 from cosim.v2x_settings import SpatConfig, V2XConfig
+from cosim.vehicle_settings import VehicleConfig
 
 
 class ScenarioError(ValueError):
@@ -70,42 +72,6 @@ class PlatoonConfig:
     gap_m: tuple[float, float] = pair_spec((10.0, 20.0), 0.5, 500.0, "bumper-to-bumper gap drawn from U(min, max) [m]")
     speed_mps: tuple[float, float] = pair_spec((10.0, 15.0), 0.0, 60.0, "initial speed drawn from U(min, max) [m/s]")
     connected: int = spec(-1, -1, 500, "how many vehicles (from the front) are connected; -1 = all")
-
-
-@dataclass(frozen=True)
-class VehicleConfig:
-    """Chassis of Table II plus the SUMO vType kinematics."""
-
-    mass_kg: float = spec(1000.0, 100.0, 40000.0, "M, Table II [kg]")
-    frontal_area_m2: float = spec(2.25, 0.5, 15.0, "A, Table II [m^2]")
-    drag_coefficient: float = spec(0.3, 0.05, 2.0, "C_d, Table II [-]")
-    rolling_resistance: float = spec(0.008, 0.0, 0.05, "mu, Table II [-]")
-    air_density_kgpm3: float = spec(1.205, 0.9, 1.5, "rho_a, Table II [kg/m^3]")
-    road_grade_rad: float = spec(0.0, -0.2, 0.2, "theta, Table II [rad]")
-    mass_factor: float = spec(1.05, 1.0, 1.5, "delta of eq. 11, rotating-mass factor [-]")
-    length_m: float = spec(5.0, 2.0, 20.0, "vehicle length [m]")
-    min_gap_m: float = spec(2.0, 0.5, 10.0, "stand-still gap S0 [m]")
-    max_accel_mps2: float = spec(2.6, 0.5, 6.0, "u_max and SUMO accel [m/s^2]")
-    max_decel_mps2: float = spec(4.5, 0.5, 9.0, "-u_min and SUMO decel [m/s^2]")
-    emergency_decel_mps2: float = spec(9.0, 1.0, 12.0, "SUMO emergencyDecel [m/s^2]")
-    tau_s: float = spec(1.0, 0.1, 5.0, "SUMO Krauss reaction time / desired headway of the sumo baseline [s]")
-
-
-@dataclass(frozen=True)
-class CCCConfig:
-    """Connected cruise control of Orosz et al. (range policy + V2V speed feedback)."""
-
-    alpha_per_s: float = spec(0.4, 0.0, 5.0, "gain on (V(h) - v) [1/s]")
-    beta_per_s: float = spec(0.5, 0.0, 5.0, "gain on (v_leader - v) [1/s]")
-    h_stop_m: float = spec(5.0, 0.5, 50.0, "range policy: stand-still headway h_st [m]")
-    h_go_m: float = spec(35.0, 1.0, 200.0, "range policy: headway where V(h) reaches v_max [m]")
-
-
-@dataclass(frozen=True)
-class GlosaConfig:
-    ranges_m: tuple[float, ...] = spec((100.0, 300.0, 500.0), 10.0, 5000.0, "device.glosa.range values to compare [m]")
-    range_m: float = spec(300.0, 10.0, 5000.0, "range used by a single `glosa` run [m]")
-    ignore_cfmodel: bool = spec(False, doc="device.glosa.ignore-cfmodel")
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ runs (Tables III/IV) and how figures draw it. The CLI's ``--controller`` choices
 display order and the figures' colours, line styles, markers and labels all read this table.
 
 A new controller is two files: its module (a fleet with ``make_steps(observations) -> commands``, see
-:class:`cosim.planner.registry.PerVehicleFleet`) and one row here. A family with settings of its own
+:class:`cosim.planner.per_vehicle.PerVehicleFleet`) and one row here. A family with settings of its own
 also adds its settings dataclass as a section of the scenario schema (:mod:`cosim.config`).
 
 Rows are read at call time from :data:`CONTROLLERS`, so a program (or a test) may extend the tuple;
@@ -90,13 +90,13 @@ def _mpc_spec(ctx, glosa_range_m=None):
 
 def _ccc_fleet(ctx):
     from cosim.planner.ccc import CCCController
-    from cosim.planner.registry import PerVehicleFleet
+    from cosim.planner.per_vehicle import PerVehicleFleet
 
     return PerVehicleFleet("ccc", ctx, CCCController)
 
 
 def _mpc_fleet(ctx):
-    from cosim.planner.registry import PerVehicleFleet
+    from cosim.planner.per_vehicle import PerVehicleFleet
 
     if getattr(ctx.mpc, "backend", "fatrop") == "batch":      # every vehicle of a step in one call
         from cosim.planner.mpc_fleet import BatchFleet

@@ -18,7 +18,8 @@ from cosim.planner.mpc import MPCController
 from cosim.planner.mpc_batch import BatchIPM
 from cosim.planner.mpc_batch_c import CBatch
 from cosim.planner.mpc_fleet import BatchFleet
-from cosim.planner.registry import PerVehicleFleet, make_fleet
+from cosim.planner.per_vehicle import PerVehicleFleet
+from cosim.planner.registry import make_fleet
 from cosim.runner import run_once
 from tests.test_mpc import observe
 

@@ -19,8 +19,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cosim.config import CCCConfig, GlosaConfig, VehicleConfig
+from cosim.planner.baseline_settings import CCCConfig, GlosaConfig
 from cosim.planner.settings import MPCConfig
+from cosim.vehicle_settings import VehicleConfig
 
 
 @dataclass(frozen=True)
@@ -32,7 +33,7 @@ class ControllerContext:
     vehicle: VehicleConfig
     """the chassis of Table II used by eq. 7's fuel term (mass, frontal area, drag, rolling resistance,
     air density, grade) and the kinematics the NLP is built with (length, stand-still gap S0, SUMO's
-    reaction time tau, accel/decel limits) [SI units, see :class:`cosim.config.VehicleConfig`]"""
+    reaction time tau, accel/decel limits) [SI units, see :class:`cosim.vehicle_settings.VehicleConfig`]"""
     mpc: MPCConfig
     """the MPC's own settings (``[mpc]``, :mod:`cosim.planner.settings`)"""
     ccc: CCCConfig

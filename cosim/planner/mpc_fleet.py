@@ -43,7 +43,7 @@ from cosim.planner.mpc_batch_c import CBatch
 
 
 class BatchFleet:
-    """The ``make_steps`` / ``remove`` fleet of :class:`cosim.planner.registry.PerVehicleFleet`,
+    """The ``make_steps`` / ``remove`` fleet of :class:`cosim.planner.per_vehicle.PerVehicleFleet`,
     with one batched solve per step."""
 
     def __init__(self, ctx: ControllerContext, rescue: bool = True):

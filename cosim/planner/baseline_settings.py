@@ -1,0 +1,28 @@
+"""Settings of the two baselines: connected cruise control (``[ccc]``) and SUMO's GLOSA device (``[glosa]``).
+
+Owned by the planner like :mod:`cosim.planner.settings` (``[mpc]``) and validated by :mod:`cosim.config`,
+which imports them; the controllers' context (:mod:`cosim.planner.context`) names them from here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from cosim.schema import spec
+
+
+@dataclass(frozen=True)
+class CCCConfig:
+    """Connected cruise control of Orosz et al. (range policy + V2V speed feedback)."""
+
+    alpha_per_s: float = spec(0.4, 0.0, 5.0, "gain on (V(h) - v) [1/s]")
+    beta_per_s: float = spec(0.5, 0.0, 5.0, "gain on (v_leader - v) [1/s]")
+    h_stop_m: float = spec(5.0, 0.5, 50.0, "range policy: stand-still headway h_st [m]")
+    h_go_m: float = spec(35.0, 1.0, 200.0, "range policy: headway where V(h) reaches v_max [m]")
+
+
+@dataclass(frozen=True)
+class GlosaConfig:
+    ranges_m: tuple[float, ...] = spec((100.0, 300.0, 500.0), 10.0, 5000.0, "device.glosa.range values to compare [m]")
+    range_m: float = spec(300.0, 10.0, 5000.0, "range used by a single `glosa` run [m]")
+    ignore_cfmodel: bool = spec(False, doc="device.glosa.ignore-cfmodel")

@@ -35,7 +35,7 @@ EXPECTED = FIXTURES / "expected"
 FIDELITY = {"four_leg_all_p033_seed7": ("1", None, 7, 1 / 3),
             "three_leg_C_p010_seed11": ("2", 1, 11, 0.1),
             "three_leg_all_p100_seed3": ("2", None, 3, 1.0)}
-REAL_IDS = ("10", "58", "150")     # 4 legs / 1-2 lanes; 4 destinations somewhere; 4-lane approach, exit-only legs
+REAL_IDS = ("10", "40", "150")     # in the shipped subset (ids x 10): 1-2 lanes; two left-only bays; exit-only legs
 Z = 4.0                            # half-width of the Poisson / binomial intervals [standard deviations]
 
 

@@ -17,6 +17,7 @@ import math
 import re
 from pathlib import Path
 
+from cosim import controllers as controller_table
 from cosim.sweep.results import METRIC_COLUMNS, build_table, write_table
 from cosim.sweep.spec import SweepError, SweepSpec
 
@@ -142,6 +143,7 @@ def _figure(df, x: str, metric: str, order: list[str], title: str = "", series: 
     ax = fig.add_subplot()
     n_seeds = int(df["seed"].nunique())
     colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+    shown = [c for c in order if c in set(df["controller"])]          # _lines' controller numbers
     for i, (label, rows, ci, si) in enumerate(_lines(df, x, metric, order, series)):
         stats = [(xv, *mean_ci95(g[metric].tolist())) for xv, g in rows.groupby(x)]
         if not stats or all(math.isnan(m) for _, m, _ in stats):
@@ -149,11 +151,14 @@ def _figure(df, x: str, metric: str, order: list[str], title: str = "", series: 
         xs = [float(xv) for xv, _, _ in stats]
         ms = [m for _, m, _ in stats]
         hw = [0.0 if math.isnan(h) else h for _, _, h in stats]
-        # without a series: colour, marker and line style per controller; with one: colour per
-        # controller, marker and line style per value of the series
+        # colour, marker and line style of the controller's row (cosim.controllers); a second range of
+        # the same family (glosa@100, glosa@300) or a series value takes the next marker and line style
+        row = controller_table.find(shown[ci])
         k = si if series else ci
-        line, = ax.plot(xs, ms, marker=MARKERS[k % len(MARKERS)], ms=4, mfc="none", mew=0.9, lw=1.1,
-                        ls=LINESTYLES[k % len(LINESTYLES)], color=colors[ci % len(colors)], label=label)
+        own = row is not None and not series and sum(controller_table.find(c) is row for c in shown) == 1
+        line, = ax.plot(xs, ms, marker=row.marker if own else MARKERS[k % len(MARKERS)], ms=4, mfc="none", mew=0.9,
+                        lw=1.1, ls=row.linestyle if own else LINESTYLES[k % len(LINESTYLES)],
+                        color=row.color if row is not None else colors[ci % len(colors)], label=label)
         if n_seeds > 1:
             ax.fill_between(xs, [m - h for m, h in zip(ms, hw)], [m + h for m, h in zip(ms, hw)],
                             color=line.get_color(), alpha=0.18, lw=0)

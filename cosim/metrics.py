@@ -325,14 +325,25 @@ def summary(veh: pd.DataFrame, sc: Scenario, controller: str, extra: dict,
     return json_safe(out)
 
 
+def run_end_text(sc: Scenario) -> str:
+    """The setting that ended a run, named as the user set it (issue 30): ``sim.end_s`` on a user's
+    network when set, else its sumocfg's end; ``sim.duration_s`` on the generated corridor."""
+    if sc.network.external:
+        if sc.sim.end_s > 0:
+            return f"sim.end_s = {sc.sim.end_s:g} s"
+        return "the sumocfg's end (sim.end_s = 0; a sumocfg without one: begin + sim.duration_s)"
+    unused = f"; sim.end_s = {sc.sim.end_s:g} s applies to a user's network only" if sc.sim.end_s > 0 else ""
+    return f"sim.duration_s = {sc.sim.duration_s:g} s{unused}"
+
+
 def unfinished_warning(summ: dict, sc: Scenario) -> str | None:
     """One line when some vehicles did not reach the end of the measured segment, else None."""
     n = summ.get("unfinished_vehicles") or 0
     if not n:
         return None
     if sc.network.external:
-        return (f"{n} of {summ['vehicles']} vehicles were still on their way when the run ended; means are over "
-                f"the {summ['completed_vehicles']} trips that finished")
+        return (f"{n} of {summ['vehicles']} vehicles were still on their way when the run ended at "
+                f"{run_end_text(sc)}; means are over the {summ['completed_vehicles']} trips that finished")
     return (f"{n} of {summ['vehicles']} vehicles did not reach the end of the measured segment "
-            f"({sc.segment_end_m:g} m) within sim.duration_s = {sc.sim.duration_s:g} s; means are over the "
+            f"({sc.segment_end_m:g} m) within {run_end_text(sc)}; means are over the "
             f"{summ['completed_vehicles']} that did")

@@ -222,12 +222,14 @@ def _cmd_scenario(args) -> int:
         if r.get("beats_bound"):
             loud(f"{r['label']} seed {r['seed']}: {len(r['beats_bound'])} vehicles beat their own lower bound "
                  f"({'; '.join(r['beats_bound'][:3])}): a bug in cosim.bound or the simulation", "wrong number")
+        from cosim.metrics import run_end_text
+
         if r.get("unfinished") and is_traffic(sc):     # on a road network, trips in progress at the end
             con.print(f"[dim]{r['label']} seed {r['seed']}: {r['unfinished']} trips still under way when the run "
-                      f"ended (means are over the finished ones)[/]", highlight=False)
+                      f"ended at {escape(run_end_text(sc))} (means are over the finished ones)[/]", highlight=False)
         elif r.get("unfinished"):
-            loud(f"{r['label']} seed {r['seed']}: {r['unfinished']} vehicles did not finish within sim.duration_s; "
-                 f"their means are over the others", "unfinished")
+            loud(f"{r['label']} seed {r['seed']}: {r['unfinished']} vehicles did not finish within "
+                 f"{run_end_text(sc)}; their means are over the others", "unfinished")
     timing = {"startup_s": startup_s, "pool_wall_s": pool["pool_wall_s"],
               "run_jobs_s": sum(r["job_s"] for r in pool["results"] if r["kind"] == "run"),
               "energy_jobs_s": sum(r["job_s"] for r in pool["results"] if r["kind"] == "energy"),

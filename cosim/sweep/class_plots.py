@@ -97,10 +97,15 @@ def class_figures(ok, swept_keys: tuple[str, ...], order: list[str], report: Pat
                     ax.set_xlabel("connected share", fontsize=7)
                     shares = sorted(set(float(v) for v in ok[SHARE]))
                     ax.set_xticks(shares, [f"{v:g}" for v in shares])
-        handles, labels = axes[0][0].get_legend_handles_labels()
-        fig.legend(handles, labels, loc="outside upper center", ncol=4, fontsize=6.5, frameon=False,
-                   title="mean over seeds, band: 95 % CI\nreference: all-human network at share 0",
-                   title_fontsize=6.5)
+        shown = {}                          # every panel's lines, once per controller
+        for ax in axes.flat:
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                shown.setdefault(lab, h)
+        spread = "mean over seeds, band: 95 % CI" if eff["seed"].nunique() > 1 else "1 seed, no interval"
+        if shown:                           # no line at all: no legend (and no matplotlib warning)
+            fig.legend(list(shown.values()), list(shown), loc="outside upper center", ncol=4, fontsize=6.5,
+                       frameon=False, title=f"{spread}\nreference: all-human network at share 0",
+                       title_fontsize=6.5)
         files += save_figure(fig, report, f"classes_{quantity}_vs_share")
     return files
 

@@ -172,8 +172,14 @@ def _print_summary(con, spec, outcome) -> int:
                   f"or the simulation)", highlight=False)
     unfinished = int(ok["unfinished_vehicles"].fillna(0).sum()) if "unfinished_vehicles" in ok else 0
     if unfinished:
-        con.print(f"[yellow]warning:[/] {unfinished} vehicles over the finished points did not reach the end "
-                  f"within sim.duration_s (column unfinished_vehicles); means are over the others", highlight=False)
+        from cosim.metrics import run_end_text
+
+        by_id = {p.point_id: p.scenario for p in spec.points}
+        late = ok[ok["unfinished_vehicles"].fillna(0) > 0]["point_id"]
+        ends = sorted({run_end_text(by_id[p]) for p in late if p in by_id})      # the key the user set
+        con.print(f"[yellow]warning:[/] {unfinished} vehicles over the finished points had not finished when "
+                  f"their run ended ({'; '.join(ends) or 'the run end'}; column unfinished_vehicles); means are "
+                  f"over the others", highlight=False)
     con.print(f"table: {outcome.table} (+ .csv)")
     return len(beating)
 
@@ -183,15 +189,20 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from cosim.sweep.plots import sweep_report
     from cosim.sweep.spec import load_sweep
 
+    from rich.markup import escape
+
     con = _console()
+    notes: list[str] = []
     try:
         spec = load_sweep(args.file)
         out_dir = Path(args.out) if args.out else spec.out_dir
-        files = sweep_report(spec, out_dir, x=args.x, metrics=args.metric)
+        files = sweep_report(spec, out_dir, x=args.x, metrics=args.metric, notes=notes)
     except ScenarioError as exc:
         return _error("sweep-report", exc)
     for f in files:
         con.print(f"wrote {f}")
+    for n in notes:                  # an output left out or drawn empty says why (issue 30)
+        con.print(f"[yellow]note:[/] {escape(n)}", highlight=False)
     forecast = [f for f in files if f.name == "forecast_errors.csv"]
     if forecast:
         _print_forecast(con, forecast[0])
@@ -209,9 +220,10 @@ def _print_reach(con, path: Path) -> None:
     full-adoption saving they hold, beside what was achieved (cosim.sweep.wake_reach)."""
     import pandas as pd
 
-    _print_share_table(con, pd.read_csv(path),
+    df = pd.read_csv(path)
+    _print_share_table(con, df,
                        "wake reach: % of the full-adoption saving held by connected vehicles and the humans "
-                       "crossing their first light behind them in the same green (mean over seeds ± 95 % CI)",
+                       f"crossing their first light behind them in the same green ({_spread(df)})",
                        (("reachable % of vehicles", "reachable_pct", "{:.1f}"), ("ceiling %", "ceiling_pct", "{:.1f}"),
                         ("achieved %", "achieved_pct", "{:.1f}")))
 
@@ -223,7 +235,7 @@ def _print_effects(con, path: Path) -> None:
 
     df = pd.read_csv(path)
     _print_share_table(con, df[df["share"] > 0],
-                       "network against the all-human share 0 (mean over seeds ± 95 % CI); vs glosa: same "
+                       f"network against the all-human share 0 ({_spread(df)}); vs glosa: same "
                        "share, seed and equipped vehicles",
                        (("fuel saving %", "network_fuel_saving_pct", "{:.1f}"),
                         ("of share 1's %", "share_of_full_saving_pct", "{:.0f}"),
@@ -250,19 +262,28 @@ def _print_share_table(con, df, title: str, shown) -> None:
     con.print(table)
 
 
+def _spread(df) -> str:
+    """"mean over seeds ± 95 % CI", or "1 seed, no interval" when no row has two seeds."""
+    from cosim.sweep.report_notes import spread_text
+
+    return spread_text(int(df["seeds"].max()) if len(df) else 0)
+
+
 def _print_forecast(con, path: Path) -> None:
     """The forecast MAE over switches >= 10 s away, per point and controller (cosim.sweep.spat_report)."""
     import pandas as pd
     from rich.table import Table
 
+    from cosim.class_table import cell
+
     df = pd.read_csv(path)
     df = df[df["bin"] == ">=10"]
     keys = [c for c in df.columns if c not in ("bin", "rows", "seeds") and not c.startswith("mae_")]
-    table = Table(title="SPaT forecast MAE over switches >= 10 s away, in seconds (mean over seeds ± 95 % CI)")
+    table = Table(title=f"SPaT forecast MAE over switches >= 10 s away, in seconds ({_spread(df)})")
     for c in keys + ["seeds", "forecast", "getNextSwitch"]:
         table.add_column(c, justify="left" if c in keys else "right")
     for r in df.to_dict("records"):
         table.add_row(*[f"{r[c]:g}" if isinstance(r[c], float) else str(r[c]) for c in keys], str(r["seeds"]),
-                      f"{r['mae_likely_s']:.2f} ± {r['mae_likely_ci95_s']:.2f}",
-                      f"{r['mae_next_switch_s']:.2f} ± {r['mae_next_switch_ci95_s']:.2f}")
+                      cell(r["mae_likely_s"], r["mae_likely_ci95_s"], "{:.2f}"),
+                      cell(r["mae_next_switch_s"], r["mae_next_switch_ci95_s"], "{:.2f}"))
     con.print(table)

@@ -61,8 +61,15 @@ def _slug(text: str) -> str:
 
 
 def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
-                 metrics: list[str] | None = None) -> list[Path]:
-    """Draw the report of ``spec`` from the point files in ``out_dir``; return the files written."""
+                 metrics: list[str] | None = None, notes: list[str] | None = None) -> list[Path]:
+    """Draw the report of ``spec`` from the point files in ``out_dir``; return the files written.
+    ``notes`` (if given) receives one line per output left out or drawn empty, saying why
+    (:mod:`cosim.sweep.report_notes`)."""
+    import pandas as pd
+
+    from cosim.sweep.report_notes import empty_metric_note, share_notes
+
+    notes = [] if notes is None else notes
     out_dir = Path(out_dir)
     x = x or spec.report_x
     if x not in spec.swept_keys:
@@ -93,6 +100,8 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
             stem = _slug(f"{m}_vs_{x.split('.')[-1]}" + (f"_{tag}" if tag else ""))
             fig = _figure(sub, x, m, order, title=", ".join(f"{k}={v}" for k, v in zip(facet_keys, key)),
                           series=series)
+            if not any(math.isfinite(v) for v in pd.to_numeric(sub[m], errors="coerce").dropna()):
+                notes.append(empty_metric_note(m, stem))
             for ext in ("png", "pdf"):
                 path = report / f"{stem}.{ext}"
                 # Exactly one column wide: never a tight bbox, whatever another module set globally.
@@ -108,6 +117,7 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
     files += write_effects_table(ok, spec.swept_keys, out_dir)
     files += write_forecast_table(ok, spec.swept_keys, out_dir)
     files += write_reach_table(ok, spec.swept_keys, out_dir)
+    notes += share_notes(ok, spec.swept_keys, out_dir, {p.name for p in files})
     return files
 
 
@@ -175,9 +185,10 @@ def _figure(df, x: str, metric: str, order: list[str], title: str = "", series: 
     ax.grid(True, lw=0.4, alpha=0.5)
     if title:
         ax.set_title(title, fontsize=8)
-    spread = f"lines: mean over {n_seeds} seeds, bands: 95 % CI (t)" if n_seeds > 1 else "1 seed"
-    fig.legend(loc="outside upper center", fontsize=6.5, frameon=False, ncol=2 if series else 4, title=spread,
-               title_fontsize=6.5, handlelength=2.6, columnspacing=1.0)
+    spread = f"lines: mean over {n_seeds} seeds, bands: 95 % CI (t)" if n_seeds > 1 else "1 seed, no interval"
+    if ax.get_legend_handles_labels()[0]:          # no line (no data): no legend, and no matplotlib warning
+        fig.legend(loc="outside upper center", fontsize=6.5, frameon=False, ncol=2 if series else 4, title=spread,
+                   title_fontsize=6.5, handlelength=2.6, columnspacing=1.0)
     if not math.isfinite(float(df[metric].max() if len(df) else math.nan)):
         ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", fontsize=8)
     return fig

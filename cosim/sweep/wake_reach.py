@@ -157,8 +157,9 @@ def reach_figure(df, facet: list[str], report: Path) -> list[Path]:
         ax.set_title(", ".join(f"{f.split('.')[-1]}={v:g}" for f, v in zip(facet, col)), fontsize=7)
     axes[0].set_ylabel("% of the saving at share 1", fontsize=7)
     handles, labels = axes[0].get_legend_handles_labels()
+    spread = "mean over seeds, band: 95 % CI" if int(df["seeds"].max()) > 1 else "1 seed, no interval"
     fig.legend(handles, labels, loc="outside upper center", ncol=3, fontsize=6.5, frameon=False,
-               title="mean over seeds, band: 95 % CI; ceiling: connected vehicles and the humans behind them "
+               title=f"{spread}; ceiling: connected vehicles and the humans behind them "
                      "in their first green", title_fontsize=6.5)
     return save_figure(fig, report, "wake_reach_vs_share")
 

@@ -1,0 +1,87 @@
+"""`cosim sweep-report` of a connected-share sweep as a newcomer runs it (issue 30, defect 5).
+
+Real small sweeps (2 lights, 2 minutes of 600 veh/h, ``ccc``): every per-class output is written or
+its absence explained in one line, one seed prints no ``± nan``, nothing leaks a warning, and the
+unfinished-trips warning names the key the user set.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import pytest
+
+from cosim.cli import main
+from cosim.sweep.execute import run_sweep
+from cosim.sweep.spec import load_sweep
+from tests.conftest import ROOT
+
+
+def _sweep(tmp_path, base: str, shares: list[float], extra: str = "", metrics: list[str] | None = None):
+    path = tmp_path / "share.toml"
+    report = f'[report]\nmetrics = {json.dumps(metrics)}\n' if metrics else ""
+    path.write_text(f'''base = "{ROOT / 'scenarios' / base}"
+controllers = ["ccc"]
+seeds = [1]
+out = "{tmp_path / 'out'}"
+[grid]
+"traffic.connected_share" = {json.dumps(shares)}
+[set]
+"corridor.signal_count" = 2
+"demand.duration_s" = 120.0
+"demand.flow_vph" = 600.0
+"sim.duration_s" = 400.0
+{extra}
+{report}''')
+    run_sweep(load_sweep(path), tmp_path / "out", workers=2)
+    return path
+
+
+def _report(path, capsys) -> tuple[str, list]:
+    capsys.readouterr()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(["sweep-report", str(path)]) == 0
+    return capsys.readouterr().out, caught
+
+
+def test_without_share_zero_it_says_why_there_are_no_class_figures(tmp_path, capsys):
+    path = _sweep(tmp_path, "corridor_demand.toml", [0.5, 1.0])
+    out, _ = _report(path, capsys)
+    names = {p.name for p in (tmp_path / "out" / "report").iterdir()}
+    assert "class_effects.csv" not in names and "classes_fuel_saving_vs_share.png" not in names
+    text = " ".join(out.split())
+    assert "note: no per-class figures and no class_effects.csv" in text, out
+    assert "all-human network at share 0" in text and "traffic.connected_share = 0.5, 1" in text
+    assert "add 0.0 to the grid" in text
+
+
+def test_one_seed_on_actuated_lights_prints_no_nan_and_leaks_no_warning(tmp_path, capsys):
+    # actuated lights: the forecast table too; ccc has no solver, so total_solver_failures has no data
+    path = _sweep(tmp_path, "corridor_actuated.toml", [0.0, 0.5], '"demand.cross_flow_vph" = 300.0',
+                  metrics=["mean_fuel_sumo_g", "total_solver_failures"])
+    out, caught = _report(path, capsys)
+    assert "± nan" not in out and "nan" not in out.lower(), out
+    assert "1 seed, no interval" in out
+    assert [str(w.message) for w in caught] == []
+    names = {p.name for p in (tmp_path / "out" / "report").iterdir()}
+    assert {"class_effects.csv", "forecast_errors.csv", "classes_fuel_saving_vs_share.png"} <= names
+    text = " ".join(out.split())
+    assert "total_solver_failures_vs_connected_share: no data" in text     # the empty figure is explained
+    assert "no wake_reach.csv" in text and "add 1.0 to the grid" in text    # it needs share 1 too
+
+
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_the_unfinished_warning_names_sim_end_s_when_the_user_set_it(tmp_path, capsys, command):
+    arterial = ROOT / "scenarios" / "arterial.toml"
+    if command == "run":
+        args = ["run", str(arterial), "-c", "sumo", "--out", str(tmp_path / "run"), "--set", "sim.end_s=60"]
+    else:
+        path = tmp_path / "art.toml"
+        path.write_text(f'base = "{arterial}"\ncontrollers = ["sumo"]\nseeds = [1]\nout = "{tmp_path / "out"}"\n'
+                        '[grid]\n"traffic.connected_share" = [0.1]\n[set]\n"sim.end_s" = 60.0\n')
+        args = ["sweep", str(path), "--workers", "1"]
+    assert main(args) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "sim.end_s = 60" in text and "sim.duration_s" not in text, text

@@ -55,6 +55,9 @@ def test_rule_applies_to_the_means_over_seeds():
                   "co2_per_vehicle_g": 40.0, "throughput_veh": m1, "red_light_violations": 0, "collisions": 0},
                  {"intersection": "1", "approach": 0, "penetration": 0.5, "seed": seed, "controller": "mpc",
                   "co2_per_vehicle_g": 30.0, "throughput_veh": m2, "red_light_violations": 0, "collisions": 0}]
+    # a baseline run whose unit no method finished is left out (pairs only): with it, mpc would hold
+    rows.append({"intersection": "1", "approach": 0, "penetration": 0.5, "seed": 3, "controller": "sumo",
+                 "co2_per_vehicle_g": 50.0, "throughput_veh": 10, "red_light_violations": 0, "collisions": 0})
     table = benchmark_table(pd.DataFrame(rows)).set_index("controller")
     assert bool(table.loc["glosa", "held"]) and table.loc["glosa", "benefit"] == pytest.approx(0.2)   # mean 101 >= 100
     assert not bool(table.loc["mpc", "held"]) and table.loc["mpc", "benefit"] == 0.0                 # mean 95.5 < 100

@@ -88,6 +88,34 @@ def print_summary(runs, con, title: str) -> None:
     con.print(tab)
 
 
+def markdown_table(runs) -> str:
+    """The paper-form table as Markdown (HBEFA4, MOVES when scored, then the published rows)."""
+    from cosim.zoo.score import PUBLISHED, paper_table
+
+    def ci(v, c, scale=100.0, fmt="+.2f"):
+        if v is None or not math.isfinite(v):
+            return "-"
+        return f"{v * scale:{fmt}}" + (f" ± {c * scale:.2f}" if c is not None and math.isfinite(c) else "")
+
+    lines = ["| method | connected | CO2 model | approaches | seeds | mean CO2 benefit [%] | throughput held [%] "
+             "| throughput change [%] | red-light | collisions |", "|---|---|---|---|---|---|---|---|---|---|"]
+    models = [("co2_per_vehicle_g", "HBEFA4")]
+    if "co2_moves_per_vehicle_g" in runs and runs["co2_moves_per_vehicle_g"].notna().any():
+        models.append(("co2_moves_per_vehicle_g", "MOVES (neuralmoves)"))
+    for col, label in models:
+        for _, r in paper_table(runs, co2=col).iterrows():
+            lines.append(f"| {r['controller']} | {r['penetration']:.3g} | {label} | {r['approaches']} | {r['seeds']} | "
+                         f"{ci(r['emission_benefit'], r['emission_benefit_ci'])} | "
+                         f"{ci(r['throughput_held'], r['throughput_held_ci'], fmt='.1f')} | "
+                         f"{ci(r['throughput_change'], r['throughput_change_ci'])} | {r['red_light_violations']} | "
+                         f"{r['collisions']} |")
+    for p in PUBLISHED:
+        lines.append(f"| {p['method']} (published) | {p['penetration']:.3g} | MOVES (IntersectionZoo) | "
+                     f"{p['approaches']} | 3 evals | {p['emission_benefit'] * 100:+.2f} | "
+                     f"{p['throughput_held'] * 100:.1f} | {p['throughput_change'] * 100:+.2f} | - | - |")
+    return "\n".join(lines) + "\n"
+
+
 def score_folder(out: Path, con) -> int:
     """Print the summary of a bench folder, write ``score.csv`` and ``benefit_cdf.png``; 0, or 1 with
     nothing scored."""
@@ -110,8 +138,11 @@ def score_folder(out: Path, con) -> int:
         tmp = out / ".score.csv.tmp"
         summary.to_csv(tmp, index=False)
         tmp.replace(out / "score.csv")
+        tmp = out / ".score.md.tmp"
+        tmp.write_text(markdown_table(runs))
+        tmp.replace(out / "score.md")
         fig = benefit_cdf(table, summary, out / "benefit_cdf.png")
-        con.print(f"wrote {escape(str(out / 'score.csv'))} and {escape(str(fig))}", highlight=False)
+        con.print(f"wrote {escape(str(out / 'score.csv'))}, score.md and {escape(str(fig))}", highlight=False)
     if len(failed):
         con.print(f"{len(failed)} runs failed (first: {escape(str(failed['error'].iloc[0]))}); rerun the bench "
                   f"to retry them", highlight=False)

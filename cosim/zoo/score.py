@@ -245,16 +245,19 @@ def eval_means(runs: pd.DataFrame, co2: str = "co2_per_vehicle_g") -> pd.DataFra
 def benchmark_table(runs: pd.DataFrame, baseline: str = "sumo", co2: str = "co2_per_vehicle_g") -> pd.DataFrame:
     """Per controller (not the baseline), penetration and approach: the rule applied to the means over
     seeds, the baseline being ``baseline`` at the same penetration (the same route files, nobody
-    controlled). Columns of :func:`apply_throughput_rule` plus controller and penetration."""
-    means = eval_means(runs, co2)
+    controlled), both over the (approach, seed) units that both have finished. Columns of
+    :func:`apply_throughput_rule` plus controller and penetration."""
     parts = []
-    for (ctrl, pen), m in means.groupby(["controller", "penetration"]):
+    unit = [*KEYS, "seed"]
+    for (ctrl, pen), m in runs.groupby(["controller", "penetration"]):
         if ctrl == baseline:
             continue
-        b = means[(means["controller"] == baseline) & (means["penetration"] == pen)]
-        if b.empty:
+        b = runs[(runs["controller"] == baseline) & (runs["penetration"] == pen)]
+        pairs = b[unit].merge(m[unit].drop_duplicates(), on=unit)        # units run by both (same route file)
+        if pairs.empty:
             continue
-        r = apply_throughput_rule(b, m, co2)
+        b, m = b.merge(pairs, on=unit), m.merge(pairs, on=unit)
+        r = apply_throughput_rule(eval_means(b, co2), eval_means(m, co2), co2)
         r.insert(0, "penetration", pen)
         r.insert(0, "controller", ctrl)
         parts.append(r)
@@ -277,7 +280,7 @@ def paper_table(runs: pd.DataFrame, baseline: str = "sumo", co2: str = "co2_per_
     for (ctrl, pen), rule in table.groupby(["controller", "penetration"]):
         s = summarize(rule)
         sub = runs[(runs["penetration"] == pen) & runs["controller"].isin([ctrl, baseline])]
-        seeds = sorted(sub["seed"].unique())
+        seeds = sorted(set(sub.loc[sub["controller"] == ctrl, "seed"]) & set(sub.loc[sub["controller"] == baseline, "seed"]))
         per_seed = []
         for sd in seeds:
             t = benchmark_table(sub[sub["seed"] == sd], baseline, co2)

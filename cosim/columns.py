@@ -217,10 +217,10 @@ CLASS_FIGURES = Output("class_figures", "`summary.json` → `classes.<class>` an
     C("hard_brakings_per_vehicle", "-", "mean `hard_brakings` over every vehicle of the class", "hard brakes/veh",
       "{:.2f}"),
     C("fuel_per_vehicle_g", "g", f"mean `fuel_sumo_g` {FINISHED} (the summary's `mean_fuel_sumo_g`)",
-      "fuel per finished vehicle [g]", "{:.1f}"),
+      "fuel HBEFA4 per finished vehicle [g]", "{:.1f}"),
     C("fuel_per_km_g", "g/km", "the finished vehicles' `fuel_sumo_g` over their distance (`route_length_m` on a "
                                "user's network, `segment_distance_m` on the corridor)",
-      "fuel per km, finished vehicles [g/km]", "{:.1f}"),
+      "fuel HBEFA4 per km, finished vehicles [g/km]", "{:.1f}"),
     C("red_light_violations", "-", "summed over every vehicle of the class", "red viol.", "{:.0f}"),
     C("collisions", "-", "summed over every vehicle of the class", "coll.", "{:.0f}"),
     C("throughput_last_light_vph", "veh/h", "(`network` on the corridor only) crossings of the last light over "

@@ -30,7 +30,7 @@ COMPARE = Output("compare", "`cosim compare` and a scenario's `runs.csv` (one ro
     _mean_of("stops", "stops/veh", "{:.2f}"),
     _mean_of("stopped_time_s", "stopped [s]", "{:.1f}"),
     C("fuel_sumo_g", "g", f"{_FIN} `fuel_sumo_g`: the fuel per finished vehicle (the summary's `mean_fuel_sumo_g`)",
-      "fuel per finished vehicle [g]", "{:.1f}"),
+      "fuel HBEFA4 per finished vehicle [g]", "{:.1f}"),
     _mean_of("min_gap_m", "min gap [m]", "{:.2f}"),
     C("max_decel_mps2", "m/s²", f"{_FIN} own `max_decel_mps2` (the summary's `mean_vehicle_max_decel_mps2`)",
       "mean max decel [m/s²]", "{:.2f}"),
@@ -42,11 +42,11 @@ COMPARE = Output("compare", "`cosim compare` and a scenario's `runs.csv` (one ro
                               "ones)", "paired", "{:.0f}"),
     C("left_out_vehicles", "-", "finished in this run but not in every compared run (not in the means)"),
     C("unfinished_vehicles", "-", "still on their way when this run ended"),
-    C("travel_lb_s", "s", "(`runs.csv`) the same as `lower_bound_s`"),
-    C("travel_over_lb", "-", "(`runs.csv`) `travel_time_s` / `travel_lb_s`"),
-    C("run_wall_s", "s", "(`runs.csv`) the run's wall time (timing.json)"),
+    C("travel_lb_s", "s", "(`runs.csv`) the same as `lower_bound_s`", "front bound [s]", "{:.1f}"),
+    C("travel_over_lb", "-", "(`runs.csv`) `travel_time_s` / `travel_lb_s`", "travel/front bound", "{:.3f}"),
+    C("run_wall_s", "s", "(`runs.csv`) the run's wall time (timing.json)", "run [s]", "{:.2f}"),
     C("fuel_hev_g", "g", "(`runs.csv`) SOC-corrected HEV fuel of the energy stage's `rl`, mean over the vehicles "
-                         "(empty without the energy stage)"),
+                         "(empty without the energy stage)", "fuel HEV [g]", "{:.1f}"),
     C("seeds", "-", "(`summary.csv`: the runs.csv means over seeds per controller) how many seeds")))
 
 # the columns of vehicles.csv that `cosim compare` averages (the rest of COMPARE is identity or runs.csv)

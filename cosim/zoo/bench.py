@@ -2,7 +2,8 @@
 IntersectionZoo scores them (:mod:`cosim.zoo.score`).
 
 One *unit* is one intersection, approach (IntersectionZoo's ``single_approach``), penetration and seed:
-it imports that scenario once (:func:`cosim.zoo.importer.import_scenario`) and runs each controller on
+it imports that scenario once (:func:`cosim.zoo.importer.import_scenario`; each vType without an
+emission class then gets its HBEFA4 class, :func:`cosim.zoo.emissions.apply_hbefa4_classes`) and runs each controller on
 the same route file, so vehicles pair one to one: ``sumo`` is the all-human baseline (nobody
 controlled: SUMO's IDM drives every vehicle, ``rl`` ones included), ``glosa`` and ``mpc`` equip the
 vehicles of vType ``rl``. Layout of ``OUT``::
@@ -130,6 +131,7 @@ def run_unit(task: dict) -> list[dict]:
     atomically; return the rows. A failing run is a row with status 'failed' and its error."""
     from cosim.config import load_scenario
     from cosim.runner import run_once
+    from cosim.zoo.emissions import apply_hbefa4_classes
     from cosim.zoo.importer import import_scenario
     from cosim.zoo.moves import load_moves
     from cosim.zoo.score import ZooCounting, run_score
@@ -144,6 +146,7 @@ def run_unit(task: dict) -> list[dict]:
             import_scenario(Path(task["city_dir"]), task["intersection"], task["approach"], seed=task["seed"],
                             penetration=task["penetration"], out_dir=scen_dir,
                             resources_dir=Path(task["resources_dir"]) if task.get("resources_dir") else None)
+        apply_hbefa4_classes(scen_dir / "routes.rou.xml")      # idempotent: vTypes without a class only
         meta = json.loads((scen_dir / "zoo.json").read_text())
         counting = ZooCounting(warmup_steps=int(meta.get("warmup_steps", 50)), step_s=float(meta.get("step_s", 0.5)))
         sc = load_scenario(toml)

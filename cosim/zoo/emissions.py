@@ -115,3 +115,39 @@ def mix_name_of(vehicle_id: str) -> str:
     its ``get_vehicle_emissions_type``); '' when the id has none."""
     parts = vehicle_id.split("_")
     return parts[1] if len(parts) > 2 and parts[1].count(".") == 2 else ""
+
+
+RL_HBEFA4_CLASS = "HBEFA4/PC_petrol_Euro-4"
+"""The class of the shared ``rl`` vType (IntersectionZoo gives every connected vehicle one car vType,
+length 5 m; the id still names its mix entry, which the MOVES scoring uses): SUMO's default car class."""
+
+
+def apply_hbefa4_classes(routes_file) -> int:
+    """Give each vType of an IntersectionZoo route file that has no ``emissionClass`` its HBEFA4 class:
+    a human vType (``vType_<driver>_<mix>_...``) that of its mix entry, the ``rl`` vType
+    :data:`RL_HBEFA4_CLASS`. Rewrites the file atomically when something changed; returns how many
+    vTypes were set."""
+    import os
+    import xml.etree.ElementTree as ET
+    from pathlib import Path
+
+    path = Path(routes_file)
+    tree = ET.parse(path)
+    changed = 0
+    for vt in tree.getroot().iter("vType"):
+        if vt.get("emissionClass"):
+            continue
+        vid = vt.get("id", "")
+        mix = mix_name_of(vid[len("vType_"):]) if vid.startswith("vType_") else ""
+        if mix:
+            vt.set("emissionClass", hbefa4_class(mix))
+        elif vid == "rl":
+            vt.set("emissionClass", RL_HBEFA4_CLASS)
+        else:
+            continue
+        changed += 1
+    if changed:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tree.write(tmp, encoding="utf-8", xml_declaration=True)
+        os.replace(tmp, path)
+    return changed

@@ -262,3 +262,15 @@ def test_every_hbefa4_class_of_the_mix_loads_in_sumo(tmp_path):
     assert proc.returncode == 0, proc.stderr
     co2 = [float(t.find("emissions").get("CO2_abs")) for t in ET.parse(tmp_path / "ti.xml").getroot().iter("tripinfo")]
     assert len(co2) == len(classes) >= 60 and min(co2) > 0 and not any(math.isnan(c) for c in co2)
+
+
+def test_hbefa4_classes_go_into_the_imported_route_file(tmp_path):
+    from cosim.zoo.emissions import RL_HBEFA4_CLASS, apply_hbefa4_classes
+
+    f = tmp_path / "routes.rou.xml"
+    f.write_text('<routes><vType id="rl" accel="2.6"/><vType id="vType_human_42.diesel.5_AB_C_0_1" accel="1"/>'
+                 '<vType id="vType_human_21.gas.0_AB_C_0_2" emissionClass="HBEFA4/PC_BEV"/></routes>')
+    assert apply_hbefa4_classes(f) == 2 and apply_hbefa4_classes(f) == 0        # a class already set is kept
+    got = {v.get("id"): v.get("emissionClass") for v in ET.parse(f).getroot().iter("vType")}
+    assert got == {"rl": RL_HBEFA4_CLASS, "vType_human_42.diesel.5_AB_C_0_1": "HBEFA4/UBus_Std_gt15-18t_Euro-VI_A-C",
+                   "vType_human_21.gas.0_AB_C_0_2": "HBEFA4/PC_BEV"}

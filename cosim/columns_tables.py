@@ -4,6 +4,8 @@ rules: :mod:`cosim.columns`. The sweep's metric lists (:mod:`cosim.sweep.results
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from cosim.columns import SUMMARY, VEHICLES, C, Output
 
 _FIN = "mean over the paired vehicles (finished in every compared run) of vehicles.csv's"
@@ -95,8 +97,23 @@ _TAIL = (C("error", "-", "one line (failed points)"),
          C("reused_run", "-", "the point reused a complete run folder"))
 _TIMING = (C("solve_ms_p50", "ms", "from the run's timing.json"), C("solve_ms_p95", "ms", "from the run's timing.json"))
 
+# axis labels of the sweep report's figures (matplotlib mathtext)
+_AXIS = {"mean_travel_time_s": "mean travel time [s]", "mean_exit_time_s": "mean exit time [s]",
+         "mean_fuel_sumo_g": "fuel per finished vehicle, HBEFA4 [g]",
+         "mean_fuel_trip_g": "trip fuel per finished vehicle, HBEFA4 [g]",
+         "mean_stops": "stops per finished vehicle", "total_stops": "stops (every vehicle)", "min_gap_m": "min gap [m]",
+         "min_time_gap_s": "min time gap [s]", "mean_excess_travel_time_s": "travel time above bound [s]",
+         "mean_stopped_time_s": "stopped time per finished vehicle [s]", "total_solver_failures": "solver failures",
+         "wall_s": "wall time per run [s]",
+         "mean_vehicle_max_decel_mps2": "mean of each vehicle's max deceleration [m/s$^2$]"}
+
+
+def _axis(c: C) -> C:
+    return replace(c, label=_AXIS[c.name]) if c.name in _AXIS else c
+
+
 SWEEP = Output("sweep", "`cosim sweep`: `results.parquet` / `results.csv` (one row per point)", _ID + tuple(
-    SUMMARY.column(k) for k in SWEEP_SUMMARY_KEYS) + _TIMING + _DERIVED + (
+    _axis(SUMMARY.column(k)) for k in SWEEP_SUMMARY_KEYS) + _TIMING + tuple(_axis(c) for c in _DERIVED) + (
     C(CLASS_PATTERN, "", "for each class (`connected`, `human_behind_connected`, `human`, `network`) the figures "
                          f"{', '.join(f'`{m}`' for m in SWEEP_CLASS_FIGURES)} of summary.json's class figures "
                          "(empty where a class has no vehicle)"),) + _TAIL)

@@ -18,18 +18,12 @@ import re
 from pathlib import Path
 
 from cosim import controllers as controller_table
+from cosim.columns_tables import SWEEP
 from cosim.sweep.results import METRIC_COLUMNS, build_table, write_table
 from cosim.sweep.spec import SweepError, SweepSpec
 
 COLUMN_WIDTH_IN = 3.4
-LABELS = {"mean_travel_time_s": "mean travel time [s]", "mean_exit_time_s": "mean exit time [s]",
-          "mean_fuel_sumo_g": "fuel per finished vehicle, HBEFA4 [g]",
-          "mean_fuel_trip_g": "trip fuel per finished vehicle, HBEFA4 [g]",
-          "mean_stops": "stops per vehicle", "total_stops": "stops (platoon)", "min_gap_m": "min gap [m]",
-          "min_time_gap_s": "min time gap [s]", "mean_excess_travel_time_s": "travel time above bound [s]",
-          "mean_stopped_time_s": "stopped time per vehicle [s]", "total_solver_failures": "solver failures",
-          "wall_s": "wall time per run [s]",
-          "mean_vehicle_max_decel_mps2": "mean of each vehicle's max deceleration [m/s$^2$]"}
+LABELS = {c.name: c.label for c in SWEEP.columns if c.label}     # from the table of output columns
 UNITS = (("_mps2", "m/s$^2$"), ("_mps", "m/s"), ("_kw", "kW"), ("_w", "W"), ("_kg", "kg"), ("_m", "m"),
          ("_s", "s"), ("_g", "g"))
 MARKERS = "osD^vP*X"

@@ -21,10 +21,10 @@ from typing import Any
 
 from cosim import controllers
 from cosim.energy.settings import EnergyConfig
-from cosim.network_settings import NetworkConfig, resolve_paths
+from cosim.network_settings import PATH_KEYS, NetworkConfig, resolve_paths
 from cosim.planner.baseline_settings import CCCConfig, GlosaConfig
 from cosim.planner.settings import MPCConfig
-from cosim.schema import pair_spec, spec
+from cosim.schema import did_you_mean, pair_spec, spec
 from cosim.traffic_settings import DemandConfig, TrafficConfig, insertion_capacity_vph
 from cosim.v2x_settings import SpatConfig, V2XConfig
 from cosim.vehicle_settings import VehicleConfig
@@ -149,7 +149,8 @@ def _set_dotted(data: dict, key: str, value: Any, source: str) -> None:
         node = node[part]
     if parts[-1] not in node:
         allowed = ", ".join(sorted(node))
-        raise ScenarioError(f"{source}: unknown key '{key}'; allowed here: {allowed}")
+        hint = did_you_mean(parts[-1], node, ".".join(parts[:-1]) + "." if len(parts) > 1 else "")
+        raise ScenarioError(f"{source}: unknown key '{key}'{hint}; allowed here: {allowed}")
     node[parts[-1]] = value
 
 
@@ -215,8 +216,8 @@ def _build(cls: type, data: Any, prefix: str, source: str) -> Any:
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
     if unknown:
-        raise ScenarioError(f"{source}: unknown key '{prefix}{unknown[0]}'; allowed in "
-                            f"{prefix.rstrip('.') or 'the top level'}: {', '.join(sorted(names))}")
+        raise ScenarioError(f"{source}: unknown key '{prefix}{unknown[0]}'{did_you_mean(unknown[0], names, prefix)}; "
+                            f"allowed in {prefix.rstrip('.') or 'the top level'}: {', '.join(sorted(names))}")
     kwargs = {}
     for f in dataclasses.fields(cls):
         if f.name not in data:
@@ -322,8 +323,15 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None) -> 
         data["name"] = path.stem
     for key, value in (overrides or {}).items():
         _set_dotted_into_raw(data, key, value, path)
+    given = dict(data.get("network") or {}) if isinstance(data.get("network"), dict) else {}
     resolve_paths(data, path.resolve().parent)  # [network] paths are relative to the TOML
-    return from_dict(data, str(path))
+    sc = from_dict(data, str(path))
+    for key in PATH_KEYS:                       # a missing file names the TOML it came from (issue 30)
+        value = getattr(sc.network, key)
+        if value and not Path(value).is_file():
+            raise ScenarioError(f"{path}: network.{key} = '{given.get(key, value)}': no such file ({value}; a "
+                                f"relative path is read from the TOML's folder)")
+    return sc
 
 
 def _set_dotted_into_raw(data: dict, key: str, value: Any, path: Path) -> None:
@@ -335,7 +343,8 @@ def _set_dotted_into_raw(data: dict, key: str, value: Any, path: Path) -> None:
         names = {f.name: f for f in dataclasses.fields(cls)}
         if part not in names:
             where = ".".join(parts[:i]) or "the top level"
-            raise ScenarioError(f"{path}: --set {key}: unknown key '{'.'.join(parts[:i + 1])}'; allowed in "
+            hint = did_you_mean(part, names, "".join(f"{p}." for p in parts[:i]))
+            raise ScenarioError(f"{path}: --set {key}: unknown key '{'.'.join(parts[:i + 1])}'{hint}; allowed in "
                                 f"{where}: {', '.join(sorted(names))}")
         ftype = typing.get_type_hints(cls)[part]
         if i == len(parts) - 1:

@@ -252,7 +252,9 @@ def test_cli_runs_the_arterial_from_another_folder_and_names_a_bad_sumocfg(tmp_p
     toml.write_text('[network]\nsumocfg = "city/missing.sumocfg"\n')
     proc = _cosim("run", str(toml), "-c", "sumo", "--out", str(tmp_path / "bad"), cwd=tmp_path)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == f"cosim: error: network.sumocfg = '{tmp_path / 'city' / 'missing.sumocfg'}': no such file"
+    assert proc.stderr.strip() == (f"cosim: error: {toml}: network.sumocfg = 'city/missing.sumocfg': no such file "
+                                   f"({tmp_path / 'city' / 'missing.sumocfg'}; a relative path is read from the TOML's "
+                                   f"folder)")                      # names the TOML (issue 30)
 
 
 def test_users_outputs_are_dropped_and_detector_outputs_land_in_the_run_folder(tmp_path, arterial_net):

@@ -1,5 +1,6 @@
 """The one table of output columns, part 2: the logs of a run folder (``steps.parquet``, ``crossings.csv``,
-``signals.csv``, ``spat.parquet``) and its ``timing.json``. Part 1 and the rules: :mod:`cosim.columns`."""
+``signals.csv``, ``spat.parquet``), its ``timing.json`` and what the energy stage adds (``energy/energy.csv``,
+``energy/steps.parquet``). Part 1 and the rules: :mod:`cosim.columns`."""
 
 from __future__ import annotations
 
@@ -75,3 +76,52 @@ TIMING = Output("timing", "`timing.json` (wall clock: the only file that differs
                                   "of its MPC solve time"),
     C("solve_ms_p50", "ms", "median of the vehicles' medians (`mpc`)"),
     C("solve_ms_p95", "ms", "largest 95th percentile (`mpc`)")))
+
+ENERGY = Output("energy", "`energy/energy.csv` (the energy stage, cosim.energy.stage; one row per vehicle and "
+                          "strategy: `rl`, `rl_paper`, `mpc_ems`, `dp`, `rule`)", (
+    C("vehicle_id", "-", "as in vehicles.csv"),
+    C("strategy", "-", "the energy-management strategy"),
+    C("fuel_g", "g", "HEV fuel over the measured segment, engine starts included"),
+    C("soc_final", "-", "battery state of charge at the end (0-1)"),
+    C("fuel_corrected_g", "g", "fuel corrected to the initial SOC with the DP's marginal cost `lambda_g_per_soc`"),
+    C("compute_s", "s", "the strategy's own computation time (its share of learning plus its rollout)"),
+    C("fuel_corrected_fixed_g", "g", "the same with a fixed engine-battery efficiency"),
+    C("lambda_g_per_soc", "g", "marginal fuel of charge, per unit SOC (from the DP)"),
+    C("implied_efficiency", "-", "the efficiency that `lambda_g_per_soc` implies"),
+    C("soc_lowest", "-", "lowest SOC reached"),
+    C("soc_highest", "-", "highest SOC reached"),
+    C("infeasible_steps", "-", "steps where the power demand could not be met"),
+    C("steps", "-", "steps of the trace"),
+    C("engine_on_frac", "-", "share of steps with the engine on"),
+    C("running_fuel_g", "g", "fuel of the running engine"),
+    C("start_fuel_g", "g", "fuel of engine starts"),
+    C("engine_starts", "-", "engine starts"),
+    C("distance_km", "km", "distance of the trace"),
+    C("engine_starts_per_km", "1/km", "`engine_starts` / `distance_km`"),
+    C("engine_efficiency", "-", "engine work / fuel energy while on"),
+    C("battery_out_kj", "kJ", "battery discharge"),
+    C("battery_in_kj", "kJ", "battery charge"),
+    C("brake_kj", "kJ", "friction-brake energy"),
+    C("gap_to_dp_pct", "%", "`fuel_corrected_g` over the DP's, minus 1, in per cent"),
+    C("dp_bound_ok", "-", "the DP is not beaten (true unless there is a bug)")))
+
+ENERGY_STEPS = Output("energy_steps", "`energy/steps.parquet` (one row per vehicle, strategy and step; "
+                                      "cosim.energy.rollout)", (
+    C("time_s", "s", "as in steps.parquet"),
+    C("vehicle_id", "-", "as in vehicles.csv"),
+    C("strategy", "-", "as in energy.csv"),
+    C("soc", "-", "battery state of charge at the start of the step (0-1)"),
+    C("p_dem_w", "W", "eq. 11 power demand at the wheels"),
+    C("p_en_w", "W", "engine power"),
+    C("p_b_w", "W", "battery power (positive: discharge)"),
+    C("throttle", "-", "the action: engine torque over its maximum at that speed (0: engine off, declutched)"),
+    C("engine_speed_radps", "rad/s", "engine speed"),
+    C("engine_torque_nm", "N m", "engine torque"),
+    C("motor_speed_radps", "rad/s", "motor speed"),
+    C("motor_torque_nm", "N m", "motor torque (negative: regenerating)"),
+    C("fuel_rate_gps", "g/s", "engine fuel rate"),
+    C("brake_w", "W", "friction-brake power"),
+    C("battery_current_a", "A", "battery current"),
+    C("gear", "-", "gear (1 = first)"),
+    C("engine_on", "-", "the engine runs"),
+    C("engine_start", "-", "the engine starts in this step")))

@@ -2,7 +2,8 @@
 is generated from it, and the tables read their names and headings from it.
 
 Runs: a 3-light, 4-vehicle corridor under ``sumo`` and ``mpc``, and the shipped arterial (actuated
-lights, a user's network) cut at 120 s under ``mpc``; real netconvert, real SUMO, real CasADi.
+lights, a user's network) cut at 120 s under ``mpc``; real netconvert, real SUMO, real CasADi; the
+energy stage on the synthetic run of tests/test_energy_synth.py.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from cosim.class_table import METRICS
 from cosim.columns import (CLASS_FIGURES, SUMMARY, SUMMARY_NETWORK, VEHICLES, VEHICLES_NETWORK, check, flat_keys,
                            undocumented)
 from cosim.columns_doc import DOC, OUTPUTS, blocks, render, stale
-from cosim.columns_logs import CROSSINGS, SIGNALS, SPAT, STEPS, TIMING
+from cosim.columns_logs import CROSSINGS, ENERGY, ENERGY_STEPS, SIGNALS, SPAT, STEPS, TIMING
 from cosim.columns_tables import CLASS_PATTERN, COMPARE, SWEEP, SWEEP_CLASS_COLUMNS
 from cosim.config import load_scenario
 from cosim.console import COMPARE_COLUMNS, compare_table
@@ -67,6 +68,17 @@ def test_every_column_a_run_writes_is_in_the_table_and_every_row_is_written(runs
         got = produced[output.key]
         assert undocumented(output, sorted(got)) == [], output.title
         assert sorted(set(output.names()) - got) == [], f"{output.title}: listed but never written"
+
+
+def test_the_energy_stage_writes_the_columns_of_its_tables(tmp_path):
+    from cosim.energy.stage import run_energy
+    from tests.test_energy_synth import synthetic_steps, write_run
+
+    folder = write_run(tmp_path / "run", synthetic_steps(2))
+    run_energy(folder)
+    for output, got in ((ENERGY, pd.read_csv(folder / "energy" / "energy.csv").columns),
+                        (ENERGY_STEPS, pd.read_parquet(folder / "energy" / "steps.parquet").columns)):
+        assert list(got) == list(output.names()), output.title
 
 
 def test_renamed_decelerations_say_what_they_are(runs):

@@ -21,7 +21,7 @@ simulation per process: libsumo allows one).
 GLOSA as its best users configure it (SUMO 1.28 ``device.glosa.*``): ``range`` = the approach's length
 to the stop line (rounded up to 10 m, at least 100 m), so every equipped vehicle is advised from the
 approach's start; SUMO's defaults otherwise (``min-speed`` 5 m/s, ``max-speedfactor`` 1.1,
-``add-switchtime`` 5 s, ``override-safety`` false, ``ignore-cfmodel`` false). ``use-queue`` needs E2
+``add-switchtime`` 0 s, ``override-safety`` false, ``ignore-cfmodel`` false). ``use-queue`` needs E2
 detectors that IntersectionZoo's nets do not have, so it is off.
 """
 from __future__ import annotations

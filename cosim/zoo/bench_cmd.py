@@ -2,7 +2,10 @@
 
 ``bench`` runs (or resumes) a bench folder with a rich progress bar and ends with the summary table;
 ``score`` prints that table again from a bench folder's rows and draws the CDF figure. Both print the
-published DDPG and PPO rows beside cosim's, and one line when the MOVES extra is missing.
+published DDPG and PPO rows beside cosim's, and one line when the MOVES extra is missing. The table
+scores the benchmark's CO2 (on the approach) with HBEFA4 and, when installed, MOVES; the row
+"HBEFA4, whole trip" applies the same rule to each vehicle's whole-trip CO2 (tripinfo), which also
+counts the re-acceleration after the stop line that the approach scope leaves out.
 """
 from __future__ import annotations
 
@@ -69,7 +72,7 @@ def print_summary(runs, con, title: str) -> None:
     for head in ("method", "connected", "CO2 model", "approaches", "seeds", "mean CO2 benefit [%]",
                  "throughput held [%]", "throughput change [%]", "red-light", "collisions"):
         tab.add_column(head, justify="right")
-    models = [("co2_per_vehicle_g", "HBEFA4")]
+    models = [("co2_per_vehicle_g", "HBEFA4"), ("trip_co2_per_vehicle_g", "HBEFA4, whole trip")]
     if "co2_moves_per_vehicle_g" in runs and runs["co2_moves_per_vehicle_g"].notna().any():
         models.append(("co2_moves_per_vehicle_g", "MOVES (neuralmoves)"))
     for col, label in models:
@@ -99,7 +102,7 @@ def markdown_table(runs) -> str:
 
     lines = ["| method | connected | CO2 model | approaches | seeds | mean CO2 benefit [%] | throughput held [%] "
              "| throughput change [%] | red-light | collisions |", "|---|---|---|---|---|---|---|---|---|---|"]
-    models = [("co2_per_vehicle_g", "HBEFA4")]
+    models = [("co2_per_vehicle_g", "HBEFA4"), ("trip_co2_per_vehicle_g", "HBEFA4, whole trip")]
     if "co2_moves_per_vehicle_g" in runs and runs["co2_moves_per_vehicle_g"].notna().any():
         models.append(("co2_moves_per_vehicle_g", "MOVES (neuralmoves)"))
     for col, label in models:

@@ -16,10 +16,10 @@ from pathlib import Path
 from cosim.atomic import write_file
 from cosim.columns import CLASS_FIGURES, SUMMARY, SUMMARY_NETWORK, VEHICLES, VEHICLES_NETWORK, Output
 from cosim.columns_logs import CROSSINGS, ENERGY, ENERGY_STEPS, SIGNALS, SPAT, STEPS, TIMING
-from cosim.columns_tables import COMPARE, SWEEP
+from cosim.columns_tables import CLASS_TABLE, COMPARE, SWEEP
 
 OUTPUTS: tuple[Output, ...] = (VEHICLES, VEHICLES_NETWORK, SUMMARY, SUMMARY_NETWORK, CLASS_FIGURES, STEPS, CROSSINGS,
-                               SIGNALS, SPAT, TIMING, ENERGY, ENERGY_STEPS, COMPARE, SWEEP)
+                               SIGNALS, SPAT, TIMING, ENERGY, ENERGY_STEPS, COMPARE, CLASS_TABLE, SWEEP)
 BY_KEY = {o.key: o for o in OUTPUTS}
 DOC = Path(__file__).resolve().parents[1] / "docs" / "outputs.md"
 BEGIN = ("<!-- columns: {key} (generated from cosim/columns*.py by `python -m cosim.columns_doc`; "

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from cosim.columns import SUMMARY, VEHICLES, C, Output
+from cosim.columns import CLASS_FIGURES, SUMMARY, VEHICLES, C, Output
 
 _FIN = "mean over the paired vehicles (finished in every compared run) of vehicles.csv's"
 
@@ -54,6 +54,24 @@ COMPARE = Output("compare", "`cosim compare` and a scenario's `runs.csv` (one ro
 # the columns of vehicles.csv that `cosim compare` averages (the rest of COMPARE is identity or runs.csv)
 COMPARE_MEANS = tuple(c for c in COMPARE.columns[4:15])
 COMPARE_SUMMED = ("red_light_violations", "collisions", "overrides")
+
+CI95 = "<figure>_ci95"
+CLASS_TABLE = Output("class_table", "`classes.csv` (per controller and class) and `runs_classes.csv` (per run and "
+                                    "class) of `cosim scenario` on mixed traffic or a user's network, and the class "
+                                    "table of `cosim compare` (cosim.class_table)", (
+    C("controller", "-", "`glosa@Rm` for GLOSA"),
+    C("seed", "-", "(`runs_classes.csv`) the run's seed"),
+    C("class", "-", "`connected`, `human_behind_connected`, `human` or `network` (every vehicle)"),
+    C("runs", "-", "(`classes.csv`) runs (seeds) aggregated"),
+    C("vehicles", "-", "paired vehicles of the class: finished with that class in every compared run of the seed "
+                       "(`classes.csv`: mean over seeds)"),
+    C("left_out_vehicles", "-", "finished with that class in this run but not paired (`classes.csv`: mean over "
+                                "seeds)"),
+    *(C(c.name, c.unit, "the class figure over the paired vehicles (`classes.csv`: mean over seeds; violations and "
+                        "collisions summed)", c.label, c.fmt)
+      for c in CLASS_FIGURES.columns if c.name not in ("vehicles", "completed_vehicles", "throughput_last_light_vph")),
+    C(CI95, "", "(`classes.csv`) half-width of the 95 % t-interval over seeds of each figure above (NaN with one "
+                "seed; 0 for the summed counts)")))
 
 # summary.json keys a sweep row copies, in results.csv's order
 SWEEP_SUMMARY_KEYS = ("mean_travel_time_s", "mean_exit_time_s", "max_exit_time_s", "mean_fuel_sumo_g", "mean_stops",

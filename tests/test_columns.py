@@ -18,7 +18,8 @@ from cosim.columns import (CLASS_FIGURES, SUMMARY, SUMMARY_NETWORK, VEHICLES, VE
                            undocumented)
 from cosim.columns_doc import DOC, OUTPUTS, blocks, render, stale
 from cosim.columns_logs import CROSSINGS, ENERGY, ENERGY_STEPS, SIGNALS, SPAT, STEPS, TIMING
-from cosim.columns_tables import CLASS_PATTERN, COMPARE, SWEEP, SWEEP_CLASS_COLUMNS
+from cosim.class_table import aggregate, read_class_rows
+from cosim.columns_tables import CI95, CLASS_PATTERN, CLASS_TABLE, COMPARE, SWEEP, SWEEP_CLASS_COLUMNS
 from cosim.config import load_scenario
 from cosim.console import COMPARE_COLUMNS, compare_table
 from cosim.runner import run_once
@@ -102,6 +103,15 @@ def test_compare_writes_the_columns_of_its_table_with_its_headings(runs):
     assert [h for _, h, _ in METRICS] == [CLASS_FIGURES.column(k).label for k, _, _ in METRICS]
 
 
+def test_the_class_tables_write_the_columns_of_their_table(runs):
+    rows = read_class_rows(runs["corridor"] + runs["network"])
+    agg = aggregate(rows)
+    figures = [c for c, _, _ in METRICS]
+    written = set(rows.columns) | {c for c in agg.columns if not c.endswith("_ci95")}
+    assert {c for c in agg.columns if c.endswith("_ci95")} == {f"{m}_ci95" for m in figures}
+    assert written == set(CLASS_TABLE.names()) - {CI95}
+
+
 def test_the_sweep_lists_exactly_its_columns():
     from cosim.sweep.results import ID_COLUMNS, METRIC_COLUMNS, TAIL_COLUMNS
 
@@ -139,5 +149,5 @@ def test_no_output_lists_a_name_twice_and_every_row_has_a_unit_and_a_meaning():
     for o in OUTPUTS:
         assert len(o.names()) == len(set(o.names())), o.title
         for c in o.columns:
-            assert c.meaning and (c.unit or c.name == CLASS_PATTERN), (o.key, c.name)
+            assert c.meaning and (c.unit or c.name in (CLASS_PATTERN, CI95)), (o.key, c.name)
             assert "|" not in c.meaning, (o.key, c.name)

@@ -205,12 +205,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _registrars():
     """Feature modules' ``register(subparsers)`` functions (light imports only)."""
-    from cosim import bound_joint, export, scenario_cmd
+    from cosim import bound_joint, replay_cmd, scenario_cmd
     from cosim.energy import command as energy_command
     from cosim.sweep import command as sweep_command
     from cosim.zoo import command as zoo_command
 
-    return [scenario_cmd.register, energy_command.register, sweep_command.register, export.register,
+    return [scenario_cmd.register, energy_command.register, sweep_command.register, replay_cmd.register,
             bound_joint.register, zoo_command.register]
 
 

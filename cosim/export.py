@@ -1,17 +1,23 @@
-"""`cosim export RUN_DIR DEST` and `cosim replay RUN_DIR`: a run as a self-contained SUMO folder.
+"""A finished run as a self-contained SUMO folder (`cosim export RUN_DIR DEST`), and its headless replay.
 
-The export holds what SUMO ran (``net.net.xml``, ``routes.rou.xml``, ``vtypes.add.xml``), SUMO's own
-trajectory record of the run (``fcd.xml``), and two configurations:
+Works on every run `cosim run` makes: the generated corridor, the shipped arterial and a user's own
+``.sumocfg``. What the run's ``sumo/run.sumocfg`` loads (net, route and additional files, inside the
+run folder or the user's own by absolute path) is copied into the export under its own name (a
+``k_`` prefix only where two names clash), beside SUMO's trajectory record of the run (``fcd.xml``), and
+two configurations name those copies:
 
 ``run.sumocfg``
-    plain SUMO with the run's routes. For the ``sumo`` and ``glosa`` controllers this *is* the run
-    (glosa's device options are included); for ``ccc``/``mpc`` the speeds came from cosim, so plain
-    SUMO drives its own Krauss model instead. Use ``replay.sumocfg`` to see what cosim did.
+    the run's own configuration on the copies, with no output. For the ``sumo`` and ``glosa``
+    controllers this *is* the run (glosa's device on the run's connected vehicles included); for
+    ``ccc``/``mpc`` the speeds came from cosim, so plain SUMO drives its own car-following model
+    instead. Use ``replay.sumocfg`` to see what cosim did.
 ``replay.sumocfg``
-    the recorded trajectories through SUMO's fcd-replay device (``device.fcd-replay.files``), the
-    vTypes as an additional file, ``insertion-checks none``, and no routes. ``route-steps`` covers the
-    whole run so that the device builds each vehicle's route from the whole file at once (with the
-    default 200 s it extends routes late and SUMO warns "no connection to the next edge").
+    the recorded trajectories through SUMO's fcd-replay device (``device.fcd-replay.files``), every
+    vType of the inputs as one additional file (``replay.vtypes.add.xml``), ``insertion-checks none``,
+    and no routes. ``route-steps`` covers the whole run so that the device builds each vehicle's route
+    from the whole file at once (with the default 200 s it extends routes late and SUMO warns "no
+    connection to the next edge"). The lights run the net's own programs (an actuated light answers
+    the replayed vehicles).
 
 Time labels: the device moves each vehicle to its recorded fcd position at the start of a step, so
 after a ``simulationStep()`` that moved SUMO's clock to T the positions are the recorded ones at fcd
@@ -19,30 +25,51 @@ label T - step — exactly the label convention of :mod:`cosim.plant` (steps.par
 Expected noise: SUMO warns about emergency braking in the departure step (the device resets the
 speed), and the fcd file carries positions to 0.01 m.
 
-Only this module (besides cosim.plant) talks to SUMO: through ``traci`` and the ``sumo``/``sumo-gui``
-binaries, since libsumo cannot drive a GUI. The CLI handlers are the only code here that prints.
+SUMO runs here through ``traci`` and the ``sumo``/``sumo-gui`` binaries (:mod:`cosim.replay_traci`),
+since libsumo cannot drive a GUI. Nothing here prints: the commands are in :mod:`cosim.replay_cmd`.
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import os
+import re
 import shutil
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
+
+from cosim.replay_view import gui_only_options, gui_settings_xml
 
 REPLAY_CFG = "replay.sumocfg"
 PLAIN_CFG = "run.sumocfg"
 GUI_SETTINGS = "gui-settings.xml"
-COPIED = {"net.net.xml": "sumo/net.net.xml", "routes.rou.xml": "sumo/routes.rou.xml",
-          "vtypes.add.xml": "sumo/vtypes.add.xml", "fcd.xml": "fcd.xml"}
+REPLAY_VTYPES = "replay.vtypes.add.xml"
+FCD = "fcd.xml"
+README = "README.txt"
+RESERVED = (FCD, PLAIN_CFG, REPLAY_CFG, GUI_SETTINGS, REPLAY_VTYPES, README, "snapshots")
+INPUT_LISTS = ("route-files", "additional-files")
+CORRIDOR_NET_WIDTH_M = 5800.0       # the corridor's default zoom reference (cosim.replay_view._zoom_for)
 
 
 class ExportError(ValueError):
-    """A run folder that cannot be exported; the message says what is missing."""
+    """A run folder that cannot be exported; the message says what is missing and how to get it."""
 
 
-# ---- export -------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunInputs:
+    """What a run's ``sumo/run.sumocfg`` loads (absolute paths) and the run's clock [s]."""
+
+    net: Path
+    routes: tuple[Path, ...]
+    additionals: tuple[Path, ...]
+    begin_s: float
+    end_s: float
+    step_s: float
+
+
+# ---- reading a run folder -----------------------------------------------------------------------
 def _manifest(run_dir: Path) -> dict:
     try:
         m = json.loads((run_dir / "manifest.json").read_text())
@@ -50,25 +77,84 @@ def _manifest(run_dir: Path) -> dict:
         raise ExportError(f"{run_dir}: not a complete run folder (no readable manifest.json)") from None
     if not m.get("complete"):
         raise ExportError(f"{run_dir}: run folder is not complete")
-    for src in COPIED.values():
-        if not (run_dir / src).is_file():
-            raise ExportError(f"{run_dir}: missing {src} (was the run made with keep_sumo_outputs=False?)")
+    if not (run_dir / FCD).is_file():
+        raise ExportError(f"{run_dir}: missing {FCD}, SUMO's record of the trajectories that the export replays: "
+                          f"the run was made through the Python API with run_once(..., keep_sumo_outputs=False); "
+                          f"make it again with `cosim run ... --force`")
     return m
 
 
-def write_replay_cfg(dest: Path, step_s: float, end_s: float) -> Path:
-    """The fcd-replay configuration (see module docstring) [step_s, end_s in s]."""
-    route_steps = max(200.0, float(int(end_s) + 1))
+def _resolve(value: str, cfg: Path, run_dir: Path) -> Path:
+    """A path of the run's config as SUMO reads it (relative to the config). Runs made before the
+    config named its own files relatively hold the temporary folder's name (``.<run>.tmp-<pid>``):
+    such a path is taken inside the run folder."""
+    p = Path(value.strip())
+    p = p if p.is_absolute() else cfg.parent / p
+    if not p.exists():
+        parts = p.parts
+        for i, part in enumerate(parts):
+            if re.fullmatch(rf"\.{re.escape(run_dir.name)}\.tmp-\d+", part):
+                return run_dir.joinpath(*parts[i + 1:])
+    return p
+
+
+def _time_s(text: str) -> float:
+    from sumo_net.routes_xml import parse_time_s
+
+    return parse_time_s(text)
+
+
+def run_inputs(run_dir: Path) -> tuple[RunInputs, ET.Element]:
+    """The inputs and clock of ``run_dir``'s ``sumo/run.sumocfg`` (and its parsed XML); an input that no
+    longer exists (a user's file moved since the run) is an :class:`ExportError` naming it."""
+    cfg = Path(run_dir) / "sumo" / PLAIN_CFG
+    try:
+        root = ET.parse(cfg).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise ExportError(f"{run_dir}: no readable sumo/{PLAIN_CFG} ({exc})") from None
+    opts = {o.tag: o.get("value", "") for sec in root for o in sec}
+    if not opts.get("net-file"):
+        raise ExportError(f"{cfg}: names no net-file")
+    lists = {k: tuple(_resolve(v, cfg, Path(run_dir)) for v in opts.get(k, "").split(",") if v.strip())
+             for k in INPUT_LISTS}
+    net = _resolve(opts["net-file"], cfg, Path(run_dir))
+    for kind, paths in (("net-file", (net,)), *lists.items()):
+        for p in paths:
+            if not p.is_file():
+                raise ExportError(f"{cfg}: {kind} '{p}' no longer exists (the run read it; put it back to export)")
+    begin = _time_s(opts.get("begin", "0"))
+    return RunInputs(net, lists["route-files"], lists["additional-files"], begin,
+                     _time_s(opts["end"]) if "end" in opts else begin, _time_s(opts.get("step-length", "1"))), root
+
+
+def _export_names(inputs: RunInputs) -> dict[Path, str]:
+    """Each input's name in the export: its own, with a ``k_`` prefix where it clashes."""
+    names: dict[Path, str] = {}
+    taken = set(RESERVED)
+    for k, p in enumerate((inputs.net, *inputs.routes, *inputs.additionals)):
+        if p in names:
+            continue
+        name = p.name if p.name not in taken else f"{k}_{p.name}"
+        names[p] = name
+        taken.add(name)
+    return names
+
+
+# ---- writing the export -------------------------------------------------------------------------
+def write_replay_cfg(dest: Path, step_s: float, end_s: float, begin_s: float = 0.0, net: str = "net.net.xml",
+                     vtypes: str = REPLAY_VTYPES) -> Path:
+    """The fcd-replay configuration (see module docstring) [step_s, begin_s, end_s in s]."""
+    route_steps = max(200.0, float(int(end_s - begin_s) + 1))
     path = dest / REPLAY_CFG
     path.write_text(f"""<configuration>
   <!-- Replays the recorded trajectories of fcd.xml (SUMO fcd-replay device); no routes needed. -->
   <input>
-    <net-file value="net.net.xml"/>
-    <additional-files value="vtypes.add.xml"/>
-    <device.fcd-replay.files value="fcd.xml"/>
+    <net-file value="{net}"/>
+    <additional-files value="{vtypes}"/>
+    <device.fcd-replay.files value="{FCD}"/>
   </input>
   <time>
-    <begin value="0"/>
+    <begin value="{begin_s:g}"/>
     <end value="{end_s:g}"/>
     <step-length value="{step_s:g}"/>
   </time>
@@ -86,113 +172,149 @@ def write_replay_cfg(dest: Path, step_s: float, end_s: float) -> Path:
     return path
 
 
-def _write_gui_settings(dest: Path, sc) -> Path:
-    """sumo-gui view (:func:`cosim.replay_view.gui_settings_xml`), opening on light 1's approach."""
-    from cosim.replay_view import gui_settings_xml
+def _open_xml(path: Path):
+    from sumo_net.routes_xml import open_xml
 
-    path = dest / GUI_SETTINGS
-    path.write_text(gui_settings_xml(sc.corridor.speed_limit_mps, sc.corridor.signal_spacing_m / 2))
+    return open_xml(path)
+
+
+def write_vtypes(paths: tuple[Path, ...], dest: Path) -> Path:
+    """Every ``vType`` the files define (those inside a ``vTypeDistribution`` too; the first of an id
+    wins) as one additional file: what the fcd-replay device needs to insert the recorded vehicles."""
+    out = ET.Element("additional")
+    seen: set[str] = set()
+    for p in paths:
+        with _open_xml(p) as f:
+            for vt in ET.parse(f).getroot().iter("vType"):
+                if vt.get("id") and vt.get("id") not in seen:
+                    seen.add(vt.get("id"))
+                    out.append(copy.deepcopy(vt))
+    ET.indent(out)
+    ET.ElementTree(out).write(dest, encoding="utf-8", xml_declaration=True)
+    return dest
+
+
+def _set_section(root: ET.Element, section: str, options: dict[str, str]) -> None:
+    if not options:
+        return
+    node = root.find(section)
+    if node is None:
+        node = ET.SubElement(root, section)
+    for k, v in options.items():
+        for old in node.findall(k):
+            node.remove(old)
+        ET.SubElement(node, k, value=v)
+
+
+def write_plain_cfg(run_cfg: ET.Element, inputs: RunInputs, names: dict[Path, str], dest: Path,
+                    controller_options: dict[str, str]) -> Path:
+    """The run's own configuration on the export's copies, without outputs (see module docstring)."""
+    root = copy.deepcopy(run_cfg)
+    for sec in ("output", "gui_only"):
+        for node in root.findall(sec):
+            root.remove(node)
+    inp = root.find("input")
+    for node in list(inp):
+        if node.tag in ("net-file", *INPUT_LISTS):
+            inp.remove(node)
+    ET.SubElement(inp, "net-file", value=names[inputs.net])
+    for key, paths in (("route-files", inputs.routes), ("additional-files", inputs.additionals)):
+        if paths:
+            ET.SubElement(inp, key, value=",".join(names[p] for p in paths))
+    _set_section(root, "controller", controller_options)
+    ET.indent(root)
+    path = dest / PLAIN_CFG
+    ET.ElementTree(root).write(path, encoding="utf-8", xml_declaration=True)
     return path
 
 
-def _add_options(cfg: Path, options: dict[str, str], section: str = "controller") -> None:
-    if not options:
-        return
-    lines = "".join(f"    <{k} value={quoteattr(v)}/>\n" for k, v in options.items())
-    text = cfg.read_text().replace("</configuration>", f"  <{section}>\n{lines}  </{section}>\n</configuration>")
-    cfg.write_text(text)
+def _add_gui_only(cfg: Path) -> None:
+    root = ET.parse(cfg).getroot()
+    _set_section(root, "gui_only", gui_only_options(GUI_SETTINGS))
+    ET.indent(root)
+    ET.ElementTree(root).write(cfg, encoding="utf-8", xml_declaration=True)
 
 
-def _namespace(d):
-    """The manifest's scenario as attributes (sc.sim.step_s, ...). Deliberately not re-validated: a run
-    made under an older schema must still export."""
-    from types import SimpleNamespace
+def _glosa_options(m: dict, sc: dict) -> dict[str, str]:
+    """SUMO's GLOSA device as the run had it: on the run's connected vehicles, its range and model."""
+    if m["controller"] != "glosa":
+        return {}
+    opts = {"device.glosa.range": f"{m['controller_options']['range_m']:g}"}
+    if m.get("connected"):
+        opts["device.glosa.explicit"] = ",".join(sorted(m["connected"]))
+    if (sc.get("glosa") or {}).get("ignore_cfmodel"):
+        opts["device.glosa.ignore-cfmodel"] = "true"
+    return opts
 
-    return SimpleNamespace(**{k: _namespace(v) if isinstance(v, dict) else v for k, v in d.items()})
+
+def _view(sc: dict, net: Path) -> str:
+    """``gui-settings.xml`` for the run: the corridor opens on light 1's approach; a user's network at
+    its centre, zoomed to its width, speed colours up to its fastest lane."""
+    if not (sc.get("network") or {}).get("sumocfg"):
+        c = sc["corridor"]
+        return gui_settings_xml(c["speed_limit_mps"], c["signal_spacing_m"] / 2)
+    with _open_xml(net) as f:
+        root = ET.parse(f).getroot()
+    x0, y0, x1, y1 = (float(v) for v in root.find("location").get("convBoundary").split(","))
+    v_max = max((float(lane.get("speed", 0)) for lane in root.iter("lane")), default=13.89)
+    return gui_settings_xml(v_max, (x0 + x1) / 2, center_y_m=(y0 + y1) / 2, net_width_m=max(x1 - x0, 1.0))
 
 
 def export_run(run_dir: Path, dest: Path) -> Path:
-    """Write the self-contained SUMO folder of ``run_dir`` into ``dest`` (created); return ``dest``."""
-    from cosim.replay_view import gui_only_options
-    from sumo_net.build import SumoFiles, write_sumocfg
+    """Write the self-contained SUMO folder of ``run_dir`` into ``dest`` (created); return ``dest``.
+    Everything is checked before the first file is written."""
+    from cosim.outdir import allow_names, check_output_folder, make_dirs    # never write over a user's files
 
     run_dir, dest = Path(run_dir), Path(dest)
     m = _manifest(run_dir)
-    sc = _namespace(m["scenario"])
-    from cosim.outdir import allow_names, check_output_folder, make_dirs    # never write over a user's files
-
-    check_output_folder(dest, allow_names({*COPIED, PLAIN_CFG, REPLAY_CFG, GUI_SETTINGS, "README.txt", "snapshots"}),
-                        "a cosim export")
+    sc = m["scenario"]
+    inputs, run_cfg = run_inputs(run_dir)
+    names = _export_names(inputs)
+    check_output_folder(dest, allow_names({*RESERVED, *names.values()}), "a cosim export")
     make_dirs(dest)
-    for name, src in COPIED.items():
-        shutil.copyfile(run_dir / src, dest / name)
-    files = SumoFiles(dest, dest / "net.net.xml", dest / "routes.rou.xml", dest / "vtypes.add.xml", dest / PLAIN_CFG)
-    write_sumocfg(files, sc.sim.duration_s, sc.sim.step_s, sc.seed, fcd=None, tripinfo=None)
-    if m["controller"] == "glosa":
-        opts = {"device.glosa.probability": "1", "device.glosa.range": f"{m['controller_options']['range_m']:g}"}
-        if getattr(getattr(sc, "glosa", None), "ignore_cfmodel", False):
-            opts["device.glosa.ignore-cfmodel"] = "true"
-        _add_options(files.config, opts)
-    write_replay_cfg(dest, sc.sim.step_s, sc.sim.duration_s)
-    _write_gui_settings(dest, sc)
-    for cfg in (files.config, dest / REPLAY_CFG):        # the same view for both (sumo ignores gui_only)
-        _add_options(cfg, gui_only_options(GUI_SETTINGS), "gui_only")
-    (dest / "README.txt").write_text(
-        f"Run {run_dir.name}: scenario {sc.name}, controller {m['controller']}, seed {m['seed']}.\n"
+    for src, name in names.items():
+        shutil.copyfile(src, dest / name)
+    shutil.copyfile(run_dir / FCD, dest / FCD)
+    plain = write_plain_cfg(run_cfg, inputs, names, dest, _glosa_options(m, sc))
+    write_vtypes((*inputs.routes, *inputs.additionals), dest / REPLAY_VTYPES)
+    write_replay_cfg(dest, inputs.step_s, inputs.end_s, inputs.begin_s, names[inputs.net])
+    (dest / GUI_SETTINGS).write_text(_view(sc, inputs.net))
+    for cfg in (plain, dest / REPLAY_CFG):        # the same view for both (sumo ignores gui_only)
+        _add_gui_only(cfg)
+    same = m["controller"] in ("sumo", "glosa")
+    (dest / README).write_text(
+        f"Run {run_dir.name}: scenario {sc.get('name', '?')}, controller {m['controller']}, seed {m['seed']}.\n"
         f"  sumo-gui -c {REPLAY_CFG}   replay what cosim recorded (view: {GUI_SETTINGS}, vehicles coloured by speed)\n"
         f"  sumo-gui -c {PLAIN_CFG}      plain SUMO on the same inputs"
-        + (" (= this run)\n" if m["controller"] in ("sumo", "glosa") else
-           " (SUMO's Krauss driver, not the cosim controller)\n")
+        + (" (= this run)\n" if same else " (SUMO's own driver model, not the cosim controller)\n")
         + f"  cosim replay {run_dir}   the replay with light heads and the view following the front vehicle\n")
     return dest
 
 
+def exported_files(dest: Path) -> list[str]:
+    """Every file of an export, relative to it, sorted (what `cosim export` says it wrote)."""
+    return sorted(p.relative_to(dest).as_posix() for p in Path(dest).rglob("*") if p.is_file())
+
+
 # ---- running it ---------------------------------------------------------------------------------
-def _launch(cmd: list[str], env: dict | None = None, stderr=None):
-    """Start ``cmd`` (a sumo or sumo-gui command line) as a TraCI server on a free port: (process, port).
-    ``stderr``: where its stderr goes (default: inherited)."""
-    import subprocess
-
-    from sumolib.miscutils import getFreeSocketPort
-
-    port = getFreeSocketPort()
-    return subprocess.Popen([*cmd, "--remote-port", str(port)], stdout=subprocess.DEVNULL, stderr=stderr,
-                            env=env), port
-
-
-def _attach(proc, port: int, label: str):
-    """The traci connection to a server from :func:`_launch`, once it listens.
-
-    traci.start would wait a fixed 1 s before its first retry; polling every 20 ms saves that. traci
-    prints every failed attempt, so its chatter is swallowed here (sys.stdout is swapped: not from two
-    threads at once, see cosim.replay_view.Camera)."""
-    import contextlib
-    import io
-
-    import traci
-
-    with contextlib.redirect_stdout(io.StringIO()):
-        return traci.connect(port, numRetries=500, proc=proc, waitBetweenRetries=0.02, label=label)
-
-
-def _connect(cmd: list[str], label: str, env: dict | None = None):
-    """Start ``cmd`` on a free port and return its traci connection."""
-    return _attach(*_launch(cmd, env), label)
-
-
 def replay_positions(export_dir: Path, binary: str = "sumo", extra: tuple[str, ...] = ()):
     """Run ``replay.sumocfg`` headless through traci and return a DataFrame of every vehicle's
     front-bumper position per step: time_s (label, as steps.parquet), vehicle_id, x_m, y_m [m]."""
     import pandas as pd
 
+    from cosim.replay_traci import connect
     from sumo_net.build import sumo_binary
 
-    cmd = [sumo_binary(binary), "-c", str(Path(export_dir) / REPLAY_CFG), "--no-warnings", "true", *extra]
-    conn = _connect(cmd, f"replay-{os.getpid()}-{id(cmd)}")
+    cfg = Path(export_dir) / REPLAY_CFG
+    end_s = _time_s(ET.parse(cfg).getroot().find("time/end").get("value"))
+    cmd = [sumo_binary(binary), "-c", str(cfg), "--no-warnings", "true", *extra]
+    conn = connect(cmd, f"replay-{os.getpid()}-{id(cmd)}")
     rows: list[tuple[float, str, float, float]] = []
     try:
         dt = conn.simulation.getDeltaT()
-        while conn.simulation.getMinExpectedNumber() > 0:
+        t = -float("inf")
+        # a run cut at its end leaves vehicles whose record stops mid-network: SUMO (under traci) keeps them
+        while conn.simulation.getMinExpectedNumber() > 0 and t < end_s - 1e-9:
             conn.simulationStep()
             t = conn.simulation.getTime() - dt
             for vid in conn.vehicle.getIDList():
@@ -232,115 +354,3 @@ def open_gui(export_dir: Path, delay_ms: float = 50.0, quit_on_end: bool = False
                 cam.step()
     except traci.exceptions.FatalTraCIError:
         return                       # the user closed the window
-
-
-# ---- CLI ----------------------------------------------------------------------------------------
-def _cmd_export(args) -> int:
-    try:
-        dest = export_run(Path(args.run_dir), Path(args.dest))
-    except ExportError as exc:
-        print(f"cosim export: error: {exc}")
-        return 2
-    print(f"wrote {dest}: sumo-gui -c {dest / REPLAY_CFG}  (replay)  |  sumo-gui -c {dest / PLAIN_CFG}  (plain)")
-    return 0
-
-
-def _run_label(run_dir: Path) -> str:
-    m = json.loads((run_dir / "manifest.json").read_text())
-    rng = (m.get("controller_options") or {}).get("range_m")
-    return f"{m['controller']}{f' {rng:g} m' if rng else ''}, seed {m['seed']}"
-
-
-def _cmd_media(args, run_dirs: list[Path], dests: list[Path]) -> int:
-    """``--snapshot`` / ``--movie``: images through sumo-gui (into a virtual X server without a display)."""
-    from cosim import replay_media
-    from cosim.replay_view import NoDisplay
-
-    try:
-        return _media(args, run_dirs, dests, replay_media)
-    except NoDisplay as exc:
-        print(f"cosim replay: {exc}")
-        return 2
-
-
-def _media(args, run_dirs: list[Path], dests: list[Path], replay_media) -> int:
-    labels = [_run_label(r) for r in run_dirs]
-    if args.snapshot:
-        out = Path(args.out) if args.out else dests[0] / "snapshots"
-        for path in replay_media.snapshots(dests, labels, args.snapshot, out, args.track):
-            print(f"wrote {path}")
-    if args.movie:
-        try:
-            path = replay_media.movie(dests, labels, Path(args.movie), fps=args.fps, every_s=args.every,
-                                      track=args.track, start_s=args.start, end_s=args.end, scale=args.scale)
-        except replay_media.MediaError as exc:
-            print(f"cosim replay: error: {exc}")
-            return 2
-        print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
-    return 0
-
-
-def _cmd_replay(args) -> int:
-    run_dirs = [Path(r) for r in args.run_dir]
-    if args.dest and len(run_dirs) > 1:
-        print("cosim replay: error: --dest takes one run folder; several runs export to RUN_DIR/export each")
-        return 2
-    dests = [Path(args.dest)] if args.dest else [r / "export" for r in run_dirs]
-    try:
-        for run_dir, dest in zip(run_dirs, dests):
-            export_run(run_dir, dest)
-    except ExportError as exc:
-        print(f"cosim replay: error: {exc}")
-        return 2
-    if args.headless:
-        worst = 0
-        for run_dir, dest in zip(run_dirs, dests):
-            dev = replay_deviation(run_dir, dest)
-            ok = dev["replayed_rows"] == dev["recorded_rows"] and dev["max_abs_dx_m"] <= 0.05
-            print(f"headless replay of {run_dir}: {dev['replayed_rows']}/{dev['recorded_rows']} recorded positions "
-                  f"reproduced, max |dx| = {dev['max_abs_dx_m']:.4f} m -> {'OK' if ok else 'MISMATCH'}")
-            worst = max(worst, 0 if ok else 1)
-        return worst
-    if args.snapshot or args.movie:
-        return _cmd_media(args, run_dirs, dests)
-    if len(run_dirs) > 1:
-        print("cosim replay: error: sumo-gui opens one run at a time; several runs go with --snapshot or --movie")
-        return 2
-    run_dir, dest = run_dirs[0], dests[0]
-    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        print(f"cosim replay: no display (DISPLAY is not set), so sumo-gui cannot open here.\n"
-              f"  The replay folder is ready: {dest}\n"
-              f"  On a machine with a display: sumo-gui -c {dest / REPLAY_CFG}\n"
-              f"  Images without a display (Xvfb): cosim replay {run_dir} --snapshot 60 or --movie replay.gif\n"
-              f"  To check the replay headless: cosim replay {run_dir} --headless")
-        return 2
-    print(f"opening sumo-gui on {dest / REPLAY_CFG} (close its window to return)")
-    open_gui(dest, args.delay, args.quit_on_end, args.track)
-    return 0
-
-
-def register(subparsers) -> None:
-    e = subparsers.add_parser("export", help="write a run as a self-contained SUMO folder (net, routes, "
-                                             "vTypes, run.sumocfg, replay.sumocfg)")
-    e.add_argument("run_dir", help="a run folder (runs/<scenario>/<controller>-seed<k>)")
-    e.add_argument("dest", help="folder to write (created)")
-    e.set_defaults(func=_cmd_export)
-    r = subparsers.add_parser("replay", help="replay a run in sumo-gui (via traci and SUMO's fcd-replay device)")
-    r.add_argument("run_dir", nargs="+", help="a run folder (several: one image row each, with --snapshot/--movie)")
-    r.add_argument("--dest", help="where to export first (default RUN_DIR/export)")
-    r.add_argument("--headless", action="store_true",
-                   help="replay with `sumo` instead and check every recorded position (within 0.05 m)")
-    r.add_argument("--delay", type=float, default=50.0, help="sumo-gui delay per step [ms] (default 50)")
-    r.add_argument("--quit-on-end", action="store_true", help="close sumo-gui when the replay ends")
-    r.add_argument("--track", metavar="VEH", help="follow this vehicle (default: the front vehicle at each moment)")
-    r.add_argument("--snapshot", nargs="+", type=float, metavar="T",
-                   help="write PNGs of the view at these times [s] (sumo-gui's own rendering; Xvfb without a display)")
-    r.add_argument("--out", metavar="DIR", help="folder for --snapshot PNGs (default RUN_DIR/export/snapshots)")
-    r.add_argument("--movie", metavar="FILE",
-                   help="write an animation of the replay (.gif, or .mp4 with imageio-ffmpeg)")
-    r.add_argument("--fps", type=float, default=10.0, help="movie frames per second (default 10)")
-    r.add_argument("--every", type=float, default=2.0, help="simulated time between movie frames [s] (default 2)")
-    r.add_argument("--start", type=float, default=0.0, help="movie start [s] (default 0)")
-    r.add_argument("--end", type=float, help="movie end [s] (default: when the last vehicle has left)")
-    r.add_argument("--scale", type=float, default=1.0, help="movie frame scale (default 1: ~1270 px wide)")
-    r.set_defaults(func=_cmd_replay)

@@ -59,9 +59,11 @@ class NoDisplay(RuntimeError):
 
 
 # ---- the settings file --------------------------------------------------------------------------
-def gui_settings_xml(speed_limit_mps: float, center_x_m: float, delay_ms: float = 50.0) -> str:
+def gui_settings_xml(speed_limit_mps: float, center_x_m: float, delay_ms: float = 50.0, center_y_m: float = 0.0,
+                     net_width_m: float = 5800.0) -> str:
     """The ``gui-settings.xml`` text: speed colours up to ``speed_limit_mps`` [m/s], the start view
-    centred at ``center_x_m`` [m] (zoom: about ``VIEW_WIDTH_M`` across the canvas)."""
+    centred at (``center_x_m``, ``center_y_m``) [m] of a net ``net_width_m`` wide [m] (zoom: about
+    ``VIEW_WIDTH_M`` across the canvas)."""
     stops = "".join(f'        <entry color="{c}" threshold="{speed_limit_mps * k / 4:.2f}"/>\n'
                     for k, c in enumerate(SPEED_COLOURS))
     # sumo-gui's zoom 100 shows the whole net's boundary; the canvas is ~1270 px wide.
@@ -82,7 +84,7 @@ def gui_settings_xml(speed_limit_mps: float, center_x_m: float, delay_ms: float 
     </vehicles>
     <legend showSizeLegend="0" showColorLegend="0" showVehicleColorLegend="1"/>
   </scheme>
-  <viewport zoom="{_zoom_for(VIEW_WIDTH_M):.0f}" x="{center_x_m:g}" y="0"/>
+  <viewport zoom="{_zoom_for(VIEW_WIDTH_M, net_width_m):.0f}" x="{center_x_m:g}" y="{center_y_m:g}"/>
   <delay value="{delay_ms:g}"/>
 </viewsettings>
 """
@@ -168,7 +170,7 @@ class Camera:
         self.view = "View #0"
 
     def __enter__(self) -> Camera:
-        from cosim.export import _attach, _launch
+        from cosim.replay_traci import attach, launch
         from sumo_net.build import sumo_binary
 
         cmd = [sumo_binary("sumo-gui"), "-c", str(self.export_dir / self.cfg),
@@ -178,10 +180,10 @@ class Camera:
         # sumo-gui's stderr (font-configuration chatter from the wheel's own fontconfig) is kept and
         # shown only if it fails to start
         self._stderr = tempfile.TemporaryFile()
-        proc, port = _launch(cmd, env, self._stderr)    # sessions in several threads start together ...
+        proc, port = launch(cmd, env, self._stderr)    # sessions in several threads start together ...
         try:
             with _ATTACH_LOCK:                          # ... and attach one by one (traci's stdout swap)
-                self.conn = _attach(proc, port, f"camera-{os.getpid()}-{id(self)}")
+                self.conn = attach(proc, port, f"camera-{os.getpid()}-{id(self)}")
         except Exception as exc:
             self._stderr.seek(0)
             tail = self._stderr.read().decode(errors="replace").strip().splitlines()[-3:]
@@ -226,7 +228,11 @@ class Camera:
 
     @property
     def finished(self) -> bool:
-        return self.conn.simulation.getMinExpectedNumber() <= 0
+        """Every vehicle has left, or the record has ended (a run cut at its end leaves vehicles in the
+        network, which SUMO under traci would keep driving)."""
+        if self.conn.simulation.getMinExpectedNumber() <= 0:
+            return True
+        return bool(self.front) and self.time_s - self.step_s > max(self.front) / 1000.0 + 1e-9
 
     def _paint_lights(self) -> None:
         for tl in self.tls:

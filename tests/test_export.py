@@ -5,14 +5,18 @@ from __future__ import annotations
 
 import argparse
 import subprocess
+import sys
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 
-from cosim.export import PLAIN_CFG, REPLAY_CFG, export_run, register, replay_deviation
+from cosim.export import PLAIN_CFG, REPLAY_CFG, export_run, replay_deviation
+from cosim.replay_cmd import register
 from cosim.runner import run_once
 from sumo_net.build import sumo_binary
-from tests.conftest import small
+from tests.conftest import ROOT, small
+from tests.user_net import write_user_scenario
 
 
 @pytest.fixture(scope="module")
@@ -78,3 +82,63 @@ def test_export_of_a_folder_that_is_not_a_run_fails_cleanly(tmp_path, capsys):
     (tmp_path / "half").mkdir()
     assert _cli(["export", str(tmp_path / "half"), str(tmp_path / "out")]) == 2
     assert "not a complete run folder" in capsys.readouterr().out
+
+
+# ---- every run `cosim run` can make: the shipped arterial and a user's own .sumocfg (issue 30) ---------
+ARTERIAL = ROOT / "scenarios" / "arterial.toml"
+
+
+def _cosim(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          env={"COLUMNS": "200", "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT)})
+
+
+@pytest.fixture(scope="module")
+def network_runs(tmp_path_factory):
+    """`cosim run` of mpc on the shipped arterial (10 % connected, cut at 60 s) and on a user-style
+    sumocfg (tests/user_net.py: netconvert, routes, a detector, the TOML)."""
+    root = tmp_path_factory.mktemp("network-export")
+    toml = write_user_scenario(root / "city")
+    runs = {"arterial": (ARTERIAL, ("--set", "sim.end_s=60")), "user": (toml, ())}
+    for name, (scenario, sets) in runs.items():
+        proc = _cosim("run", str(scenario), "-c", "mpc", "--out", str(root / name), *sets, cwd=root)
+        assert proc.returncode == 0, proc.stderr
+    return {name: root / name for name in runs}
+
+
+@pytest.mark.parametrize("name", ["arterial", "user"])
+def test_export_of_a_network_run_says_what_it_wrote_and_loads_in_sumo(network_runs, name, tmp_path):
+    dest = tmp_path / "exp"
+    proc = _cosim("export", str(network_runs[name]), str(dest), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    written = sorted(p.relative_to(dest).as_posix() for p in dest.rglob("*") if p.is_file())
+    assert {"fcd.xml", PLAIN_CFG, REPLAY_CFG, "gui-settings.xml", "README.txt"} <= set(written)
+    for f in written:                                         # every file it wrote, named in its output
+        assert f in proc.stdout, (f, proc.stdout)
+    for cfg in (PLAIN_CFG, REPLAY_CFG):                       # self-contained: every input inside dest
+        inputs = ET.parse(dest / cfg).getroot().find("input")
+        for opt in inputs:
+            for value in opt.get("value").split(","):
+                assert not Path(value).is_absolute() and (dest / value).is_file(), (cfg, opt.tag, value)
+        proc = _sumo(dest / cfg)
+        assert proc.returncode == 0, proc.stderr
+        assert "Error" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("name", ["arterial", "user"])
+def test_headless_replay_of_a_network_run_reproduces_it(network_runs, name, tmp_path):
+    proc = _cosim("replay", str(network_runs[name]), "--dest", str(tmp_path / "r"), "--headless", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "-> OK" in proc.stdout
+    dev = replay_deviation(network_runs[name], tmp_path / "r")
+    assert dev["recorded_rows"] > 100 and dev["replayed_rows"] == dev["recorded_rows"]
+    assert dev["max_abs_dx_m"] <= 0.05
+
+
+def test_export_of_a_run_without_sumos_trajectories_names_the_way_to_get_them(corridor8, tmp_path, capsys):
+    run = run_once(small(corridor8), "sumo", tmp_path / "run", keep_sumo_outputs=False).out_dir
+    assert _cli(["export", str(run), str(tmp_path / "out")]) == 2
+    out = capsys.readouterr().out
+    assert "fcd.xml" in out and "keep_sumo_outputs=False" in out and "--force" in out
+    assert "scenario" not in out                              # it is an argument of run_once, not a key
+    assert not (tmp_path / "out").exists()                    # nothing half-written

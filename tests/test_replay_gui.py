@@ -11,7 +11,8 @@ import shutil
 import numpy as np
 import pytest
 
-from cosim.export import export_run, register
+from cosim.export import export_run
+from cosim.replay_cmd import register
 from cosim.replay_view import LIGHT_RGBA, SPEED_COLOURS, VEHICLE_EXAGGERATION, Camera, display
 from cosim.runner import run_once
 from tests.conftest import small

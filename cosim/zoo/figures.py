@@ -26,7 +26,7 @@ def benefit_cdf(table: pd.DataFrame, summary: pd.DataFrame, path: Path, title: s
     import matplotlib.pyplot as plt
 
     pens = sorted(table["penetration"].unique())
-    fig, axes = plt.subplots(1, len(pens), figsize=(4.2 * len(pens), 3.4), sharey=True, squeeze=False)
+    fig, axes = plt.subplots(1, len(pens), figsize=(max(5.6, 4.4 * len(pens)), 3.8), sharey=True, squeeze=False)
     for ax, pen in zip(axes[0], pens):
         sub = table[table["penetration"] == pen]
         for ctrl, g in sub.groupby("controller"):
@@ -46,8 +46,8 @@ def benefit_cdf(table: pd.DataFrame, summary: pd.DataFrame, path: Path, title: s
         ax.legend(fontsize=7.5, loc="lower right")
     axes[0][0].set_ylabel("share of approaches")
     n = table.groupby(["intersection", "approach"]).ngroups
-    fig.suptitle(title or f"IntersectionZoo, {n} approaches: per-approach benefit (fallen throughput scores 0)",
-                 fontsize=10)
+    fig.suptitle(title or f"IntersectionZoo, {n} approaches: CO2 benefit per approach\n"
+                          "(approach-lane CO2, HBEFA4; an approach whose throughput fell scores 0)", fontsize=9.5)
     fig.tight_layout()
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")

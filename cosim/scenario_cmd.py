@@ -143,9 +143,16 @@ def finish(sc, out: Path, seeds: list[int], results: list[dict], notes: list[str
     replay = _replay_snapshot(sc, rep_runs, out / "figures")
     t3 = time.perf_counter()
     timing.update({"tables_s": t1 - t0, "figures_s": t2 - t1, "replay_snapshot_s": t3 - t2})
+    try:                  # why a short GLOSA range drives as plain sumo, measured on the sumo run (issue 30)
+        from cosim.glosa_reach import report_lines
+
+        reach = report_lines(sc, runs.get(("sumo", rep_seed)), sc.glosa.ranges_m) if best_glosa else []
+    except Exception as exc:              # a measurement must not cost the report; the reason goes into it
+        reach = [f"*GLOSA reach not measured: {type(exc).__name__}: {exc}*", ""]
     report_md.write_report(out, sc, summary=summary, glosa=glosa_tab, best_glosa=best_glosa, figures=figures,
                            tables_md=tables_md, notes=notes, timing=timing, rep_seed=rep_seed,
-                           rep_run=rep_runs.get("mpc") or next(iter(rep_runs.values()), None), replay=replay)
+                           rep_run=rep_runs.get("mpc") or next(iter(rep_runs.values()), None), replay=replay,
+                           glosa_reach=reach)
     timing["report_s"] = time.perf_counter() - t3
     (out / "timing.json").write_text(json.dumps(timing, indent=2))
     heads, rows = (report_md.format_rows(summary, report_md.TERMINAL_COLUMNS) if summary is not None

@@ -77,6 +77,7 @@ def test_every_controller_and_seed_ran_and_the_report_is_complete(done):
     for needle in ("## Scenario", "## Controllers", "### GLOSA range", "## Software", "libsumo", "fig07_ccc",
                    "fig08_speed_profiles", "fig13_fuel_travel_vs_bound"):
         assert needle in report, needle
+    assert "Why a short range drives as plain `sumo`" in report and "- 100 m: " in report     # issue 30
     for png in report.split("](")[1:]:
         target = png.split(")")[0]
         assert (out / target).exists(), target                  # every figure, PDF, table the report links

@@ -79,3 +79,17 @@ def test_every_fuel_heading_says_what_it_averages_over():
     assert "finished vehicle" in heads["fuel_per_vehicle_g"]
     assert "[g/km]" in heads["fuel_per_km_g"] and "finished" in heads["fuel_per_km_g"]
     assert "finished vehicle" in heads["compare:fuel_sumo_g"]
+
+
+def test_every_mean_per_vehicle_is_over_the_finished_vehicles(arterial_runs):
+    """The rule of cosim.columns for the other per-vehicle means too: before, a user's network averaged
+    ``mean_stops`` and the class figures' stops and hard brakings over every vehicle, finished or not."""
+    for d in arterial_runs:
+        summ = json.loads((d / "summary.json").read_text())
+        veh = pd.read_csv(d / "vehicles.csv")
+        done = veh[veh["exit_time_s"].notna()]
+        assert done["stops"].mean() != pytest.approx(veh["stops"].mean())      # the cut makes it matter
+        assert summ["mean_stops"] == pytest.approx(float(done["stops"].mean()), rel=1e-12)
+        assert summ["network"]["stops_per_vehicle"] == pytest.approx(float(done["stops"].mean()), rel=1e-12)
+        assert summ["network"]["hard_brakings_per_vehicle"] == pytest.approx(float(done["hard_brakings"].mean()),
+                                                                             rel=1e-12)

@@ -2,7 +2,9 @@
 
 Several runs (e.g. ``mpc`` and ``sumo`` on the same scenario and seed) can be shown together: each is
 replayed in its own sumo-gui, captured at the same fcd labels, and the images are stacked one row per
-run, each row with a caption (run label, time, the vehicle followed). GIFs are written with Pillow;
+run, each row with a caption (run label, time, the vehicle followed). sumo-gui's own colour legend
+would sit on the road (it is drawn inside the canvas), so it is switched off here and one legend strip
+under the rows gives the speed colours [m/s] and the light heads' states. GIFs are written with Pillow;
 MP4 with ``imageio-ffmpeg`` (optional: ``pip install imageio-ffmpeg``), which ships its own ffmpeg.
 """
 
@@ -13,9 +15,11 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from cosim.replay_view import XVFB_HINT, Camera, Frame
+from cosim.replay_view import LIGHT_RGBA, SPEED_COLOURS, SUMO_RGB, XVFB_HINT, Camera, Frame, speed_scale
 
 CAPTION_PX = 24
+LEGEND_PX = 46                # the legend strip under the rows
+BAR_PX = (150, 560)           # speed colour bar: left and right end [px]
 
 
 class MediaError(ValueError):
@@ -26,7 +30,7 @@ def _capture(export_dir: Path, labels_s: list[float], folder: Path, track: str |
              x_display: str) -> list[Frame | None]:
     """One sumo-gui session: the images at the given fcd labels [s] (None where no vehicle is left)."""
     frames: list[Frame | None] = []
-    with Camera(export_dir, track=track, x_display=x_display) as cam:
+    with Camera(export_dir, track=track, x_display=x_display, sumo_legend=False) as cam:
         for k, t in enumerate(labels_s):
             cam.run_to(t)
             frames.append(None if cam.finished else cam.step(folder / f"f{k:05d}.png"))
@@ -52,7 +56,41 @@ def _row(frame: Frame | None, label: str, t_s: float, size: tuple[int, int]):
         return _caption(Image.new("RGB", size, "white"), f"{label}   t = {t_s:6.1f} s   (every vehicle has left)")
     with Image.open(frame.path) as im:
         return _caption(im, f"{label}   t = {t_s:6.1f} s   following {frame.vehicle_id}   "
-                            f"road x {frame.x_left_m:.0f}-{frame.x_right_m:.0f} m   colour: speed [m/s]")
+                            f"road x {frame.x_left_m:.0f}-{frame.x_right_m:.0f} m")
+
+
+def _gradient_rgb(u: float) -> tuple[int, int, int]:
+    """sumo-gui's interpolated speed colour at ``u`` in [0, 1] of the scale (SPEED_COLOURS, SUMO_RGB)."""
+    stops = [SUMO_RGB[c] for c in SPEED_COLOURS]
+    x = min(max(u, 0.0), 1.0) * (len(stops) - 1)
+    i = min(int(x), len(stops) - 2)
+    return tuple(round(a + (b - a) * (x - i)) for a, b in zip(stops[i], stops[i + 1]))
+
+
+def _legend(width: int, scale: tuple[tuple[float, str], ...]):
+    """The strip under the rows: the speed colour bar with its thresholds [m/s], and the light heads."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    out = Image.new("RGB", (width, LEGEND_PX), "white")
+    draw = ImageDraw.Draw(out)
+    font = ImageFont.load_default(size=14)
+    draw.text((8, 6), "vehicle speed [m/s]", fill="black", font=font)
+    (x0, x1), y0, y1 = BAR_PX, 6, 20
+    for x in range(x0, x1 + 1):
+        draw.line([(x, y0), (x, y1)], fill=_gradient_rgb((x - x0) / (x1 - x0)))
+    v_max = scale[-1][0] if scale and scale[-1][0] > 0 else 1.0
+    for v, _ in scale:
+        x = x0 + (x1 - x0) * v / v_max
+        draw.line([(x, y1), (x, y1 + 4)], fill="black")
+        draw.text((x, y1 + 5), f"{v:g}", fill="black", font=font, anchor="ma")
+    x = x1 + 60
+    draw.text((x, 6), "light head:", fill="black", font=font)
+    x += 80
+    for state, name in (("r", "red"), ("y", "yellow"), ("G", "green")):
+        draw.rectangle([x, 6, x + 13, 19], fill=LIGHT_RGBA[state][:3])
+        draw.text((x + 19, 6), name, fill="black", font=font)
+        x += 19 + draw.textlength(name, font=font) + 18
+    return out
 
 
 def _stack(rows):
@@ -80,8 +118,9 @@ def _composed(export_dirs: list[Path], labels: list[str], times_s: list[float], 
     with display() as x_display, ThreadPoolExecutor(max_workers=len(export_dirs)) as pool:
         per_run = list(pool.map(lambda d, f: _capture(Path(d), times_s, f, track, x_display), export_dirs, folders))
     size = max((_size(f.path) for frames in per_run for f in frames if f is not None), default=(1270, 160))
+    legend = _legend(size[0], speed_scale(export_dirs[0]))
     for i, t in enumerate(times_s):
-        img = _stack([_row(frames[i], lab, t, size) for frames, lab in zip(per_run, labels)])
+        img = _stack([_row(frames[i], lab, t, size) for frames, lab in zip(per_run, labels)] + [legend])
         if scale != 1.0:
             img = img.resize((round(img.width * scale), round(img.height * scale)))
         yield img
@@ -97,16 +136,9 @@ def _size(path: Path) -> tuple[int, int]:
 def _palette(first):
     """A 64-colour palette from the first frame plus every speed colour (the gradient in 32 steps) and
     every light state, so that colours that appear only later (green heads, blue cars) stay exact."""
-    from PIL import Image, ImageColor
+    from PIL import Image
 
-    from cosim.replay_view import LIGHT_RGBA, SPEED_COLOURS
-
-    stops = [ImageColor.getrgb(c) for c in SPEED_COLOURS]
-    swatch = []
-    for k in range(33):
-        u = k / 32 * (len(stops) - 1)
-        i = min(int(u), len(stops) - 2)
-        swatch.append(tuple(round(a + (b - a) * (u - i)) for a, b in zip(stops[i], stops[i + 1])))
+    swatch = [_gradient_rgb(k / 32) for k in range(33)]
     swatch += [rgba[:3] for rgba in LIGHT_RGBA.values()]
     strip = Image.new("RGB", (len(swatch) * 8, 40))
     for k, rgb in enumerate(swatch):

@@ -48,6 +48,10 @@ HEAD_M = 16.0                     # side of a light head [m]
 LIGHT_RGBA = {"r": (220, 0, 0, 255), "y": (240, 190, 0, 255), "G": (0, 160, 0, 255),
               "g": (0, 160, 0, 255), "o": (128, 128, 128, 255)}
 SPEED_COLOURS = ("red", "orange", "yellow", "green", "blue")   # at 0, 1/4, 1/2, 3/4, 1 x v_max
+# sumo-gui's own RGB of those names (SUMO's RGBColor; orange is 255,128,0, green 0,255,0), measured
+# on its colour legend: what the media's legend strip draws.
+SUMO_RGB = {"red": (255, 0, 0), "orange": (255, 128, 0), "yellow": (255, 255, 0), "green": (0, 255, 0),
+            "blue": (0, 0, 255)}
 XVFB_HINT = "install Debian's xvfb (apt-get install xvfb xauth) or run where DISPLAY is set"
 
 
@@ -93,6 +97,12 @@ def gui_settings_xml(speed_limit_mps: float, center_x_m: float, delay_ms: float 
 def _zoom_for(width_m: float, net_width_m: float = 5800.0) -> float:
     """sumo-gui zoom that shows ``width_m`` of a net ``net_width_m`` wide (zoom 100 = whole net)."""
     return 100.0 * net_width_m / width_m
+
+
+def speed_scale(export_dir: Path) -> tuple[tuple[float, str], ...]:
+    """(threshold [m/s], colour name) of the view's speed colours, from an export's ``gui-settings.xml``."""
+    root = ET.parse(Path(export_dir) / "gui-settings.xml").getroot()
+    return tuple((float(e.get("threshold")), e.get("color")) for e in root.find("scheme/vehicles/colorScheme"))
 
 
 def gui_only_options(settings_name: str) -> dict[str, str]:
@@ -161,8 +171,10 @@ class Camera:
     state, the view on the front (or tracked) vehicle. Use as a context manager."""
 
     def __init__(self, export_dir: Path, cfg: str = "replay.sumocfg", track: str | None = None,
-                 delay_ms: float = 0.0, quit_on_end: bool = True, x_display: str | None = None):
+                 delay_ms: float = 0.0, quit_on_end: bool = True, x_display: str | None = None,
+                 sumo_legend: bool = True):
         self.export_dir = Path(export_dir)
+        self.sumo_legend = sumo_legend       # False: sumo-gui draws no colour legend (the media draw their own)
         self.x_display = x_display           # e.g. ":5" from display(); None: the inherited environment
         self.cfg, self.track, self.delay_ms, self.quit_on_end = cfg, track, delay_ms, quit_on_end
         self.front = fcd_front(self.export_dir / "fcd.xml", track)
@@ -176,6 +188,13 @@ class Camera:
         cmd = [sumo_binary("sumo-gui"), "-c", str(self.export_dir / self.cfg),
                "--start", "--delay", f"{self.delay_ms:g}", "--no-warnings", "true",
                *(["--quit-on-end"] if self.quit_on_end else [])]
+        self._settings = None
+        if not self.sumo_legend:             # the export's view without sumo-gui's legend, in a temp file
+            text = (self.export_dir / "gui-settings.xml").read_text()
+            self._settings = tempfile.NamedTemporaryFile("w", suffix=".xml", delete=False)
+            self._settings.write(text.replace('showVehicleColorLegend="1"', 'showVehicleColorLegend="0"'))
+            self._settings.close()
+            cmd += ["--gui-settings-file", self._settings.name]
         env = None if self.x_display is None else {**os.environ, "DISPLAY": self.x_display}
         # sumo-gui's stderr (font-configuration chatter from the wheel's own fontconfig) is kept and
         # shown only if it fails to start
@@ -187,6 +206,9 @@ class Camera:
         except Exception as exc:
             self._stderr.seek(0)
             tail = self._stderr.read().decode(errors="replace").strip().splitlines()[-3:]
+            self._stderr.close()
+            if self._settings is not None:
+                os.unlink(self._settings.name)
             raise RuntimeError(f"sumo-gui did not start ({exc}): {' | '.join(tail)}") from None
         self._wait_for_canvas()
         self.step_s = self.conn.simulation.getDeltaT()
@@ -220,6 +242,8 @@ class Camera:
         except Exception:             # sumo-gui already gone (window closed)
             pass
         self._stderr.close()
+        if self._settings is not None:
+            os.unlink(self._settings.name)
 
     @property
     def time_s(self) -> float:

@@ -4,6 +4,8 @@ every recorded position (within 0.05 m at every step)."""
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -142,3 +144,49 @@ def test_export_of_a_run_without_sumos_trajectories_names_the_way_to_get_them(co
     assert "fcd.xml" in out and "keep_sumo_outputs=False" in out and "--force" in out
     assert "scenario" not in out                              # it is an argument of run_once, not a key
     assert not (tmp_path / "out").exists()                    # nothing half-written
+
+
+# ---- the images: legend outside the road (issue 30), network runs rendered ---------------------------
+HAVE_DISPLAY = bool(os.environ.get("DISPLAY") or shutil.which("Xvfb"))
+needs_gui = pytest.mark.skipif(not HAVE_DISPLAY, reason="no DISPLAY and no Xvfb: sumo-gui cannot render here")
+
+
+def _ink(img, box):
+    """Pixels of text (near black) in ``box`` = (left, top, right, bottom) of an RGB array."""
+    l, t, r, b = box
+    return int((img[t:b, l:r].max(axis=2) < 60).sum())
+
+
+@needs_gui
+def test_snapshot_legend_stays_off_the_road_and_reads_in_m_per_s(runs, tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    from cosim.replay_media import CAPTION_PX, snapshots
+
+    dest = export_run(runs["ccc"], tmp_path / "exp")
+    [png] = snapshots([dest, dest], ["ccc", "ccc"], [40.0], tmp_path / "s")
+    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    h, w, _ = img.shape
+    grey = (np.abs(img - 110).max(axis=2) <= 8)
+    road_rows = np.where(grey[:, w // 2:].mean(axis=1) > 0.3)[0]
+    assert len(road_rows) >= 8                                           # two rows of road
+    for top in (road_rows.min(), road_rows.max()):                     # each row's view, left part
+        assert _ink(img, (0, max(top - 80, 0), 160, min(top + 80, h))) == 0, "legend text over the road"
+    below = img[road_rows.max() + 60:]                                   # the legend strip under the rows
+    vivid = below[(below.max(axis=2) - below.min(axis=2)) > 200]
+    assert any((np.abs(vivid - c).max(axis=1) <= 10).any() for c in [(0, 0, 255)])     # v_max: blue
+    assert any((np.abs(vivid - c).max(axis=1) <= 10).any() for c in [(255, 0, 0)])     # 0 m/s: red
+    assert _ink(img, (0, road_rows.max() + 60, w, h)) > 50              # its labels
+
+
+@needs_gui
+def test_snapshot_of_a_user_sumocfg_run(network_runs, tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    proc = _cosim("replay", str(network_runs["user"]), "--dest", str(tmp_path / "e"), "--snapshot", "30",
+                  "--out", str(tmp_path / "s"), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    img = np.asarray(Image.open(tmp_path / "s" / "replay_t30s.png").convert("RGB")).astype(int)
+    assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 20      # not blank

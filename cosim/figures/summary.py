@@ -37,10 +37,12 @@ def fuel_travel_vs_bound(per_run: pd.DataFrame, out_dir: Path, best_glosa: str |
             ax.scatter([g.travel_time_s.mean()], [g[col].mean()], s=40 if faded else 26, color="none" if faded else c,
                        edgecolor=c, lw=1.0, zorder=3 if faded else 4, marker="D" if faded else style.marker(name),
                        label=style.label(name) + (" *" if name == best_glosa else ""))
-        ax.axvline(lb, color="k", ls="--", lw=0.8, zorder=2)
+        # the bound is named in the legend, not by a text on the plot: a label at the line sat under the
+        # markers that crowd the bound (sumo and glosa@100m at the top of corridor8's panel, issue 30)
+        ax.axvline(lb, color="k", ls="--", lw=0.8, zorder=2,
+                   label="front vehicle's bound" if ax is axes[0, 0] else None)
         ax.set_ylabel(ylab)
     ax0 = axes[0, 0]
-    ax0.text(lb, 0.98, " front vehicle's bound", transform=ax0.get_xaxis_transform(), ha="left", va="top", fontsize=6.5)
     xmax = float(np.nanmax(per_run.travel_time_s))
     axes[-1, 0].set_xlim(lb - 0.08 * (xmax - lb + 1.0), xmax + 0.08 * (xmax - lb + 1.0))
     axes[-1, 0].set_xlabel("mean travel time over the segment [s/veh]")

@@ -274,3 +274,24 @@ def test_hbefa4_classes_go_into_the_imported_route_file(tmp_path):
     got = {v.get("id"): v.get("emissionClass") for v in ET.parse(f).getroot().iter("vType")}
     assert got == {"rl": RL_HBEFA4_CLASS, "vType_human_42.diesel.5_AB_C_0_1": "HBEFA4/UBus_Std_gt15-18t_Euro-VI_A-C",
                    "vType_human_21.gas.0_AB_C_0_2": "HBEFA4/PC_BEV"}
+
+
+def test_published_score_from_stats_csv(tmp_path):
+    """The notebook's path from two stats.csv files (made-up rows in its column format): the evaluations
+    of an approach are averaged before the rule, unlike a per-evaluation comparison would do."""
+    from cosim.zoo.score import STATS_PREFIX, published_score
+
+    def write(name, rows):
+        cols = [f"{STATS_PREFIX}{c}" for c in ("regular_approach_vehicle_emission_68_46_mean", "num_vehicle_mean",
+                                               "intersection_id_mean", "single_approach_mean")]
+        pd.DataFrame(rows, columns=cols).assign(other=1).to_csv(tmp_path / name, index=False)
+        return tmp_path / name
+
+    idm = write("idm.csv", [(100, 50, 0.0, 0.0), (100, 50, 0.0, 0.0), (100, 50, 0.0, 0.0),
+                            (80, 40, 0.0, 1.0), (80, 40, 0.0, 1.0), (80, 40, 0.0, 1.0)])
+    method = write("m.csv", [(90, 49, 0.0, 0.0), (90, 52, 0.0, 0.0), (90, 50, 0.0, 0.0),    # mean 50.33: holds
+                             (60, 41, 0.0, 1.0), (60, 41, 0.0, 1.0), (60, 37, 0.0, 1.0)])   # mean 39.67: falls
+    s = published_score(idm, method)
+    assert s["approaches"] == 2 and s["throughput_held"] == 0.5
+    assert s["emission_benefit"] == pytest.approx((180 - (90 + 80)) / 180)
+    assert s["throughput_change"] == pytest.approx((50 + 1 / 3 + 40 - 90) / 90)

@@ -309,3 +309,32 @@ PUBLISHED = (
 )
 """IntersectionZoo's published Salt Lake City rows (``benchmarking/slc_analysis.ipynb``, outputs of cells 8
 and 10; MOVES surrogate at 68 °F / 46 %, 3 evaluations per approach, 1/3 connected)."""
+
+
+STATS_PREFIX = "evaluation_sampler_results_custom_metrics_"
+"""Column prefix of IntersectionZoo's ``eval_results/<city>/<method>/stats.csv`` (RLlib's flattened results)."""
+
+
+def stats_csv_runs(path: Path, controller: str, temperature_humidity: str = "68_46") -> pd.DataFrame:
+    """One of IntersectionZoo's ``stats.csv`` as rows for :func:`benchmark_table`: per evaluation, the
+    intersection and approach ids, its CO2 column ``regular_approach_vehicle_emission_<T>_<H>_mean``
+    and ``num_vehicle_mean`` (cells 3-5 of ``slc_analysis.ipynb``)."""
+    cols = {f"{STATS_PREFIX}regular_approach_vehicle_emission_{temperature_humidity}_mean": "co2_per_vehicle_g",
+            f"{STATS_PREFIX}num_vehicle_mean": "throughput_veh",
+            f"{STATS_PREFIX}intersection_id_mean": "intersection", f"{STATS_PREFIX}single_approach_mean": "approach"}
+    df = pd.read_csv(path, usecols=list(cols)).rename(columns=cols)
+    df["intersection"] = df["intersection"].astype(str)
+    df["approach"] = df["approach"].astype(str)
+    df["seed"] = df.groupby(["intersection", "approach"]).cumcount()
+    df["controller"], df["penetration"] = controller, 1 / 3
+    return df
+
+
+def published_score(idm_csv: Path, method_csv: Path, temperature_humidity: str = "68_46") -> dict:
+    """The notebook's score of a method from two ``stats.csv`` files (IDM and the method), as cells 6-10
+    compute it: evaluations averaged per approach first, then the rule and the ratio of sums."""
+    runs = pd.concat([stats_csv_runs(idm_csv, "sumo", temperature_humidity),
+                      stats_csv_runs(method_csv, "method", temperature_humidity)], ignore_index=True)
+    means = eval_means(runs)
+    base, meth = means[means["controller"] == "sumo"], means[means["controller"] == "method"]
+    return summarize(apply_throughput_rule(base, meth))

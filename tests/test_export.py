@@ -25,7 +25,7 @@ from tests.user_net import write_user_scenario
 def runs(corridor8, tmp_path_factory):
     sc = small(corridor8)
     root = tmp_path_factory.mktemp("export")
-    return {c: run_once(sc, c, root / c).out_dir for c in ("sumo", "ccc")}
+    return {c: run_once(sc, c, root / c).out_dir for c in ("sumo", "ccc", "glosa")}
 
 
 def _cli(argv):
@@ -51,13 +51,14 @@ def test_replay_reproduces_every_recorded_position(runs, controller, tmp_path):
     assert dev["max_abs_dx_m"] <= 0.05
 
 
-def test_exported_configs_load_without_errors_and_plain_sumo_is_the_sumo_run(runs, tmp_path):
-    dest = export_run(runs["sumo"], tmp_path / "exp")
+@pytest.mark.parametrize("controller", ["sumo", "glosa"])
+def test_exported_configs_load_without_errors_and_plain_sumo_is_the_run(runs, controller, tmp_path):
+    dest = export_run(runs[controller], tmp_path / "exp")
     for cfg in (REPLAY_CFG, PLAIN_CFG):
         proc = _sumo(dest / cfg)
         assert proc.returncode == 0, proc.stderr
         assert "Error" not in proc.stderr, proc.stderr
-    # the plain config of a `sumo` run is that run: same trajectories as SUMO recorded them
+    # the plain config of a `sumo` or `glosa` run is that run: same trajectories as SUMO recorded them
     proc = _sumo(dest / PLAIN_CFG, "--fcd-output", str(tmp_path / "again.xml"))
     assert proc.returncode == 0, proc.stderr
 

@@ -179,6 +179,11 @@ def _cmd_bench(args) -> int:
                      seeds=_list(args.seeds, "seeds", int, "integers, e.g. 1,2,3"), workers=args.workers,
                      keep_runs=args.keep_runs,
                      resources_dir=Path(args.resources) if args.resources else None)
+    from cosim.zoo.importer import check_draw
+
+    for seed in plan.seeds:                  # the import's own ranges, before anything is written
+        for p in plan.penetrations:
+            check_draw(seed, p)
     con = console()
     reason = missing_reason()
     if reason:

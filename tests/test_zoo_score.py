@@ -295,3 +295,14 @@ def test_published_score_from_stats_csv(tmp_path):
     assert s["approaches"] == 2 and s["throughput_held"] == 0.5
     assert s["emission_benefit"] == pytest.approx((180 - (90 + 80)) / 180)
     assert s["throughput_change"] == pytest.approx((50 + 1 / 3 + 40 - 90) / 90)
+
+
+def test_bench_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys):
+    from cosim.cli import main
+
+    out = tmp_path / "bench"
+    assert main(["zoo", "bench", str(tmp_path), "--out", str(out)]) == 2          # not a city folder
+    assert main(["zoo", "score", str(out)]) == 2                                   # no bench folder
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "not an IntersectionZoo city folder" in err[0] and "no such bench folder" in err[1]
+    assert not out.exists()

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import ast
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -275,8 +276,14 @@ def test_walk_finds_private_names_imported_or_reached_through_a_module(tmp_path)
 # The real packages
 
 
+@lru_cache(maxsize=1)
+def real_graph() -> tuple[dict[str, Path], list[Edge], list[PrivateUse]]:
+    """:func:`import_graph` of ``cosim`` and ``sumo_net``, read once for all the tests below (~1 s)."""
+    return import_graph()
+
+
 def test_walk_sees_the_real_packages():
-    files, edges, _ = import_graph()
+    files, edges, _ = real_graph()
     assert {"cosim.config", "cosim.runner", "sumo_net.build", "cosim.planner.mpc"} <= set(files)
     pairs = {(e.source, e.target) for e in edges}
     assert ("cosim.runner", "cosim.config") in pairs   # a plain top-of-module import is seen
@@ -284,14 +291,14 @@ def test_walk_sees_the_real_packages():
 
 
 def test_no_import_circles():
-    files, edges, _ = import_graph()
+    files, edges, _ = real_graph()
     comps = strongly_connected(set(files), edges)
     report = "\n".join(describe_cycle(c, edges) for c in comps)
     assert not comps, f"{len(comps)} import circle(s) in cosim/sumo_net:\n{report}"
 
 
 def test_no_private_names_across_modules():
-    _, _, private = import_graph()
+    _, _, private = real_graph()
     report = "\n".join(f"{p.where}: {p.source} takes {p.target}.{p.name}" for p in private)
     assert not private, f"{len(private)} private name(s) used across modules:\n{report}"
 
@@ -299,7 +306,7 @@ def test_no_private_names_across_modules():
 def test_no_circle_between_the_top_level_packages():
     """``sumo_net`` sits below ``cosim``: it takes plain data, so no ``sumo_net`` module imports ``cosim``
     (no module-level circle is needed for the two packages to depend on each other)."""
-    _, edges, _ = import_graph()
+    _, edges, _ = real_graph()
     upward = [e for e in edges if e.source.split(".")[0] == "sumo_net" and e.target.split(".")[0] == "cosim"]
     report = "\n".join(f"{e.where}: {e.source} imports {e.target}" for e in upward)
     assert not upward, f"sumo_net imports cosim {len(upward)} time(s):\n{report}"

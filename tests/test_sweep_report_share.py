@@ -85,3 +85,17 @@ def test_the_unfinished_warning_names_sim_end_s_when_the_user_set_it(tmp_path, c
     assert main(args) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "sim.end_s = 60" in text and "sim.duration_s" not in text, text
+
+
+def test_effects_on_runs_that_left_vehicles_on_the_road_are_flagged(tmp_path):
+    import pandas as pd
+
+    from cosim.sweep.report_notes import share_notes
+
+    ok = pd.DataFrame({"traffic.connected_share": [0.0, 0.5, 1.0], "controller": "mpc", "seed": 1,
+                       "network_fuel_per_km_g": [80.0, 70.0, 60.0], "unfinished_vehicles": [0, 3, 0]})
+    keys = ("traffic.connected_share",)
+    notes = share_notes(ok, keys, tmp_path, {"class_effects.csv", "wake_reach.csv"})
+    assert len(notes) == 1 and "1 of 3 points ended with vehicles still on their way" in notes[0]
+    assert share_notes(ok.assign(unfinished_vehicles=0), keys, tmp_path, {"class_effects.csv", "wake_reach.csv"}) == []
+    assert share_notes(ok, ("demand.flow_vph",), tmp_path, set()) == []          # not a share sweep

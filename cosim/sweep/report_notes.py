@@ -45,6 +45,12 @@ def share_notes(ok, swept_keys: tuple[str, ...], out_dir: Path, written: set[str
         else:
             out.append(head + "no point pairs with a share-0 point of the same controller, other swept values "
                               "and seed")
+    late = int((ok["unfinished_vehicles"].fillna(0) > 0).sum()) if "unfinished_vehicles" in ok else 0
+    if "class_effects.csv" in written and late:
+        out.append(f"class_effects.csv and the per-class figures compare each point's own finished vehicles, and "
+                   f"{late} of {len(ok)} points ended with vehicles still on their way (column "
+                   f"unfinished_vehicles): those comparisons are not on the same vehicles; a longer run end "
+                   f"(sim.duration_s, or sim.end_s on a user's network) lets every vehicle finish")
     if "wake_reach.csv" not in written:
         head = "no wake_reach.csv: "
         runs = Path(out_dir) / "runs"

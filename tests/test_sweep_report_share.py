@@ -48,6 +48,8 @@ def _report(path, capsys) -> tuple[str, list]:
 
 def test_without_share_zero_it_says_why_there_are_no_class_figures(tmp_path, capsys):
     path = _sweep(tmp_path, "corridor_demand.toml", [0.5, 1.0])
+    (tmp_path / "out" / "report").mkdir(parents=True)
+    (tmp_path / "out" / "report" / "class_effects.csv").write_text("controller\nold\n")   # an earlier report's
     out, _ = _report(path, capsys)
     names = {p.name for p in (tmp_path / "out" / "report").iterdir()}
     assert "class_effects.csv" not in names and "classes_fuel_saving_vs_share.png" not in names
@@ -55,6 +57,7 @@ def test_without_share_zero_it_says_why_there_are_no_class_figures(tmp_path, cap
     assert "note: no per-class figures and no class_effects.csv" in text, out
     assert "all-human network at share 0" in text and "traffic.connected_share = 0.5, 1" in text
     assert "add 0.0 to the grid" in text
+    assert "removed class_effects.csv from report/: an earlier report's" in text
 
 
 def test_one_seed_on_actuated_lights_prints_no_nan_and_leaks_no_warning(tmp_path, capsys):

@@ -61,7 +61,7 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
     (:mod:`cosim.sweep.report_notes`)."""
     import pandas as pd
 
-    from cosim.sweep.report_notes import empty_metric_note, share_notes
+    from cosim.sweep.report_notes import empty_metric_note, remove_stale, share_notes
 
     notes = [] if notes is None else notes
     out_dir = Path(out_dir)
@@ -112,6 +112,7 @@ def sweep_report(spec: SweepSpec, out_dir: Path, x: str | None = None,
     files += write_forecast_table(ok, spec.swept_keys, out_dir)
     files += write_reach_table(ok, spec.swept_keys, out_dir)
     notes += share_notes(ok, spec.swept_keys, out_dir, {p.name for p in files})
+    notes += remove_stale(out_dir, {p.name for p in files})
     return files
 
 

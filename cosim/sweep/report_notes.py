@@ -69,6 +69,24 @@ def share_notes(ok, swept_keys: tuple[str, ...], out_dir: Path, written: set[str
     return out
 
 
+# what a share sweep's report writes only when its points allow (share_notes says why not)
+OPTIONAL_OUTPUTS = ("class_effects.csv", "wake_reach.csv", "forecast_errors.csv",
+                    *(f"{stem}.{ext}" for stem in ("classes_fuel_saving_vs_share", "classes_delay_change_vs_share",
+                                                   "wake_reach_vs_share") for ext in ("png", "pdf")))
+
+
+def remove_stale(out_dir: Path, written: set[str]) -> list[str]:
+    """Remove the optional outputs (:data:`OPTIONAL_OUTPUTS`) that an earlier report left in
+    ``OUT/report/`` and this one did not write (they would read as this report's); one line for them."""
+    gone = []
+    for name in OPTIONAL_OUTPUTS:
+        path = Path(out_dir) / "report" / name
+        if name not in written and path.is_file():
+            path.unlink()
+            gone.append(name)
+    return [f"removed {', '.join(gone)} from report/: an earlier report's, not made from these points"] if gone else []
+
+
 def empty_metric_note(metric: str, stem: str) -> str:
     """The line for a figure that no point has a value for."""
     return (f"{stem}: no data, drawn empty: no finished point has a value of {metric} (a controller without "

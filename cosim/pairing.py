@@ -123,7 +123,6 @@ def describe(pairs: dict[Path, Paired]) -> list[str]:
             continue
         left = ", ".join(f"{p.run.name} {p.left_out}" for p in ps)
         unf = ", ".join(f"{p.run.name} {p.unfinished}" for p in ps)
-        lines.append(head + f"paired on the {len(ps[0].ids)} vehicles that finished in every run of the "
-                            f"{len(ps)}; left out (finished there but not in every run): {left}; "
-                            f"unfinished: {unf}")
+        lines.append(head + f"paired on the {len(ps[0].ids)} vehicles that finished in every run ({len(ps)} "
+                            f"runs); left out (finished there but not in every run): {left}; unfinished: {unf}")
     return lines

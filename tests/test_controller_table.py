@@ -93,7 +93,8 @@ controllers = ["sumo", "hold"]
     steps = pd.read_parquet(out / "hold-seed3" / "steps.parquet")
     # vehicles depart at the platoon's speeds (up to 12.6 m/s here) and brake to the set speed at once
     late = steps[steps.time_s >= 10.0]
-    assert late.speed_mps.max() <= HOLD_MPS + 1e-6 < pd.read_parquet(out / "sumo-seed3" / "steps.parquet").speed_mps.max()
+    sumo = pd.read_parquet(out / "sumo-seed3" / "steps.parquet")
+    assert late.speed_mps.max() <= HOLD_MPS + 1e-6 < sumo[sumo.time_s >= 10.0].speed_mps.max()
     vehicles = pd.read_csv(out / "hold-seed3" / "vehicles.csv")
     assert len(vehicles) == 3 and vehicles.travel_time_s.notna().all()
     assert (runs.red_light_violations == 0).all() and (runs.collisions == 0).all()

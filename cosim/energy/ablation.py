@@ -109,8 +109,8 @@ def markdown(ab: pd.DataFrame, engine_start_g: float | None) -> str:
                    "DP: it does not see the starts either, and chi = 1000 g/s forbids the SOC swings of the "
                    "optimum. The rl design adds the engine mode, the speed bin and the equivalent fuel of the "
                    "battery energy to the state and cost (cosim/energy/mdp.py).")
-    out += ["", "Means over the run's vehicles; fuel SOC-corrected [g per vehicle]; gap = corrected fuel above the DP of the same "
-            "vehicle [%]; agreement = share of states where the learned greedy policy equals the exact one.", "",
+    out += ["", "Means over the run's vehicles; fuel SOC-corrected [g per vehicle]; gap = corrected fuel above the "
+            "DP of the same vehicle [%]; agreement = share of states where the learned greedy policy equals the exact one.", "",
             "| Design | Policy | Fuel (g) | of which starts (g) | Without starts (g) | Engine starts/km | "
             "Final SOC | Gap to DP (%) | Agreement (%) |", "|---|---|---|---|---|---|---|---|---|"]
     for r in ab.itertuples():

@@ -14,9 +14,10 @@ writing into the same folder at the same time.
 
 Engines:
 
-- **local** (default): ``workers`` processes (default ``os.cpu_count()``) of :class:`cosim.pool.WorkerPool`
-  (the pool `cosim scenario` uses too) from a ``forkserver`` context whose server has imported the runner once, so each worker starts in milliseconds with
-  libsumo, pandas, ... already loaded. Each process runs one simulation at a time (libsumo allows one
+- **local** (default): ``workers`` processes (default ``os.cpu_count()``) of
+  :class:`cosim.pool.WorkerPool` (the pool `cosim scenario` uses too) from a ``forkserver`` context
+  whose server has imported the runner once, so each worker starts in milliseconds with libsumo,
+  pandas, ... already loaded. Each process runs one simulation at a time (libsumo allows one
   per process). A worker that dies (a crash inside SUMO or a solver) is recorded as a failed point and
   replaced.
 - **dask**: the same tasks go to an existing ``dask.distributed`` cluster (``tcp://HOST:PORT`` or a

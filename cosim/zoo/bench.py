@@ -226,15 +226,19 @@ def run_bench(plan: BenchPlan, emit: Event | None = None) -> Path:
         if plan.workers <= 1:
             for task in pending:
                 emit("unit", {"task": task, "rows": run_unit(task)})
-        else:
+        else:                # cosim's one process pool (cosim.pool), as `cosim scenario` and sweeps use
             import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor, as_completed
 
-            ctx = mp.get_context("forkserver")
-            with ProcessPoolExecutor(max_workers=plan.workers, mp_context=ctx) as pool:
-                futs = {pool.submit(run_unit, t): t for t in pending}
-                for f in as_completed(futs):
-                    emit("unit", {"task": futs[f], "rows": f.result()})
+            from cosim.pool import Task, WorkerPool
+
+            with WorkerPool(mp.get_context("forkserver"), plan.workers) as pool:
+                for t in pending:
+                    pool.submit(Task(t, run_unit, (t,)))
+                pool.start()
+                for task, ok, rows in pool.results():
+                    if not ok:       # run_unit records a failing run as a row; this is a crash
+                        raise RuntimeError(f"zoo unit {task.key['unit']}: {rows}")
+                    emit("unit", {"task": task.key, "rows": rows})
     finally:
         path = write_results(out)
     return path

@@ -75,7 +75,12 @@ TIMING = Output("timing", "`timing.json` (wall clock: the only file that differs
     C("solver_per_vehicle", "ms", "per vehicle id: `solve_ms_p50`, `solve_ms_p95`, the median and 95th percentile "
                                   "of its MPC solve time"),
     C("solve_ms_p50", "ms", "median of the vehicles' medians (`mpc`)"),
-    C("solve_ms_p95", "ms", "largest 95th percentile (`mpc`)")))
+    C("solve_ms_p95", "ms", "largest 95th percentile (`mpc`)"),
+    C("solves", "-", "solves of the run: vehicle-steps with a solve time (`mpc`; 0 for the others)"),
+    C("solve_ms_all_p50", "ms", "median over all solves of the run (`mpc`)"),
+    C("solve_ms_all_p95", "ms", "95th percentile over all solves of the run (`mpc`)"),
+    C("solve_ms_all_p99", "ms", "99th percentile over all solves of the run (`mpc`)"),
+    C("controller_share_of_wall", "-", "`controller_s` / `wall_s`")))
 
 ENERGY = Output("energy", "`energy/energy.csv` (the energy stage, cosim.energy.stage; one row per vehicle and "
                           "strategy: `rl`, `rl_paper`, `mpc_ems`, `dp`, `rule`)", (

@@ -230,6 +230,18 @@ def solver_timing(df: pd.DataFrame) -> dict[str, dict[str, float]]:
     return out
 
 
+def solve_percentiles(df: pd.DataFrame) -> dict[str, float | int]:
+    """p50, p95 and p99 [ms] of the solve wall time over every solve of a run (all vehicles and steps
+    with a finite ``solve_ms``: one per connected vehicle-step that planned), and their count. A run
+    without solves gives ``{"solves": 0}``."""
+    ms = df["solve_ms"].to_numpy(dtype=float)
+    ms = ms[np.isfinite(ms)]
+    if not ms.size:
+        return {"solves": 0}
+    p50, p95, p99 = (float(v) for v in np.percentile(ms, [50, 95, 99]))
+    return {"solves": int(ms.size), "solve_ms_all_p50": p50, "solve_ms_all_p95": p95, "solve_ms_all_p99": p99}
+
+
 def bound_violations(veh: pd.DataFrame, tol_s: float = 1e-6) -> list[str]:
     """Vehicles whose exit is earlier than their own bound, as "v3 exit 120.00 s < bound 120.50 s", and
     platoon vehicles that crossed a line before their platoon-aware bound, as "v4 crossed 2 lines before

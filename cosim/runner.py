@@ -27,7 +27,7 @@ from cosim.equipment import glosa_device_options
 from cosim.network_metrics import network_summary, network_vehicle_metrics, read_tripinfo, red_crossings
 from cosim.spat import write_spat
 from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, SIGNAL_COLUMNS, add_power_demand, run_loop
-from cosim.metrics import json_safe, solver_timing, summary, vehicle_metrics
+from cosim.metrics import json_safe, solve_percentiles, solver_timing, summary, vehicle_metrics
 from cosim.atomic import replace_folder, tmp_name
 from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifest, run_files, unwritable
 from cosim.plant import SumoPlant, glosa_explicit_fits
@@ -314,6 +314,8 @@ def _run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float
         if per:
             timing["solve_ms_p50"] = float(pd.Series([p["solve_ms_p50"] for p in per]).median())
             timing["solve_ms_p95"] = max(p["solve_ms_p95"] for p in per)
+        timing.update(solve_percentiles(df))            # over all solves of the run (issue 29)
+        timing["controller_share_of_wall"] = res.controller_s / wall if wall > 0 else 0.0
         (tmp / TIMING).write_text(json.dumps(timing, indent=2))
         manifest = {"tool": "cosim", "scenario": sc.to_dict(), "scenario_digest": sc.digest(),
                     "controller": controller, "controller_options": spec.options, "seed": sc.seed,

@@ -53,6 +53,10 @@ class LightSpat:
     confidence: float = float("nan")
     age_s: float = 0.0
     known: bool = True
+    # J2735 ConnectionManeuverAssist of the vehicle's approach lane (``spat.queue``, cosim.queue_discharge):
+    # halting vehicles standing in line from the stop line [-] and the back of that line [m upstream]
+    queue_vehicles: int = 0
+    queue_back_m: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -356,3 +356,27 @@ class SumoPlant:
 
     def lane_speed_mps(self, lane_id: str) -> float:
         return ls.lane.getMaxSpeed(lane_id)
+
+    def lane_queue(self, lane_id: str, halt_mps: float = 0.1) -> tuple[int, float, str]:
+        """The standing queue of an incoming lane (J2735 queueLength): halting vehicles (SUMO's halting
+        speed, 0.1 m/s) in one unbroken line from the lane's end, the distance from the lane's end to
+        the back of the last one [m], and the vType of the head vehicle ('' without a queue). A moving
+        vehicle or a gap above twice the vType's minGap ends the line."""
+        length = ls.lane.getLength(lane_id)
+        v = ls.vehicle
+        cars = sorted((length - v.getLanePosition(vid), vid) for vid in ls.lane.getLastStepVehicleIDs(lane_id))
+        n, back, head = 0, 0.0, ""
+        for d, vid in cars:
+            if v.getSpeed(vid) > halt_mps:
+                break
+            vt = v.getTypeID(vid)
+            par = self.vtype_params(vt)
+            if d - back > 2.0 * par[1] + 1.5:          # the line is broken (1.5 m: SUMO's stop offset)
+                break
+            n, back, head = n + 1, d + par[0], head or vt
+        return n, back, head
+
+    def vtype_follow(self, vtype: str) -> tuple[float, float]:
+        """(tau [s], Krauss sigma [-]) of a vType (SUMO's car-following parameters)."""
+        vt = ls.vehicletype
+        return vt.getTau(vtype), vt.getImperfection(vtype)

@@ -16,7 +16,12 @@ one of the newest message from the leader. Rules:
   (stale) message says it is, the window that holds now is dropped (the light is treated as unknown
   if no later window is left);
 - a V2V plan older than ``v2x.plan_max_age_s`` is dropped: the leader is treated as unconnected (the
-  radar still gives gap, speed and acceleration).
+  radar still gives gap, speed and acceleration);
+- the **queue** (``spat.queue``, :mod:`cosim.queue_discharge`): the roadside unit measures, per approach
+  lane, the standing queue and sends it in the same message as the SPaT (same loss, latency and age);
+  with ``window``, the next light's first open green starts, for each vehicle, when the queued vehicles
+  ahead of it will have discharged. Connected vehicles ahead add nothing here: a standing one is already
+  in the measured queue, and a moving one's crossing reaches its follower as its V2V plan's gates.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from dataclasses import replace
 
 from cosim.channel import Channel, History
 from cosim.observation import GreenWindow, LightSpat
+from cosim.queue_discharge import LaneQueue, discharged_windows, link_lanes, read_queues, vehicles_ahead
 from cosim.spat import SpatProvider, TlsForecast, load_model
 from cosim.v2x import WINDOW_HORIZON_S
 
@@ -47,10 +53,15 @@ class InfoLayer:
         cfg = sc.v2x
         self.provider = SpatProvider(plant, sc.spat.forecast, spat_risk(sc), sc.spat.radar_range_m, sc.sim.step_s,
                                      WINDOW_HORIZON_S, model, sc.spat.log)
+        # the queues (spat.queue): measured with the SPaT and sent in the same message (its content is the
+        # pair; the queue part is kept in its own history under the same send times)
+        self.queue_on, self.queue_window = sc.spat.queue != "off", sc.spat.queue == "window"
+        self._lanes = {tid: link_lanes(plant.tls_lane_links(tid)) for tid in plant.tls_ids} if self.queue_on else {}
+        self.queues: dict[str, tuple] = {}
         self.channel = None if cfg.ideal else Channel(cfg, sc.seed, sc.sim.step_s)
         self.direct = self.channel is None and sc.spat.forecast == "program"
         keep = max(cfg.spat_max_age_s, cfg.plan_max_age_s) + 4.0 * max(cfg.latency_s, sc.sim.step_s) + 5.0
-        self.spat_hist, self.plan_hist = History(keep), History(keep)
+        self.spat_hist, self.plan_hist, self.queue_hist = History(keep), History(keep), History(keep)
         self.now: dict[str, TlsForecast] = {}
         self._shared: dict[tuple, LightSpat] = {}
         self.t_s = math.nan
@@ -61,9 +72,13 @@ class InfoLayer:
         self.t_s = t_s
         self.now = self.provider.snapshot(t_s)
         self._shared: dict[tuple, LightSpat] = {}
+        if self.queue_on:
+            self.queues = {tid: read_queues(self.plant, lanes, self.sc.sim.step_s) for tid, lanes in self._lanes.items()}
         if self.channel is not None:
             for tid, f in self.now.items():
                 self.spat_hist.put(tid, t_s, f)
+                if self.queue_on:
+                    self.queue_hist.put(tid, t_s, self.queues[tid])
 
     # ---- lights --------------------------------------------------------------------------------
     def lights(self, vid: str, frame, position_m: float, next_tls: tuple, board_windows) -> tuple[LightSpat, ...]:
@@ -76,7 +91,9 @@ class InfoLayer:
             if self.channel is None:
                 # every vehicle heading to the same line gets the same object this step, so the MPC's
                 # per-step program lists are shared (cosim.planner.spat_shared)
-                hit = self._shared.get((tls_id, link, line))
+                qs = self.queues.get(tls_id, ())
+                key = (tls_id, link, line, _ahead(qs, link, dist) if self.queue_window and i == 0 else 0)
+                hit = self._shared.get(key)
                 if hit is not None:
                     out.append(hit)
                     continue
@@ -84,6 +101,7 @@ class InfoLayer:
             else:
                 sent = self.channel.receive(tls_id, vid, t, max(dist, 0.0))
                 f = self.spat_hist.at(tls_id, sent, before_first=True) if sent is not None else None
+                qs = self.queue_hist.at(tls_id, sent, before_first=True) if sent is not None and self.queue_on else ()
                 age = t - sent if sent is not None else math.inf
                 if age > self.sc.v2x.spat_max_age_s:
                     f = None
@@ -102,9 +120,15 @@ class InfoLayer:
                 if not wins:
                     out.append(self._unknown(tls_id, line, age))
                     continue
-            spat = LightSpat(tls_id, line, wins, st, lo, hi, likely, f.confidence, age, True)
+            q, model = _queue(qs, link) if self.queue_on else (None, None)
+            if q is None:
+                spat = LightSpat(tls_id, line, wins, st, lo, hi, likely, f.confidence, age, True)
+            else:
+                if self.queue_window and model is not None and i == 0:   # the next light: its coming green
+                    wins = discharged_windows(wins, vehicles_ahead(q, max(dist, 0.0), model.jam_spacing_m), model, t)
+                spat = LightSpat(tls_id, line, wins, st, lo, hi, likely, f.confidence, age, True, q.vehicles, q.back_m)
             if self.channel is None:
-                self._shared[(tls_id, link, line)] = spat
+                self._shared[key] = spat
             out.append(spat)
         if out:
             frame.last_light_m = out[-1].stop_line_m
@@ -156,3 +180,13 @@ class InfoLayer:
         ch = self.channel
         return {"messages_sent": ch.sent if ch else 0, "messages_delivered": ch.delivered if ch else 0,
                 "unknown_light_observations": self.unknown, "dropped_plans": self.dropped_plans}
+
+
+def _queue(queues, link: int) -> tuple:
+    """(LaneQueue, DischargeModel or None) of one link in a light's queue message."""
+    return queues[link] if queues and link < len(queues) else (LaneQueue(), None)
+
+
+def _ahead(queues, link: int, dist: float) -> int:
+    q, model = _queue(queues, link)
+    return vehicles_ahead(q, max(dist, 0.0), model.jam_spacing_m) if model is not None else 0

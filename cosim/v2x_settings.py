@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from cosim.schema import spec
 
 FORECASTS = ("program", "min_end", "statistical")
+QUEUE_MODES = ("off", "message", "window")
 LATENCY_MODELS = ("constant", "uniform", "gamma")
 
 
@@ -33,6 +34,10 @@ class SpatConfig:
     model_file: str = spec("", doc="statistical: a model saved by an earlier run (spat_model.json of a run folder) "
                            "to start from; its lights must be the scenario's; empty = learn from scratch")
     log: bool = spec(True, doc="write spat.parquet: every forecast beside the switch that really happened")
+    queue: str = spec("off", doc="the queue at each stop line (J2735 queueLength, cosim.queue_discharge): off; "
+                      "message: measured and sent with the SPaT, not used; window: each green's arrival window "
+                      "starts when the queue ahead will have discharged (off by default: docs/real_networks.md)",
+                      choices=QUEUE_MODES)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,102 @@
+"""The queue in the SPaT message and in the arrival window (issue 28 items 1-2, cosim.queue_discharge).
+
+Real SUMO: a queue of n vehicles forms at a red on a one-lane approach built by netconvert; the plant
+reads it (count, back of the queue) and, at the green, the discharge model derived from the vType's
+tau, accel, sigma, length, minGap and the lane speed predicts when each vehicle crosses the line.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+
+import pytest
+
+from cosim.observation import GreenWindow
+from cosim.plant import SumoPlant
+from cosim.queue_discharge import (DischargeModel, LaneQueue, discharged_windows, link_lanes, read_queues,
+                                   vehicles_ahead)
+from sumo_net.build import SumoFiles, sumo_binary
+
+RED_S, GREEN_S, STEP_S, N = 60.0, 80.0, 0.5, 10
+TOL_S = 1.0          # predicted vs measured crossing of every vehicle of the queue [s]
+
+
+def _net(folder, sigma: float, tau: float):
+    (folder / "n.nod.xml").write_text('<nodes><node id="A" x="0" y="0"/><node id="J" x="400" y="0" '
+                                      'type="traffic_light"/><node id="B" x="700" y="0"/></nodes>')
+    (folder / "e.edg.xml").write_text('<edges><edge id="a" from="A" to="J" numLanes="1" speed="13.89"/>'
+                                      '<edge id="b" from="J" to="B" numLanes="1" speed="13.89"/></edges>')
+    (folder / "t.tll.xml").write_text(f'<tlLogics><tlLogic id="J" type="static" programID="p" offset="0">'
+                                      f'<phase duration="{RED_S:g}" state="r"/><phase duration="{GREEN_S:g}" '
+                                      f'state="G"/></tlLogic></tlLogics>')
+    subprocess.run([sumo_binary("netconvert"), "--node-files", "n.nod.xml", "--edge-files", "e.edg.xml",
+                    "--tllogic-files", "t.tll.xml", "--no-turnarounds", "true", "-o", "q.net.xml"],
+                   cwd=folder, check=True, capture_output=True)
+    (folder / "v.add.xml").write_text(f'<additional><vType id="h" sigma="{sigma:g}" tau="{tau:g}" '
+                                      f'speedDev="0"/></additional>')
+    (folder / "r.rou.xml").write_text('<routes><route id="r" edges="a b"/>' + "".join(
+        f'<vehicle id="v{k}" type="h" route="r" depart="{2 * k}" departSpeed="max"/>' for k in range(N))
+        + "</routes>")
+    (folder / "q.sumocfg").write_text('<configuration><input><net-file value="q.net.xml"/><route-files '
+                                      'value="r.rou.xml"/><additional-files value="v.add.xml"/></input>'
+                                      f'<time><step-length value="{STEP_S}"/></time></configuration>')
+    return SumoFiles(folder, folder / "q.net.xml", folder / "r.rou.xml", folder / "v.add.xml", folder / "q.sumocfg")
+
+
+def _discharge(tmp_path, sigma: float, tau: float):
+    """(queue read just before the green, model read then, crossing label times [s] per vehicle)."""
+    files = _net(tmp_path, sigma, tau)
+    with SumoPlant(files, STEP_S, tmp_path, write_outputs=False) as plant:
+        lanes = link_lanes(plant.tls_lane_links("J"))
+        queue, model, cross = None, None, {}
+        while plant.expected_vehicles() > 0 and plant.time_s < RED_S + GREEN_S:
+            plant.step()
+            t = plant.time_s
+            if queue is None and t >= RED_S - STEP_S - 1e-9:
+                queue, model = read_queues(plant, lanes, STEP_S)[0]
+            for vid in plant.vehicle_ids():
+                if vid not in cross and not plant.route_read(vid)[1]:   # no light ahead: past the line
+                    cross[vid] = t
+        return queue, model, [cross[f"v{k}"] for k in range(N)]
+
+
+@pytest.mark.parametrize("sigma,tau", [(0.5, 1.0), (0.0, 1.5), (0.2, 0.8)])
+def test_a_real_queue_discharges_as_derived(tmp_path, sigma, tau):
+    queue, model, cross = _discharge(tmp_path, sigma, tau)
+    assert queue.vehicles == N
+    assert N * 7.5 - 3.0 < queue.back_m < N * 7.5 + 3.0          # 10 cars of 5 m + 2.5 m minGap
+    assert model.tau_s == pytest.approx(tau) and model.sigma == pytest.approx(sigma)
+    assert model.jam_spacing_m == pytest.approx(7.5) and model.speed_mps == pytest.approx(13.89)
+    pred = [model.crossing_s(k, RED_S) for k in range(N)]
+    assert max(abs(p - c) for p, c in zip(pred, cross)) <= TOL_S, (pred, cross)
+    # a vehicle arriving behind the queue crosses after the n-th one and no later than one headway after it
+    assert cross[-1] <= model.clear_s(N, RED_S) <= cross[-1] + model.headway_s + TOL_S
+
+
+def test_discharge_by_hand():
+    m = DischargeModel(tau_s=1.0, accel_mps2=2.6, sigma=0.0, jam_spacing_m=7.5, speed_mps=13.89, step_s=0.5)
+    # the head, 1 m before the line, at the vType's accel: 1.3 m/s after one step (x -0.35 m), then 2.6 m/s
+    assert m.crossing_s(0, 10.0) == pytest.approx(10.0 + 2 * 0.5 - 0.5)
+    got = [m.crossing_s(k, 0.0) for k in range(12)]
+    assert all(b > a for a, b in zip(got, got[1:]))
+    assert got[-1] - got[-2] == pytest.approx(m.headway_s, abs=0.5)         # saturation: tau + s_j / v
+    assert m.headway_s == pytest.approx(1.0 + 7.5 / 13.89)
+    assert m.clear_s(0, 5.0) == 5.0 and m.clear_s(3, 5.0) == pytest.approx(m.crossing_s(2, 5.0) + m.headway_s)
+    slow = DischargeModel(1.0, 2.6, 0.5, 7.5, 13.89, 0.5)                  # dawdling discharges later
+    assert slow.crossing_s(9, 0.0) > m.crossing_s(9, 0.0) + 0.5
+
+
+def test_vehicles_ahead_and_shifted_windows():
+    q = LaneQueue(4, 30.0)
+    assert vehicles_ahead(q, 200.0, 7.5) == 4          # behind the queue: all of it
+    assert vehicles_ahead(q, 16.0, 7.5) == 2           # third in the line
+    assert vehicles_ahead(q, 1.0, 7.5) == 0            # at its head
+    assert vehicles_ahead(LaneQueue(), 100.0, 7.5) == 0
+    m = DischargeModel(1.0, 2.6, 0.5, 7.5, 13.89)
+    wins = (GreenWindow(20.0, 50.0), GreenWindow(80.0, 110.0))
+    assert discharged_windows(wins, 0, m, 0.0) == wins
+    got = discharged_windows(wins, 4, m, 0.0)
+    assert got[0].start_s == pytest.approx(m.clear_s(4, 20.0)) and got[0].end_s == 50.0 and got[1] == wins[1]
+    assert 20.0 + 4 * 1.0 < got[0].start_s < 20.0 + 4 * 2.5
+    assert discharged_windows(wins, 40, m, 0.0) == wins[1:]        # a queue that fills the green: next one

@@ -55,23 +55,34 @@ class ControllerEntry:
         return [(f"{self.name}@{r:g}m", f"{self.name}-{r:g}m", r) for r in self.ranges(sc)]
 
 
-# ---- the four families ----------------------------------------------------------------------------
+# ---- the five families ----------------------------------------------------------------------------
 def _sumo_spec(ctx, glosa_range_m=None):
     from cosim.observation import ControllerSpec
 
     return ControllerSpec("sumo", commands_speed=False)
 
 
-def _glosa_spec(ctx, glosa_range_m=None):
+def _glosa_spec(ctx, glosa_range_m=None, use_queue=False):
     from cosim.observation import ControllerSpec
 
     rng = ctx.glosa.range_m if glosa_range_m is None else glosa_range_m
     # Which vehicles carry the device is decided per run (cosim.equipment.glosa_device_options on
-    # the connected ids), so GLOSA and the commanding controllers compare on the same vehicles.
+    # the connected ids), so GLOSA and the commanding controllers compare on the same vehicles. Every
+    # other device.glosa.* option is SUMO's default (docs/glosa.md says which and why).
     opts = ("--device.glosa.range", f"{rng:g}")
     if ctx.glosa.ignore_cfmodel:
         opts += ("--device.glosa.ignore-cfmodel", "true")
-    return ControllerSpec("glosa", sumo_options=opts, commands_speed=False, options={"range_m": rng})
+    options = {"range_m": rng}
+    if use_queue:     # the plant adds the queue sensors use-queue reads (sumo_net.detectors)
+        opts += ("--device.glosa.use-queue", "true")
+        options["use_queue"] = True
+    # spec name "glosa" for both rows: the runner equips the connected vehicles with the device
+    return ControllerSpec("glosa", sumo_options=opts, commands_speed=False, options=options)
+
+
+def _glosa_queue_spec(ctx, glosa_range_m=None):
+    """SUMO's queue-aware GLOSA (device.glosa.use-queue): the second GLOSA peer, at ``glosa.range_m``."""
+    return _glosa_spec(ctx, glosa_range_m, use_queue=True)
 
 
 def _ccc_spec(ctx, glosa_range_m=None):
@@ -112,6 +123,8 @@ CONTROLLERS: tuple[ControllerEntry, ...] = (
     ControllerEntry("sumo", "SUMO Krauss", "traffic", 3, _sumo_spec, color="#000000", linestyle=":", marker="s"),
     ControllerEntry("glosa", "SUMO GLOSA", "glosa", 2, _glosa_spec, ranges=lambda sc: tuple(sc.glosa.ranges_m),
                     color="#56B4E9", linestyle="-.", marker="^"),
+    ControllerEntry("glosa_queue", "SUMO GLOSA + queue", "glosa", 2, _glosa_queue_spec,
+                    color="#E69F00", linestyle="-.", marker="D"),
     ControllerEntry("ccc", "CCC baseline", "ccc", 1, _ccc_spec, _ccc_fleet, module="cosim.planner.ccc",
                     energy_stage=True, color="#009E73", linestyle="--", marker="v"),
     ControllerEntry("mpc", "MPC (proposed)", "mpc", 0, _mpc_spec, _mpc_fleet, module="cosim.planner.mpc",

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import libsumo as ls
 
+from sumo_net import detectors as queue_sensors
 from sumo_net.build import SumoFiles, sumo_binary
 
 # Speed mode 31 (SUMO's default): safe speed, max accel, max decel, right of way, brake at red. We keep
@@ -28,6 +29,10 @@ SPEED_MODE_SAFETY_NET = 31
 # enforces its own hard safe gap; accel/decel limits and the red-light check stay.
 SPEED_MODE_OWN_GAP = 30
 OVERRIDE_TOL_MPS = 0.01
+# The GLOSA option that reads queues: a run that sets it gets its network's queue sensors
+# (sumo_net.detectors: E2 detectors and delay_based copies of the static programs) in its sumo folder.
+GLOSA_USE_QUEUE = "--device.glosa.use-queue"
+QUEUE_SENSORS_FILE = "glosa_queue.add.xml"
 # How far ahead a vehicle looks for its leader along its own lanes [m]; beyond it the road is free. Long
 # enough that a platoon split into groups one cycle apart keeps its V2V chain.
 LEADER_RANGE_M = 3000.0
@@ -120,6 +125,7 @@ class SumoPlant:
         self.files, self.step_s, self.out_dir = files, step_s, out_dir
         self.extra_options, self.write_outputs = extra_options, write_outputs
         self.collisions: list[tuple[float, str, str]] = []
+        self.queue_sensors: queue_sensors.QueueSensors | None = None
         self._open = False
         self._logics: dict = {}
         self._vtype_cache: dict[str, tuple[float, float, float, float, float]] = {}
@@ -155,7 +161,27 @@ class SumoPlant:
         else:
             # No fcd; tripinfo is small and the metrics of a user's network read it, so it is kept.
             cmd += ["--fcd-output", os.devnull, "--tripinfo-output", str(self.out_dir / "tripinfo.xml")]
-        return cmd + list(self.extra_options)
+        return cmd + self._queue_sensor_options() + list(self.extra_options)
+
+    def _queue_sensor_options(self) -> list[str]:
+        """``--additional-files`` = the config's own + the queue sensors, when the options turn on
+        ``device.glosa.use-queue`` (else none). The sensors file is written into the run's sumo folder
+        (never beside a user's files); :attr:`queue_sensors` keeps what it holds."""
+        opts = list(self.extra_options)
+        if GLOSA_USE_QUEUE not in opts or opts[opts.index(GLOSA_USE_QUEUE) + 1] != "true":
+            self.queue_sensors = None
+            return []
+        own = queue_sensors.config_additionals(self.files.config)
+        self.queue_sensors = queue_sensors.plan(self.files.net, own)
+        path = queue_sensors.write(self.queue_sensors, Path(self.files.config).parent / QUEUE_SENSORS_FILE)
+        return ["--additional-files", ",".join(str(p) for p in (*own, path))]
+
+    def queue_readings(self) -> dict[str, tuple[int, float]]:
+        """Per lane with a queue sensor: (halting vehicles, jam length [m]) seen by its E2 detector in the
+        last step ({} when the run has none)."""
+        dets = self.queue_sensors.detectors if self.queue_sensors else ()
+        return {d.lane_id: (ls.lanearea.getLastStepHaltingNumber(d.detector_id),
+                            ls.lanearea.getJamLengthMeters(d.detector_id)) for d in dets}
 
     def __exit__(self, *exc) -> None:
         if self._open:

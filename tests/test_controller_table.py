@@ -57,7 +57,7 @@ def test_jobs_follow_the_table_for_a_name_no_list_knew(with_hold, tmp_path):
 
 
 def test_a_name_outside_the_table_is_refused_with_the_allowed_ones():
-    with pytest.raises(ScenarioError, match=r"run.controllers contains 'hold': allowed sumo, glosa, ccc, mpc"):
+    with pytest.raises(ScenarioError, match=r"run.controllers contains 'hold': allowed sumo, glosa, glosa_queue, ccc, mpc"):
         load_scenario(CORRIDOR8, {"run.controllers": ["sumo", "hold"]})
 
 
@@ -66,7 +66,8 @@ def test_styles_come_from_the_row(with_hold):
 
     assert (style.color("hold"), style.linestyle("hold"), style.marker("hold")) == ("#CC79A7", "--", "P")
     assert style.label("hold") == "constant 8 m/s" and style.label("glosa@300m") == "SUMO GLOSA (300m)"
-    assert controllers.display_rank("hold") == 4 and controllers.display_rank("mpc") == 3
+    n = len(controllers.CONTROLLERS)     # hold is appended last, mpc is the last real row
+    assert controllers.display_rank("hold") == n - 1 and controllers.display_rank("mpc") == n - 2
 
 
 def test_a_dummy_controller_from_one_table_entry_runs_cosim_scenario_end_to_end(with_hold, tmp_path):

@@ -1,0 +1,140 @@
+"""Queue sensors for SUMO's queue-aware GLOSA (``device.glosa.use-queue``): plain data in, XML out.
+
+How SUMO 1.28 finds the queue (MSDevice_GLOSA::notifyMove): the device asks the light's *logic*,
+``getTLQueueLength(lane before the link)``. Only ``MSDelayBasedTrafficLightLogic`` answers it, with the
+``getEstimateQueueLength()`` of its E2 lane-area detector on that lane (metres from the detector's end
+to the back of the last halting vehicle); every other logic (static, actuated, NEMA) returns 0. So a
+static light needs two things, both written here into one additional file of the run:
+
+1. one ``laneAreaDetector`` per incoming lane of every light, ending at the stop line (``endPos`` = the
+   lane's length) and covering the whole lane: the queue estimate is measured from the detector's end,
+   and a queue longer than the detector is cut at its start, so the detector must reach back at least
+   as far as the longest queue GLOSA can face (at most the device's range, and the lane);
+2. a ``delay_based`` copy of the light's static program (same phases, same offset, ``minDur`` =
+   ``maxDur`` = ``duration``: a delay-based phase is never prolonged past ``maxDur``, so the timing is
+   the static one) that names those detectors by lane (``<param key="LANE_ID" value="DETECTOR_ID"/>``,
+   MSDelayBasedTrafficLightLogic::init). Loaded last, the copy is the light's active program.
+
+Lights whose program is not static (actuated, NEMA, ...) keep it: converting them would change when
+they switch. They are listed in :attr:`QueueSensors.kept`, and use-queue reads 0 there. Nothing is
+written into the user's files: the caller gives the output path (in the run's ``sumo/`` folder).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+PROGRAM_ID = "cosim_queue"          # programID of the delay_based copies
+DETECTOR_PREFIX = "cosimq_"         # laneAreaDetector ids: DETECTOR_PREFIX + lane id
+
+
+@dataclass(frozen=True)
+class LaneDetector:
+    """One E2 detector ending at a light's stop line."""
+
+    detector_id: str
+    lane_id: str
+    length_m: float
+    """the lane's length = the detector's length [m]"""
+
+
+@dataclass(frozen=True)
+class QueueProgram:
+    """A static program copied as ``delay_based`` with fixed phases."""
+
+    tls_id: str
+    offset_s: str
+    phases: tuple[tuple[str, str], ...]
+    """(state, duration [s] as written in the net) of each phase, in order"""
+    lane_ids: tuple[str, ...]
+    """incoming lanes of the light, each named to its detector"""
+
+
+@dataclass(frozen=True)
+class QueueSensors:
+    """What :func:`plan` found in a network: detectors, converted programs and the lights kept as they are."""
+
+    detectors: tuple[LaneDetector, ...]
+    programs: tuple[QueueProgram, ...]
+    kept: tuple[tuple[str, str], ...]
+    """(tls id, program type) of each light left as it is (use-queue reads 0 there)"""
+
+
+def _active_programs(net_file: Path, additional_files) -> dict[str, ET.Element]:
+    """The program each light runs: the last ``tlLogic`` loaded for it (net first, then additionals)."""
+    out: dict[str, ET.Element] = {}
+    for path in (net_file, *additional_files):
+        try:
+            root = ET.parse(path).getroot()
+        except (ET.ParseError, OSError):
+            continue                     # not ours to check: SUMO reports a broken additional file itself
+        for tl in root.iter("tlLogic"):
+            out[tl.get("id")] = tl
+    return out
+
+
+def plan(net_file: Path, additional_files=()) -> QueueSensors:
+    """The queue sensors of ``net_file`` (and the ``tlLogic`` programs of ``additional_files``, which
+    SUMO loads after the net, so the last one per light is the active one)."""
+    net = ET.parse(net_file).getroot()
+    lane_len = {ln.get("id"): float(ln.get("length")) for e in net.iter("edge") if e.get("function") != "internal"
+                for ln in e.iter("lane")}
+    incoming: dict[str, list[str]] = {}
+    for c in net.iter("connection"):
+        tl = c.get("tl")
+        lane = f"{c.get('from')}_{c.get('fromLane')}"
+        if tl and lane in lane_len and lane not in incoming.setdefault(tl, []):
+            incoming[tl].append(lane)
+    detectors, programs, kept = [], [], []
+    for tls_id, logic in sorted(_active_programs(net_file, additional_files).items()):
+        lanes = tuple(incoming.get(tls_id, ()))
+        kind = logic.get("type", "static")
+        if kind != "static" or not lanes:
+            kept.append((tls_id, kind))
+            continue
+        phases = tuple((p.get("state"), p.get("duration")) for p in logic.iter("phase"))
+        programs.append(QueueProgram(tls_id, logic.get("offset", "0"), phases, lanes))
+        detectors += [LaneDetector(DETECTOR_PREFIX + ln, ln, lane_len[ln]) for ln in lanes]
+    return QueueSensors(tuple(detectors), tuple(programs), tuple(kept))
+
+
+def to_xml(sensors: QueueSensors) -> str:
+    """The additional file: detectors first (the delay_based logics look them up when they load)."""
+    q = quoteattr
+    lines = ["<additional>"]
+    for d in sensors.detectors:
+        lines.append(f"    <laneAreaDetector id={q(d.detector_id)} lane={q(d.lane_id)} pos=\"0\" "
+                     f"endPos=\"{d.length_m:.2f}\" period=\"86400\" file=\"NUL\"/>")
+    for p in sensors.programs:
+        lines.append(f"    <tlLogic id={q(p.tls_id)} type=\"delay_based\" programID=\"{PROGRAM_ID}\" "
+                     f"offset={q(p.offset_s)}>")
+        lines += [f"        <param key={q(ln)} value={q(DETECTOR_PREFIX + ln)}/>" for ln in p.lane_ids]
+        lines += [f"        <phase duration={q(dur)} minDur={q(dur)} maxDur={q(dur)} state={q(state)}/>"
+                  for state, dur in p.phases]
+        lines.append("    </tlLogic>")
+    lines.append("</additional>")
+    return "\n".join(lines) + "\n"
+
+
+def write(sensors: QueueSensors, path: Path) -> Path:
+    """Write :func:`to_xml` to ``path`` (inside the run's own folder) atomically and return it."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(to_xml(sensors))
+    tmp.replace(path)
+    return path
+
+
+def config_additionals(sumocfg: Path) -> tuple[Path, ...]:
+    """The ``additional-files`` a ``.sumocfg`` loads, as absolute paths (relative ones are relative to it)."""
+    root = ET.parse(sumocfg).getroot()
+    out: list[Path] = []
+    for el in root.iter("additional-files"):
+        for part in (el.get("value") or "").replace(";", ",").split(","):
+            if part.strip():
+                p = Path(part.strip())
+                out.append(p if p.is_absolute() else (Path(sumocfg).parent / p).resolve())
+    return tuple(out)

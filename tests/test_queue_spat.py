@@ -100,3 +100,43 @@ def test_vehicles_ahead_and_shifted_windows():
     assert got[0].start_s == pytest.approx(m.clear_s(4, 20.0)) and got[0].end_s == 50.0 and got[1] == wins[1]
     assert 20.0 + 4 * 1.0 < got[0].start_s < 20.0 + 4 * 2.5
     assert discharged_windows(wins, 40, m, 0.0) == wins[1:]        # a queue that fills the green: next one
+
+
+def test_the_queue_reaches_a_vehicle_through_the_channel_with_its_latency(tmp_path):
+    """InfoLayer on the real queue: a vehicle approaching from 400 m behind the queue forming at the red gets the
+    queue of the message it holds (1.0 s latency: the queue measured 1.0 s ago), and with ``window`` its
+    next green starts when the 10 queued vehicles will have discharged."""
+    from types import SimpleNamespace
+
+    from cosim.v2x import RouteFrame
+    from cosim.v2x_info import InfoLayer
+    from cosim.v2x_settings import SpatConfig, V2XConfig
+
+    files = _net(tmp_path, 0.5, 1.0)
+    late = '<vehicle id="w" type="h" route="r" depart="40" departSpeed="max"/></routes>'
+    files.routes.write_text(files.routes.read_text().replace("</routes>", late))
+    sc = {mode: SimpleNamespace(spat=SpatConfig(queue=mode), v2x=V2XConfig(latency_s=1.0), seed=1,
+                                sim=SimpleNamespace(step_s=STEP_S), mpc=SimpleNamespace(spat_risk=0.1))
+          for mode in ("message", "window")}
+    with SumoPlant(files, STEP_S, tmp_path, write_outputs=False) as plant:
+        plant.step()
+        info = {m: InfoLayer(plant, s) for m, s in sc.items()}
+        lanes = link_lanes(plant.tls_lane_links("J"))
+        measured, seen = {}, None
+        while plant.time_s < 50.0 - 1e-9:
+            plant.step()
+            t = plant.time_s
+            measured[round(t, 1)] = read_queues(plant, lanes, STEP_S)[0][0]
+            for layer in info.values():
+                layer.new_step(t)
+            if "w" in plant.vehicle_ids() and t >= 45.0 - 1e-9 and seen is None:
+                odo, next_tls = plant.route_read("w")[:2]
+                seen = {m: layer.lights("w", RouteFrame(0.0), odo, next_tls, None)[0] for m, layer in info.items()}
+                dist, held = next_tls[0][2], measured[round(t - 1.0, 1)]
+    msg, win = seen["message"], seen["window"]
+    assert held.vehicles >= 3 and (msg.queue_vehicles, msg.queue_back_m) == (held.vehicles, held.back_m)
+    assert msg.age_s == pytest.approx(1.0) and dist > held.back_m
+    assert msg.green_windows[0].start_s == pytest.approx(RED_S)                 # message: windows untouched
+    m = DischargeModel(1.0, 2.6, 0.5, 7.5, 13.89, STEP_S, 4.5, 2.5)
+    assert win.green_windows[0].start_s == pytest.approx(m.clear_s(held.vehicles, RED_S), abs=0.05)
+    assert win.green_windows[0].start_s > RED_S + held.vehicles * 1.0 and win.green_windows[0].end_s == msg.green_windows[0].end_s

@@ -23,6 +23,13 @@ class CCCConfig:
 
 @dataclass(frozen=True)
 class GlosaConfig:
+    """SUMO's GLOSA device (``device.glosa.*``) for the ``glosa`` and ``glosa_queue`` rows.
+
+    cosim sets ``range`` (these keys), ``explicit`` (the connected vehicles), ``ignore-cfmodel`` (below)
+    and, for ``glosa_queue`` only, ``use-queue`` with the queue sensors it reads (sumo_net.detectors);
+    every other option keeps SUMO 1.28's default (min-speed 5 m/s, max-speedfactor 1.1,
+    add-switchtime 0 s, override-safety false). Why: docs/glosa.md."""
+
     ranges_m: tuple[float, ...] = spec((100.0, 300.0, 500.0), 10.0, 5000.0, "device.glosa.range values to compare [m]")
     range_m: float = spec(300.0, 10.0, 5000.0, "range used by a single `glosa` run [m]")
     ignore_cfmodel: bool = spec(False, doc="device.glosa.ignore-cfmodel")

@@ -1,0 +1,108 @@
+"""SUMO's queue-aware GLOSA (controller ``glosa_queue``, issue 28 item 4) on real netconvert and SUMO:
+the queue sensors of :mod:`sumo_net.detectors` load and see a real queue, they leave every light's
+timing as it was (static lights through their delay_based copy, actuated lights kept), and use-queue
+changes what GLOSA does on a queued approach with no red crossed and no collision."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from cosim.config import from_dict
+from cosim.equipment import glosa_device_options
+from cosim.plant import QUEUE_SENSORS_FILE, SumoPlant
+from cosim.runner import run_once
+from cosim.sumo_inputs import build
+from sumo_net import detectors
+
+USE_QUEUE = ("--device.glosa.use-queue", "true")
+
+STATIC = {
+    "name": "q", "seed": 2,
+    "corridor": {"signal_count": 2},
+    "signals": {"red_s": 30.0, "green_s": 15.0},
+    "platoon": {"vehicles": 0},
+    "demand": {"flow_vph": 700.0, "duration_s": 300.0, "arrivals": "poisson"},
+    "sim": {"duration_s": 520.0},
+    "glosa": {"range_m": 400.0},
+}
+ACTUATED = {
+    "name": "qa", "seed": 3,
+    "corridor": {"signal_count": 2},
+    "signals": {"type": "actuated", "red_s": 30.0, "green_s": 20.0, "yellow_s": 3.0, "min_green_s": 5.0,
+                "max_green_s": 40.0},
+    "platoon": {"vehicles": 0},
+    "demand": {"flow_vph": 600.0, "duration_s": 300.0, "cross_flow_vph": 200.0},
+    "sim": {"duration_s": 400.0},
+}
+
+
+def _scenario(data):
+    return from_dict(json.loads(json.dumps(data)), f"{data['name']}.toml")
+
+
+def _light_states(files, step_s, out_dir, options, steps):
+    """Every light's state string after each step, and the queue readings of the sensors (if any)."""
+    states, queues = [], []
+    with SumoPlant(files, step_s, out_dir, options, write_outputs=False) as plant:
+        for _ in range(steps):
+            plant.step()
+            states.append(tuple(sorted(plant.signal_strings().items())))
+            queues.append(plant.queue_readings())
+        sensors = plant.queue_sensors
+    return states, queues, sensors
+
+
+def test_the_sensor_file_has_one_whole_lane_detector_per_incoming_lane_and_a_fixed_delay_based_copy(tmp_path):
+    sc = _scenario(STATIC)
+    files, _ = build(sc, tmp_path / "sumo")
+    s = detectors.plan(files.net, detectors.config_additionals(files.config))
+    assert [p.tls_id for p in s.programs] == ["J1", "J2"] and s.kept == ()
+    assert len(s.detectors) == 2 and all(d.length_m > 400.0 for d in s.detectors)     # the whole 500 m lane
+    xml = detectors.to_xml(s)
+    assert xml.count("<laneAreaDetector") == 2 and xml.count('type="delay_based"') == 2
+    assert xml.index("<laneAreaDetector") < xml.index("<tlLogic")         # detectors before their logics
+    for p in s.programs:
+        assert p.phases == (("r", "30"), ("G", "15"))
+    act = _scenario(ACTUATED)
+    afiles, _ = build(act, tmp_path / "act")
+    sa = detectors.plan(afiles.net)
+    assert sa.programs == () and {k for _, k in sa.kept} == {"actuated"}     # actuated lights are kept
+
+
+@pytest.mark.parametrize("data", [STATIC, ACTUATED], ids=["static", "actuated"])
+def test_the_sensors_leave_every_light_timing_as_it_was(tmp_path, data):
+    sc = _scenario(data)
+    files, _ = build(sc, tmp_path / "sumo")
+    steps = int(data["sim"]["duration_s"] / sc.sim.step_s)
+    plain, _, none = _light_states(files, sc.sim.step_s, tmp_path, (), steps)
+    with_sensors, queues, sensors = _light_states(files, sc.sim.step_s, tmp_path, USE_QUEUE, steps)
+    assert none is None and sensors is not None and (tmp_path / "sumo" / QUEUE_SENSORS_FILE).is_file()
+    assert len(plain) == steps and with_sensors == plain       # the same state of every light at every step
+    if data is STATIC:
+        # the sensors load and see the queue that forms at the first light's red
+        jam_m = max(q[lane][1] for q in queues for lane in q)
+        halting = max(q[lane][0] for q in queues for lane in q)
+        assert halting >= 3 and jam_m >= 3 * 7.5 - 2.5
+
+
+def test_use_queue_changes_what_glosa_does_on_a_queued_approach(tmp_path):
+    sc = _scenario(STATIC)
+    g = run_once(sc, "glosa", tmp_path / "glosa", keep_sumo_outputs=False)
+    q = run_once(sc, "glosa_queue", tmp_path / "glosa_queue", keep_sumo_outputs=False)
+    assert (tmp_path / "glosa_queue" / "sumo" / QUEUE_SENSORS_FILE).is_file()
+    assert not (tmp_path / "glosa" / "sumo" / QUEUE_SENSORS_FILE).exists()
+    assert q.summary["controller_options"] == {"range_m": 400.0, "use_queue": True}
+    for r in (g, q):
+        assert r.vehicles["red_light_violations"].sum() == 0 and r.vehicles["collisions"].sum() == 0
+        assert r.vehicles["connected"].all() and len(r.vehicles) > 30
+    both = pd.merge(g.vehicles, q.vehicles, on="vehicle_id", suffixes=("_g", "_q"))
+    assert len(both) == len(g.vehicles)
+    moved = (both["travel_time_s_g"] - both["travel_time_s_q"]).abs() > 0.1
+    assert moved.sum() >= 3, "use-queue changed no vehicle's travel"
+
+
+def test_glosa_device_options_name_every_connected_vehicle():
+    assert glosa_device_options({"b", "a"}) == ("--device.glosa.explicit", "a,b")

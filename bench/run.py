@@ -1,12 +1,14 @@
 """`make bench`: import every bench/bench_*.py, call its run(), write bench/results/<topic>.json.
 
 Each figure is reported with a reference measured in the same run (these 2-core machines are noisy),
-so the JSON carries ratios, not just seconds. ``python -m bench.run loop mpc`` runs a subset.
+so the JSON carries ratios, not just seconds. ``python -m bench.run loop mpc`` runs a subset;
+``--quick`` is passed to the benchmarks whose ``run`` takes ``quick`` (a shorter large case).
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
 import platform
 import sys
@@ -19,6 +21,8 @@ HERE = Path(__file__).resolve().parent
 def main(argv: list[str]) -> int:
     out_dir = HERE / "results"
     out_dir.mkdir(exist_ok=True)
+    quick = "--quick" in argv
+    argv = [a for a in argv if a != "--quick"]
     topics = sorted(p.stem.removeprefix("bench_") for p in HERE.glob("bench_*.py"))
     if argv:
         topics = [t for t in topics if t in argv]
@@ -26,7 +30,8 @@ def main(argv: list[str]) -> int:
     for topic in topics:
         t0 = time.perf_counter()
         try:
-            figures = importlib.import_module(f"bench.bench_{topic}").run()
+            fn = importlib.import_module(f"bench.bench_{topic}").run
+            figures = fn(quick=True) if quick and "quick" in inspect.signature(fn).parameters else fn()
             status = "ok"
         except Exception as exc:  # a broken benchmark is reported, and the others still run
             figures, status = {"error": f"{type(exc).__name__}: {exc}"}, "error"

@@ -1,0 +1,248 @@
+"""Where the planner's time goes (issue 29 item 4): honest scaling figures, each a ratio against a
+reference measured in the same bench run (these 2 cores are shared and noisy).
+
+- **Cost per connected vehicle-step of the whole controller** (``timing.json``'s ``controller_s``:
+  observation to command, reference planner, solver and glue, divided by the run's solves, one per
+  connected vehicle-step) at 8, 50, 200 and 1,000 connected vehicles. The synthetic case: corridor8's
+  road (10 lights every 500 m) with one long platoon of N connected vehicles, gaps drawn in 5-8 m,
+  ``corridor.lead_in_m`` = max(400, 15 N + 50) m so the platoon starts on the road, cut at
+  :data:`SCALING_DURATION_S` (``quick``: the 1,000 case at :data:`QUICK_1000_S`). Reference: the same
+  scenario under ``sumo`` in the same bench run; SUMO's own cost per vehicle-step there (its
+  ``loop_s`` over the step log's rows), and the ratio of the two.
+- **Real networks**: the wall time of an ``mpc`` run against the same run under ``sumo``: the shipped
+  arterial at ``traffic.connected_share = 0.5``, and one IntersectionZoo intersection (Salt Lake City
+  :data:`ZOO_INTERSECTION`, all approaches) at 1/3 and at 1.0, imported with ``cosim zoo import``
+  from ``COSIM_ZOO_DIR`` (skipped with a note when that data root is absent). Each ``mpc`` run's
+  percentiles over all solves and the controller's share of its wall time come with it.
+- **Growth with the horizon and with the lights ahead**: corridor8's observations (first
+  :data:`GROWTH_DURATION_S`) recorded once in closed loop, then replayed step by step, interleaved,
+  through fresh fleets with ``mpc.horizon_steps`` in :data:`HORIZONS` and with each observation's
+  ``lights_ahead`` cut to the first k lights, k in :data:`LIGHTS`. CPU time of ``make_steps`` per
+  connected vehicle-step; reference: the default fleet (horizon 20, every light) in the same replay.
+
+``python -m bench.run scaling --quick`` keeps it within ~10 min on a loaded 2-core machine.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+import cosim.runner as runner
+from bench.bench_mpc_scaling import record_steps
+from cosim.config import load_scenario
+from cosim.planner.context import ControllerContext
+from cosim.planner.registry import make_fleet
+
+ROOT = Path(__file__).resolve().parents[1]
+SIZES = (8, 50, 200, 1000)
+SCALING_DURATION_S = 60.0
+QUICK_1000_S = 30.0
+GROWTH_DURATION_S = 300.0
+HORIZONS = (10, 20, 40)
+LIGHTS = (1, 2, 5, 10)
+ZOO_CITY = "salt-lake-city"
+ZOO_INTERSECTION = "10"
+ZOO_QUICK_END_S = 400.0
+
+
+def _platoon(sc, n: int, duration_s: float):
+    return sc.with_overrides({"platoon.vehicles": n, "platoon.gap_m": [5.0, 8.0],
+                              "corridor.lead_in_m": max(400.0, 15.0 * n + 50.0), "sim.duration_s": duration_s})
+
+
+def timed_run(sc, controller: str, out: Path):
+    """``run_once`` with every ``make_steps`` call timed: (result, [(vehicles, wall_s, cpu_s)] per step)."""
+    per_step: list[tuple[int, float, float]] = []
+    make = runner.make_fleet
+
+    def timing(name, scenario):
+        fleet = make(name, scenario)
+        inner = fleet.make_steps
+
+        def make_steps(observations):
+            t0, c0 = time.perf_counter(), time.process_time()
+            out = inner(observations)
+            per_step.append((len(observations), time.perf_counter() - t0, time.process_time() - c0))
+            return out
+
+        fleet.make_steps = make_steps
+        return fleet
+
+    runner.make_fleet = timing
+    try:
+        res = runner.run_once(sc, controller, out, reuse=False, keep_sumo_outputs=False)
+    finally:
+        runner.make_fleet = make
+    return res, per_step
+
+
+def _run(sc, controller: str, out: Path) -> dict:
+    """One run; its wall-clock figures (timing.json), its vehicle-steps (rows of the step log) and the
+    controller's cost per connected vehicle-step without its first step (solver set-up: C library
+    load or compile, CasADi functions)."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    res, per_step = timed_run(sc, controller, out)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    t = json.loads((res.out_dir / "timing.json").read_text())
+    steps = pd.read_parquet(res.out_dir / "steps.parquet", columns=["connected"])
+    keep = ("wall_s", "loop_s", "controller_s", "controller_share_of_wall", "solves", "solve_ms_all_p50",
+            "solve_ms_all_p95", "solve_ms_all_p99", "solve_ms_p95")
+    out_d = {k: t[k] for k in keep if k in t}
+    out_d.update({"call_wall_s": wall, "call_cpu_s": cpu, "vehicle_steps": int(len(steps)),
+                  "connected_vehicle_steps": int(steps["connected"].astype(bool).sum()),
+                  "vehicles": int(len(res.vehicles))})
+    busy = [r for r in per_step if r[0]]
+    if busy:
+        n = sum(r[0] for r in busy[1:])
+        out_d["first_step_s"] = busy[0][1]
+        if n:
+            out_d["steady_cpu_ms_per_connected_vehicle_step"] = sum(r[2] for r in busy[1:]) / n * 1e3
+            out_d["steady_wall_ms_per_connected_vehicle_step"] = sum(r[1] for r in busy[1:]) / n * 1e3
+    return out_d
+
+
+def _pair(sc, base: Path, name: str) -> dict:
+    """``sumo`` then ``mpc`` on the same scenario; the ratios of the second to the first."""
+    s = _run(sc, "sumo", base / f"{name}-sumo")
+    m = _run(sc, "mpc", base / f"{name}-mpc")
+    sumo_ms = s["loop_s"] / max(1, s["vehicle_steps"]) * 1e3
+    sumo_cpu_ms = s["call_cpu_s"] / max(1, s["vehicle_steps"]) * 1e3
+    ctl_ms = m["controller_s"] / max(1, m["solves"]) * 1e3
+    steady = m.get("steady_cpu_ms_per_connected_vehicle_step")
+    return {"sumo": s, "mpc": m,
+            "controller_ms_per_connected_vehicle_step": ctl_ms,
+            "steady_controller_cpu_ms_per_connected_vehicle_step": steady,
+            "reference_sumo_loop_ms_per_vehicle_step": sumo_ms,
+            "reference_sumo_run_cpu_ms_per_vehicle_step": sumo_cpu_ms,
+            "ratio_controller_per_connected_step_over_sumo_per_step": ctl_ms / sumo_ms if sumo_ms else None,
+            "ratio_steady_controller_cpu_over_sumo_run_cpu_per_step": steady / sumo_cpu_ms if steady and sumo_cpu_ms
+            else None,
+            "ratio_mpc_over_sumo_wall": m["wall_s"] / s["wall_s"],
+            "ratio_mpc_over_sumo_cpu": m["call_cpu_s"] / s["call_cpu_s"] if s["call_cpu_s"] else None}
+
+
+def _guard(fn, *args) -> dict:
+    try:
+        return fn(*args)
+    except Exception as exc:            # each part is kept even if another fails (a long bench)
+        return {"error": f"{type(exc).__name__}: {exc}"}
+
+
+def scaling(sc, base: Path, quick: bool) -> dict:
+    out = {}
+    for n in SIZES:
+        dur = QUICK_1000_S if (quick and n >= 1000) else SCALING_DURATION_S
+        out[str(n)] = _guard(_pair, _platoon(sc, n, dur), base, f"platoon{n}")
+        if "error" not in out[str(n)]:
+            out[str(n)]["duration_s"] = dur
+    return out
+
+
+def _zoo_scenarios(base: Path) -> dict[str, Path] | str:
+    root = os.environ.get("COSIM_ZOO_DIR")
+    city = Path(root) / "dataset" / ZOO_CITY if root else None
+    if city is None or not city.is_dir():
+        return f"skipped: no IntersectionZoo data root (COSIM_ZOO_DIR={root!r} has no dataset/{ZOO_CITY})"
+    exe = Path(sys.executable).parent / "cosim"
+    out = {}
+    for label, pen in (("zoo_1_3", "0.333333"), ("zoo_1_0", "1.0")):
+        dest = base / label
+        subprocess.run([str(exe), "zoo", "import", str(city), "--out", str(dest), "--intersections",
+                        ZOO_INTERSECTION, "--approach", "all", "--penetration", pen],
+                       check=True, capture_output=True, text=True)
+        out[label] = dest / ZOO_INTERSECTION / "all" / "scenario.toml"
+    return out
+
+
+def real_networks(base: Path, quick: bool) -> dict:
+    out = {"arterial_50": _guard(_pair, load_scenario(ROOT / "scenarios" / "arterial.toml",
+                                                       {"traffic.connected_share": 0.5}), base, "arterial50")}
+    zoo = _zoo_scenarios(base)
+    if isinstance(zoo, str):
+        out["zoo"] = zoo
+        return out
+    for label, path in zoo.items():
+        over = {"sim.end_s": ZOO_QUICK_END_S} if quick else {}
+        out[label] = _guard(_pair, load_scenario(path, over), base, label)
+        if "error" not in out[label]:
+            out[label]["end_s"] = ZOO_QUICK_END_S if quick else "as imported (1000 s)"
+    return out
+
+
+def _cut(k: int):
+    def cut(obs):
+        return dataclasses.replace(obs, lights_ahead=obs.lights_ahead[:k])
+    return cut
+
+
+def replay_variants(steps: list[dict], variants: dict) -> dict:
+    """Every variant (label -> (scenario, observation transform or None)) on the same recorded steps,
+    interleaved step by step; CPU and wall ms of ``make_steps`` per connected vehicle-step."""
+    fleets = {k: (make_fleet("mpc", ControllerContext.from_scenario(s)), f) for k, (s, f) in variants.items()}
+    cpu = dict.fromkeys(variants, 0.0)
+    wall = dict.fromkeys(variants, 0.0)
+    n = 0
+    for obs in steps:
+        if not obs:
+            continue
+        n += len(obs)
+        for k, (fleet, f) in fleets.items():
+            o = obs if f is None else {vid: f(v) for vid, v in obs.items()}
+            t0, c0 = time.perf_counter(), time.process_time()
+            fleet.make_steps(o)
+            wall[k] += time.perf_counter() - t0
+            cpu[k] += time.process_time() - c0
+    return {"vehicle_steps": n, **{k: {"cpu_ms_per_vehicle_step": cpu[k] / n * 1e3,
+                                        "wall_ms_per_vehicle_step": wall[k] / n * 1e3} for k in variants}}
+
+
+def growth(sc, base: Path) -> dict:
+    s = sc.with_overrides({"sim.duration_s": GROWTH_DURATION_S})
+    steps, _ = record_steps(s, base / "growth-record")
+    lights_seen = [len(o.lights_ahead) for obs in steps for o in obs.values()]
+    hz = replay_variants(steps, {f"horizon_{h}": (s.with_overrides({"mpc.horizon_steps": h}), None)
+                                 for h in HORIZONS})
+    ref_h = hz[f"horizon_{s.mpc.horizon_steps}"]["cpu_ms_per_vehicle_step"]
+    lt = replay_variants(steps, {f"lights_{k}": (s, _cut(k)) for k in LIGHTS})
+    ref_l = lt[f"lights_{max(LIGHTS)}"]["cpu_ms_per_vehicle_step"]
+    return {"duration_s": GROWTH_DURATION_S, "mean_lights_ahead_recorded": float(np.mean(lights_seen)),
+            "horizon": hz, "lights": lt,
+            "horizon_ratio_to_default": {h: hz[f"horizon_{h}"]["cpu_ms_per_vehicle_step"] / ref_h for h in HORIZONS},
+            "lights_ratio_to_all": {k: lt[f"lights_{k}"]["cpu_ms_per_vehicle_step"] / ref_l for k in LIGHTS}}
+
+
+def run(quick: bool = False) -> dict:
+    sc = load_scenario(ROOT / "scenarios" / "corridor8.toml")
+    figures: dict = {"quick": quick, "target": {"ratio_mpc_over_sumo_wall": 2.0}}
+    with tempfile.TemporaryDirectory() as d:
+        base = Path(d)
+        for name, fn, args in (("growth", growth, (sc, base)), ("scaling", scaling, (sc, base, quick)),
+                               ("real_networks", real_networks, (base, quick))):
+            t0 = time.perf_counter()
+            figures[name] = _guard(fn, *args)
+            figures[name + "_bench_s"] = time.perf_counter() - t0
+    figures["scaling_table"] = [
+        {"connected": int(k), "controller_ms": v["controller_ms_per_connected_vehicle_step"],
+         "steady_cpu_ms": v["steady_controller_cpu_ms_per_connected_vehicle_step"],
+         "sumo_ms": v["reference_sumo_loop_ms_per_vehicle_step"],
+         "sumo_cpu_ms": v["reference_sumo_run_cpu_ms_per_vehicle_step"],
+         "ratio": v["ratio_controller_per_connected_step_over_sumo_per_step"],
+         "steady_ratio": v["ratio_steady_controller_cpu_over_sumo_run_cpu_per_step"],
+         "wall_ratio": v["ratio_mpc_over_sumo_wall"], "cpu_ratio": v["ratio_mpc_over_sumo_cpu"]}
+        for k, v in figures["scaling"].items() if isinstance(v, dict) and "error" not in v] \
+        if isinstance(figures.get("scaling"), dict) else []
+    return figures
+
+
+if __name__ == "__main__":
+    print(json.dumps(run("--quick" in sys.argv), indent=2))

@@ -1,0 +1,129 @@
+"""What makes the slow solves of a run slow (issue 29 item 2), read from its step log.
+
+``python -m bench.solve_tail RUN_DIR [RUN_DIR ...]`` prints, per run folder, the percentiles over all
+solves and a table of causes for the solves above the run's 95th percentile (``--json`` for the
+machine-readable form). Every solve (a step-log row with a finite ``solve_ms``) gets the first cause
+that applies, in this order:
+
+1. ``run_first_step``: the first step with solves in the run (the batch solver's C library is loaded or
+   compiled, CasADi's functions are built);
+2. ``vehicle_first_solve``: a vehicle's first solve (no warm start: a cold start);
+3. ``batch_miss_fatrop``: the batched solve did not converge and the per-vehicle fatrop path re-solved
+   it (its status reads ``batch ... -> ...``); its time is the batch's share plus fatrop's;
+4. ``fallback``: no usable solution (failed, or an unsafe first move), the braking fallback commanded;
+5. ``new_leader``: the leader changed since the vehicle's previous step (a lane change, a cut-in, a
+   merge);
+6. ``new_light``: the next light changed since the previous step (a line was crossed);
+7. ``high_iterations``: more interior-point iterations than the run's 95th percentile of iterations;
+8. ``other``.
+
+In the batch backend a vehicle's ``solve_ms`` is its share of its batch's wall time, in proportion to
+its iterations + 1 (:mod:`cosim.planner.mpc_fleet`), so a big batch raises every member's time; the
+table therefore also gives, per cause, the median batch size of the step (connected vehicles solved
+at that time).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+CAUSES = ("run_first_step", "vehicle_first_solve", "batch_miss_fatrop", "fallback", "new_leader", "new_light",
+          "high_iterations", "other")
+COLUMNS = ["time_s", "vehicle_id", "solve_ms", "solve_status", "solve_iterations", "fallback", "leader_id", "tls_id"]
+
+
+def classify(steps: pd.DataFrame) -> pd.DataFrame:
+    """The solves of a step log (rows with a finite ``solve_ms``), in time order, with a ``cause``
+    column (see the module doc) and ``batch_size`` (solves at that time)."""
+    df = steps.loc[np.isfinite(steps["solve_ms"].to_numpy(dtype=float)), COLUMNS].copy()
+    df = df.sort_values(["time_s"], kind="stable").reset_index(drop=True)
+    df["batch_size"] = df.groupby("time_s")["time_s"].transform("size")
+    g = df.groupby("vehicle_id", sort=False)
+    first = g.cumcount() == 0
+    prev_leader = g["leader_id"].shift()
+    prev_tls = g["tls_id"].shift()
+    status = df["solve_status"].astype(str)
+    it95 = float(np.percentile(df["solve_iterations"], 95)) if len(df) else 0.0
+    fb = df["fallback"].fillna("").astype(str) != ""
+    conds = [
+        df["time_s"] == df["time_s"].min(),
+        first,
+        status.str.startswith("batch ") & status.str.contains("->", regex=False),
+        fb,
+        ~first & (df["leader_id"].fillna("").astype(str) != prev_leader.fillna("").astype(str)),
+        ~first & (df["tls_id"].fillna("").astype(str) != prev_tls.fillna("").astype(str)),
+        df["solve_iterations"] > it95,
+    ]
+    df["cause"] = np.select(conds, CAUSES[:-1], default="other")
+    return df
+
+
+def tail_report(steps: pd.DataFrame, q: float = 95.0) -> dict:
+    """Percentiles over all solves and, per cause, the solves above the ``q``-th percentile: their count,
+    their share of the slow solves' time, median and max ms, median batch size, and the cause's count
+    among all solves."""
+    df = classify(steps)
+    if df.empty:
+        return {"solves": 0}
+    ms = df["solve_ms"].to_numpy(dtype=float)
+    p50, p95, p99 = (float(v) for v in np.percentile(ms, [50, 95, 99]))
+    cut = float(np.percentile(ms, q))
+    slow = df[df["solve_ms"] > cut]
+    total_slow_ms = float(slow["solve_ms"].sum())
+    causes = {}
+    for c in CAUSES:
+        s = slow[slow["cause"] == c]
+        causes[c] = {"slow": int(len(s)), "all": int((df["cause"] == c).sum()),
+                     "slow_time_share": float(s["solve_ms"].sum() / total_slow_ms) if total_slow_ms else 0.0,
+                     "median_ms": float(s["solve_ms"].median()) if len(s) else None,
+                     "max_ms": float(s["solve_ms"].max()) if len(s) else None,
+                     "median_iterations": float(s["solve_iterations"].median()) if len(s) else None,
+                     "median_batch": float(s["batch_size"].median()) if len(s) else None}
+    statuses = slow["solve_status"].astype(str).str.replace(r"\d+(\.\d+)?", "#", regex=True).value_counts()
+    return {"solves": int(len(df)), "solve_ms_p50": p50, "solve_ms_p95": p95, "solve_ms_p99": p99,
+            "slow_threshold_ms": cut, "slow_solves": int(len(slow)), "slow_time_ms": total_slow_ms,
+            "all_time_ms": float(ms.sum()), "iterations_p50": float(np.percentile(df["solve_iterations"], 50)),
+            "iterations_p95": float(np.percentile(df["solve_iterations"], 95)),
+            "median_batch_all": float(df["batch_size"].median()),
+            "median_batch_slow": float(slow["batch_size"].median()) if len(slow) else None,
+            "causes": causes, "slow_statuses": {k: int(v) for k, v in statuses.head(8).items()}}
+
+
+def _table(name: str, r: dict) -> str:
+    if not r.get("solves"):
+        return f"{name}: no solves"
+    lines = [f"{name}: {r['solves']} solves, p50 {r['solve_ms_p50']:.3f} / p95 {r['solve_ms_p95']:.3f} / "
+             f"p99 {r['solve_ms_p99']:.3f} ms; {r['slow_solves']} above p95 hold "
+             f"{r['slow_time_ms'] / r['all_time_ms']:.0%} of the solve time",
+             f"{'cause':<20} {'slow':>6} {'all':>7} {'time':>6} {'med ms':>8} {'max ms':>8} {'it':>5} {'batch':>6}"]
+    for c, v in r["causes"].items():
+        if v["slow"] or v["all"]:
+            med = f"{v['median_ms']:.2f}" if v["median_ms"] is not None else "-"
+            mx = f"{v['max_ms']:.1f}" if v["max_ms"] is not None else "-"
+            it = f"{v['median_iterations']:.0f}" if v["median_iterations"] is not None else "-"
+            b = f"{v['median_batch']:.0f}" if v["median_batch"] is not None else "-"
+            lines.append(f"{c:<20} {v['slow']:>6} {v['all']:>7} {v['slow_time_share']:>6.0%} {med:>8} {mx:>8} "
+                         f"{it:>5} {b:>6}")
+    lines.append(f"slow statuses: {r['slow_statuses']}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str]) -> int:
+    as_json = "--json" in argv
+    out = {}
+    for d in (a for a in argv if a != "--json"):
+        out[d] = tail_report(pd.read_parquet(Path(d) / "steps.parquet", columns=COLUMNS))
+    if as_json:
+        print(json.dumps(out, indent=2))
+    else:
+        print("\n\n".join(_table(k, v) for k, v in out.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

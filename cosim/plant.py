@@ -173,6 +173,13 @@ class SumoPlant:
             return []
         own = queue_sensors.config_additionals(self.files.config)
         self.queue_sensors = queue_sensors.plan(self.files.net, own)
+        if self.queue_sensors.unsafe:
+            from cosim.config import ScenarioError
+            kinds = dict(self.queue_sensors.kept)
+            lights = ", ".join(f"{t} ({kinds.get(t, 'static')})" for t in self.queue_sensors.unsafe)
+            raise ScenarioError(f"{self.files.net}: device.glosa.use-queue (controller glosa_queue) needs every "
+                                f"light's phase 0 to be green for no link (SUMO 1.28 crashes in "
+                                f"MSDevice_GLOSA::timeGreen otherwise, sumo_net.detectors); not so at {lights}")
         path = queue_sensors.write(self.queue_sensors, Path(self.files.config).parent / QUEUE_SENSORS_FILE)
         return ["--additional-files", ",".join(str(p) for p in (*own, path))]
 

@@ -18,6 +18,15 @@ static light needs two things, both written here into one additional file of the
 Lights whose program is not static (actuated, NEMA, ...) keep it: converting them would change when
 they switch. They are listed in :attr:`QueueSensors.kept`, and use-queue reads 0 there. Nothing is
 written into the user's files: the caller gives the output path (in the run's ``sumo/`` folder).
+
+A crash to steer around: with use-queue, a device approaching a green link asks
+``MSDevice_GLOSA::timeGreen``, which walks back through ``phases[(cur - i) % n]``; in C++ that index is
+negative once the walk passes phase 0 while every phase down to 0 is green for the link, and SUMO 1.28
+dies of a segmentation fault (the arterial: exit 139 within 5 s, with or without these sensors). The
+walk stops at a phase that is not green for the link, so a program whose phase 0 is green for no link
+is safe. The delay_based copies are rotated to start at such a phase (offset moved by the durations
+skipped: the same state at every time). A light that keeps its own program, or has no such phase, and
+is green in phase 0 is listed in :attr:`QueueSensors.unsafe`; the caller refuses to run use-queue there.
 """
 
 from __future__ import annotations
@@ -61,6 +70,10 @@ class QueueSensors:
     programs: tuple[QueueProgram, ...]
     kept: tuple[tuple[str, str], ...]
     """(tls id, program type) of each light left as it is (use-queue reads 0 there)"""
+    unsafe: tuple[str, ...] = ()
+    """lights whose active program is green for a link in phase 0: SUMO 1.28's use-queue crashes (module doc)"""
+    rotated: tuple[str, ...] = ()
+    """``tlLogic`` XML of kept (non-static) programs that were green in phase 0, rotated as they are"""
 
 
 def _active_programs(net_file: Path, additional_files) -> dict[str, ET.Element]:
@@ -88,17 +101,63 @@ def plan(net_file: Path, additional_files=()) -> QueueSensors:
         lane = f"{c.get('from')}_{c.get('fromLane')}"
         if tl and lane in lane_len and lane not in incoming.setdefault(tl, []):
             incoming[tl].append(lane)
-    detectors, programs, kept = [], [], []
+    detectors, programs, kept, unsafe, rotated = [], [], [], [], []
     for tls_id, logic in sorted(_active_programs(net_file, additional_files).items()):
         lanes = tuple(incoming.get(tls_id, ()))
         kind = logic.get("type", "static")
+        phases = tuple((p.get("state"), p.get("duration")) for p in logic.iter("phase"))
         if kind != "static" or not lanes:
+            if phases and _has_green(phases[0][0]):
+                copy = rotated_copy(logic)
+                if copy is None:
+                    unsafe.append(tls_id)
+                else:
+                    rotated.append(copy)
             kept.append((tls_id, kind))
             continue
-        phases = tuple((p.get("state"), p.get("duration")) for p in logic.iter("phase"))
-        programs.append(QueueProgram(tls_id, logic.get("offset", "0"), phases, lanes))
+        phases, offset = rotate_to_no_green(phases, logic.get("offset", "0"))
+        if _has_green(phases[0][0]):
+            unsafe.append(tls_id)
+        programs.append(QueueProgram(tls_id, offset, phases, lanes))
         detectors += [LaneDetector(DETECTOR_PREFIX + ln, ln, lane_len[ln]) for ln in lanes]
-    return QueueSensors(tuple(detectors), tuple(programs), tuple(kept))
+    return QueueSensors(tuple(detectors), tuple(programs), tuple(kept), tuple(unsafe), tuple(rotated))
+
+
+def rotated_copy(logic: ET.Element) -> str | None:
+    """A kept program (actuated, ...) with its phases rotated by :func:`rotate_to_no_green`, the same type,
+    parameters and phase attributes, programID :data:`PROGRAM_ID`; None when it cannot be rotated (a phase
+    names its ``next`` phases by index, or no phase is green for no link)."""
+    phases = list(logic.iter("phase"))
+    if any(p.get("next") is not None for p in phases):
+        return None
+    k = next((i for i, p in enumerate(phases) if not _has_green(p.get("state"))), 0)
+    if k == 0:
+        return None
+    shift_s = sum(float(p.get("duration")) for p in phases[:k])
+    offset = f"{float(logic.get('offset', '0')) + shift_s:g}"
+    el = ET.Element("tlLogic", dict(logic.attrib, programID=PROGRAM_ID, offset=offset))
+    for child in logic:
+        if child.tag != "phase":
+            el.append(child)
+    for ph in phases[k:] + phases[:k]:
+        el.append(ph)
+    ET.indent(el, space="    ", level=1)
+    return "    " + ET.tostring(el, encoding="unicode").strip()
+
+
+def _has_green(state: str) -> bool:
+    return "G" in state or "g" in state
+
+
+def rotate_to_no_green(phases: tuple[tuple[str, str], ...], offset_s: str) -> tuple[tuple, str]:
+    """``phases`` started at the first phase that is green for no link, and the offset that keeps every
+    state at the same time: phase k of the old program starts at offset + the durations before it [s].
+    Unchanged when phase 0 already is such a phase, or when there is none."""
+    k = next((i for i, (state, _) in enumerate(phases) if not _has_green(state)), 0)
+    if k == 0:
+        return phases, offset_s
+    shift_s = sum(float(d) for _, d in phases[:k])
+    return phases[k:] + phases[:k], f"{float(offset_s) + shift_s:g}"
 
 
 def to_xml(sensors: QueueSensors) -> str:
@@ -108,6 +167,7 @@ def to_xml(sensors: QueueSensors) -> str:
     for d in sensors.detectors:
         lines.append(f"    <laneAreaDetector id={q(d.detector_id)} lane={q(d.lane_id)} pos=\"0\" "
                      f"endPos=\"{d.length_m:.2f}\" period=\"86400\" file=\"NUL\"/>")
+    lines += list(sensors.rotated)
     for p in sensors.programs:
         lines.append(f"    <tlLogic id={q(p.tls_id)} type=\"delay_based\" programID=\"{PROGRAM_ID}\" "
                      f"offset={q(p.offset_s)}>")

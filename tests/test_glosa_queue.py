@@ -69,7 +69,26 @@ def test_the_sensor_file_has_one_whole_lane_detector_per_incoming_lane_and_a_fix
     act = _scenario(ACTUATED)
     afiles, _ = build(act, tmp_path / "act")
     sa = detectors.plan(afiles.net)
-    assert sa.programs == () and {k for _, k in sa.kept} == {"actuated"}     # actuated lights are kept
+    assert sa.programs == () and {k for _, k in sa.kept} == {"actuated"}     # actuated lights are kept,
+    assert len(sa.rotated) == 2 and sa.unsafe == ()              # rotated off a green phase 0 (module doc)
+    assert all('programID="cosim_queue"' in r and 'minDur="5"' in r for r in sa.rotated)
+
+
+def test_a_rotation_keeps_every_state_at_the_same_time():
+    phases = (("GGrr", "27"), ("yyrr", "3"), ("rrGG", "17"), ("rryy", "3"))
+    rot, offset = detectors.rotate_to_no_green(phases, "10")
+    assert rot == phases[1:] + phases[:1] and offset == "37"
+    cycle = 50.0
+
+    def state(ph, off, t):
+        pos = (t - off) % cycle
+        for st, d in ph:
+            if pos < float(d):
+                return st
+            pos -= float(d)
+
+    assert all(state(phases, 10.0, t / 2) == state(rot, float(offset), t / 2) for t in range(400))
+    assert detectors.rotate_to_no_green((("G", "5"), ("g", "5")), "0") == ((("G", "5"), ("g", "5")), "0")
 
 
 @pytest.mark.parametrize("data", [STATIC, ACTUATED], ids=["static", "actuated"])

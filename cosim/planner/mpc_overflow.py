@@ -7,12 +7,12 @@ the hard-gap headway is 1.195 s. Only when the platoon overflows one green at v_
 fits keeps the taut-string schedule exactly), every light is crossed so:
 
 - **sizing** (:func:`overflow_sizing`): the group front launches on SUMO's stop envelope at
-  ``mpc.overflow_launch_mps`` (12.7 m/s) at the last red instant and ramps at
-  ``mpc.overflow_ramp_mps2`` (2.2 m/s^2) up to v_fast: it crosses :func:`launch_delay_s` after the
-  onset (0.645 s); the followers cross one hard-gap headway h apart at v_fast (gap margin included)
-  plus the measured lag ``mpc.overflow_follow_lag_s``. Capacity = floor((green - end margin - delay)
-  / (h + lag)) + 1 with ``mpc.overflow_end_margin_s``: 12 at a 15 s green, 8 at 10 s, 9 at 12 s
-  usable (600 m, yellow 3 s) on corridor8's road;
+  v_max b / (a_max + b) (12.68 m/s, :func:`cosim.planner.mpc_exit.launch_speed_mps`) at the last
+  red instant and ramps at ``mpc.overflow_ramp_mps2`` (2.2 m/s^2) up to v_fast: it crosses
+  :func:`launch_delay_s` after the onset (0.643 s); the followers cross one hard-gap headway h
+  apart at v_fast (gap margin included) plus the measured lag ``mpc.overflow_follow_lag_s``.
+  Capacity = floor((green - end margin - delay) / (h + lag)) + 1 with ``mpc.overflow_end_margin_s``:
+  12 at a 15 s green, 8 at 10 s, 9 at 12 s usable (600 m, yellow 3 s) on corridor8's road;
 - **profile** (:func:`valley_speeds`): after its crossing every vehicle holds v_fast until its
   group's tail has crossed (its own crossing + ``behind`` headways), so nobody brakes a follower
   before its line; then it slows at ``mpc.reference_firm_decel_mps2`` to the cruise speed that,

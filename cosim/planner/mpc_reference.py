@@ -41,7 +41,7 @@ import numpy as np
 from cosim.observation import Observation
 from cosim.planner import spat_shared
 from cosim.planner.context import ControllerContext
-from cosim.planner.mpc_exit import exit_speeds
+from cosim.planner.mpc_exit import exit_speeds, launch_speed_mps
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_overflow import leader_offset_s, overflow_reference, overflow_sizing
 from cosim.planner.mpc_schedule import (Gate, Kinematics, LightProgram, Slot, brake_distance, chain_gates,
@@ -133,7 +133,7 @@ class Planner:
             # sized at the hard-gap headway there behind a front launched on the stop envelope
             self.overflow = True
             self.v_fast = min(self.vmax, max(self.v_cross, cfg.overflow_cross_share * self.vmax))
-            self.launch_mps = min(cfg.overflow_launch_mps, self.v_fast)
+            self.launch_mps = min(launch_speed_mps(self.vmax, self.amax, self.decel), self.v_fast)
             end_margin = min(end_margin, cfg.overflow_end_margin_s)
             delay, sizing, _ = overflow_sizing(n, green, self.v_fast, self.launch_mps, self.overflow_ramp,
                                                self.decel, self.ctx.step_s, cfg.stop_margin_m,
@@ -201,7 +201,7 @@ class Planner:
         if self.overflow:
             before = min(before, leader_offset_s(self, t, x_l, v_l))
         # the leader's own chain: in an overflowing platoon its group front launches on the stop
-        # envelope, front_delay_s after the onset (0.645 s at the defaults); the cruise estimate of
+        # envelope, front_delay_s after the onset (0.643 s at the defaults); the cruise estimate of
         # chain_gates (1.28 s on the 600 m plan) put the leader late and sent its follower to the
         # next green after it had planned the first (14 vehicles, 600 m, yellow 3 s: one stop)
         own = {g.stop_line_m: (g.number, g.lo_s)

@@ -117,12 +117,6 @@ class MPCConfig:
                                        "there (0.925: 18.5 m/s at 20 m/s, where GLOSA's followers cross; the "
                                        "margin below v_max lets followers close up): the fuel/travel trade of "
                                        "issue 14, faster = more vehicles per green, more fuel per light [-]")
-    overflow_launch_mps: float = spec(12.7, 1.0, 60.0, "in such a platoon, a group front's speed at the last red "
-                                                       "instant before every light but the last (on SUMO's stop "
-                                                       "envelope, as exit_launch_mps), then it ramps; 12.7 = "
-                                                       "v_max b / (a_max + b), the launch that reaches the line "
-                                                       "soonest after the onset (cosim.bound.launch_time_s; 15 "
-                                                       "crossed 0.26 s later, 0.84 against 0.58 s) [m/s]")
     overflow_follow_lag_s: float = spec(0.02, 0.0, 2.0, "in such a platoon, the followers' lag behind the hard-gap "
                                         "headway at the crossing speed when sizing its groups; measured 0.00-0.01 s "
                                         "(1.185-1.198 s against 1.195 s at 18.5 m/s, corridor8 at green 10 s and with "

@@ -1,0 +1,79 @@
+"""docs/mpc_settings.md has one entry per field of the [mpc] settings (issue 28 item 3): no field without
+an entry, no entry for a field that is gone, each entry classed (derived, physical, solver, switch or
+fitted) and giving the code's default."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+
+import pytest
+
+from cosim.planner.settings import MPCConfig
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "mpc_settings.md"
+CLASSES = ("derived", "physical", "solver", "switch", "fitted")
+_HEAD = re.compile(r"^### `mpc\.([a-z0-9_]+)`\s*$", re.M)
+
+
+def entries(text: str) -> dict[str, str]:
+    """Field name -> the text of its entry (up to the next heading)."""
+    heads = list(_HEAD.finditer(text))
+    out: dict[str, str] = {}
+    for i, m in enumerate(heads):
+        end = heads[i + 1].start() if i + 1 < len(heads) else len(text)
+        body = text[m.end():end].split("\n## ")[0]
+        assert m.group(1) not in out, f"two entries for mpc.{m.group(1)}"
+        out[m.group(1)] = body
+    return out
+
+
+def check(text: str) -> list[str]:
+    """Problems of the doc ``text`` against MPCConfig (empty = none)."""
+    fields = {f.name: f for f in dataclasses.fields(MPCConfig)}
+    doc = entries(text)
+    problems = [f"mpc.{n}: no entry in docs/mpc_settings.md" for n in fields if n not in doc]
+    problems += [f"mpc.{n}: entry for a field MPCConfig does not have" for n in doc if n not in fields]
+    for name, body in doc.items():
+        m = re.search(r"^- class: (\S+)\s*$", body, re.M)
+        if m is None or m.group(1) not in CLASSES:
+            problems.append(f"mpc.{name}: class must be one of {', '.join(CLASSES)}")
+        for key in ("meaning", "basis"):
+            if not re.search(rf"^- {key}: \S", body, re.M):
+                problems.append(f"mpc.{name}: no '{key}' line")
+        if name in fields:
+            d = re.search(r"^- default: `(.*)`\s*$", body, re.M)
+            if d is None or d.group(1) != repr(fields[name].default):
+                problems.append(f"mpc.{name}: default {d.group(1) if d else None} in the doc, "
+                                f"{fields[name].default!r} in the code")
+    return problems
+
+
+def test_every_mpc_field_has_a_classed_entry():
+    assert check(DOC.read_text(encoding="utf-8")) == []
+
+
+def test_counts_match():
+    text = DOC.read_text(encoding="utf-8")
+    assert len(entries(text)) == len(dataclasses.fields(MPCConfig))
+
+
+@pytest.mark.parametrize("edit, expect", [
+    (lambda t: t.replace("### `mpc.horizon_steps`", "### `mpc.horizon_stepz`"), "mpc.horizon_steps: no entry"),
+    (lambda t: t.replace("### `mpc.horizon_steps`", "### `mpc.horizon_stepz`"), "mpc.horizon_stepz: entry for a"),
+    (lambda t: t.replace("- class: solver\n- default: `20`", "- class: tuned\n- default: `20`"),
+     "mpc.horizon_steps: class must be"),
+    (lambda t: t.replace("- default: `20`", "- default: `30`"), "mpc.horizon_steps: default 30"),
+])
+def test_check_catches(edit, expect):
+    problems = check(edit(DOC.read_text(encoding="utf-8")))
+    assert any(p.startswith(expect) for p in problems), problems
+
+
+def test_fitted_count_is_reported():
+    """The doc's table of removed keys names keys that MPCConfig no longer has."""
+    text = DOC.read_text(encoding="utf-8")
+    removed = re.findall(r"^\| `mpc\.([a-z0-9_]+)` \|", text, re.M)
+    names = {f.name for f in dataclasses.fields(MPCConfig)}
+    assert removed and not set(removed) & names

@@ -61,12 +61,15 @@ def _platoon(sc, n: int, duration_s: float):
 
 
 def timed_run(sc, controller: str, out: Path):
-    """``run_once`` with every ``make_steps`` call timed: (result, [(vehicles, wall_s, cpu_s)] per step)."""
+    """``run_once`` with every ``make_steps`` call timed: (result, [(vehicles, wall_s, cpu_s)] per step,
+    the batch backend's batch sizes)."""
     per_step: list[tuple[int, float, float]] = []
+    fleets: list = []
     make = runner.make_fleet
 
     def timing(name, scenario):
         fleet = make(name, scenario)
+        fleets.append(fleet)
         inner = fleet.make_steps
 
         def make_steps(observations):
@@ -83,7 +86,8 @@ def timed_run(sc, controller: str, out: Path):
         res = runner.run_once(sc, controller, out, reuse=False, keep_sumo_outputs=False)
     finally:
         runner.make_fleet = make
-    return res, per_step
+    sizes = [n for f in fleets for n in getattr(f, "batch_sizes", ())]
+    return res, per_step, sizes
 
 
 def _run(sc, controller: str, out: Path) -> dict:
@@ -91,7 +95,7 @@ def _run(sc, controller: str, out: Path) -> dict:
     controller's cost per connected vehicle-step without its first step (solver set-up: C library
     load or compile, CasADi functions)."""
     t0, c0 = time.perf_counter(), time.process_time()
-    res, per_step = timed_run(sc, controller, out)
+    res, per_step, sizes = timed_run(sc, controller, out)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     t = json.loads((res.out_dir / "timing.json").read_text())
     steps = pd.read_parquet(res.out_dir / "steps.parquet", columns=["connected"])
@@ -102,6 +106,10 @@ def _run(sc, controller: str, out: Path) -> dict:
                   "connected_vehicle_steps": int(steps["connected"].astype(bool).sum()),
                   "vehicles": int(len(res.vehicles))})
     busy = [r for r in per_step if r[0]]
+    if sizes:       # the batch backend: one batch per (v_min, v_max) of the step
+        out_d["batches"] = len(sizes)
+        out_d["mean_batch_size"] = float(np.mean(sizes))
+        out_d["batches_per_step"] = len(sizes) / max(1, len(busy))
     if busy:
         n = sum(r[0] for r in busy[1:])
         out_d["first_step_s"] = busy[0][1]

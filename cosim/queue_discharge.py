@@ -171,13 +171,15 @@ def read_queues(plant, lanes, step_s: float) -> tuple:
 
 def discharged_windows(windows, ahead: int, model: DischargeModel | None, t_s: float) -> tuple:
     """The green windows (``GreenWindow``, ascending) with the first one still open starting when the
-    ``ahead`` queued vehicles will have discharged (:meth:`DischargeModel.clear_s`): from its onset if it
-    opens later, from now if it is open (the queue still stands, so its start wave has not yet reached
-    it: conservative). A window the queue fills entirely is dropped while a later one remains."""
+    ``ahead`` queued vehicles will have discharged from its onset (:meth:`DischargeModel.clear_s`; an
+    open green's queue is the one it began with, :class:`cosim.v2x_info.InfoLayer`), never before now.
+    A window the queue fills entirely is dropped while a later one remains."""
     if ahead <= 0 or model is None or not windows:
         return tuple(windows)
     w = windows[0]
-    start = model.clear_s(ahead, max(w.start_s, t_s))
+    start = model.clear_s(ahead, w.start_s)
+    if start <= max(w.start_s, t_s):
+        return tuple(windows)
     if start < w.end_s or len(windows) == 1:
         return (type(w)(start, max(w.end_s, start)),) + tuple(windows[1:])
     return tuple(windows[1:])

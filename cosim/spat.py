@@ -388,12 +388,13 @@ def forecast_errors(spat_df, min_horizon_s: float = 0.0):
 def write_spat(res, sc, folder: Path) -> None:
     """``spat.parquet`` (every forecast of an actuated phase with the real switch; only when the run
     has actuated lights and ``spat.log``), ``spat_model.json`` (the statistical forecast's model) and
-    ``channel.json`` (messages sent and delivered, unknown-light observations, dropped V2V plans)."""
+    ``channel.json`` (messages sent and delivered, unknown-light observations, dropped V2V plans; with
+    ``spat.queue = window`` also the light-observations whose window a queue moved)."""
     import pandas as pd
 
     if res.spat and sc.spat.log:
         pd.DataFrame(res.spat, columns=list(SPAT_COLUMNS)).to_parquet(folder / "spat.parquet", index=False)
     if res.spat_model:
         (folder / "spat_model.json").write_text(json.dumps(res.spat_model))
-    if res.channel and res.channel.get("messages_sent"):
+    if res.channel and (res.channel.get("messages_sent") or "queue_shifted_windows" in res.channel):
         (folder / "channel.json").write_text(json.dumps(res.channel, indent=1))

@@ -58,6 +58,7 @@ class InfoLayer:
         self.queue_on, self.queue_window = sc.spat.queue != "off", sc.spat.queue == "window"
         self._lanes = {tid: link_lanes(plant.tls_lane_links(tid)) for tid in plant.tls_ids} if self.queue_on else {}
         self.queues: dict[str, tuple] = {}
+        self.queue_shifts = 0     # light-observations whose window a queue moved (spat.queue = window)
         self.channel = None if cfg.ideal else Channel(cfg, sc.seed, sc.sim.step_s)
         self.direct = self.channel is None and sc.spat.forecast == "program"
         keep = max(cfg.spat_max_age_s, cfg.plan_max_age_s) + 4.0 * max(cfg.latency_s, sc.sim.step_s) + 5.0
@@ -73,12 +74,21 @@ class InfoLayer:
         self.now = self.provider.snapshot(t_s)
         self._shared: dict[tuple, LightSpat] = {}
         if self.queue_on:
-            self.queues = {tid: read_queues(self.plant, lanes, self.sc.sim.step_s) for tid, lanes in self._lanes.items()}
+            self.queues = {tid: self._queue_message(tid, lanes) for tid, lanes in self._lanes.items()}
         if self.channel is not None:
             for tid, f in self.now.items():
                 self.spat_hist.put(tid, t_s, f)
                 if self.queue_on:
                     self.queue_hist.put(tid, t_s, self.queues[tid])
+
+    def _queue_message(self, tid: str, lanes) -> tuple:
+        """Per link: the standing queue measured now; while the link is green and nothing stands at its
+        line, the queue it had when it last was not green (the one discharging in this green: the window
+        of a vehicle behind it starts at its discharge from the onset)."""
+        now, f, prev = read_queues(self.plant, lanes, self.sc.sim.step_s), self.now[tid], self.queues.get(tid)
+        if prev is None:
+            return now
+        return tuple(prev[k] if got[0].vehicles == 0 and f.link_state(k) == "g" else got for k, got in enumerate(now))
 
     # ---- lights --------------------------------------------------------------------------------
     def lights(self, vid: str, frame, position_m: float, next_tls: tuple, board_windows) -> tuple[LightSpat, ...]:
@@ -125,7 +135,9 @@ class InfoLayer:
                 spat = LightSpat(tls_id, line, wins, st, lo, hi, likely, f.confidence, age, True)
             else:
                 if self.queue_window and model is not None and i == 0:   # the next light: its coming green
-                    wins = discharged_windows(wins, vehicles_ahead(q, max(dist, 0.0), model.jam_spacing_m), model, t)
+                    moved = discharged_windows(wins, vehicles_ahead(q, max(dist, 0.0), model.jam_spacing_m), model, t)
+                    self.queue_shifts += moved != wins
+                    wins = moved
                 spat = LightSpat(tls_id, line, wins, st, lo, hi, likely, f.confidence, age, True, q.vehicles, q.back_m)
             if self.channel is None:
                 self._shared[key] = spat
@@ -178,8 +190,11 @@ class InfoLayer:
 
     def stats(self) -> dict:
         ch = self.channel
-        return {"messages_sent": ch.sent if ch else 0, "messages_delivered": ch.delivered if ch else 0,
-                "unknown_light_observations": self.unknown, "dropped_plans": self.dropped_plans}
+        out = {"messages_sent": ch.sent if ch else 0, "messages_delivered": ch.delivered if ch else 0,
+               "unknown_light_observations": self.unknown, "dropped_plans": self.dropped_plans}
+        if self.queue_window:
+            out["queue_shifted_windows"] = self.queue_shifts
+        return out
 
 
 def _queue(queues, link: int) -> tuple:

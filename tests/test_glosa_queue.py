@@ -125,3 +125,22 @@ def test_use_queue_changes_what_glosa_does_on_a_queued_approach(tmp_path):
 
 def test_glosa_device_options_name_every_connected_vehicle():
     assert glosa_device_options({"b", "a"}) == ("--device.glosa.explicit", "a,b")
+
+
+def test_a_light_that_cannot_start_without_green_is_named_unsafe(tmp_path):
+    sc = _scenario(STATIC)
+    files, _ = build(sc, tmp_path / "sumo")
+    extra = tmp_path / "always_green.add.xml"     # a user's program that SUMO loads after the net
+    extra.write_text('<additional><tlLogic id="J2" type="static" programID="user" offset="0">'
+                     '<phase duration="30" state="G"/><phase duration="15" state="g"/></tlLogic></additional>')
+    s = detectors.plan(files.net, (extra,))
+    assert s.unsafe == ("J2",) and [p.tls_id for p in s.programs] == ["J1", "J2"]
+    # the plant refuses before SUMO starts (SUMO 1.28 would crash there), with one line naming net and light
+    from dataclasses import replace
+
+    from cosim.config import ScenarioError
+    cfg = files.config.with_name("user.sumocfg")
+    cfg.write_text(files.config.read_text().replace('value="vtypes.add.xml"', f'value="vtypes.add.xml,{extra}"'))
+    with pytest.raises(ScenarioError, match=r"net\.net\.xml: device\.glosa\.use-queue .* not so at J2 \(static\)"):
+        with SumoPlant(replace(files, config=cfg), sc.sim.step_s, tmp_path, USE_QUEUE, write_outputs=False):
+            pass

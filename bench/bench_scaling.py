@@ -20,7 +20,10 @@ reference measured in the same bench run (these 2 cores are shared and noisy).
   ``lights_ahead`` cut to the first k lights, k in :data:`LIGHTS`. CPU time of ``make_steps`` per
   connected vehicle-step; reference: the default fleet (horizon 20, every light) in the same replay.
 
-``python -m bench.run scaling --quick`` keeps it within ~10 min on a loaded 2-core machine.
+``python -m bench.run scaling --quick`` keeps it within ~10 min on a loaded 2-core machine: the 1,000
+case at :data:`QUICK_1000_S`, the growth replay over :data:`QUICK_GROWTH_S`, the real-network runs cut
+at :data:`QUICK_END_S`. ``COSIM_BENCH_KEEP=DIR`` keeps the run folders (``python -m bench.solve_tail``
+reads their step logs).
 """
 
 from __future__ import annotations
@@ -46,13 +49,15 @@ from cosim.planner.registry import make_fleet
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = (8, 50, 200, 1000)
 SCALING_DURATION_S = 60.0
-QUICK_1000_S = 30.0
+QUICK_1000_S = 20.0
 GROWTH_DURATION_S = 300.0
+QUICK_GROWTH_S = 150.0
 HORIZONS = (10, 20, 40)
 LIGHTS = (1, 2, 5, 10)
 ZOO_CITY = "salt-lake-city"
 ZOO_INTERSECTION = "10"
-ZOO_QUICK_END_S = 400.0
+QUICK_END_S = 300.0           # quick: real-network runs cut at this SUMO time [s]
+KEEP = "COSIM_BENCH_KEEP"      # a folder: keep the run folders there (solve_tail reads their step logs)
 
 
 def _platoon(sc, n: int, duration_s: float):
@@ -173,17 +178,19 @@ def _zoo_scenarios(base: Path) -> dict[str, Path] | str:
 
 
 def real_networks(base: Path, quick: bool) -> dict:
+    cut = {"sim.end_s": QUICK_END_S} if quick else {}
     out = {"arterial_50": _guard(_pair, load_scenario(ROOT / "scenarios" / "arterial.toml",
-                                                       {"traffic.connected_share": 0.5}), base, "arterial50")}
+                                                       {"traffic.connected_share": 0.5, **cut}), base, "arterial50")}
+    if "error" not in out["arterial_50"]:
+        out["arterial_50"]["end_s"] = QUICK_END_S if quick else "as shipped"
     zoo = _zoo_scenarios(base)
     if isinstance(zoo, str):
         out["zoo"] = zoo
         return out
     for label, path in zoo.items():
-        over = {"sim.end_s": ZOO_QUICK_END_S} if quick else {}
-        out[label] = _guard(_pair, load_scenario(path, over), base, label)
+        out[label] = _guard(_pair, load_scenario(path, cut), base, label)
         if "error" not in out[label]:
-            out[label]["end_s"] = ZOO_QUICK_END_S if quick else "as imported (1000 s)"
+            out[label]["end_s"] = QUICK_END_S if quick else "as imported (1000 s)"
     return out
 
 
@@ -214,8 +221,9 @@ def replay_variants(steps: list[dict], variants: dict) -> dict:
                                         "wall_ms_per_vehicle_step": wall[k] / n * 1e3} for k in variants}}
 
 
-def growth(sc, base: Path) -> dict:
-    s = sc.with_overrides({"sim.duration_s": GROWTH_DURATION_S})
+def growth(sc, base: Path, quick: bool = False) -> dict:
+    dur = QUICK_GROWTH_S if quick else GROWTH_DURATION_S
+    s = sc.with_overrides({"sim.duration_s": dur})
     steps, _ = record_steps(s, base / "growth-record")
     lights_seen = [len(o.lights_ahead) for obs in steps for o in obs.values()]
     hz = replay_variants(steps, {f"horizon_{h}": (s.with_overrides({"mpc.horizon_steps": h}), None)
@@ -223,7 +231,7 @@ def growth(sc, base: Path) -> dict:
     ref_h = hz[f"horizon_{s.mpc.horizon_steps}"]["cpu_ms_per_vehicle_step"]
     lt = replay_variants(steps, {f"lights_{k}": (s, _cut(k)) for k in LIGHTS})
     ref_l = lt[f"lights_{max(LIGHTS)}"]["cpu_ms_per_vehicle_step"]
-    return {"duration_s": GROWTH_DURATION_S, "mean_lights_ahead_recorded": float(np.mean(lights_seen)),
+    return {"duration_s": dur, "mean_lights_ahead_recorded": float(np.mean(lights_seen)),
             "horizon": hz, "lights": lt,
             "horizon_ratio_to_default": {h: hz[f"horizon_{h}"]["cpu_ms_per_vehicle_step"] / ref_h for h in HORIZONS},
             "lights_ratio_to_all": {k: lt[f"lights_{k}"]["cpu_ms_per_vehicle_step"] / ref_l for k in LIGHTS}}
@@ -232,9 +240,12 @@ def growth(sc, base: Path) -> dict:
 def run(quick: bool = False) -> dict:
     sc = load_scenario(ROOT / "scenarios" / "corridor8.toml")
     figures: dict = {"quick": quick, "target": {"ratio_mpc_over_sumo_wall": 2.0}}
+    keep = os.environ.get(KEEP)
     with tempfile.TemporaryDirectory() as d:
-        base = Path(d)
-        for name, fn, args in (("growth", growth, (sc, base)), ("scaling", scaling, (sc, base, quick)),
+        base = Path(keep) if keep else Path(d)
+        base.mkdir(parents=True, exist_ok=True)
+        figures["run_folders"] = str(base) if keep else "deleted (set COSIM_BENCH_KEEP=DIR to keep them)"
+        for name, fn, args in (("growth", growth, (sc, base, quick)), ("scaling", scaling, (sc, base, quick)),
                                ("real_networks", real_networks, (base, quick))):
             t0 = time.perf_counter()
             figures[name] = _guard(fn, *args)

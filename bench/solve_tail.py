@@ -11,11 +11,14 @@ that applies, in this order:
 3. ``batch_miss_fatrop``: the batched solve did not converge and the per-vehicle fatrop path re-solved
    it (its status reads ``batch ... -> ...``); its time is the batch's share plus fatrop's;
 4. ``fallback``: no usable solution (failed, or an unsafe first move), the braking fallback commanded;
-5. ``new_leader``: the leader changed since the vehicle's previous step (a lane change, a cut-in, a
+5. ``stalled``: wall time per iteration (``solve_ms / (iterations + 1)``) above :data:`STALL_FACTOR`
+   times the run's median: the work was ordinary, the wall clock was not (the process waited for a core
+   on a loaded machine: measured with CPU time beside wall time, docs/planner_cost.md);
+6. ``new_leader``: the leader changed since the vehicle's previous step (a lane change, a cut-in, a
    merge);
-6. ``new_light``: the next light changed since the previous step (a line was crossed);
-7. ``high_iterations``: more interior-point iterations than the run's 95th percentile of iterations;
-8. ``other``.
+7. ``new_light``: the next light changed since the previous step (a line was crossed);
+8. ``high_iterations``: more interior-point iterations than the run's 95th percentile of iterations;
+9. ``other``.
 
 In the batch backend a vehicle's ``solve_ms`` is its share of its batch's wall time, in proportion to
 its iterations + 1 (:mod:`cosim.planner.mpc_fleet`), so a big batch raises every member's time; the
@@ -32,8 +35,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-CAUSES = ("run_first_step", "vehicle_first_solve", "batch_miss_fatrop", "fallback", "new_leader", "new_light",
-          "high_iterations", "other")
+CAUSES = ("run_first_step", "vehicle_first_solve", "batch_miss_fatrop", "fallback", "stalled", "new_leader",
+          "new_light", "high_iterations", "other")
+STALL_FACTOR = 10.0
 COLUMNS = ["time_s", "vehicle_id", "solve_ms", "solve_status", "solve_iterations", "fallback", "leader_id", "tls_id"]
 
 
@@ -50,11 +54,14 @@ def classify(steps: pd.DataFrame) -> pd.DataFrame:
     status = df["solve_status"].astype(str)
     it95 = float(np.percentile(df["solve_iterations"], 95)) if len(df) else 0.0
     fb = df["fallback"].fillna("").astype(str) != ""
+    per_it = df["solve_ms"] / (df["solve_iterations"] + 1)
+    stalled = per_it > STALL_FACTOR * float(per_it.median()) if len(df) else per_it > 0
     conds = [
         df["time_s"] == df["time_s"].min(),
         first,
         status.str.startswith("batch ") & status.str.contains("->", regex=False),
         fb,
+        stalled,
         ~first & (df["leader_id"].fillna("").astype(str) != prev_leader.fillna("").astype(str)),
         ~first & (df["tls_id"].fillna("").astype(str) != prev_tls.fillna("").astype(str)),
         df["solve_iterations"] > it95,

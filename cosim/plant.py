@@ -32,7 +32,6 @@ OVERRIDE_TOL_MPS = 0.01
 # The GLOSA option that reads queues: a run that sets it gets its network's queue sensors
 # (sumo_net.detectors: E2 detectors and delay_based copies of the static programs) in its sumo folder.
 GLOSA_USE_QUEUE = "--device.glosa.use-queue"
-QUEUE_SENSORS_FILE = "glosa_queue.add.xml"
 # How far ahead a vehicle looks for its leader along its own lanes [m]; beyond it the road is free. Long
 # enough that a platoon split into groups one cycle apart keeps its V2V chain.
 LEADER_RANGE_M = 3000.0
@@ -164,24 +163,18 @@ class SumoPlant:
         return cmd + self._queue_sensor_options() + list(self.extra_options)
 
     def _queue_sensor_options(self) -> list[str]:
-        """``--additional-files`` = the config's own + the queue sensors, when the options turn on
-        ``device.glosa.use-queue`` (else none). The sensors file is written into the run's sumo folder
-        (never beside a user's files); :attr:`queue_sensors` keeps what it holds."""
+        """:func:`sumo_net.detectors.sensor_options` when the options turn on ``device.glosa.use-queue``
+        (the sensors file in the run's sumo folder); :attr:`queue_sensors` keeps what it holds."""
         opts = list(self.extra_options)
+        self.queue_sensors = None
         if GLOSA_USE_QUEUE not in opts or opts[opts.index(GLOSA_USE_QUEUE) + 1] != "true":
-            self.queue_sensors = None
             return []
-        own = queue_sensors.config_additionals(self.files.config)
-        self.queue_sensors = queue_sensors.plan(self.files.net, own)
-        if self.queue_sensors.unsafe:
+        try:
+            self.queue_sensors, cmd = queue_sensors.sensor_options(self.files.config, self.files.net)
+        except queue_sensors.InputError as exc:
             from cosim.config import ScenarioError
-            kinds = dict(self.queue_sensors.kept)
-            lights = ", ".join(f"{t} ({kinds.get(t, 'static')})" for t in self.queue_sensors.unsafe)
-            raise ScenarioError(f"{self.files.net}: device.glosa.use-queue (controller glosa_queue) needs every "
-                                f"light's phase 0 to be green for no link (SUMO 1.28 crashes in "
-                                f"MSDevice_GLOSA::timeGreen otherwise, sumo_net.detectors); not so at {lights}")
-        path = queue_sensors.write(self.queue_sensors, Path(self.files.config).parent / QUEUE_SENSORS_FILE)
-        return ["--additional-files", ",".join(str(p) for p in (*own, path))]
+            raise ScenarioError(str(exc)) from None
+        return cmd
 
     def queue_readings(self) -> dict[str, tuple[int, float]]:
         """Per lane with a queue sensor: (halting vehicles, jam length [m]) seen by its E2 detector in the

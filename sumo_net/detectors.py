@@ -36,8 +36,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from sumo_net.spec import InputError
+
 PROGRAM_ID = "cosim_queue"          # programID of the delay_based copies
 DETECTOR_PREFIX = "cosimq_"         # laneAreaDetector ids: DETECTOR_PREFIX + lane id
+SENSORS_FILE = "glosa_queue.add.xml"   # beside the run's own config, in its sumo folder
 
 
 @dataclass(frozen=True)
@@ -198,3 +201,20 @@ def config_additionals(sumocfg: Path) -> tuple[Path, ...]:
                 p = Path(part.strip())
                 out.append(p if p.is_absolute() else (Path(sumocfg).parent / p).resolve())
     return tuple(out)
+
+
+def sensor_options(sumocfg: Path, net_file: Path) -> tuple[QueueSensors, list[str]]:
+    """Plan the sensors of the run config ``sumocfg`` (its net and additional files), write them as
+    :data:`SENSORS_FILE` beside it, and return them with the SUMO option that loads them after the
+    config's own additional files. :class:`InputError` (one line: the net and the lights) where use-queue
+    would crash SUMO 1.28 (:attr:`QueueSensors.unsafe`); nothing is written then."""
+    own = config_additionals(sumocfg)
+    sensors = plan(net_file, own)
+    if sensors.unsafe:
+        kinds = dict(sensors.kept)
+        lights = ", ".join(f"{t} ({kinds.get(t, 'static')})" for t in sensors.unsafe)
+        raise InputError(f"{net_file}: device.glosa.use-queue (controller glosa_queue) needs every light's "
+                         f"phase 0 to be green for no link (SUMO 1.28 crashes in MSDevice_GLOSA::timeGreen "
+                         f"otherwise, sumo_net.detectors); not so at {lights}")
+    path = write(sensors, Path(sumocfg).parent / SENSORS_FILE)
+    return sensors, ["--additional-files", ",".join(str(p) for p in (*own, path))]

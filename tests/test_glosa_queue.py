@@ -12,10 +12,11 @@ import pytest
 
 from cosim.config import from_dict
 from cosim.equipment import glosa_device_options
-from cosim.plant import QUEUE_SENSORS_FILE, SumoPlant
+from cosim.plant import SumoPlant
 from cosim.runner import run_once
 from cosim.sumo_inputs import build
 from sumo_net import detectors
+from sumo_net.detectors import SENSORS_FILE as QUEUE_SENSORS_FILE
 
 USE_QUEUE = ("--device.glosa.use-queue", "true")
 

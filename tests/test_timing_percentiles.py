@@ -55,3 +55,31 @@ def test_solve_percentiles_by_hand():
     assert got["solve_ms_all_p50"] == 3.0                 # the median of 1, 2, 3, 4, 100
     assert got["solve_ms_all_p95"] == pytest.approx(4.0 + 0.8 * 96.0)   # linear between 4 and 100
     assert solve_percentiles(pd.DataFrame({"solve_ms": [np.nan]})) == {"solves": 0}
+
+
+def test_slow_solve_causes_by_hand():
+    """bench/solve_tail.py's classification of a hand-made step log: one row per cause."""
+    from bench.solve_tail import classify, tail_report
+
+    rows = [  # time_s, vehicle, solve_ms, status, iterations, fallback, leader, tls
+        (0.0, "a", 50.0, "Solve_Succeeded", 40, "", "", "J1"),          # the run's first step
+        (0.5, "a", 0.10, "Solve_Succeeded", 9, "", "", "J1"),
+        (0.5, "b", 0.30, "Solve_Succeeded", 12, "", "", "J1"),          # b's first solve
+        (1.0, "a", 30.0, "batch Maximum_Iterations_Exceeded -> SOLVER_RET_UNKNOWN", 70, "", "", "J1"),
+        (1.0, "b", 0.12, "Maximum_Iterations_Exceeded", 60, "brake", "", "J1"),
+        (1.5, "a", 9.0, "Solve_Succeeded", 8, "", "", "J1"),            # 1 ms per iteration: stalled
+        (1.5, "b", 0.11, "Solve_Succeeded", 9, "", "a", "J1"),          # a new leader
+        (2.0, "a", 0.10, "Solve_Succeeded", 9, "", "", "J2"),           # a new light
+        (2.0, "b", 0.50, "Solve_Succeeded", 80, "", "a", "J1"),         # many iterations
+        (2.5, "a", 0.10, "Solve_Succeeded", 9, "", "", "J2"),
+        (2.5, "b", 0.11, "Solve_Succeeded", 9, "", "a", "J1"),
+        (3.0, "c", np.nan, "", 0, "", "", ""),                          # not a solve
+    ]
+    cols = ["time_s", "vehicle_id", "solve_ms", "solve_status", "solve_iterations", "fallback", "leader_id", "tls_id"]
+    got = classify(pd.DataFrame(rows, columns=cols))
+    assert list(got["cause"]) == ["run_first_step", "other", "vehicle_first_solve", "batch_miss_fatrop", "fallback",
+                                  "stalled", "new_leader", "new_light", "high_iterations", "other", "other"]
+    assert list(got["batch_size"]) == [1, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2]
+    r = tail_report(pd.DataFrame(rows, columns=cols))
+    assert r["solves"] == 11 and r["slow_solves"] == 1                  # above p95 of 11 values: the 50 ms one
+    assert r["causes"]["run_first_step"]["slow"] == 1

@@ -173,13 +173,14 @@ def discharged_windows(windows, ahead: int, model: DischargeModel | None, t_s: f
     """The green windows (``GreenWindow``, ascending) with the first one still open starting when the
     ``ahead`` queued vehicles will have discharged from its onset (:meth:`DischargeModel.clear_s`; an
     open green's queue is the one it began with, :class:`cosim.v2x_info.InfoLayer`), never before now.
-    A window the queue fills entirely is dropped while a later one remains."""
+    A queue that would fill the window entirely leaves the windows as they are: an actuated green's
+    forecast end is its earliest end (minEndTime), which its queue extends (dropping that green sent
+    vehicles to the next cycle; arterial, 10 %), and at a fixed-time light the planner's own reach test
+    is then no worse than without the queue."""
     if ahead <= 0 or model is None or not windows:
         return tuple(windows)
     w = windows[0]
     start = model.clear_s(ahead, w.start_s)
-    if start <= max(w.start_s, t_s):
+    if start <= max(w.start_s, t_s) or start >= w.end_s:
         return tuple(windows)
-    if start < w.end_s or len(windows) == 1:
-        return (type(w)(start, max(w.end_s, start)),) + tuple(windows[1:])
-    return tuple(windows[1:])
+    return (type(w)(start, w.end_s),) + tuple(windows[1:])

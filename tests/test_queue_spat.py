@@ -99,7 +99,10 @@ def test_vehicles_ahead_and_shifted_windows():
     got = discharged_windows(wins, 4, m, 0.0)
     assert got[0].start_s == pytest.approx(m.clear_s(4, 20.0)) and got[0].end_s == 50.0 and got[1] == wins[1]
     assert 20.0 + 4 * 1.0 < got[0].start_s < 20.0 + 4 * 2.5
-    assert discharged_windows(wins, 40, m, 0.0) == wins[1:]        # a queue that fills the green: next one
+    assert discharged_windows(wins, 40, m, 0.0) == wins            # a queue that fills the green: no change
+    assert discharged_windows(wins, 4, m, 40.0) == wins            # open and already discharged
+    late = discharged_windows(wins, 4, m, 22.0)                   # open, still discharging: from the onset
+    assert late[0].start_s == pytest.approx(m.clear_s(4, 20.0))
 
 
 def test_the_queue_reaches_a_vehicle_through_the_channel_with_its_latency(tmp_path):

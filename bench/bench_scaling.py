@@ -8,7 +8,9 @@ reference measured in the same bench run (these 2 cores are shared and noisy).
   ``corridor.lead_in_m`` = max(400, 15 N + 50) m so the platoon starts on the road, cut at
   :data:`SCALING_DURATION_S` (``quick``: the 1,000 case at :data:`QUICK_1000_S`). Reference: the same
   scenario under ``sumo`` in the same bench run; SUMO's own cost per vehicle-step there (its
-  ``loop_s`` over the step log's rows), and the ratio of the two.
+  ``loop_s`` over the step log's rows), and the ratio of the two. The 1,000 case is a replay
+  (:func:`many_platoons`: 5 copies of the 200-vehicle platoon's recorded steps in one fleet), as
+  ``platoon.vehicles`` stops at 500.
 - **Real networks**: the wall time of an ``mpc`` run against the same run under ``sumo``: the shipped
   arterial at ``traffic.connected_share = 0.5``, and one IntersectionZoo intersection (Salt Lake City
   :data:`ZOO_INTERSECTION`, all approaches) at 1/3 and at 1.0, imported with ``cosim zoo import``
@@ -151,13 +153,42 @@ def _guard(fn, *args) -> dict:
         return {"error": f"{type(exc).__name__}: {exc}"}
 
 
+def _copies(steps: list[dict], k: int) -> list[dict]:
+    """``k`` independent copies of every recorded vehicle (ids and leader ids suffixed ``#i``)."""
+    def rename(obs, i):
+        lead = obs.leader
+        if lead is not None:
+            lead = dataclasses.replace(lead, vehicle_id=f"{lead.vehicle_id}#{i}")
+        return dataclasses.replace(obs, vehicle_id=f"{obs.vehicle_id}#{i}", leader=lead)
+    return [{f"{vid}#{i}": rename(o, i) for i in range(k) for vid, o in obs.items()} for obs in steps]
+
+
+def many_platoons(sc, base: Path, quick: bool) -> dict:
+    """The 1,000 case: ``platoon.vehicles`` is at most 500 and ``corridor.lead_in_m`` at most 5,000 m, so
+    the 200-vehicle platoon's observations are recorded in closed loop and replayed as 5 independent
+    copies in one fleet (1,000 connected vehicles per step: five platoons side by side on parallel
+    corridors that share a clock), beside 1 copy (200) in the same replay, interleaved step by step."""
+    dur = QUICK_1000_S if quick else SCALING_DURATION_S
+    s = _platoon(sc, 200, dur)
+    steps, _ = record_steps(s, base / "platoon200-record")
+    one = replay_variants(steps, {"200": (s, None)})
+    five = replay_variants(_copies(steps, 5), {"1000": (s, None)})
+    out = {"duration_s": dur, "200_replayed": one["200"], "1000_replayed": five["1000"],
+           "vehicle_steps_1000": five["vehicle_steps"]}
+    out["ratio_1000_over_200_cpu_per_vehicle_step"] = (five["1000"]["cpu_ms_per_vehicle_step"]
+                                                       / one["200"]["cpu_ms_per_vehicle_step"])
+    return out
+
+
 def scaling(sc, base: Path, quick: bool) -> dict:
     out = {}
     for n in SIZES:
-        dur = QUICK_1000_S if (quick and n >= 1000) else SCALING_DURATION_S
-        out[str(n)] = _guard(_pair, _platoon(sc, n, dur), base, f"platoon{n}")
+        if n > 500:
+            out[str(n)] = _guard(many_platoons, sc, base, quick)
+            continue
+        out[str(n)] = _guard(_pair, _platoon(sc, n, SCALING_DURATION_S), base, f"platoon{n}")
         if "error" not in out[str(n)]:
-            out[str(n)]["duration_s"] = dur
+            out[str(n)]["duration_s"] = SCALING_DURATION_S
     return out
 
 
@@ -258,7 +289,7 @@ def run(quick: bool = False) -> dict:
          "ratio": v["ratio_controller_per_connected_step_over_sumo_per_step"],
          "steady_ratio": v["ratio_steady_controller_cpu_over_sumo_run_cpu_per_step"],
          "wall_ratio": v["ratio_mpc_over_sumo_wall"], "cpu_ratio": v["ratio_mpc_over_sumo_cpu"]}
-        for k, v in figures["scaling"].items() if isinstance(v, dict) and "error" not in v] \
+        for k, v in figures["scaling"].items() if isinstance(v, dict) and "sumo" in v] \
         if isinstance(figures.get("scaling"), dict) else []
     return figures
 

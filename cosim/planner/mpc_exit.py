@@ -6,7 +6,7 @@ crossing plus the followers' time gaps *at that line*, and a time gap is t + (L 
 the last light at 11 m/s instead of ~18.5 m/s costs every follower ~0.4 s. On the leg into the last
 light:
 
-- the group front cruises, then ramps at ``exit_accel_mps2`` so that at the last red instant
+- the group front cruises, then ramps at a_max so that at the last red instant
   (onset - dt) it sits on SUMO's stop envelope x + D(v) = line - stop_margin at ``exit_launch_mps``
   (SUMO's red-light check only binds the last red move), then keeps ramping through the green
   (:func:`cosim.planner.mpc_schedule.launch_speeds`); the fastest legal crossing at that launch

@@ -78,7 +78,7 @@ class Planner:
         self.kept: dict[float, int] = {}    # window number chosen for the next light last step
         self._head_window: dict[float, int] = {}   # a group front's first window estimate, by stop line
         self.programs: dict[float, LightProgram] = {}   # by stop line: the programs last received
-        self.sprint_accel = min(self.cfg.exit_accel_mps2, self.amax)
+        self.sprint_accel = self.amax        # the exit sprint ramps at the vehicle's a_max
         self.overflow_ramp = min(self.cfg.overflow_ramp_mps2, self.amax)
         self.go_accel = min(self.cfg.exit_go_accel_mps2, self.amax)
         self.v_cross = self.headway_s = math.nan

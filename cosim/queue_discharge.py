@@ -19,8 +19,9 @@ in the acceleration phase Krauss's safe speed lets a follower trail its leader b
 (credit for the leader's braking distance): with tau = 1.5 s the closed form put the 10th vehicle
 2.3 s late, the replay within 0.5 s (``tests/test_queue_spat.py``, docs/real_networks.md).
 
-A vehicle arriving at speed behind a queue of n crosses no earlier than vehicle n - 1 does plus one
-moving headway ``tau + s_j / v``: :func:`clear_s` is that time, the start of its arrival window.
+A vehicle arriving behind a queue of n crosses no earlier than vehicle n - 1 does (plus its own
+headway, about ``tau + s_j / v`` at speed): :meth:`DischargeModel.clear_s` is that lower bound, the
+start of its arrival window (a hard "not before" for the planners, so a bound, not an estimate).
 """
 
 from __future__ import annotations
@@ -65,11 +66,13 @@ class DischargeModel:
         return onset_s + _offsets(self, k)[k] - self.step_s
 
     def clear_s(self, vehicles: int, onset_s: float) -> float:
-        """The earliest a vehicle arriving at speed behind ``vehicles`` queued ones crosses the line
-        (vehicle n - 1 crosses plus one saturation headway); ``onset_s`` for no queue [s]."""
+        """The earliest a vehicle arriving behind ``vehicles`` queued ones can cross the line: when the
+        last of them (vehicle n - 1) crosses; ``onset_s`` for no queue [s]. A lower bound on purpose:
+        the window's start is a hard "not before" for the planners, and SUMO's car-following adds the
+        follower's own headway (``headway_s``, one more at speed) in any case."""
         if vehicles <= 0:
             return onset_s
-        return self.crossing_s(vehicles - 1, onset_s) + self.headway_s
+        return self.crossing_s(vehicles - 1, onset_s)
 
 
 HEAD_STAND_M = 1.0        # the head of a queue stands this far before the line (../shared/NOTES.md) [m]

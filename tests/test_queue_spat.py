@@ -70,8 +70,8 @@ def test_a_real_queue_discharges_as_derived(tmp_path, sigma, tau):
     assert model.jam_spacing_m == pytest.approx(7.5) and model.speed_mps == pytest.approx(13.89)
     pred = [model.crossing_s(k, RED_S) for k in range(N)]
     assert max(abs(p - c) for p, c in zip(pred, cross)) <= TOL_S, (pred, cross)
-    # a vehicle arriving behind the queue crosses after the n-th one and no later than one headway after it
-    assert cross[-1] <= model.clear_s(N, RED_S) <= cross[-1] + model.headway_s + TOL_S
+    # a vehicle arriving behind the queue may cross from the n-th one's crossing on
+    assert model.clear_s(N, RED_S) == pytest.approx(pred[-1]) and abs(model.clear_s(N, RED_S) - cross[-1]) <= TOL_S
 
 
 def test_discharge_by_hand():
@@ -82,7 +82,7 @@ def test_discharge_by_hand():
     assert all(b > a for a, b in zip(got, got[1:]))
     assert got[-1] - got[-2] == pytest.approx(m.headway_s, abs=0.5)         # saturation: tau + s_j / v
     assert m.headway_s == pytest.approx(1.0 + 7.5 / 13.89)
-    assert m.clear_s(0, 5.0) == 5.0 and m.clear_s(3, 5.0) == pytest.approx(m.crossing_s(2, 5.0) + m.headway_s)
+    assert m.clear_s(0, 5.0) == 5.0 and m.clear_s(3, 5.0) == pytest.approx(m.crossing_s(2, 5.0))
     slow = DischargeModel(1.0, 2.6, 0.5, 7.5, 13.89, 0.5)                  # dawdling discharges later
     assert slow.crossing_s(9, 0.0) > m.crossing_s(9, 0.0) + 0.5
 
@@ -98,7 +98,7 @@ def test_vehicles_ahead_and_shifted_windows():
     assert discharged_windows(wins, 0, m, 0.0) == wins
     got = discharged_windows(wins, 4, m, 0.0)
     assert got[0].start_s == pytest.approx(m.clear_s(4, 20.0)) and got[0].end_s == 50.0 and got[1] == wins[1]
-    assert 20.0 + 4 * 1.0 < got[0].start_s < 20.0 + 4 * 2.5
+    assert 20.0 + 3 * 1.0 < got[0].start_s < 20.0 + 4 * 2.5
     assert discharged_windows(wins, 40, m, 0.0) == wins            # a queue that fills the green: no change
     assert discharged_windows(wins, 4, m, 40.0) == wins            # open and already discharged
     late = discharged_windows(wins, 4, m, 22.0)                   # open, still discharging: from the onset
@@ -142,4 +142,4 @@ def test_the_queue_reaches_a_vehicle_through_the_channel_with_its_latency(tmp_pa
     assert msg.green_windows[0].start_s == pytest.approx(RED_S)                 # message: windows untouched
     m = DischargeModel(1.0, 2.6, 0.5, 7.5, 13.89, STEP_S, 4.5, 2.5)
     assert win.green_windows[0].start_s == pytest.approx(m.clear_s(held.vehicles, RED_S), abs=0.05)
-    assert win.green_windows[0].start_s > RED_S + held.vehicles * 1.0 and win.green_windows[0].end_s == msg.green_windows[0].end_s
+    assert win.green_windows[0].start_s > RED_S + (held.vehicles - 1) * 1.0 and win.green_windows[0].end_s == msg.green_windows[0].end_s

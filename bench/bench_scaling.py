@@ -186,7 +186,7 @@ def scaling(sc, base: Path, quick: bool) -> dict:
         if n > 500:
             out[str(n)] = _guard(many_platoons, sc, base, quick)
             continue
-        out[str(n)] = _guard(_pair, _platoon(sc, n, SCALING_DURATION_S), base, f"platoon{n}")
+        out[str(n)] = _guard(lambda n=n: _pair(_platoon(sc, n, SCALING_DURATION_S), base, f"platoon{n}"))
         if "error" not in out[str(n)]:
             out[str(n)]["duration_s"] = SCALING_DURATION_S
     return out
@@ -210,8 +210,9 @@ def _zoo_scenarios(base: Path) -> dict[str, Path] | str:
 
 def real_networks(base: Path, quick: bool) -> dict:
     cut = {"sim.end_s": QUICK_END_S} if quick else {}
-    out = {"arterial_50": _guard(_pair, load_scenario(ROOT / "scenarios" / "arterial.toml",
-                                                       {"traffic.connected_share": 0.5, **cut}), base, "arterial50")}
+    art = ROOT / "scenarios" / "arterial.toml"
+    out = {"arterial_50": _guard(lambda: _pair(load_scenario(art, {"traffic.connected_share": 0.5, **cut}), base,
+                                               "arterial50"))}
     if "error" not in out["arterial_50"]:
         out["arterial_50"]["end_s"] = QUICK_END_S if quick else "as shipped"
     zoo = _zoo_scenarios(base)
@@ -219,7 +220,7 @@ def real_networks(base: Path, quick: bool) -> dict:
         out["zoo"] = zoo
         return out
     for label, path in zoo.items():
-        out[label] = _guard(_pair, load_scenario(path, cut), base, label)
+        out[label] = _guard(lambda path=path, label=label: _pair(load_scenario(path, cut), base, label))
         if "error" not in out[label]:
             out[label]["end_s"] = QUICK_END_S if quick else "as imported (1000 s)"
     return out

@@ -39,4 +39,4 @@ def test_corridor8_launch_speed():
 
 def test_removed_keys_are_gone():
     names = {f.name for f in dataclasses.fields(MPCConfig)}
-    assert not names & {"overflow_launch_mps", "exit_accel_mps2"}
+    assert not names & {"overflow_launch_mps", "exit_accel_mps2", "exit_go_accel_mps2"}

@@ -77,3 +77,15 @@ def test_fitted_count_is_reported():
     removed = re.findall(r"^\| `mpc\.([a-z0-9_]+)` \|", text, re.M)
     names = {f.name for f in dataclasses.fields(MPCConfig)}
     assert removed and not set(removed) & names
+
+
+def test_header_counts_match_the_entries():
+    """The header's 'it has N now' and its count per class are those of the entries."""
+    text = " ".join(DOC.read_text(encoding="utf-8").split())
+    n = re.search(r"it has (\d+) now", text)
+    assert n and int(n.group(1)) == len(dataclasses.fields(MPCConfig))
+    bodies = entries(DOC.read_text(encoding="utf-8")).values()
+    classes = [re.search(r"^- class: (\S+)", body, re.M).group(1) for body in bodies]
+    for c in CLASSES:
+        m = re.search(rf"(\d+) {c}\b", text)
+        assert m and int(m.group(1)) == classes.count(c), c

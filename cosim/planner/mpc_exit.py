@@ -13,7 +13,7 @@ light:
   speed;
 - followers cruise, then ramp so as to reach their slot at the line at v_exit =
   ``exit_speed_share`` x v_max (:func:`cosim.planner.mpc_schedule.sprint_speeds`);
-- once that green is open the target ramps at ``exit_go_accel_mps2`` to v_exit (to v_max if only
+- once that green is open the target ramps at a_max to v_exit (to v_max if only
   v_max still reaches the line inside the gate), and past the segment end to v_max (a leader that
   holds its speed past the line would hold its followers).
 
@@ -54,7 +54,7 @@ def exit_speeds(pl, t: float, x: float, v: float, dt: float, pts, gates, taus: n
     (:class:`cosim.planner.mpc_reference.Planner`) at (t, x, v) on the leg into the last light,
     whose taut string ends with the points ``pts`` (time [s], position [m]) at the ``gates``;
     ``v_ref`` (the taut string's speeds) is kept before the leg and where no sprint fits.
-    ``sprinting``: the last green is open, and the target ramps at ``exit_go_accel_mps2``."""
+    ``sprinting``: the last green is open, and the target ramps at a_max."""
     cfg = pl.cfg
     (ta, xa), (tb, xb) = pts[-2], pts[-1]
     sp, g, sprint = None, gates[-1], False

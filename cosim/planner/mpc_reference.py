@@ -80,7 +80,7 @@ class Planner:
         self.programs: dict[float, LightProgram] = {}   # by stop line: the programs last received
         self.sprint_accel = self.amax        # the exit sprint ramps at the vehicle's a_max
         self.overflow_ramp = min(self.cfg.overflow_ramp_mps2, self.amax)
-        self.go_accel = min(self.cfg.exit_go_accel_mps2, self.amax)
+        self.go_accel = self.amax            # and, once the last green is open, at a_max again
         self.v_cross = self.headway_s = math.nan
         self.slots: list[Slot] = []
         self.slot: Slot | None = None

@@ -105,8 +105,6 @@ class MPCConfig:
                                    "the exit (corridor8, seeds 1-5, mean travel / HBEFA4 fuel: 1.0 435.007 s / "
                                    "266.96 g, 0.96 434.998 / 266.49, 0.94 435.001 / 266.21, 0.925 435.012 / "
                                    "266.01, 0.9 435.040 / 265.47, 0.8 435.222 / 263.84) [-]")
-    exit_go_accel_mps2: float = spec(2.6, 0.1, 50.0, "ramp of the target once the last light's green is open "
-                                                     "and past the segment end [m/s^2]")
     overflow: bool = spec(True, doc="a platoon that does not fit one green at the nominal crossing speed crosses "
                                     "faster (overflow_*, cosim/planner/mpc_overflow.py); false = the taut-string "
                                     "schedule at the nominal speed for every platoon")

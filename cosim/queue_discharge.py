@@ -173,9 +173,11 @@ def read_queues(plant, lanes, step_s: float) -> tuple:
 
 
 def discharged_windows(windows, ahead: int, model: DischargeModel | None, t_s: float) -> tuple:
-    """The green windows (``GreenWindow``, ascending) with the first one still open starting when the
-    ``ahead`` queued vehicles will have discharged from its onset (:meth:`DischargeModel.clear_s`; an
-    open green's queue is the one it began with, :class:`cosim.v2x_info.InfoLayer`), never before now.
+    """The green windows (``GreenWindow``, ascending) with the first one, if it opens later, starting when
+    the ``ahead`` queued vehicles will have discharged from its onset (:meth:`DischargeModel.clear_s`).
+    An open green is left as it is: a start moved past now there reads as "no green now", which the
+    MPC's rolling-green rule (cosim.planner.mpc_traffic, rule 5) turned into a 3 s window followed by a
+    red until the moved start (IntersectionZoo 10/a1: connected travel +5 % against mpc without it).
     A queue that would fill the window entirely leaves the windows as they are: an actuated green's
     forecast end is its earliest end (minEndTime), which its queue extends (dropping that green sent
     vehicles to the next cycle; arterial, 10 %), and at a fixed-time light the planner's own reach test
@@ -184,6 +186,6 @@ def discharged_windows(windows, ahead: int, model: DischargeModel | None, t_s: f
         return tuple(windows)
     w = windows[0]
     start = model.clear_s(ahead, w.start_s)
-    if start <= max(w.start_s, t_s) or start >= w.end_s:
+    if w.start_s <= t_s or start >= w.end_s:
         return tuple(windows)
     return (type(w)(start, w.end_s),) + tuple(windows[1:])

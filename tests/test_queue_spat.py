@@ -101,8 +101,7 @@ def test_vehicles_ahead_and_shifted_windows():
     assert 20.0 + 3 * 1.0 < got[0].start_s < 20.0 + 4 * 2.5
     assert discharged_windows(wins, 40, m, 0.0) == wins            # a queue that fills the green: no change
     assert discharged_windows(wins, 4, m, 40.0) == wins            # open and already discharged
-    late = discharged_windows(wins, 4, m, 22.0)                   # open, still discharging: from the onset
-    assert late[0].start_s == pytest.approx(m.clear_s(4, 20.0))
+    assert discharged_windows(wins, 4, m, 22.0) == wins            # open, still discharging: as it is
 
 
 def test_the_queue_reaches_a_vehicle_through_the_channel_with_its_latency(tmp_path):

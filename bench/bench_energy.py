@@ -57,7 +57,7 @@ def _textbook_dp_s(pt, drives, n_soc: int, steps: int) -> float:
 def run() -> dict:
     import mdptoolbox.mdp
 
-    from cosim.config import load_scenario
+    from cosim.settings.config import load_scenario
     from cosim.energy.demand import read_run
     from cosim.energy.dp import solve_dp, dp_rollout
     from cosim.energy.mdp import build_mdp, dense_mdp, designs

@@ -12,12 +12,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from cosim.config import load_scenario
-from cosim.loop import run_loop
+from cosim.settings.config import load_scenario
+from cosim.sim.loop import run_loop
 from cosim.planner.context import ControllerContext
-from cosim.plant import SumoPlant
+from cosim.sim.plant import SumoPlant
 from cosim.planner.registry import controller_spec, make_fleet
-from cosim.sumo_inputs import build
+from cosim.sim.sumo_inputs import build
 
 ROOT = Path(__file__).resolve().parents[1]
 REPEATS = 5

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cosim.config import load_scenario
+from cosim.settings.config import load_scenario
 from cosim.planner.context import ControllerContext
 from cosim.runner import run_once
 

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import cosim.runner as runner
-from cosim.config import load_scenario
+from cosim.settings.config import load_scenario
 from cosim.planner.context import ControllerContext
 from cosim.planner.registry import make_fleet
 

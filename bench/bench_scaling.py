@@ -44,7 +44,7 @@ import pandas as pd
 
 import cosim.runner as runner
 from bench.bench_mpc_scaling import record_steps
-from cosim.config import load_scenario
+from cosim.settings.config import load_scenario
 from cosim.planner.context import ControllerContext
 from cosim.planner.registry import make_fleet
 

@@ -11,7 +11,7 @@ Protocol (no run ever learns from its own future):
 1. **from scratch**: each seed runs with an empty model and learns online within the run (a forecast
    uses only the phases of its light that ended before it); its learned model is kept;
 2. **with a model of other seeds**: seed s runs again starting from the merged models of the four
-   other seeds at the same flow (:func:`cosim.spat_learn.merge_models`; those models were learned
+   other seeds at the same flow (:func:`cosim.sim.spat_learn.merge_models`; those models were learned
    from scratch on their own seed only, never on seed s), and keeps learning online.
 
 Figures per flow and mode: the mean absolute error of ``likely_end_s`` and of ``getNextSwitch``
@@ -55,12 +55,12 @@ def _overrides(flow_vph: float, seed: int, quick: bool) -> dict:
 
 def forecast_run(flow_vph: float, seed: int, quick: bool, model: dict | None, folder: Path):
     """One actuated run under SUMO's own driving: (spat rows DataFrame, learned model, wall [s])."""
-    from cosim.config import load_scenario
-    from cosim.plant import SumoPlant
-    from cosim.spat import SPAT_COLUMNS, SpatProvider
-    from cosim.v2x import WINDOW_HORIZON_S
-    from cosim.v2x_info import spat_risk
-    from cosim.sumo_inputs import build
+    from cosim.settings.config import load_scenario
+    from cosim.sim.plant import SumoPlant
+    from cosim.sim.spat import SPAT_COLUMNS, SpatProvider
+    from cosim.sim.v2x import WINDOW_HORIZON_S
+    from cosim.sim.v2x_info import spat_risk
+    from cosim.sim.sumo_inputs import build
 
     t0 = time.perf_counter()
     sc = load_scenario(SCENARIO, _overrides(flow_vph, seed, quick))
@@ -114,7 +114,7 @@ def _table(errs: dict[int, pd.DataFrame], col: str) -> dict:
 
 
 def measure(flows=FLOWS_VPH, seeds=SEEDS, quick: bool = False, jobs: int = 1) -> dict:
-    from cosim.spat_learn import merge_models
+    from cosim.sim.spat_learn import merge_models
 
     out: dict = {}
     with tempfile.TemporaryDirectory() as d, ProcessPoolExecutor(max(jobs, 1)) as pool:

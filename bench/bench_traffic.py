@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from cosim.config import load_scenario
+from cosim.settings.config import load_scenario
 from cosim.runner import run_once
 
 ROOT = Path(__file__).resolve().parents[1]

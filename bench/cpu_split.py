@@ -25,7 +25,7 @@ def measure(scenario: str, out_dir: str, overrides: dict) -> dict:
     import cosim.planner.mpc_batch_c as mbc
     import cosim.planner.mpc_fleet as mf
     import cosim.planner.mpc_reference as mr
-    from cosim.config import load_scenario
+    from cosim.settings.config import load_scenario
     from cosim.runner import run_once
 
     rec: dict[str, list] = {k: [] for k in PARTS}

@@ -12,9 +12,10 @@ import sys
 from pathlib import Path
 
 from cosim import controllers
-from cosim.config import ScenarioError
-from cosim.console import (COMPARE_COLUMNS, VEHICLE_COLUMNS, compare_table, console, escape, fmt, front_bound_s,
-                           parse_sets)
+from cosim.settings.config import ScenarioError
+from cosim.commands.console import (
+    COMPARE_COLUMNS, VEHICLE_COLUMNS, compare_table, console, escape, fmt, front_bound_s, parse_sets
+)
 
 __all__ = ["main", "build_parser", "console", "escape", "parse_sets", "compare_table", "print_vehicles"]
 
@@ -51,8 +52,8 @@ def check_glosa_range(controller: str, glosa_range_m: float | None) -> None:
 
 
 def _cmd_run(args) -> int:
-    from cosim.config import load_scenario
-    from cosim.metrics import bound_violations, unfinished_warning
+    from cosim.settings.config import load_scenario
+    from cosim.results.metrics import bound_violations, unfinished_warning
     from cosim.runner import run_once
 
     sets = parse_sets(args.set)
@@ -66,7 +67,7 @@ def _cmd_run(args) -> int:
         con.print(f"removed {escape(str(p))}: a temporary folder left by a run that was killed", highlight=False)
     title = f"{sc.name} · {args.controller} · seed {sc.seed}"
     if len(res.vehicles) > PER_VEHICLE_MAX:      # mixed traffic or a user's network: one row per class
-        from cosim.class_table import aggregate, class_rows, print_class_table
+        from cosim.results.class_table import aggregate, class_rows, print_class_table
 
         print_class_table(aggregate(class_rows([res.summary])), f"{title} · {len(res.vehicles)} vehicles "
                           f"(per vehicle: {res.out_dir / 'vehicles.csv'})")
@@ -81,7 +82,7 @@ def _cmd_run(args) -> int:
     bad = bound_violations(res.vehicles)
     if bad:
         con.print(f"[red]error:[/] {len(bad)} vehicles beat a lower bound ({escape('; '.join(bad[:3]))}): "
-                  f"a bug in cosim.bound or the simulation", highlight=False)
+                  f"a bug in cosim.results.bound or the simulation", highlight=False)
     con.print(f"[dim]{'reused' if res.reused else 'wrote'} {escape(str(res.out_dir))} ({res.wall_s:.2f} s)[/]")
     return 1 if bad else 0
 
@@ -144,11 +145,11 @@ def _cmd_compare(args) -> int:
                     str(r["left_out_vehicles"]), fmt(r["lower_bound_s"], "{:.1f}"),
                     *[fmt(r[c], f) for c, _, f in COMPARE_COLUMNS])
     console().print(tab)
-    from cosim.pairing import describe, pair_runs
+    from cosim.results.pairing import describe, pair_runs
 
     for line in describe(pair_runs(dirs)):          # issue 30: say what was paired and what was left out
         console().print(escape(line), highlight=False)
-    from cosim.class_table import aggregate, read_class_rows, print_class_table
+    from cosim.results.class_table import aggregate, read_class_rows, print_class_table
 
     rows = read_class_rows(dirs)
     if not rows.empty and rows["class"].nunique() > 2:     # mixed traffic: humans beside connected vehicles
@@ -163,7 +164,7 @@ def _cmd_compare(args) -> int:
 def _cmd_keys(args) -> int:
     from rich.table import Table
 
-    from cosim.config import schema_rows
+    from cosim.settings.config import schema_rows
 
     tab = Table(title="scenario keys (use with --set key=value)")
     for head in ("key", "default", "allowed", "meaning"):
@@ -205,7 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _registrars():
     """Feature modules' ``register(subparsers)`` functions (light imports only)."""
-    from cosim import bound_joint, replay_cmd, scenario_cmd
+    from cosim.results import bound_joint
+    from cosim.replay import command as replay_cmd
+    from cosim.commands import scenario as scenario_cmd
     from cosim.energy import command as energy_command
     from cosim.sweep import command as sweep_command
     from cosim.zoo import command as zoo_command

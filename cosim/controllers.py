@@ -9,11 +9,11 @@ display order and the figures' colours, line styles, markers and labels all read
 
 A new controller is two files: its module (a fleet with ``make_steps(observations) -> commands``, see
 :class:`cosim.planner.per_vehicle.PerVehicleFleet`) and one row here. A family with settings of its own
-also adds its settings dataclass as a section of the scenario schema (:mod:`cosim.config`).
+also adds its settings dataclass as a section of the scenario schema (:mod:`cosim.settings.config`).
 
 Rows are read at call time from :data:`CONTROLLERS`, so a program (or a test) may extend the tuple;
 `cosim scenario`'s pool forks its workers, which inherit it. This module imports no other cosim
-module at import time (the factories import theirs when called), so :mod:`cosim.config` can import it.
+module at import time (the factories import theirs when called), so :mod:`cosim.settings.config` can import it.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ class ControllerEntry:
     run_order: int
     """`cosim scenario` queues lower numbers first: the slowest families first, so the pool ends evenly"""
     spec: Callable[[Any, float | None], Any]
-    """``spec(ctx, glosa_range_m) -> ControllerSpec``: how the loop drives it (cosim.observation)"""
+    """``spec(ctx, glosa_range_m) -> ControllerSpec``: how the loop drives it (cosim.sim.observation)"""
     fleet: Callable[[Any], Any] | None = None
     """``fleet(ctx)``: the object the loop asks for commands; None: SUMO drives its vehicles"""
     module: str | None = None
@@ -57,16 +57,16 @@ class ControllerEntry:
 
 # ---- the five families ----------------------------------------------------------------------------
 def _sumo_spec(ctx, glosa_range_m=None):
-    from cosim.observation import ControllerSpec
+    from cosim.sim.observation import ControllerSpec
 
     return ControllerSpec("sumo", commands_speed=False)
 
 
 def _glosa_spec(ctx, glosa_range_m=None, use_queue=False):
-    from cosim.observation import ControllerSpec
+    from cosim.sim.observation import ControllerSpec
 
     rng = ctx.glosa.range_m if glosa_range_m is None else glosa_range_m
-    # Which vehicles carry the device is decided per run (cosim.equipment.glosa_device_options on
+    # Which vehicles carry the device is decided per run (cosim.sim.equipment.glosa_device_options on
     # the connected ids), so GLOSA and the commanding controllers compare on the same vehicles. Every
     # other device.glosa.* option is SUMO's default (docs/glosa.md says which and why).
     opts = ("--device.glosa.range", f"{rng:g}")
@@ -86,13 +86,13 @@ def _glosa_queue_spec(ctx, glosa_range_m=None):
 
 
 def _ccc_spec(ctx, glosa_range_m=None):
-    from cosim.observation import ControllerSpec
+    from cosim.sim.observation import ControllerSpec
 
     return ControllerSpec("ccc")
 
 
 def _mpc_spec(ctx, glosa_range_m=None):
-    from cosim.observation import ControllerSpec
+    from cosim.sim.observation import ControllerSpec
 
     # The MPC may keep SUMO's car-following safe speed as a net (31) or rely on its own hard gap (30).
     mode = 31 if getattr(ctx.mpc, "sumo_safe_speed", True) else 30

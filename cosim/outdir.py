@@ -4,7 +4,7 @@ cosim replaces a folder only if it wrote that folder itself: a run folder whose 
 written by cosim and which holds nothing but the entries that manifest lists (plus the derived
 ``energy/`` and ``export/`` folders). It never replaces or writes into ``.``, a parent of the working
 directory, a home folder or ``/``, and never into a folder holding files it did not write. A refusal
-is a :class:`~cosim.config.ScenarioError` naming the folder and the reason (the CLI prints one line,
+is a :class:`~cosim.settings.config.ScenarioError` naming the folder and the reason (the CLI prints one line,
 exit 2) and nothing is touched.
 
 Temporary folders are siblings named ``.<target>.tmp-<pid>`` (and ``.<target>.old-<pid>``; see
@@ -21,7 +21,7 @@ import shutil
 from pathlib import Path
 from typing import Callable, Iterable
 
-from cosim.config import ScenarioError
+from cosim.settings.config import ScenarioError
 
 MANIFEST = "manifest.json"
 # Folders cosim adds to a run folder after the run (energy stage, `cosim replay`'s default export).

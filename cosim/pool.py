@@ -1,4 +1,4 @@
-"""The one local process pool of `cosim scenario` and of sweeps (:mod:`cosim.scenario_pool`,
+"""The one local process pool of `cosim scenario` and of sweeps (:mod:`cosim.commands.scenario_pool`,
 :mod:`cosim.sweep.execute`).
 
 libsumo allows one simulation per process, so each worker runs one task at a time. Workers live for

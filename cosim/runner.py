@@ -21,19 +21,19 @@ from pathlib import Path
 import pandas as pd
 
 from cosim import interrupts
-from cosim.config import Scenario, ScenarioError
-from cosim.classes import add_classes, class_summary
-from cosim.equipment import glosa_device_options
-from cosim.network_metrics import network_summary, network_vehicle_metrics, read_tripinfo, red_crossings
-from cosim.spat import write_spat
-from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, SIGNAL_COLUMNS, add_power_demand, run_loop
-from cosim.metrics import json_safe, solve_percentiles, solver_timing, summary, vehicle_metrics
+from cosim.settings.config import Scenario, ScenarioError
+from cosim.results.classes import add_classes, class_summary
+from cosim.sim.equipment import glosa_device_options
+from cosim.results.network_metrics import network_summary, network_vehicle_metrics, read_tripinfo, red_crossings
+from cosim.sim.spat import write_spat
+from cosim.sim.loop import CROSSING_COLUMNS, LOG_COLUMNS, SIGNAL_COLUMNS, add_power_demand, run_loop
+from cosim.results.metrics import json_safe, solve_percentiles, solver_timing, summary, vehicle_metrics
 from cosim.atomic import replace_folder, tmp_name
 from cosim.outdir import check_run_dir, clean_stale_tmp, make_dirs, read_manifest, run_files, unwritable
-from cosim.plant import SumoPlant, glosa_explicit_fits
+from cosim.sim.plant import SumoPlant, glosa_explicit_fits
 from cosim.planner.context import ControllerContext
 from cosim.planner.registry import controller_spec, make_fleet
-from cosim.sumo_inputs import build_any
+from cosim.sim.sumo_inputs import build_any
 
 MANIFEST = "manifest.json"
 TIMING = "timing.json"
@@ -59,10 +59,10 @@ class RunResult:
 KEY_PACKAGES = ("cosim", "sumo_net")
 KEY_SUFFIXES = (".py", ".c", ".h")
 NOT_RUN_SOURCES = (
-    "cosim/cli.py", "cosim/console.py", "cosim/class_table.py",            # CLI only
-    "cosim/scenario_cmd.py", "cosim/scenario_pool.py", "cosim/bound_joint.py",
-    "cosim/report_md.py", "cosim/traffic_report.py", "cosim/figures/*",   # reports and figures
-    "cosim/export.py", "cosim/replay_*.py",                                # replay of finished runs
+    "cosim/cli.py", "cosim/commands/console.py", "cosim/results/class_table.py",            # CLI only
+    "cosim/commands/scenario.py", "cosim/commands/scenario_pool.py", "cosim/results/bound_joint.py",
+    "cosim/results/report_md.py", "cosim/results/traffic_report.py", "cosim/figures/*",   # reports and figures
+    "cosim/replay/export.py", "cosim/replay/*",                                # replay of finished runs
     "cosim/sweep/*", "cosim/gym/*", "cosim/zoo/*",
     "cosim/energy/*", "!cosim/energy/__init__.py", "!cosim/energy/settings.py",   # offline energy stage;
     # its settings (and so the package) load with every scenario
@@ -126,7 +126,7 @@ def input_hash(sc: Scenario, controller: str, options: dict) -> str:
     scen = {k: v for k, v in sc.to_dict().items() if k not in NON_RUN_KEYS}
     files = ""
     if sc.network.external:         # a user's files may change while the Scenario does not
-        from cosim.sumo_inputs import input_digest
+        from cosim.sim.sumo_inputs import input_digest
 
         try:
             files = input_digest(sc)
@@ -193,7 +193,7 @@ def run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float 
     """Run ``controller`` on ``sc`` into ``out_dir`` and return its metrics (see :func:`_run_once`).
 
     A GLOSA run whose equipped vehicles differ from those this process already gave SUMO runs in a
-    fresh interpreter (``cosim.plant.glosa_explicit_fits``): same inputs, same result, about a second
+    fresh interpreter (``cosim.sim.plant.glosa_explicit_fits``): same inputs, same result, about a second
     more."""
     args = (sc, controller, out_dir, glosa_range_m, reuse, keep_sumo_outputs, replace)
     try:
@@ -272,7 +272,7 @@ def _run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float
         files, init = build_any(sc, (tmp / "sumo").absolute())  # corridor: InitialState; [network] sumocfg: RouteDemand
         ids = [v[0] for v in init.vehicles]              # every vehicle of the route files, depart order
         order = {vid: i for i, vid in enumerate(ids)}
-        connected = set(init.connected)                   # cosim.equipment: one rule for every network
+        connected = set(init.connected)                   # cosim.sim.equipment: one rule for every network
         options = spec.sumo_options + (glosa_device_options(connected) if spec.name == "glosa" else ())
         if spec.name == "glosa" and not glosa_explicit_fits(ids, connected):
             raise _FreshProcess()
@@ -288,7 +288,7 @@ def _run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float
         crossings.to_csv(tmp / "crossings.csv", index=False)
         write_spat(res, sc, tmp)      # issue 12: forecasts beside the real switches, learned model
         pd.DataFrame(res.signals, columns=list(SIGNAL_COLUMNS)).to_csv(tmp / "signals.csv", index=False)
-        if sc.network.external:       # the whole trip is the measured segment (cosim.network_metrics)
+        if sc.network.external:       # the whole trip is the measured segment (cosim.results.network_metrics)
             veh = network_vehicle_metrics(df, read_tripinfo(tmp / "tripinfo.xml"), crossings, res.collisions,
                                           controller)
         else:

@@ -1,6 +1,6 @@
 """SUMO inputs of a run: the generated corridor (:mod:`sumo_net.build`) or a user's own scenario
 (:mod:`sumo_net.external`), built from plain data (:mod:`sumo_net.spec`); ``sumo_net`` imports nothing
-from ``cosim`` (:mod:`cosim.sumo_inputs` fills the data from a scenario)."""
+from ``cosim`` (:mod:`cosim.sim.sumo_inputs` fills the data from a scenario)."""
 
 from __future__ import annotations
 

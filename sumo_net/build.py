@@ -19,7 +19,9 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from sumo_net.demand import CONNECTED_VTYPE, HUMAN_VTYPE, RouteVehicle, arrival_times_s, demand_ids, vehicle_xml, vtypes_xml
+from sumo_net.demand import (
+    CONNECTED_VTYPE, HUMAN_VTYPE, RouteVehicle, arrival_times_s, demand_ids, vehicle_xml, vtypes_xml
+)
 from sumo_net.spec import ChooseConnected, CorridorSpec
 
 VTYPE_ID = "hev"
@@ -51,7 +53,7 @@ class InitialState:
 
     ``vehicles`` lists every vehicle written to the route file, platoon then demand, in depart order;
     ``connected`` are those the caller's rule chose (what the runner uses); ``warnings`` are one-line
-    warnings for the CLI (the caller adds them: :func:`cosim.sumo_inputs.capacity_warnings`).
+    warnings for the CLI (the caller adds them: :func:`cosim.sim.sumo_inputs.capacity_warnings`).
     """
 
     position_m: tuple[float, ...]

@@ -12,7 +12,7 @@ the same connected ids for a seed. A ``<flow>`` draws its headways from SUMO's R
 and what else draws from that RNG (a controller's vehicles, GLOSA's devices) would shift them; here
 cosim draws the departures once from ``[seed, DEMAND_STREAM]`` before SUMO starts, so the route file
 is a pure function of the scenario. Which vehicles are connected is decided by the caller's rule
-(:func:`cosim.equipment.scenario_connected`); connected vehicles get the vType ``connected``, the others
+(:func:`cosim.sim.equipment.scenario_connected`); connected vehicles get the vType ``connected``, the others
 ``human``. Both carry the same driver model and chassis (a connected vehicle that no controller
 commands, as under ``sumo`` or ``glosa``, drives like a human), so the vType only names the class;
 SUMO still draws each vehicle's speedFactor from the vType's distribution with its route-parsing RNG,
@@ -34,7 +34,7 @@ DEMAND_STREAM = 0xDE3A          # second word of the demand RNG's seed ([seed, D
 
 class RouteVehicle(NamedTuple):
     """One vehicle as written to the route file: ``(vehicle_id, vtype, depart_s)``, the tuple
-    :func:`cosim.equipment.choose_connected` takes (as :class:`sumo_net.routes_xml.ExternalVehicle`)."""
+    :func:`cosim.sim.equipment.choose_connected` takes (as :class:`sumo_net.routes_xml.ExternalVehicle`)."""
 
     vehicle_id: str
     vtype: str

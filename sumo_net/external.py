@@ -26,7 +26,7 @@
    plain XML in git); without it the sumocfg's net-file must exist.
 4. The vehicles the route files define are listed as ``(vehicle_id, vtype, depart_s)`` in depart order
    (flows expanded into SUMO's ``flowid.N``; see :mod:`sumo_net.routes_xml`), and the connected ones
-   chosen among them by the caller's rule (:func:`cosim.equipment.scenario_connected`:
+   chosen among them by the caller's rule (:func:`cosim.sim.equipment.scenario_connected`:
    ``traffic.connected_vtypes``, ``traffic.connected_share``, the seed), as :func:`sumo_net.build.build`
    does on the corridor.
 

@@ -1,7 +1,7 @@
 """Read a user's SUMO route and network files: the vehicles they define and the lights of the net.
 
 Used by :mod:`sumo_net.external` to list, before SUMO starts, the vehicles a scenario will insert, so
-that :func:`cosim.equipment.choose_connected` can pick the connected ones by id and vType.
+that :func:`cosim.sim.equipment.choose_connected` can pick the connected ones by id and vType.
 
 - ``<vehicle>`` and ``<trip>``: one vehicle each, its ``id``, ``type`` (a vType or vTypeDistribution
   id, ``DEFAULT_VEHTYPE`` when absent) and ``depart`` [s].

@@ -1,6 +1,6 @@
 """The plain data ``sumo_net`` builds SUMO inputs from: frozen dataclasses of numbers, strings and paths.
 
-``sumo_net`` imports nothing from ``cosim``. The caller (:mod:`cosim.sumo_inputs`) fills these from a
+``sumo_net`` imports nothing from ``cosim``. The caller (:mod:`cosim.sim.sumo_inputs`) fills these from a
 scenario and passes the rule that picks connected vehicles as a function, so the net, route and config
 writers here are plain functions of what they are given. Error messages name a value by the scenario
 key it came from (``sim.step_s``, ``traffic.connected_vtypes``, ...): that is what a user can change.

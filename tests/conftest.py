@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.config import Scenario, load_scenario
+from cosim.settings.config import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 CORRIDOR8 = ROOT / "scenarios" / "corridor8.toml"

@@ -11,13 +11,13 @@ from dataclasses import replace
 import pandas as pd
 import pytest
 
-from cosim.config import ScenarioError, from_dict, load_scenario
-from cosim.loop import CoSimLoop, run_loop
+from cosim.settings.config import ScenarioError, from_dict, load_scenario
+from cosim.sim.loop import CoSimLoop, run_loop
 from cosim.planner.context import ControllerContext
-from cosim.plant import SumoPlant
-from cosim.spat import SPAT_COLUMNS, SpatProvider, forecast_errors
-from cosim.v2x import WINDOW_HORIZON_S
-from cosim.sumo_inputs import build
+from cosim.sim.plant import SumoPlant
+from cosim.sim.spat import SPAT_COLUMNS, SpatProvider, forecast_errors
+from cosim.sim.v2x import WINDOW_HORIZON_S
+from cosim.sim.sumo_inputs import build
 from sumo_net.build import CORRIDOR_LINK
 
 BASE = {
@@ -105,7 +105,7 @@ def _far_mae(df) -> tuple[float, float]:
 
 
 def test_a_model_saved_by_another_seed_sharpens_the_forecast_and_its_confidence(tmp_path):
-    from cosim.spat import load_model
+    from cosim.sim.spat import load_model
 
     # 30 minutes of seed 1 learned and saved; seed 3 forecast from scratch, then starting from that file
     model = tmp_path / "spat_model.json"

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.metrics import crossing_time
+from cosim.results.metrics import crossing_time
 from cosim.runner import run_once
 
 SEEDS = (1, 2, 3, 4, 5)

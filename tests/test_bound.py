@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from cosim.bound import Light, entry_time_lb, exit_time_lb, free_flow
+from cosim.results.bound import Light, entry_time_lb, exit_time_lb, free_flow
 
 
 def plan(positions, offsets, red=30.0, green=15.0, horizon=2000.0):

@@ -1,4 +1,4 @@
-"""The joint check of the platoon-aware bound's schedule (cosim.bound_joint): a hand-worked green that
+"""The joint check of the platoon-aware bound's schedule (cosim.results.bound_joint): a hand-worked green that
 takes one vehicle but not two, and a real SUMO run whose own trajectory shows the schedule is drivable."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ from dataclasses import replace
 
 import pytest
 
-from cosim.bound import Light
-from cosim.bound_joint import JointLimits, check_run, joint_schedule
+from cosim.results.bound import Light
+from cosim.results.bound_joint import JointLimits, check_run, joint_schedule
 from cosim.cli import main
 from cosim.runner import run_once
 from tests.conftest import small
@@ -74,7 +74,7 @@ def test_a_real_run_is_a_witness(corridor8, tmp_path):
 
 
 def test_a_run_without_platoon_gets_a_clear_error(tmp_path, capsys):
-    from cosim.config import load_scenario
+    from cosim.settings.config import load_scenario
     from tests.conftest import ROOT
 
     sc = load_scenario(ROOT / "scenarios" / "corridor_demand.toml").with_overrides(

@@ -1,4 +1,4 @@
-"""The platoon-aware lower bound (cosim.bound.platoon_exit_times_lb, min_crossing_headway_s) against
+"""The platoon-aware lower bound (cosim.results.bound.platoon_exit_times_lb, min_crossing_headway_s) against
 hand calculations, and in real SUMO runs: no vehicle of any controller crosses a line before it."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ import random
 import numpy as np
 import pytest
 
-from cosim.bound import (Light, crossing_windows, launch_time_s, min_crossing_headway_s, own_exit_time_lb,
+from cosim.results.bound import (Light, crossing_windows, launch_time_s, min_crossing_headway_s, own_exit_time_lb,
                          platoon_exit_times_lb)
-from cosim.metrics import platoon_headway_s
+from cosim.results.metrics import platoon_headway_s
 from cosim.runner import _in_fresh_interpreter, run_once
 from tests.conftest import small
 
@@ -177,7 +177,7 @@ def test_a_crossing_before_the_bound_is_counted(corridor8):
     # 1 at 30.0 s, only 0.5 s behind v0 (29.5 s): one line crossed before its bound (29.5 + 1.0515). At
     # light 2 v0's bound is the launch envelope from light 1 (b = 4.5 m/s^2, a_max 2.6):
     # 29.0 + 500 / 20 + 20 / (2 * 7.1) - 0.002 = 55.4065 s, and v1's that plus h
-    from cosim.metrics import apply_platoon_bound
+    from cosim.results.metrics import apply_platoon_bound
     sc = corridor8.with_overrides({"corridor.signal_count": 2, "platoon.vehicles": 2})
     rows = [{"vehicle_id": vid, "entry_time_s": t0, "entry_speed_mps": 19.0, "exit_time_lb_s": 54.5,
              "_crossings": cr, "_start": (0.0, -x0, 15.0)}

@@ -1,4 +1,4 @@
-"""The seeded V2X channel (cosim.channel): loss rates, Gilbert-Elliott bursts, latency, range, order
+"""The seeded V2X channel (cosim.sim.channel): loss rates, Gilbert-Elliott bursts, latency, range, order
 independence, and one-line bad input. Pure Python, no SUMO."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from cosim.channel import Channel, History
-from cosim.config import Scenario, ScenarioError, from_dict
-from cosim.v2x_settings import V2XConfig
+from cosim.sim.channel import Channel, History
+from cosim.settings.config import Scenario, ScenarioError, from_dict
+from cosim.settings.v2x import V2XConfig
 
 
 def _run(ch: Channel, sender: str, receiver: str, steps: int, dt: float, dist: float = 0.0):

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.classes import add_classes, class_summary, hard_brakings, mean_ci95, throughput_vph, vehicle_classes
+from cosim.results.classes import add_classes, class_summary, hard_brakings, mean_ci95, throughput_vph, vehicle_classes
 
 
 def _steps(rows):
@@ -73,7 +73,7 @@ def test_mean_ci95_matches_the_t_table():
 
 
 def test_class_table_aggregates_over_seeds_with_t_intervals():
-    from cosim.class_table import aggregate, cell, class_rows
+    from cosim.results.class_table import aggregate, cell, class_rows
 
     def summ(seed, travel):
         fig = {"vehicles": 10, "mean_travel_time_s": travel, "mean_delay_s": None, "stops_per_vehicle": 1.0,

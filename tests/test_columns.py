@@ -13,15 +13,16 @@ import json
 import pandas as pd
 import pytest
 
-from cosim.class_table import METRICS
-from cosim.columns import (CLASS_FIGURES, SUMMARY, SUMMARY_NETWORK, VEHICLES, VEHICLES_NETWORK, check, flat_keys,
-                           undocumented)
-from cosim.columns_doc import DOC, OUTPUTS, blocks, render, stale
-from cosim.columns_logs import CROSSINGS, ENERGY, ENERGY_STEPS, SIGNALS, SPAT, STEPS, TIMING
-from cosim.class_table import aggregate, read_class_rows
-from cosim.columns_tables import CI95, CLASS_PATTERN, CLASS_TABLE, COMPARE, SWEEP, SWEEP_CLASS_COLUMNS
-from cosim.config import load_scenario
-from cosim.console import COMPARE_COLUMNS, compare_table
+from cosim.results.class_table import METRICS
+from cosim.results.columns import (
+    CLASS_FIGURES, SUMMARY, SUMMARY_NETWORK, VEHICLES, VEHICLES_NETWORK, check, flat_keys, undocumented
+)
+from cosim.results.columns_doc import DOC, OUTPUTS, blocks, render, stale
+from cosim.results.columns_logs import CROSSINGS, ENERGY, ENERGY_STEPS, SIGNALS, SPAT, STEPS, TIMING
+from cosim.results.class_table import aggregate, read_class_rows
+from cosim.results.columns_tables import CI95, CLASS_PATTERN, CLASS_TABLE, COMPARE, SWEEP, SWEEP_CLASS_COLUMNS
+from cosim.settings.config import load_scenario
+from cosim.commands.console import COMPARE_COLUMNS, compare_table
 from cosim.runner import run_once
 from tests.conftest import ROOT, small
 
@@ -123,7 +124,7 @@ def test_the_sweep_lists_exactly_its_columns():
 
 def test_the_doc_is_generated_from_the_table():
     text = DOC.read_text()
-    assert stale(text) == [], "run `python -m cosim.columns_doc`"
+    assert stale(text) == [], "run `python -m cosim.results.columns_doc`"
     assert sorted(blocks(text)) == sorted(o.key for o in OUTPUTS)
     assert render(text) == text
     for o in OUTPUTS:

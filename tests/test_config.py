@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from cosim.config import ScenarioError, load_scenario, parse_override, schema_rows
+from cosim.settings.config import ScenarioError, load_scenario, parse_override, schema_rows
 from tests.conftest import CORRIDOR8, ROOT
 
 REQUIRED = ["seed", "sim.step_s", "corridor.signal_spacing_m", "corridor.signal_count", "corridor.speed_limit_mps",

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from cosim.cli import main
-from cosim.config import ScenarioError, load_scenario
+from cosim.settings.config import ScenarioError, load_scenario
 from tests.conftest import CORRIDOR8
 
 

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.config import CCCConfig, GlosaConfig, VehicleConfig, load_scenario
-from cosim.observation import GreenWindow, LightSpat, Observation, SignalView
+from cosim.settings.config import CCCConfig, GlosaConfig, VehicleConfig, load_scenario
+from cosim.sim.observation import GreenWindow, LightSpat, Observation, SignalView
 from cosim.planner.ccc import CCCController
 from cosim.planner.context import ControllerContext
 from cosim.planner.mpc import MPCController

@@ -4,7 +4,7 @@
 Before the table, `cosim scenario` ordered its jobs with its own dict ``{"mpc": 0, "ccc": 1, "glosa":
 2, "sumo": 3}``: a controller accepted everywhere else but missing there crashed the command with
 ``TypeError: '<' not supported between instances of 'NoneType' and 'int'`` (measured on dc75bbb by
-adding a name to ``cosim.config.CONTROLLER_NAMES``). Here a dummy controller is added through one row
+adding a name to ``cosim.settings.config.CONTROLLER_NAMES``). Here a dummy controller is added through one row
 and run end to end."""
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ import pytest
 
 from cosim import controllers
 from cosim.cli import main
-from cosim.config import ScenarioError, load_scenario
-from cosim.observation import Command, ControllerSpec
+from cosim.settings.config import ScenarioError, load_scenario
+from cosim.sim.observation import Command, ControllerSpec
 from tests.conftest import CORRIDOR8
 
 HOLD_MPS = 8.0          # the dummy's constant set speed [m/s]
@@ -47,7 +47,7 @@ def with_hold(monkeypatch):
 
 
 def test_jobs_follow_the_table_for_a_name_no_list_knew(with_hold, tmp_path):
-    from cosim.scenario_cmd import make_jobs
+    from cosim.commands.scenario import make_jobs
 
     sc = load_scenario(CORRIDOR8, {"run.controllers": ["sumo", "hold", "glosa", "mpc"]})
     jobs = make_jobs(sc, tmp_path, [1, 2], {"sumo", "hold", "glosa", "mpc"})

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from cosim.config import ScenarioError, load_scenario
-from cosim.equipment import glosa_device_options, scenario_connected
+from cosim.settings.config import ScenarioError, load_scenario
+from cosim.sim.equipment import glosa_device_options, scenario_connected
 from cosim.sweep.spec import load_sweep
-from cosim.sumo_inputs import build, capacity_warnings
+from cosim.sim.sumo_inputs import build, capacity_warnings
 from sumo_net.build import sumo_binary
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -73,7 +73,7 @@ def test_generated_vehicles_and_rate(paired):
 
 def test_uniform_arrivals_exact_headway():
     sc = small(**{"demand.arrivals": "uniform"})
-    from cosim.sumo_inputs import arrival_times_s
+    from cosim.sim.sumo_inputs import arrival_times_s
     t = arrival_times_s(sc)
     assert len(t) == 100 and t[0] == 0.0 and all(abs(b - a - 6.0) < 0.011 for a, b in zip(t, t[1:]))
 

@@ -12,7 +12,7 @@ from tests.conftest import CORRIDOR8
 
 @pytest.fixture(scope="module")
 def ccc_energy(tmp_path_factory):
-    from cosim.config import load_scenario
+    from cosim.settings.config import load_scenario
 
     res = run_once(load_scenario(CORRIDOR8), "ccc", tmp_path_factory.mktemp("real") / "run")
     table = run_energy(res.out_dir)

@@ -1,7 +1,7 @@
 """Synthetic run folders for the energy-stage tests, and tests of reading them.
 
 A trace accelerates, cruises at 11-17 m/s with small speed oscillations, brakes to a stop, waits and
-starts again; power_demand_w follows eq. 11 in SI (cosim.v2x.power_demand_w). Rows outside the
+starts again; power_demand_w follows eq. 11 in SI (cosim.sim.v2x.power_demand_w). Rows outside the
 measured segment are added on purpose: the stage must ignore them.
 """
 
@@ -14,9 +14,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.config import load_scenario
+from cosim.settings.config import load_scenario
 from cosim.energy.demand import read_run, traces_from_steps
-from cosim.v2x import power_demand_w
+from cosim.sim.v2x import power_demand_w
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""Who is connected (cosim.equipment): seeded, nested across shares, every-k, vType and platoon rules,
+"""Who is connected (cosim.sim.equipment): seeded, nested across shares, every-k, vType and platoon rules,
 and SUMO's GLOSA device on exactly those ids (real SUMO)."""
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from cosim.config import load_scenario
-from cosim.equipment import choose_connected, glosa_device_options, scenario_connected
-from cosim.traffic_settings import TrafficConfig
-from cosim.sumo_inputs import build
+from cosim.settings.config import load_scenario
+from cosim.sim.equipment import choose_connected, glosa_device_options, scenario_connected
+from cosim.settings.traffic import TrafficConfig
+from cosim.sim.sumo_inputs import build
 from sumo_net.build import sumo_binary
 
 ROOT = Path(__file__).resolve().parents[1]

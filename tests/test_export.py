@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.export import PLAIN_CFG, REPLAY_CFG, export_run, replay_deviation
-from cosim.replay_cmd import register
+from cosim.replay.export import PLAIN_CFG, REPLAY_CFG, export_run, replay_deviation
+from cosim.replay.command import register
 from cosim.runner import run_once
 from sumo_net.build import sumo_binary
 from tests.conftest import ROOT, small
@@ -163,7 +163,7 @@ def test_snapshot_legend_stays_off_the_road_and_reads_in_m_per_s(runs, tmp_path)
     import numpy as np
     from PIL import Image
 
-    from cosim.replay_media import CAPTION_PX, snapshots
+    from cosim.replay.media import CAPTION_PX, snapshots
 
     dest = export_run(runs["ccc"], tmp_path / "exp")
     [png] = snapshots([dest, dest], ["ccc", "ccc"], [40.0], tmp_path / "s")

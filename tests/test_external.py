@@ -16,10 +16,10 @@ from pathlib import Path
 import libsumo
 import pytest
 
-from cosim.config import ScenarioError, from_dict, load_scenario
-from cosim.equipment import choose_connected, glosa_device_options
-from cosim.plant import SumoPlant, glosa_explicit_fits
-from cosim.sumo_inputs import build_any, build_external, input_digest
+from cosim.settings.config import ScenarioError, from_dict, load_scenario
+from cosim.sim.equipment import choose_connected, glosa_device_options
+from cosim.sim.plant import SumoPlant, glosa_explicit_fits
+from cosim.sim.sumo_inputs import build_any, build_external, input_digest
 from sumo_net.build import sumo_binary
 from sumo_net.routes_xml import flow_departures_s, parse_time_s
 from tests.conftest import ROOT
@@ -113,7 +113,7 @@ def test_arterial_runs_under_sumo_and_glosa_on_exactly_the_connected_vehicles(tm
         out = tmp_path / f"run_{name}"
         out.mkdir()
         if name == "glosa" and not glosa_explicit_fits(listed, connected):
-            # libsumo keeps the first --device.glosa.explicit of a process (cosim.plant): after another
+            # libsumo keeps the first --device.glosa.explicit of a process (cosim.sim.plant): after another
             # test's GLOSA run in this worker, the device run needs a fresh process, as the runner does
             with multiprocessing.get_context("spawn").Pool(1) as pool:
                 runs[name] = pool.apply(_run, (files, demand, out, opts, connected))

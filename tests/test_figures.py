@@ -10,7 +10,7 @@ from PIL import Image
 
 from cosim.figures import make_all
 from cosim.figures.signals import Light, read_lights, red_crossings
-from cosim.report_md import per_run_table
+from cosim.results.report_md import per_run_table
 from cosim.runner import run_once
 from tests.conftest import small
 

@@ -15,9 +15,9 @@ import json
 import pandas as pd
 import pytest
 
-from cosim.class_table import METRICS, read_class_rows
-from cosim.config import load_scenario
-from cosim.console import COMPARE_COLUMNS, compare_table
+from cosim.results.class_table import METRICS, read_class_rows
+from cosim.settings.config import load_scenario
+from cosim.commands.console import COMPARE_COLUMNS, compare_table
 from cosim.runner import run_once
 from tests.conftest import ROOT
 
@@ -82,7 +82,7 @@ def test_every_fuel_heading_says_what_it_averages_over():
 
 
 def test_every_mean_per_vehicle_is_over_the_finished_vehicles(arterial_runs):
-    """The rule of cosim.columns for the other per-vehicle means too: before, a user's network averaged
+    """The rule of cosim.results.columns for the other per-vehicle means too: before, a user's network averaged
     ``mean_stops`` and the class figures' stops and hard brakings over every vehicle, finished or not."""
     for d in arterial_runs:
         summ = json.loads((d / "summary.json").read_text())

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from cosim.config import load_scenario
+from cosim.settings.config import load_scenario
 from cosim.runner import run_once
 from tests.conftest import ROOT
 

@@ -10,11 +10,11 @@ import json
 import pandas as pd
 import pytest
 
-from cosim.config import from_dict
-from cosim.equipment import glosa_device_options
-from cosim.plant import SumoPlant
+from cosim.settings.config import from_dict
+from cosim.sim.equipment import glosa_device_options
+from cosim.sim.plant import SumoPlant
 from cosim.runner import run_once
-from cosim.sumo_inputs import build
+from cosim.sim.sumo_inputs import build
 from sumo_net import detectors
 from sumo_net.detectors import SENSORS_FILE as QUEUE_SENSORS_FILE
 
@@ -139,7 +139,7 @@ def test_a_light_that_cannot_start_without_green_is_named_unsafe(tmp_path):
     # the plant refuses before SUMO starts (SUMO 1.28 would crash there), with one line naming net and light
     from dataclasses import replace
 
-    from cosim.config import ScenarioError
+    from cosim.settings.config import ScenarioError
     cfg = files.config.with_name("user.sumocfg")
     cfg.write_text(files.config.read_text().replace('value="vtypes.add.xml"', f'value="vtypes.add.xml,{extra}"'))
     with pytest.raises(ScenarioError, match=r"net\.net\.xml: device\.glosa\.use-queue .* not so at J2 \(static\)"):

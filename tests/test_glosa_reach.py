@@ -1,5 +1,5 @@
 """Why glosa@100m is plain sumo on corridor8 (issue 30, defect 6): SUMO's GLOSA manoeuvre does not fit
-in 100 m (cosim.glosa_reach), measured on real runs."""
+in 100 m (cosim.results.glosa_reach), measured on real runs."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 
 from cosim.cli import main
-from cosim.config import load_scenario
-from cosim.glosa_reach import can_slow, max_absorb_s, reach, report_lines
+from cosim.settings.config import load_scenario
+from cosim.results.glosa_reach import can_slow, max_absorb_s, reach, report_lines
 from tests.conftest import CORRIDOR8
 
 

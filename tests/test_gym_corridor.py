@@ -11,7 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import cosim.gym  # noqa: F401  (registers the environments)
-from cosim.loop import LOG_COLUMNS
+from cosim.sim.loop import LOG_COLUMNS
 from cosim.planner.context import ControllerContext
 from cosim.planner.registry import make_fleet
 from cosim.runner import run_once

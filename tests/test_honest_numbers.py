@@ -10,9 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.bound import Light, crossing_windows, exit_time_lb, not_red_windows, own_exit_time_lb
+from cosim.results.bound import Light, crossing_windows, exit_time_lb, not_red_windows, own_exit_time_lb
 from cosim.cli import main
-from cosim.metrics import bound_violations
+from cosim.results.metrics import bound_violations
 from cosim.runner import run_once
 from tests.conftest import CORRIDOR8, small
 
@@ -154,7 +154,7 @@ def test_a_human_above_the_limit_does_not_beat_its_own_bound(tmp_path):
     # SUMO drives a human of speedFactor 1.2 at 24 m/s on a 20 m/s lane; its own bound takes that top
     # speed (on the lane's limit alone every one of these drivers beat its bound, and one of
     # corridor_actuated, fixed time, 300 veh/h, seed 1 by 44 s)
-    from cosim.config import load_scenario
+    from cosim.settings.config import load_scenario
     from tests.conftest import ROOT
 
     sc = load_scenario(ROOT / "scenarios" / "corridor_demand.toml").with_overrides({

@@ -284,9 +284,9 @@ def real_graph() -> tuple[dict[str, Path], list[Edge], list[PrivateUse]]:
 
 def test_walk_sees_the_real_packages():
     files, edges, _ = real_graph()
-    assert {"cosim.config", "cosim.runner", "sumo_net.build", "cosim.planner.mpc"} <= set(files)
+    assert {"cosim.settings.config", "cosim.runner", "sumo_net.build", "cosim.planner.mpc"} <= set(files)
     pairs = {(e.source, e.target) for e in edges}
-    assert ("cosim.runner", "cosim.config") in pairs   # a plain top-of-module import is seen
+    assert ("cosim.runner", "cosim.settings.config") in pairs   # a plain top-of-module import is seen
     assert len(edges) > 200
 
 

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.config import load_scenario
-from cosim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView
+from cosim.settings.config import load_scenario
+from cosim.sim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView
 from cosim.planner import mpc_cache
 from cosim.planner.context import ControllerContext
 from cosim.planner.mpc import MPCController
@@ -44,7 +44,7 @@ def spat_of(sc, t):
 
 
 def observe(sc, t, x, v, a=0.0, leader=None, index=0, spat=None):
-    """What cosim.v2x would hand the controller: the SPaT of the lights ahead (``spat``, default the
+    """What cosim.sim.v2x would hand the controller: the SPaT of the lights ahead (``spat``, default the
     scenario's programs), the next light's signal view and the leader view."""
     ahead = tuple(ls for ls in (spat_of(sc, t) if spat is None else spat) if x <= ls.stop_line_m + 1e-9)
     sig = None

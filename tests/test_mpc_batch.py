@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.config import load_scenario
-from cosim.observation import LeaderView
+from cosim.settings.config import load_scenario
+from cosim.sim.observation import LeaderView
 from cosim.planner.context import ControllerContext
 from cosim.planner.mpc import MPCController
 from cosim.planner.mpc_batch import BatchIPM

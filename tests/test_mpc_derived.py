@@ -7,13 +7,13 @@ import math
 
 import pytest
 
-from cosim.bound import launch_time_s
+from cosim.results.bound import launch_time_s
 from cosim.planner.mpc_exit import launch_speed_mps
 from cosim.planner.settings import MPCConfig
 
 
 def _time_from_launch_s(v_e: float, distance_m: float, decel: float, vmax: float, amax: float) -> float:
-    """Free flow at a_max up to v_max over v_e^2 / (2 b) + distance, from v_e (cosim.bound.launch_time_s)."""
+    """Free flow at a_max up to v_max over v_e^2 / (2 b) + distance, from v_e (cosim.results.bound.launch_time_s)."""
     d = v_e ** 2 / (2.0 * decel) + distance_m
     d_acc = (vmax ** 2 - v_e ** 2) / (2.0 * amax)
     if d >= d_acc:

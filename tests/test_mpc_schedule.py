@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from cosim.bound import Light, exit_time_lb
+from cosim.results.bound import Light, exit_time_lb
 from cosim.planner.mpc_schedule import (Kinematics, LightProgram, chain_gates, crossing_headway_s, leg_speeds,
                                         onset_delay_s, settle_speed, slot, taut_string)
 

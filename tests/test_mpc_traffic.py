@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.config import load_scenario
-from cosim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView
+from cosim.settings.config import load_scenario
+from cosim.sim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView
 from cosim.planner import mpc_traffic as mt
 from cosim.planner.context import ControllerContext
 from cosim.runner import run_once
@@ -77,7 +77,7 @@ def test_fallback_keeps_min_gap_of_own_vtype(corridor_demand):
     tolerance): b = 4.5, c = b dt / 2 = 1.125, room 0.5 m ->
     v = -(4.5 - 1.125) + sqrt(3.375^2 - 1.125^2 + 9 * 0.5) = 0.4493 m/s, and SUMO's safe speed as net."""
     from cosim.planner.mpc import MPCController
-    from cosim.observation import SolveInfo
+    from cosim.sim.observation import SolveInfo
     ctl = MPCController(ControllerContext.from_scenario(corridor_demand), 0)
     ld = LeaderView("h1", 3.0, 0.0, 0.0, False, max_brake_mps2=9.0)
     obs = _obs(v=1.0, d=300.0, leader=ld, min_gap=2.5)

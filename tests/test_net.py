@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import sumolib
 
-from cosim.plant import SumoPlant
-from cosim.sumo_inputs import build, initial_state
+from cosim.sim.plant import SumoPlant
+from cosim.sim.sumo_inputs import build, initial_state
 from tests.conftest import small
 
 
@@ -58,7 +58,7 @@ def test_signal_plan_read_back_matches_scenario_every_step(tmp_path, corridor8):
 
 
 def test_green_windows_are_the_programs():
-    from cosim.plant import SignalProgram
+    from cosim.sim.plant import SignalProgram
 
     p = SignalProgram("J1", 500.0, (30.0, 12.0, 3.0), ("r", "g", "y"), 7.0)
     assert p.green_windows(0.0, 100.0) == [(-8.0, 4.0), (37.0, 49.0), (82.0, 94.0)]
@@ -79,8 +79,8 @@ def test_initial_state_is_seeded_and_in_range(corridor8):
 
 def test_observations_carry_spat_of_every_light_ahead(tmp_path, corridor8):
     """The loop hands controllers the SPaT of all lights ahead, read from SUMO, each with its own offset."""
-    from cosim.loop import run_loop
-    from cosim.observation import Command, ControllerSpec
+    from cosim.sim.loop import run_loop
+    from cosim.sim.observation import Command, ControllerSpec
 
     sc = small(corridor8, **{"signals.offset_s": 5.0, "signals.offset_step_s": 17.0, "platoon.vehicles": 2})
     seen = []

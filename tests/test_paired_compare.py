@@ -13,9 +13,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.class_table import METRICS, read_class_rows
+from cosim.results.class_table import METRICS, read_class_rows
 from cosim.cli import main
-from cosim.console import compare_table
+from cosim.commands.console import compare_table
 from tests.conftest import ROOT
 
 SETS = {"corridor.signal_count": "2", "demand.duration_s": "120", "sim.duration_s": "180",

@@ -1,4 +1,4 @@
-"""The queue in the SPaT message and in the arrival window (issue 28 items 1-2, cosim.queue_discharge).
+"""The queue in the SPaT message and in the arrival window (issue 28 items 1-2, cosim.sim.queue_discharge).
 
 Real SUMO: a queue of n vehicles forms at a red on a one-lane approach built by netconvert; the plant
 reads it (count, back of the queue) and, at the green, the discharge model derived from the vType's
@@ -12,9 +12,9 @@ import subprocess
 
 import pytest
 
-from cosim.observation import GreenWindow
-from cosim.plant import SumoPlant
-from cosim.queue_discharge import (DischargeModel, LaneQueue, discharged_windows, link_lanes, read_queues,
+from cosim.sim.observation import GreenWindow
+from cosim.sim.plant import SumoPlant
+from cosim.sim.queue_discharge import (DischargeModel, LaneQueue, discharged_windows, link_lanes, read_queues,
                                    vehicles_ahead)
 from sumo_net.build import SumoFiles, sumo_binary
 
@@ -110,9 +110,9 @@ def test_the_queue_reaches_a_vehicle_through_the_channel_with_its_latency(tmp_pa
     next green starts when the 10 queued vehicles will have discharged."""
     from types import SimpleNamespace
 
-    from cosim.v2x import RouteFrame
-    from cosim.v2x_info import InfoLayer
-    from cosim.v2x_settings import SpatConfig, V2XConfig
+    from cosim.sim.v2x import RouteFrame
+    from cosim.sim.v2x_info import InfoLayer
+    from cosim.settings.v2x import SpatConfig, V2XConfig
 
     files = _net(tmp_path, 0.5, 1.0)
     late = '<vehicle id="w" type="h" route="r" depart="40" departSpeed="max"/></routes>'

@@ -11,9 +11,9 @@ import shutil
 import numpy as np
 import pytest
 
-from cosim.export import export_run
-from cosim.replay_cmd import register
-from cosim.replay_view import LIGHT_RGBA, SPEED_COLOURS, VEHICLE_EXAGGERATION, Camera, display
+from cosim.replay.export import export_run
+from cosim.replay.command import register
+from cosim.replay.view import LIGHT_RGBA, SPEED_COLOURS, VEHICLE_EXAGGERATION, Camera, display
 from cosim.runner import run_once
 from tests.conftest import small
 
@@ -155,7 +155,7 @@ def test_both_configurations_open_on_the_same_view(export):
 def test_mp4_has_one_frame_per_step_of_the_chosen_interval(run, tmp_path):
     imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="MP4 needs the optional imageio-ffmpeg "
                                          "(pip install imageio-ffmpeg); GIFs are tested without it")
-    from cosim.replay_media import movie
+    from cosim.replay.media import movie
 
     path = movie([export_run(run, tmp_path / "e")], ["sumo"], tmp_path / "m.mp4", fps=5, every_s=4.0,
                  start_s=0.0, end_s=20.0, scale=0.5)

@@ -8,13 +8,13 @@ import math
 import pandas as pd
 import pytest
 
-from cosim.config import load_scenario
-from cosim.loop import CROSSING_COLUMNS, LOG_COLUMNS, add_power_demand, run_loop
-from cosim.metrics import vehicle_metrics
-from cosim.observation import Command, ControllerSpec
-from cosim.plant import SumoPlant
-from cosim.v2x import leader_view_route
-from cosim.sumo_inputs import build_any
+from cosim.settings.config import load_scenario
+from cosim.sim.loop import CROSSING_COLUMNS, LOG_COLUMNS, add_power_demand, run_loop
+from cosim.results.metrics import vehicle_metrics
+from cosim.sim.observation import Command, ControllerSpec
+from cosim.sim.plant import SumoPlant
+from cosim.sim.v2x import leader_view_route
+from cosim.sim.sumo_inputs import build_any
 from tests.conftest import CORRIDOR8, ROOT, small
 
 

@@ -27,7 +27,7 @@ _CHILD = """
 import json, sys
 from pathlib import Path
 sys.path.insert(0, {root!r})
-from cosim.config import load_scenario
+from cosim.settings.config import load_scenario
 from cosim.runner import run_once
 from tests.user_net import write_user_scenario
 out = Path(sys.argv[1])
@@ -59,7 +59,7 @@ def _keyed(root: Path = ROOT) -> set[str]:
 
 def test_every_module_a_run_imports_is_in_the_key(run_modules):
     files = {n: Path(f).resolve().relative_to(ROOT).as_posix() for n, f in run_modules.items() if f}
-    assert "cosim.planner.mpc_batch" in files and "cosim.spat" in files and "sumo_net.external" in files
+    assert "cosim.planner.mpc_batch" in files and "cosim.sim.spat" in files and "sumo_net.external" in files
     missing = sorted(f"{n} ({f})" for n, f in files.items() if f not in _keyed())
     assert missing == [], f"run-path modules missing from the cache key: {missing}"
 
@@ -87,7 +87,7 @@ def _copy_package(dest: Path) -> Path:
     return dest
 
 
-@pytest.mark.parametrize("rel", ["cosim/planner/mpc_batch.c", "cosim/spat.py", "cosim/v2x_settings.py",
+@pytest.mark.parametrize("rel", ["cosim/planner/mpc_batch.c", "cosim/sim/spat.py", "cosim/settings/v2x.py",
                                  "sumo_net/external.py"])
 def test_editing_a_keyed_file_changes_the_key(tmp_path, rel):
     root = _copy_package(tmp_path)

@@ -9,7 +9,7 @@ import json
 import pandas as pd
 import pytest
 
-from cosim import scenario_cmd
+from cosim.commands import scenario as scenario_cmd
 from cosim.cli import main
 from tests.conftest import ROOT
 

@@ -1,5 +1,5 @@
-"""SPaT forecasts (cosim.spat) on hand-made data: risk windows from quantiles, J2735 fields of a signal
-group, the online learner's conditional estimate (cosim.spat_learn), the error table, and the information layer's rules for unknown lights.
+"""SPaT forecasts (cosim.sim.spat) on hand-made data: risk windows from quantiles, J2735 fields of a signal
+group, the online learner's conditional estimate (cosim.sim.spat_learn), the error table, and the information layer's rules for unknown lights.
 No SUMO here (tests/test_actuated.py runs the provider on real actuated lights)."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.spat import TlsForecast, forecast_errors
-from cosim.spat_learn import MODEL_VERSION, Learner, merge_models
+from cosim.sim.spat import TlsForecast, forecast_errors
+from cosim.sim.spat_learn import MODEL_VERSION, Learner, merge_models
 
 STATES = ("GGrr", "yyrr", "rrGG", "rryy")           # cross green, cross yellow, corridor green, yellow
 LOGIC = (("GGrr", 27.0, 27.0, 27.0), ("yyrr", 3.0, 3.0, 3.0), ("rrGG", 17.0, 5.0, 40.0), ("rryy", 3.0, 3.0, 3.0))
@@ -79,8 +79,8 @@ def test_learner_gives_the_conditional_median_of_the_finest_situation_with_enoug
 
 
 def test_a_model_of_an_older_version_is_refused(tmp_path):
-    from cosim.config import ScenarioError
-    from cosim.spat import load_model
+    from cosim.settings.config import ScenarioError
+    from cosim.sim.spat import load_model
 
     p = tmp_path / "spat_model.json"
     p.write_text(json.dumps({"forecast": "statistical", "lights": {"J1": {"errors": {"23": [1.0]}}}}))
@@ -101,9 +101,9 @@ def test_forecast_errors_by_horizon():
 
 
 def test_unknown_light_is_a_green_out_of_reach_so_planners_can_stop():
-    from cosim.observation import GreenWindow
+    from cosim.sim.observation import GreenWindow
     from cosim.planner.window import speed_window
-    from cosim.v2x_info import UNKNOWN_ONSET_S
+    from cosim.sim.v2x_info import UNKNOWN_ONSET_S
 
     # what v2x_info gives an unknown light: one window UNKNOWN_ONSET_S ahead, re-issued every step
     t = 50.0
@@ -115,7 +115,7 @@ def test_unknown_light_is_a_green_out_of_reach_so_planners_can_stop():
 
 @pytest.mark.parametrize("value", [-0.1, 0.6, 1.5])
 def test_spat_risk_outside_its_range_is_one_line(value):
-    from cosim.config import Scenario, ScenarioError, from_dict
+    from cosim.settings.config import Scenario, ScenarioError, from_dict
 
     data = Scenario().to_dict()
     data["mpc"]["spat_risk"] = value

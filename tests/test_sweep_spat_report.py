@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.spat import SPAT_COLUMNS
+from cosim.sim.spat import SPAT_COLUMNS
 from cosim.sweep.execute import run_sweep
 from cosim.sweep.plots import sweep_report
 from cosim.sweep.spat_report import forecast_table

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.config import Scenario
+from cosim.settings.config import Scenario
 from cosim.sweep.spec import SweepError, canonical, load_sweep, point_id
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -12,7 +12,7 @@ import pytest
 from cosim.energy.names import LABELS
 from cosim.energy.stage import run_energy
 from cosim.energy.tables import write_tables
-from cosim.report_md import energy_tables
+from cosim.results.report_md import energy_tables
 from tests.test_energy_synth import synthetic_steps, write_run
 
 

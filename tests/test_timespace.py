@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from cosim.config import load_scenario
+from cosim.settings.config import load_scenario
 from cosim.figures.timespace import busiest_route, link_intervals, timespace
 from cosim.runner import run_once
 from tests.conftest import ROOT

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.metrics import solve_percentiles
+from cosim.results.metrics import solve_percentiles
 from cosim.runner import run_once
 from tests.conftest import small
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.plant import SignalProgram
-from cosim.v2x import Corridor, green_windows, leader_view, power_demand_w, signal_view
+from cosim.sim.plant import SignalProgram
+from cosim.sim.v2x import Corridor, green_windows, leader_view, power_demand_w, signal_view
 
 
 def test_power_demand_eq11_in_si():

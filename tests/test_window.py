@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from cosim.observation import GreenWindow, Observation, SignalView
+from cosim.sim.observation import GreenWindow, Observation, SignalView
 from cosim.planner.window import (END_MARGIN_S, choose_window, control_bounds, earliest_arrival_s,
                                   effective_windows, resistance_mps2, speed_window, target_speed_window)
 

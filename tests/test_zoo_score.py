@@ -144,7 +144,7 @@ def _scenario(folder: Path, net: Path, approach: str, *, seed: int, rl_max_speed
 
 
 def _run(toml: Path, controller: str, out: Path) -> Path:
-    from cosim.config import load_scenario
+    from cosim.settings.config import load_scenario
     from cosim.runner import run_once
 
     run_once(load_scenario(toml), controller, out, keep_sumo_outputs=True)

@@ -20,7 +20,7 @@ def register(subparsers) -> None:
 
 
 def _cmd_energy(args) -> int:
-    from cosim.config import ScenarioError
+    from cosim.settings.config import ScenarioError
 
     try:
         return _run(args)
@@ -33,7 +33,7 @@ def _run(args) -> int:
     from rich.markup import escape
     from rich.table import Table
 
-    from cosim.console import console
+    from cosim.commands.console import console
     from cosim.energy.stage import STRATEGIES, run_energy
     from cosim.energy.names import LABELS
     from cosim.energy.tables import write_tables

@@ -64,7 +64,7 @@ def traces_from_steps(steps: pd.DataFrame, dt_s: float) -> list[Trace]:
 
 def read_run(run_dir: str | Path):
     """(scenario, traces, vehicles table or None, manifest dict) of a complete run folder."""
-    from cosim.config import from_dict
+    from cosim.settings.config import from_dict
 
     run_dir = Path(run_dir)
     man_path = run_dir / "manifest.json"

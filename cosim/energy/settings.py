@@ -1,4 +1,4 @@
-"""Settings of the offline energy stage (Section III). Owned by cosim.energy; validated by cosim.config.
+"""Settings of the offline energy stage (Section III). Owned by cosim.energy; validated by cosim.settings.config.
 
 Every field is a scenario key ``energy.<name>`` (sweepable by dotted path). Units are in the names or
 the docs. Cross-field checks (soc_min < soc_initial < soc_max, ...) are done by
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cosim.schema import spec
+from cosim.settings.schema import spec
 
 
 @dataclass(frozen=True)

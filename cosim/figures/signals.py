@@ -5,7 +5,7 @@ Each light's stop line is the end x of the lane its tlLogic controls; its state 
 mod(t - offset, cycle) over the tlLogic phases (see ../CONTRACT.md, "Geometry and time conventions").
 Nothing here comes from the scenario file, so a drawing or a check based on it tests what SUMO ran.
 
-Crossing convention (cosim.plant): positions are logged at SUMO label times t; a vehicle whose
+Crossing convention (cosim.sim.plant): positions are logged at SUMO label times t; a vehicle whose
 position at label t is the first one at or past a stop line crossed it under the signal state at the
 same label. A line drawn between the samples t - dt and t meets the stop line somewhere in
 (t - dt, t], so on a figure a legal crossing may touch a red bar by at most one step (0.5 s, far

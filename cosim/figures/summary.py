@@ -1,5 +1,5 @@
 """The figure the paper lacks: fuel and travel time of every controller against the scenario's
-travel-time lower bound (cosim.bound), one point per run and one larger marker per controller mean."""
+travel-time lower bound (cosim.results.bound), one point per run and one larger marker per controller mean."""
 
 from __future__ import annotations
 

@@ -1,13 +1,13 @@
 """``cosim/CorridorSpeed-v0``: one vehicle's acceleration with SUMO in the loop.
 
-The environment drives the same plant and loop as ``cosim run`` (:class:`cosim.plant.SumoPlant`,
-:class:`cosim.loop.CoSimLoop`, networks from :func:`cosim.sumo_inputs.build_any`): at every step the loop
+The environment drives the same plant and loop as ``cosim run`` (:class:`cosim.sim.plant.SumoPlant`,
+:class:`cosim.sim.loop.CoSimLoop`, networks from :func:`cosim.sim.sumo_inputs.build_any`): at every step the loop
 observes, the other commanded vehicles get their commands from the ``others`` controller family
 (``mpc`` or ``ccc``, through :func:`cosim.planner.registry.make_fleet`; ``sumo``: only the controlled
 vehicle is commanded, the rest drive with SUMO's Krauss model), the agent's acceleration becomes the
 controlled vehicle's speed command for the step, v_cmd = max(0, v + a dt), and the loop logs and
 steps SUMO. SUMO's safety checks stay on for the controlled vehicle: with ``sumo_safe_speed=True``
-(default) its speed mode is 31 (:data:`cosim.plant.SPEED_MODE_SAFETY_NET`: Krauss safe speed, accel and
+(default) its speed mode is 31 (:data:`cosim.sim.plant.SPEED_MODE_SAFETY_NET`: Krauss safe speed, accel and
 decel limits, right of way, red lights), so SUMO may override a command, which costs a penalty;
 ``sumo_safe_speed=None`` uses the speed mode ``cosim run`` gives the ``others`` family (the mpc's default
 is 30: every check but the safe speed, the MPC keeping its own hard gap). The vehicles ahead of the controlled one in the loop's order are planned before
@@ -17,10 +17,10 @@ its observation is returned and the ones behind after its action, as ``cosim run
 vehicle ``v1`` (the paper's vehicle 2), others ``mpc``. ``reset(seed=s)`` rebuilds the scenario with
 seed s (networks are cached per seed) and replays it exactly; a reset without a seed replays the last
 seed. One SUMO per process: the first reset starts libsumo, later resets *reload* it
-(:meth:`cosim.plant.SumoPlant.reload`); a second environment in the same process is refused while the
+(:meth:`cosim.sim.plant.SumoPlant.reload`); a second environment in the same process is refused while the
 first is open, and ``close()`` ends the session.
 
-Observation (float32, from the same :class:`cosim.observation.Observation` the controllers get):
+Observation (float32, from the same :class:`cosim.sim.observation.Observation` the controllers get):
 [speed, acceleration, lane speed limit [m/s, m/s^2], distance to the next stop line [m] (capped at
 1000, 1000 when none), its state one-hot (green, yellow, red), time to its switch, start and end of its
 next green window relative to now [s] (capped at 120), leader present, gap [m] (capped at 200, 200
@@ -45,10 +45,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from cosim.config import Scenario, ScenarioError, load_scenario
-from cosim.loop import CoSimLoop
-from cosim.observation import Command, Observation
-from cosim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
+from cosim.settings.config import Scenario, ScenarioError, load_scenario
+from cosim.sim.loop import CoSimLoop
+from cosim.sim.observation import Command, Observation
+from cosim.sim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
 from cosim.planner.context import ControllerContext
 from cosim.planner.registry import controller_spec, make_fleet
 
@@ -114,7 +114,7 @@ class CorridorSpeedEnv(gym.Env):
 
     # ---- session -------------------------------------------------------------------------------------
     def _session(self, sc: Scenario):
-        from cosim.sumo_inputs import build_any
+        from cosim.sim.sumo_inputs import build_any
 
         seed = int(sc.seed)
         if seed not in self._files:

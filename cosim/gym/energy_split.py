@@ -52,7 +52,7 @@ class EnergySplitEnv(gym.Env):
             raise ValueError(f"action_type {action_type!r}: allowed 'discrete' or 'box'")
         import dataclasses
 
-        from cosim.config import ScenarioError
+        from cosim.settings.config import ScenarioError
 
         scenario, traces, _, _ = read_run(run_dir)
         if not traces:

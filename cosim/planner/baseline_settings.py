@@ -1,6 +1,6 @@
 """Settings of the two baselines: connected cruise control (``[ccc]``) and SUMO's GLOSA device (``[glosa]``).
 
-Owned by the planner like :mod:`cosim.planner.settings` (``[mpc]``) and validated by :mod:`cosim.config`,
+Owned by the planner like :mod:`cosim.planner.settings` (``[mpc]``) and validated by :mod:`cosim.settings.config`,
 which imports them; the controllers' context (:mod:`cosim.planner.context`) names them from here.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cosim.schema import spec
+from cosim.settings.schema import spec
 
 
 @dataclass(frozen=True)

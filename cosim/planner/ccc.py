@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-from cosim.observation import Command, Observation
+from cosim.sim.observation import Command, Observation
 from cosim.planner.context import ControllerContext
 from cosim.planner.window import target_speed_window
 

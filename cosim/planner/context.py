@@ -3,9 +3,9 @@
 Controllers (:class:`cosim.planner.ccc.CCCController`, :class:`cosim.planner.mpc.MPCController` and
 its :class:`cosim.planner.mpc_reference.Planner`) and fleets (:mod:`cosim.planner.registry`,
 :class:`cosim.planner.mpc_fleet.BatchFleet`) receive a context, never the whole
-:class:`cosim.config.Scenario`: the scenario's road geometry (``[corridor]``, ``[signals]``, a user's
+:class:`cosim.settings.config.Scenario`: the scenario's road geometry (``[corridor]``, ``[signals]``, a user's
 ``[network]``) is not theirs to read. Everything about the road reaches them through the
-:class:`~cosim.observation.Observation`: the lane's speed limit (``speed_limit_mps``, v_max of
+:class:`~cosim.sim.observation.Observation`: the lane's speed limit (``speed_limit_mps``, v_max of
 eqs. 2-4 and the NLP's speed bound of eq. 7), v_min (``min_speed_mps``), the lights ahead with their
 SPaT (``lights_ahead``), the leader, the vehicle's own vType gap.
 
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from cosim.planner.baseline_settings import CCCConfig, GlosaConfig
 from cosim.planner.settings import MPCConfig
-from cosim.vehicle_settings import VehicleConfig
+from cosim.settings.vehicle import VehicleConfig
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,7 @@ class ControllerContext:
     vehicle: VehicleConfig
     """the chassis of Table II used by eq. 7's fuel term (mass, frontal area, drag, rolling resistance,
     air density, grade) and the kinematics the NLP is built with (length, stand-still gap S0, SUMO's
-    reaction time tau, accel/decel limits) [SI units, see :class:`cosim.vehicle_settings.VehicleConfig`]"""
+    reaction time tau, accel/decel limits) [SI units, see :class:`cosim.settings.vehicle.VehicleConfig`]"""
     mpc: MPCConfig
     """the MPC's own settings (``[mpc]``, :mod:`cosim.planner.settings`)"""
     ccc: CCCConfig
@@ -49,7 +49,7 @@ class ControllerContext:
 
     @classmethod
     def from_scenario(cls, sc) -> ControllerContext:
-        """The context of a loaded :class:`cosim.config.Scenario` ``sc``; the only place a scenario's
+        """The context of a loaded :class:`cosim.settings.config.Scenario` ``sc``; the only place a scenario's
         sections are read on behalf of a controller."""
         auto = sc.demand.flow_vph > 0 or sc.network.external
         traffic = sc.mpc.traffic == "on" or (sc.mpc.traffic == "auto" and auto)

@@ -67,7 +67,7 @@ import time
 
 import numpy as np
 
-from cosim.observation import Command, Observation, SolveInfo
+from cosim.sim.observation import Command, Observation, SolveInfo
 from cosim.planner import mpc_cache
 from cosim.planner.context import ControllerContext
 from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader

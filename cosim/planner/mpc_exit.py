@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.bound import free_flow
+from cosim.results.bound import free_flow
 from cosim.planner.mpc_schedule import launch_speeds, sprint_speeds
 
 _EPS = 1e-6
@@ -37,7 +37,7 @@ _EPS = 1e-6
 def launch_speed_mps(vmax_mps: float, amax_mps2: float, decel_mps2: float) -> float:
     """v_launch = v_max b / (a_max + b): the speed on SUMO's stop envelope at the last red instant from
     which a vehicle ramping at a_max reaches a line past the light soonest after the onset (the
-    minimiser of :func:`cosim.bound.launch_time_s` when v_max is reached on the way; 12.68 m/s for
+    minimiser of :func:`cosim.results.bound.launch_time_s` when v_max is reached on the way; 12.68 m/s for
     v_max 20, a_max 2.6, b 4.5) [m/s]. Slower starts nearer but gains speed late; faster starts
     further back (its braking distance v^2 / (2 b) before the line)."""
     return vmax_mps * decel_mps2 / (amax_mps2 + decel_mps2)

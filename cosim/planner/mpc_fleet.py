@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from cosim.observation import Command
+from cosim.sim.observation import Command
 from cosim.planner.context import ControllerContext
 from cosim.planner.mpc import MPCController
 from cosim.planner.mpc_batch import BatchIPM

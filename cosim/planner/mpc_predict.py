@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.observation import Observation
+from cosim.sim.observation import Observation
 
 
 def leader_front_m(obs: Observation) -> float:

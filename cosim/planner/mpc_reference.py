@@ -38,7 +38,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from cosim.observation import Observation
+from cosim.sim.observation import Observation
 from cosim.planner import spat_shared
 from cosim.planner.context import ControllerContext
 from cosim.planner.mpc_exit import exit_speeds, launch_speed_mps

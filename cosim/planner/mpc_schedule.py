@@ -18,7 +18,7 @@ eqs. 3-4 over all lights ahead, each with its own program and offset:
    long green lets the front pass two lights in one green while the tail cannot: holding the whole
    group back for the tail would cost every vehicle a cycle per light).
 2. **Gates** (:func:`chain_gates`). The earliest feasible window of each light is chained light by
-   light as in :mod:`cosim.bound` (free flow at a_max up to v_max, then wait for the slot), with the
+   light as in :mod:`cosim.results.bound` (free flow at a_max up to v_max, then wait for the slot), with the
    window number aligned on the platoon front's, so that a whole group aims at the same green. Each
    light gives a gate [lo, hi]: the vehicle's slot in that window.
 3. **Taut string** (:func:`taut_string`). The reference trajectory is the shortest path t(x) through
@@ -221,7 +221,7 @@ def chain_gates(t_s: float, x_m: float, v_mps: float, lights: Sequence[LightProg
     :func:`cosim.planner.mpc_overflow.launch_delay_s`) instead of :func:`onset_delay_s` at the leg's
     speed, which assumes a front that cruises into the line. ``committed``: the vehicle can no
     longer stop before the first line, so the current green is used up to its real end. Like
-    :func:`cosim.bound.exit_time_lb`, after waiting the vehicle is credited with v_max."""
+    :func:`cosim.results.bound.exit_time_lb`, after waiting the vehicle is credited with v_max."""
     # the loop below is the hot path of the reference planner (two calls per vehicle and step):
     # free_flow, onset_delay_s, LightProgram.window and Kinematics.headway_s are inlined with the same
     # arithmetic, and the room kept behind is computed once at the chosen window (it only decides the

@@ -44,7 +44,7 @@ import math
 
 import numpy as np
 
-from cosim.observation import GreenWindow, Observation
+from cosim.sim.observation import GreenWindow, Observation
 from cosim.planner.mpc_predict import leader_to_line_m
 
 SAFETY_NET_MODE = 31      # SUMO speed mode: safe speed, accel/decel limits, right of way, red light
@@ -179,7 +179,7 @@ def queue_cap_mps(obs: Observation, leader_x_m: np.ndarray, leader_v_mps: np.nda
 
 
 def is_actuated(spat) -> bool:
-    """An actuated light's open phase: its latest end lies beyond its earliest (cosim.spat)."""
+    """An actuated light's open phase: its latest end lies beyond its earliest (cosim.sim.spat)."""
     return math.isfinite(spat.max_end_s) and spat.max_end_s > spat.min_end_s + 0.5
 
 

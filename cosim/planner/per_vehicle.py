@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from cosim.observation import Controller
+from cosim.sim.observation import Controller
 from cosim.planner.context import ControllerContext
 
 

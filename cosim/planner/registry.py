@@ -6,7 +6,7 @@ step, the vehicle), built once per run by the caller with ``ControllerContext.fr
 from __future__ import annotations
 
 from cosim import controllers
-from cosim.observation import Controller, ControllerSpec
+from cosim.sim.observation import Controller, ControllerSpec
 from cosim.planner.context import ControllerContext
 
 

@@ -1,4 +1,4 @@
-"""Settings of the MPC speed planner (eqs. 3-7). Owned by the planner; validated by cosim.config.
+"""Settings of the MPC speed planner (eqs. 3-7). Owned by the planner; validated by cosim.settings.config.
 
 Scenario section ``[mpc]``. ``sumo_safe_speed`` is false by default, deliberately: connected vehicles
 share plans over V2V, so their safety layer is the MPC's own hard gap S0 + t_hw v plus the exact
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cosim.schema import spec
+from cosim.settings.schema import spec
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,7 @@ class MPCConfig:
     max_iter: int = spec(100, 5, 3000, "solver iteration limit per step [-]")
     # ---- SPaT under uncertainty (issue 12) ---------------------------------------------------
     spat_risk: float = spec(0.1, 0.0, 0.5, "alpha: plan to cross only inside windows that are green with "
-                            "probability >= 1 - alpha under the SPaT forecast (cosim.spat builds them; the "
+                            "probability >= 1 - alpha under the SPaT forecast (cosim.sim.spat builds them; the "
                             "point forecasts program and min_end ignore it) [-]")
     # ---- safety (hard) ------------------------------------------------------------------------
     time_headway_s: float = spec(0.8, 0.1, 5.0, "t_hw of eq. 7: hard safe gap = S0 + t_hw * v. 0.8 s: ISO 15622's "
@@ -127,7 +127,7 @@ class MPCConfig:
                                                     "missed the green, corridor8, seed 1) [m/s^2]")
     overflow_end_margin_s: float = spec(0.6, 0.0, 10.0, "in such a platoon, end_margin_s (at most end_margin_s): "
                                                         "SUMO's log closes a green one 0.5 s step before its end "
-                                                        "(cosim.bound.crossing_windows), so 0.6 keeps 0.1 s; sizes "
+                                                        "(cosim.results.bound.crossing_windows), so 0.6 keeps 0.1 s; sizes "
                                                         "8 vehicles per 10 s green and 12 per 15 s on corridor8's "
                                                         "road (end_margin_s = 1.0: 7 and 11) [s]")
     overflow_band_mps: float = spec(0.2, 0.05, 20.0, "in such a platoon, half-width of the eq. 4 window around "

@@ -3,14 +3,14 @@
 A light's program (:meth:`cosim.planner.mpc_schedule.LightProgram.from_windows`) depends only on its
 stop line, its first green window and the next window's onset: the same for every vehicle that
 receives the broadcast. So it is built once per process and key, and the list of programs of one
-SPaT tuple (the loop hands the same :class:`~cosim.observation.LightSpat` objects to every vehicle
+SPaT tuple (the loop hands the same :class:`~cosim.sim.observation.LightSpat` objects to every vehicle
 heading to the same lights) is built once per step; each vehicle only drops the lines it has passed.
 Exact: the per-vehicle code built the same programs from the same keys.
 """
 
 from __future__ import annotations
 
-from cosim.observation import Observation
+from cosim.sim.observation import Observation
 from cosim.planner.mpc_schedule import LightProgram
 
 _MAX_PROGRAMS = 4096

@@ -5,7 +5,7 @@ are generalised to the green windows that the observation carries for the vehicl
 read from SUMO with that light's own program and offset (absolute times [start_s, end_s)):
 
 - **Window choice.** The chosen window is the first one the vehicle can still reach: its earliest
-  arrival (accelerate at a_max up to v_max, then cruise; :func:`cosim.bound.free_flow`) must come
+  arrival (accelerate at a_max up to v_max, then cruise; :func:`cosim.results.bound.free_flow`) must come
   before the window's *effective end*. When the current green cannot be reached below v_max, the
   next one is taken (the paper's "otherwise" branches, K_w -> K_w + 1).
 - **Effective end (a deliberate margin).** A green with no yellow ends in red, and SUMO brakes a
@@ -32,8 +32,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
-from cosim.bound import free_flow
-from cosim.observation import Observation
+from cosim.results.bound import free_flow
+from cosim.sim.observation import Observation
 
 END_MARGIN_S = 1.0    # an arrival within this time of a window's end counts as a miss [s]
 _EPS_S = 1e-6

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from cosim.classes import mean_ci95
+from cosim.results.classes import mean_ci95
 from cosim.sweep.class_plots import ROWS, SHARE, paired_effects
 from cosim.sweep.results import write_report_csv
 

@@ -4,13 +4,13 @@ For a sweep over ``traffic.connected_share``, each other swept key (e.g. ``deman
 panel column, and each class a row (``connected``, ``human_behind_connected``, ``network``):
 
 - fuel saving [%] = 100 (1 - f_class(share) / f_network(share 0)), with f the HBEFA4 fuel per km over the
-  finished vehicles' km (:mod:`cosim.fleet`);
+  finished vehicles' km (:mod:`cosim.results.fleet`);
 - delay change [s] = d_class(share) - d_network(share 0), with d the mean delay against each vehicle's
   own bound.
 
 The reference is the all-human network of the *same* flow, seed and controller at share 0 (every
 controller is SUMO there), so each seed gives one paired difference; lines are the means over seeds,
-bands their 95 % t-intervals (:func:`cosim.classes.mean_ci95`). One figure per quantity, written into
+bands their 95 % t-intervals (:func:`cosim.results.classes.mean_ci95`). One figure per quantity, written into
 ``OUT/report/`` as PNG and PDF.
 """
 
@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from cosim.classes import mean_ci95
+from cosim.results.classes import mean_ci95
 from cosim.figures import style
 
 SHARE = "traffic.connected_share"

@@ -51,7 +51,7 @@ def _error(cmd: str, exc: Exception) -> int:
 
 def _console():
     """A rich console; wide when the output is a file or pipe (logs of `make sweep`)."""
-    from cosim.console import console
+    from cosim.commands.console import console
 
     return console()
 
@@ -60,7 +60,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
                                TimeRemainingColumn)
 
-    from cosim.config import ScenarioError
+    from cosim.settings.config import ScenarioError
     from cosim.sweep.execute import run_sweep
     from cosim.sweep.spec import load_sweep
 
@@ -168,11 +168,11 @@ def _print_summary(con, spec, outcome) -> int:
     beating = ok[ok["vehicles_beating_bound"].fillna(0) > 0] if "vehicles_beating_bound" in ok else ok.iloc[:0]
     for r in beating.itertuples():
         con.print(f"[red]wrong number:[/] point {r.point_id} ({r.controller}, seed {r.seed}): "
-                  f"{int(r.vehicles_beating_bound)} vehicles beat a lower bound (a bug in cosim.bound "
+                  f"{int(r.vehicles_beating_bound)} vehicles beat a lower bound (a bug in cosim.results.bound "
                   f"or the simulation)", highlight=False)
     unfinished = int(ok["unfinished_vehicles"].fillna(0).sum()) if "unfinished_vehicles" in ok else 0
     if unfinished:
-        from cosim.metrics import run_end_text
+        from cosim.results.metrics import run_end_text
 
         by_id = {p.point_id: p.scenario for p in spec.points}
         late = ok[ok["unfinished_vehicles"].fillna(0) > 0]["point_id"]
@@ -185,7 +185,7 @@ def _print_summary(con, spec, outcome) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from cosim.config import ScenarioError
+    from cosim.settings.config import ScenarioError
     from cosim.sweep.plots import sweep_report
     from cosim.sweep.spec import load_sweep
 
@@ -250,7 +250,7 @@ def _print_share_table(con, df, title: str, shown) -> None:
     ``shown`` as mean ± its ``<column>_ci95``."""
     from rich.table import Table
 
-    from cosim.class_table import cell
+    from cosim.results.class_table import cell
 
     keys = list(df.columns[:df.columns.get_loc("share")])          # controller, then the other swept keys
     table = Table(title=title)
@@ -274,7 +274,7 @@ def _print_forecast(con, path: Path) -> None:
     import pandas as pd
     from rich.table import Table
 
-    from cosim.class_table import cell
+    from cosim.results.class_table import cell
 
     df = pd.read_csv(path)
     df = df[df["bin"] == ">=10"]

@@ -1,7 +1,7 @@
 """``cosim sweep-report``: each metric against the swept key, one line per controller, with 95 % bands.
 
 Lines are means over seeds; the shaded band is the 95 % confidence interval of that mean (Student t,
-:func:`cosim.classes.mean_ci95`). ``report.series`` (a swept key) splits each controller's line by
+:func:`cosim.results.classes.mean_ci95`). ``report.series`` (a swept key) splits each controller's line by
 its value ("mpc, statistical"); a controller whose runs give the same numbers at every value of it
 (it does not read the key: sumo and glosa do not read ``spat.forecast``) keeps one line. The other
 swept keys that do not follow from the x key (e.g. an independent second grid axis) split the figures
@@ -18,7 +18,7 @@ import re
 from pathlib import Path
 
 from cosim import controllers as controller_table
-from cosim.columns_tables import SWEEP
+from cosim.results.columns_tables import SWEEP
 from cosim.sweep.results import METRIC_COLUMNS, build_table, write_table
 from cosim.sweep.spec import SweepError, SweepSpec
 
@@ -142,7 +142,7 @@ def _lines(df, x: str, metric: str, order: list[str], series: str):
 def _figure(df, x: str, metric: str, order: list[str], title: str = "", series: str = ""):
     from matplotlib.figure import Figure
 
-    from cosim.classes import mean_ci95
+    from cosim.results.classes import mean_ci95
 
     fig = Figure(figsize=(COLUMN_WIDTH_IN, 2.8), layout="constrained")
     ax = fig.add_subplot()

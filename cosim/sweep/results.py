@@ -3,13 +3,13 @@
 A point's row (``OUT/points/<id>.json``) holds its identity (point id, controller, seed, every swept
 key), its status and error text, and the run's metrics. The metrics are platoon means over vehicles
 (from the run's ``vehicles.csv`` / ``summary.json``) unless named ``total_`` (sums), ``min_``/``max_``
-(extremes over the platoon) or ``lb_`` (the front vehicle's lower bound, cosim.bound):
+(extremes over the platoon) or ``lb_`` (the front vehicle's lower bound, cosim.results.bound):
 
 - ``mean_travel_time_s`` / ``mean_exit_time_s`` / ``max_exit_time_s`` [s] (means over the vehicles that
   finished; ``unfinished_vehicles`` counts the others); ``lb_travel_time_s``, ``lb_exit_time_s`` [s]
   (the front vehicle's scenario-level bound) and ``mean_travel_time_lb_s`` (mean of every vehicle's own
   bound); ``mean_excess_travel_time_s`` = mean travel time - mean own bound [s];
-  ``mean_platoon_travel_time_lb_s`` (mean platoon-aware bound, cosim.bound.platoon_exit_times_lb) and
+  ``mean_platoon_travel_time_lb_s`` (mean platoon-aware bound, cosim.results.bound.platoon_exit_times_lb) and
   ``total_platoon_bound_violations`` (lines crossed before it: always 0);
   ``vehicles_beating_bound``: vehicles whose exit is earlier than their own bound, or that crossed a
   line before their platoon-aware bound (always 0 unless a bound or the simulation is wrong;
@@ -24,12 +24,12 @@ key), its status and error text, and the run's metrics. The metrics are platoon 
   the times come from the run's timing.json);
 - ``steps``, ``wall_s`` (the run, or a failed run up to its failure, [s]) and ``worker_s`` (the run plus the worker's bookkeeping, [s]);
 - mixed traffic, per class (``connected``, ``human_behind_connected``, ``human``) and over the ``network``
-  (:mod:`cosim.classes`): ``<class>_vehicles``, ``_mean_travel_time_s``, ``_mean_delay_s`` [s],
+  (:mod:`cosim.results.classes`): ``<class>_vehicles``, ``_mean_travel_time_s``, ``_mean_delay_s`` [s],
   ``_stops_per_vehicle``, ``_hard_brakings_per_vehicle``, ``_fuel_per_vehicle_g`` [g],
   ``_fuel_per_km_g`` [g/km], ``_red_light_violations``, ``_collisions`` (NaN where a class has
   no vehicle).
 
-Every column, with its unit and meaning: :data:`cosim.columns_tables.SWEEP` (docs/outputs.md).
+Every column, with its unit and meaning: :data:`cosim.results.columns_tables.SWEEP` (docs/outputs.md).
 """
 
 from __future__ import annotations
@@ -40,13 +40,13 @@ from pathlib import Path
 from typing import Any
 
 from cosim.atomic import write_file, write_json
-from cosim.columns_tables import (SWEEP_CLASS_COLUMNS, SWEEP_CLASS_FIGURES, SWEEP_CLASS_GROUPS, SWEEP_METRICS,
+from cosim.results.columns_tables import (SWEEP_CLASS_COLUMNS, SWEEP_CLASS_FIGURES, SWEEP_CLASS_GROUPS, SWEEP_METRICS,
                                   SWEEP_SUMMARY_KEYS, SWEEP_TIMING_KEYS)
 
-# the metric lists come from the table of output columns (cosim.columns_tables: names, units, meanings)
+# the metric lists come from the table of output columns (cosim.results.columns_tables: names, units, meanings)
 SUMMARY_KEYS = SWEEP_SUMMARY_KEYS
 TIMING_KEYS = SWEEP_TIMING_KEYS
-# Mixed traffic (cosim.classes): per class and over the network, "<class>_<metric>", from summary.json
+# Mixed traffic (cosim.results.classes): per class and over the network, "<class>_<metric>", from summary.json
 CLASS_GROUPS = SWEEP_CLASS_GROUPS
 CLASS_METRICS = SWEEP_CLASS_FIGURES
 CLASS_COLUMNS = SWEEP_CLASS_COLUMNS
@@ -64,8 +64,8 @@ def _num(x: Any) -> float:
 
 def metrics_from_run(summ: dict, veh, timing: dict | None = None) -> dict[str, float]:
     """The metrics of one run from its summary dict, vehicles DataFrame and timing.json (see the module doc)."""
-    from cosim.fleet import mean_over_finished
-    from cosim.metrics import bound_violations
+    from cosim.results.fleet import mean_over_finished
+    from cosim.results.metrics import bound_violations
 
     out = {k: _num(summ.get(k)) for k in SUMMARY_KEYS}
     out.update({k: _num((timing or {}).get(k)) for k in TIMING_KEYS})

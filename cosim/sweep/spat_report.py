@@ -1,7 +1,7 @@
 """Forecast accuracy of a sweep's runs on actuated lights (issue 12): ``OUT/report/forecast_errors.csv``.
 
 Every run with actuated lights writes ``spat.parquet``: each forecast of an actuated phase beside the
-switch that really happened (:mod:`cosim.spat`). For each combination of the sweep's swept values and
+switch that really happened (:mod:`cosim.sim.spat`). For each combination of the sweep's swept values and
 controller, and each horizon bin (time to the real switch: 0-10, 10-30, 30-60 s, and ``>=10``, every
 switch 10 s or more away, issue 12's acceptance figure), the table gives the mean absolute error of the
 forecast's ``likely_end_s`` and of SUMO's ``getNextSwitch`` (J2735 minEndTime) on the same rows:
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.classes import mean_ci95
+from cosim.results.classes import mean_ci95
 from cosim.sweep.results import write_report_csv
 
 FAR_S = 10.0                                   # the ">=10" bin: switches this far away or more [s]
@@ -32,9 +32,9 @@ COLUMNS = ("bin", "rows", "seeds", "mae_likely_s", "mae_likely_ci95_s", "mae_nex
 
 def _seed_errors(spat) -> dict[str, tuple[int, float, float]]:
     """Per bin: (rows, MAE of likely_end_s, MAE of next_switch_s) of one run's ``spat.parquet`` [-, s, s]:
-    the bins of :func:`cosim.spat.forecast_errors`, and ``>=10`` pooled from its bins that start at
+    the bins of :func:`cosim.sim.spat.forecast_errors`, and ``>=10`` pooled from its bins that start at
     ``FAR_S`` or later (each bin's MAE weighted by its rows)."""
-    from cosim.spat import HORIZON_BINS_S, forecast_errors
+    from cosim.sim.spat import HORIZON_BINS_S, forecast_errors
 
     by_bin = forecast_errors(spat).assign(lo_s=list(HORIZON_BINS_S[:-1]))     # its rows follow the edges
     by_bin = by_bin[by_bin["rows"] > 0].set_index("bin")

@@ -49,7 +49,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim import controllers as controller_table
-from cosim.config import Scenario, ScenarioError, load_scenario, schema_rows
+from cosim.settings.config import Scenario, ScenarioError, load_scenario, schema_rows
 
 TOP_KEYS = ("name", "description", "base", "controllers", "seeds", "out", "set", "grid", "points", "report")
 REPORT_KEYS = ("x", "metrics", "series")

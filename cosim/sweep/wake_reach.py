@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.classes import mean_ci95
+from cosim.results.classes import mean_ci95
 from cosim.sweep.class_plots import SHARE, save_figure
 from cosim.sweep.results import write_report_csv
 

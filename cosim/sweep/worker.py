@@ -28,7 +28,7 @@ _ONE_SIM = threading.Lock()
 def run_point(task: dict[str, Any]) -> dict[str, Any]:
     """Run one point; never raises for a failing run (the row then has status 'failed' and the error).
 
-    ``task``: point_id, scenario (the validated :class:`~cosim.config.Scenario`), controller,
+    ``task``: point_id, scenario (the validated :class:`~cosim.settings.config.Scenario`), controller,
     glosa_range_m (or None), run_dir (its run folder), keep_runs (False: the folder is deleted after its
     metrics are read). Returns the point's worker fields: status, error, traceback, the metrics, wall_s
     (the run, or a failed run up to its failure, [s]), worker_s (everything this function did, [s]),

@@ -129,7 +129,7 @@ def _done(path: Path) -> bool:
 def run_unit(task: dict) -> list[dict]:
     """Import one unit's scenario and run + score each controller still to do; write each row
     atomically; return the rows. A failing run is a row with status 'failed' and its error."""
-    from cosim.config import load_scenario
+    from cosim.settings.config import load_scenario
     from cosim.runner import run_once
     from cosim.zoo.emissions import apply_hbefa4_classes
     from cosim.zoo.importer import import_scenario

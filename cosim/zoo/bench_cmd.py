@@ -13,7 +13,7 @@ import math
 from fractions import Fraction
 from pathlib import Path
 
-from cosim.config import ScenarioError
+from cosim.settings.config import ScenarioError
 
 
 def _list(value: str, what: str, conv, allowed: str) -> tuple:
@@ -65,7 +65,7 @@ def print_summary(runs, con, title: str) -> None:
     """The paper-form table of ``runs`` (HBEFA4, and MOVES when scored) beside the published rows."""
     from rich.table import Table
 
-    from cosim.console import escape
+    from cosim.commands.console import escape
     from cosim.zoo.score import PUBLISHED, paper_table
 
     tab = Table(title=escape(title))
@@ -122,7 +122,7 @@ def markdown_table(runs) -> str:
 def score_folder(out: Path, con) -> int:
     """Print the summary of a bench folder, write ``score.csv`` and ``benefit_cdf.png``; 0, or 1 with
     nothing scored."""
-    from cosim.console import escape
+    from cosim.commands.console import escape
     from cosim.zoo.bench import read_rows
     from cosim.zoo.figures import benefit_cdf
     from cosim.zoo.moves import missing_reason
@@ -156,9 +156,11 @@ def score_folder(out: Path, con) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    )
 
-    from cosim.console import console
+    from cosim.commands.console import console
     from cosim.zoo.bench import BenchPlan, run_bench
     from cosim.zoo.dataset import intersections
     from cosim.zoo.moves import missing_reason
@@ -210,7 +212,7 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_score(args) -> int:
-    from cosim.console import console
+    from cosim.commands.console import console
 
     out = Path(args.bench_dir)
     if not out.is_dir():

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cosim.config import ScenarioError
+from cosim.settings.config import ScenarioError
 from cosim.outdir import check_output_folder, is_tmp
 
 DEFAULT_PENETRATION = 1 / 3       # the benchmark's published share of connected vehicles
@@ -67,7 +67,7 @@ def check_import_root(out: Path) -> None:
 def _cmd_import(args) -> int:
     from rich.table import Table
 
-    from cosim.console import console, escape
+    from cosim.commands.console import console, escape
     from cosim.zoo import dataset as ds
     from cosim.zoo.importer import approach_label, check_draw, plan, write_scenario
     from cosim.zoo.resources import read_resources

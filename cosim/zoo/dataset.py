@@ -18,7 +18,7 @@ the benchmark); ``aligned=True`` pairs each approach with its own leg's line ins
 Lane counts follow ``get_lane_counts``: the number of child elements of the ``<edge>`` (its lanes),
 plus one for a split approach (the left-only lane of ``X2TL_intern``), which gets no departures.
 
-Bad input raises :class:`cosim.config.ScenarioError` naming the path and what is wrong.
+Bad input raises :class:`cosim.settings.config.ScenarioError` naming the path and what is wrong.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-from cosim.config import ScenarioError
+from cosim.settings.config import ScenarioError
 
 NET = "net.net.xml"
 INFLOWS = "inflows.txt"

@@ -35,7 +35,7 @@ from string import ascii_uppercase
 
 import numpy as np
 
-from cosim.config import ScenarioError
+from cosim.settings.config import ScenarioError
 from cosim.zoo.dataset import ZooNet, approach_aadt
 from cosim.zoo.resources import MIX_CLASS, Resources
 

@@ -29,7 +29,7 @@ import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from cosim.config import ScenarioError
+from cosim.settings.config import ScenarioError
 from cosim.outdir import check_output_folder, make_dirs
 from cosim.zoo import dataset as ds
 from cosim.zoo.demand import DURATION_S, RL_VTYPE, STEP_S, WARMUP_STEPS, Demand, generate, route_flows, write_routes

@@ -19,7 +19,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from cosim.config import ScenarioError
+from cosim.settings.config import ScenarioError
 from cosim.zoo.dataset import IDM_DIR, IDM_TABLES, VEHICLE_MIX
 
 # vehicle-mix type prefix -> (length [m], guiShape, IDM table), as ``_veh_type_mix_mapping``

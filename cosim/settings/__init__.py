@@ -1,0 +1,1 @@
+"""Settings: the scenario file's schema and loader, and each section's frozen dataclasses."""

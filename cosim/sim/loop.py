@@ -1,0 +1,361 @@
+"""The co-simulation loop, as Fig. 1 of the paper: observe -> plan (higher level) -> apply -> step -> log.
+
+One code path for every network: each commanded vehicle's observation is built from its own route
+(lights ahead from ``getNextTLS``, the leader from ``getLeader``, the lane's speed limit), in the route
+frame of :mod:`cosim.sim.v2x`. The generated corridor is one scenario among others.
+
+Controllers see only :class:`~cosim.sim.observation.Observation` objects, through a *fleet* (one per
+controller family, :func:`cosim.planner.registry.make_fleet`) that plans every commanded vehicle of a
+step in one call. Every row of the log is the state at a label time t plus the command applied during
+the step from t to t + dt. Stop-line crossings are detected from the route (a light that was ahead
+and no longer is) and logged with the state of the vehicle's own link at the label of the crossing,
+so red-light violations are checked on any network and any signal logic.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cosim.settings.config import Scenario
+from cosim.interrupts import check as check_interrupt
+from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView
+from cosim.sim.plant import OVERRIDE_TOL_MPS, SumoPlant
+from cosim.sim.v2x import WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w
+from cosim.sim.v2x_info import InfoLayer
+
+LOG_COLUMNS = ("time_s", "vehicle_id", "index", "x_m", "speed_mps", "accel_mps2", "command_mps", "gap_m",
+               "leader_id", "tls_id", "signal_state", "signal_distance_m", "fuel_sumo_mg",
+               "target_speed_mps", "window_lo_mps", "window_hi_mps", "solve_ms", "solve_status",
+               "solve_iterations", "fallback", "overridden", "route_m", "connected")
+# state: SUMO's own character for the vehicle's link at the label of the crossing ('r'/'u' = red)
+CROSSING_COLUMNS = ("time_s", "vehicle_id", "tls_id", "link_index", "state", "connected")
+# Every change of a light's state string (one character per link), from the label it first shows
+SIGNAL_COLUMNS = ("time_s", "tls_id", "state")
+
+_NO_CMD = (math.nan, math.nan, math.nan, math.nan, math.nan, "", 0, "")
+
+
+@dataclass
+class LoopResult:
+    rows: list[tuple] = field(default_factory=list)      # one tuple per vehicle and step, LOG_COLUMNS order
+    corridor: Corridor | None = None                      # every light's program (stop line by lane end x)
+    collisions: list[tuple[float, str, str]] = field(default_factory=list)
+    crossings: list[tuple] = field(default_factory=list)  # CROSSING_COLUMNS order
+    teleports: list[tuple[float, str]] = field(default_factory=list)
+    signals: list[tuple[float, str, str]] = field(default_factory=list)   # SIGNAL_COLUMNS order
+    steps: int = 0
+    controller_s: float = 0.0       # wall time inside the fleet's make_steps [s]
+    spat: list[list] = field(default_factory=list)        # cosim.sim.spat.SPAT_COLUMNS order (issue 12)
+    spat_model: dict = field(default_factory=dict)        # the statistical forecast's learned model
+    channel: dict = field(default_factory=dict)           # V2X channel counters (cosim.sim.v2x_info)
+
+
+def _command_fields(cmd: Command) -> tuple:
+    """command_mps, target, window lo/hi, solve_ms, status, iterations, fallback of a command."""
+    nan = math.nan
+    lo, hi = cmd.window_mps if cmd.window_mps else (nan, nan)
+    s = cmd.solve
+    return (nan if cmd.speed_mps is None else cmd.speed_mps,
+            nan if cmd.target_speed_mps is None else cmd.target_speed_mps, lo, hi,
+            s.solve_ms if s else nan, s.status if s else "", s.iterations if s else 0, s.fallback if s else "")
+
+
+@dataclass
+class _Seen:
+    """What the loop read of one vehicle at one label."""
+
+    x_m: float
+    speed_mps: float
+    fuel_mgps: float
+    accel_mps2: float
+    position_m: float        # route frame
+    next_tls: tuple
+    leader: tuple | None     # (leader_id, gap_m)
+    speed_limit_mps: float
+    length_m: float
+    vtype: str
+    overridden: bool         # SUMO's speed differs from the command sent at the previous label
+
+
+class SpatBoard:
+    """Green windows of every signal link, from SUMO's programs, shared by all vehicles of a step.
+
+    A link's windows are re-read when its light changes phase (or its switch time moves, as in an
+    actuated green) or when the first window has ended."""
+
+    def __init__(self, plant: SumoPlant):
+        self.plant = plant
+        self._cache: dict[tuple[str, int], tuple] = {}
+        self._keys: dict[str, tuple] = {}
+        self._t = math.nan
+
+    def new_step(self, t_s: float) -> None:
+        self._t, self._keys = t_s, {}
+
+    def windows(self, tls_id: str, link: int) -> tuple[GreenWindow, ...]:
+        key = self._keys.get(tls_id)
+        if key is None:
+            key = self._keys[tls_id] = self.plant.phase_key(tls_id)
+        cur = self._cache.get((tls_id, link))
+        t = self._t
+        if cur is None or cur[0] != key or not cur[1] or cur[1][0].end_s <= t:
+            prog = self.plant.link_program(tls_id, link)
+            horizon = WINDOW_HORIZON_S + 2.0 * prog.cycle_s
+            wins = tuple(GreenWindow(a, b) for a, b in prog.green_windows(t, horizon) if b > t)
+            cur = self._cache[(tls_id, link)] = (key, wins)
+        return cur[1]
+
+
+class CoSimLoop:
+    """One run's loop state. ``observe`` -> fleet ``make_steps`` -> ``apply`` -> ``advance``.
+
+    ``connected`` are the vehicles cosim commands (when the family commands speeds) and whose plans
+    are shared over V2V; ``order`` numbers vehicles for the log (route-file order), others get -1."""
+
+    def __init__(self, plant: SumoPlant, sc: Scenario, spec: ControllerSpec, fleet, connected: set[str],
+                 order: dict[str, int] | None = None, end_s: float | None = None):
+        self.plant, self.sc, self.spec, self.fleet = plant, sc, spec, fleet
+        self.end_s = sc.sim.duration_s if end_s is None else end_s
+        self.connected, self.order = set(connected), dict(order or {})
+        self.dt = sc.sim.step_s
+        self.res = LoopResult()
+        self.spat = SpatBoard(plant)
+        self._frames: dict[str, RouteFrame] = {}
+        self._prev_speed: dict[str, float] = {}
+        self._prev_tls: dict[str, frozenset] = {}
+        self._last_cmd: dict[str, float] = {}
+        self._plans: dict[str, tuple] = {}
+        self._new_plans: dict[str, tuple] = {}
+        self._mode: dict[str, int] = {}            # SUMO speed mode set on each commanded vehicle
+        self._seen: dict[str, _Seen] = {}
+        self._signal_now: dict[str, str] = {}
+        self._ids: list[str] = []
+        self._fields: dict[str, tuple] = {}
+        self.t_s = math.nan
+        self.info: InfoLayer | None = None      # SPaT forecasts + V2X channel (issue 12), built in start()
+        # cross-street vehicles of a generated corridor are SUMO's own business: not read or logged
+        self._skip = "xs" if (not sc.network.external and (sc.signals.type == "actuated"
+                                                             or sc.demand.cross_flow_vph > 0)) else None
+
+    # ---- Fig. 1 -------------------------------------------------------------------------------
+    def start(self) -> None:
+        """First SUMO step: inserts the vehicles that depart at t = 0 (their state at label 0)."""
+        self.plant.step()
+        self.res.corridor = Corridor.from_programs(self.plant.signal_programs(), self.sc.segment_end_m)
+        self.info = InfoLayer(self.plant, self.sc)
+
+    @property
+    def finished(self) -> bool:
+        return self.plant.expected_vehicles() <= 0 or self.plant.time_s > self.end_s + 1e-9
+
+    def observe(self) -> dict[str, Observation]:
+        """Read every vehicle; return the observations of the commanded ones (vehicle id -> obs)."""
+        plant, t = self.plant, self.plant.time_s
+        self.t_s = t
+        self.spat.new_step(t)
+        self.info.new_step(t)
+        for tls_id, state in self.plant.signal_strings().items():
+            if self._signal_now.get(tls_id) != state:
+                self._signal_now[tls_id] = state
+                self.res.signals.append((t, tls_id, state))
+        order = self.order
+        ids = sorted(plant.vehicle_ids(), key=lambda v: (order.get(v, len(order)), v))
+        if self._skip:
+            ids = [v for v in ids if not v.startswith(self._skip)]
+        self._ids = ids
+        xs, vs, fuels = plant.read(ids)
+        seen = self._seen = {}
+        for j, vid in enumerate(ids):
+            odo, tls, lead, vlim, length, _vt = plant.route_read(vid)
+            frame = self._frames.get(vid)
+            if frame is None:
+                frame = self._frames[vid] = RouteFrame(xs[j] - odo)
+            v = vs[j]
+            prev = self._prev_speed.get(vid)
+            a = (v - prev) / self.dt if prev is not None else 0.0
+            self._prev_speed[vid] = v
+            last = self._last_cmd.get(vid)
+            seen[vid] = _Seen(xs[j], v, fuels[j], a, odo + frame.offset_m, tls, lead, vlim, length, _vt,
+                              last is not None and abs(v - last) > OVERRIDE_TOL_MPS)
+            self._check_crossings(vid, tls, odo, t)
+        obs = {}
+        if self.spec.commands_speed:
+            chain: dict[str, int] = {}
+            for vid in ids:
+                # a vehicle on no lane (parked at a stop, teleporting) is SUMO's until it is back
+                if vid in self.connected and self._seen[vid].speed_limit_mps == self._seen[vid].speed_limit_mps:
+                    obs[vid] = self._observation(vid, t, chain)
+        return obs
+
+    def apply(self, commands: dict[str, Command]) -> None:
+        """Send each command to SUMO (None hands the vehicle back to SUMO for this step)."""
+        plant = self.plant
+        self._fields = {}
+        for vid, cmd in commands.items():
+            mode = self.spec.speed_mode if cmd.speed_mode is None else cmd.speed_mode
+            if self._mode.get(vid) != mode:
+                plant.take_control(vid, mode)
+                self._mode[vid] = mode
+            if cmd.speed_mps is None:
+                plant.release(vid)
+                self._last_cmd.pop(vid, None)
+            else:
+                plant.set_speed(vid, cmd.speed_mps)
+            if cmd.plan_position_m:
+                self._new_plans[vid] = (self.t_s, cmd.plan_position_m, cmd.plan_speed_mps, cmd.plan_gates)
+                self.info.put_plan(vid, self.t_s, self._new_plans[vid])
+            self._fields[vid] = _command_fields(cmd)
+
+    def advance(self) -> None:
+        """Log the label's rows, step SUMO, and forget vehicles that left."""
+        self._log()
+        for vid, f in self._fields.items():
+            if not math.isnan(f[0]):
+                self._last_cmd[vid] = f[0]
+        self._plans, self._new_plans = self._new_plans, {}
+        self.plant.step()
+        self.res.steps += 1
+        t = self.plant.time_s
+        for vid in self.plant.teleported_ids():
+            self.res.teleports.append((t, vid))
+        for vid in self.plant.arrived_ids():
+            self._forget(vid)
+
+    def result(self) -> LoopResult:
+        self.res.collisions = list(self.plant.collisions)
+        if self.info is not None:
+            self.res.spat, self.res.channel = self.info.provider.rows, self.info.stats()
+            self.res.spat_model = self.info.provider.model() if self.sc.spat.forecast == "statistical" else {}
+        return self.res
+
+    # ---- parts --------------------------------------------------------------------------------
+    def _observation(self, vid: str, t: float, chain: dict[str, int]) -> Observation:
+        s, sc = self._seen[vid], self.sc
+        frame = self._frames[vid]
+        lights = self.info.lights(vid, frame, s.position_m, s.next_tls, self.spat.windows)
+        signal = None
+        if lights:
+            tls_id, _link, dist, state = s.next_tls[0]
+            switch = self.plant.phase_key(tls_id)[1] - t
+            signal = SignalView(tls_id, lights[0].stop_line_m, max(dist, 0.0), _simple(state), switch,
+                                lights[0].green_windows)
+        leader = None
+        if s.leader is not None:
+            lid, gap = s.leader
+            ls_ = self._seen.get(lid)
+            if ls_ is not None:
+                conn = lid in self.connected
+                decel, emergency = self.plant.vtype_brakes(ls_.vtype)
+                commanded = conn and self.spec.commands_speed
+                plan, age = self.info.leader_plan(lid, vid, gap, self._plans.get(lid)) if conn else (None, 0.0)
+                heard = conn and (plan is not None or not self.info.plan_lost(lid))   # V2V plan not lost/stale
+                leader = leader_view_route(lid, gap, ls_.speed_mps, ls_.accel_mps2, heard, plan,
+                                           ls_.position_m, s.position_m, s.length_m,
+                                           decel if commanded else emergency)
+                leader = self.info.with_age(leader, age)
+        index = self._chain_index(vid, chain)
+        end = frame.last_light_m if math.isfinite(frame.last_light_m) else s.position_m + 1e9
+        _len, min_gap, accel, decel, emergency = self.plant.vtype_params(s.vtype)
+        return Observation(t, self.dt, vid, index, s.position_m, s.speed_mps, s.accel_mps2, s.length_m,
+                           s.speed_limit_mps, sc.corridor.min_speed_mps, accel, decel,
+                           end, signal, leader, lights, min_gap, emergency)
+
+    def _chain_index(self, vid: str, chain: dict[str, int]) -> int:
+        """Position in the chain of consecutive connected vehicles: 0 when the leader is human or none."""
+        if vid in chain:
+            return chain[vid]
+        path, cur = [], vid
+        while True:
+            lead = self._seen[cur].leader
+            lid = lead[0] if lead is not None else None
+            if lid is None or lid not in self.connected or lid not in self._seen or lid in path or lid == vid:
+                base = 0
+                break
+            if lid in chain:
+                base = chain[lid] + 1
+                break
+            path.append(cur)
+            cur = lid
+        chain[cur] = base
+        for p in reversed(path):
+            chain[p] = chain[self._seen[p].leader[0]] + 1
+        return chain[vid]
+
+    def _check_crossings(self, vid: str, next_tls: tuple, odometer_m: float, t: float) -> None:
+        """Lights crossed during the move into this label, logged with the state of the vehicle's own
+        link (its lane's link at the previous label) at this label.
+
+        The lights ahead on a route only ever drop off the front, so when the list is shorter than at
+        the previous label its first entries were crossed. A lane change changes the link index, not
+        the count; a light counts as crossed only if it was within the distance driven (+ 1 m)."""
+        prev = self._prev_tls.get(vid)
+        self._prev_tls[vid] = (odometer_m, next_tls)
+        if prev is None or len(next_tls) >= len(prev[1]):
+            return
+        moved = odometer_m - prev[0]
+        for tls_id, link, dist, _state in prev[1][: len(prev[1]) - len(next_tls)]:
+            if dist <= moved + 1.0:
+                state = self.plant.link_state(tls_id, link)
+                self.res.crossings.append((t, vid, tls_id, link, state, vid in self.connected))
+
+    def _log(self) -> None:
+        rows, t, nan, dt = self.res.rows, self.t_s, math.nan, self.dt
+        for vid in self._ids:
+            s = self._seen[vid]
+            f = self._fields.get(vid, _NO_CMD)
+            lid, gap = s.leader if s.leader is not None else ("", nan)
+            if s.next_tls:
+                tls, _link, dist, state = s.next_tls[0]
+                state = _simple(state)
+            else:
+                tls, state, dist = "", "", nan
+            rows.append((t, vid, self.order.get(vid, -1), s.x_m, s.speed_mps, s.accel_mps2, f[0], gap, lid, tls,
+                         state, dist, s.fuel_mgps * dt, *f[1:], s.overridden, s.position_m, vid in self.connected))
+
+    def _forget(self, vid: str) -> None:
+        for d in (self._frames, self._prev_speed, self._prev_tls, self._last_cmd, self._plans):
+            d.pop(vid, None)
+        if self.info is not None:
+            self.info.forget(vid)
+        self._mode.pop(vid, None)
+        if hasattr(self.fleet, "remove"):
+            self.fleet.remove(vid)
+
+
+def _simple(ch: str) -> str:
+    c = ch[:1]
+    return "g" if c in ("G", "g") else ("y" if c in ("y", "Y") else "r")
+
+
+def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, fleet, order: dict[str, int] | None,
+             connected: set[str], end_s: float | None = None) -> LoopResult:
+    """Drive ``plant`` until every vehicle has left or ``end_s`` (default ``sim.duration_s``); return the
+    step log."""
+    loop = CoSimLoop(plant, sc, spec, fleet, connected, order, end_s)
+    loop.start()
+    clock = time.perf_counter
+    while not loop.finished:
+        check_interrupt()                                               # Ctrl-C (cosim.interrupts)
+        observations = loop.observe()                                   # V2I + V2V, per route
+        t0 = clock()
+        commands = fleet.make_steps(observations) if observations else {}   # higher level
+        loop.res.controller_s += clock() - t0
+        loop.apply(commands)
+        loop.advance()                                                  # log, SUMO step
+    return loop.result()
+
+
+def add_power_demand(df, sc: Scenario) -> None:
+    """Add ``power_demand_w`` (eq. 11, SI) and ``in_segment`` columns to a step-log DataFrame."""
+    v = sc.vehicle
+    df["power_demand_w"] = power_demand_w(df["speed_mps"].to_numpy(), df["accel_mps2"].to_numpy(), v.mass_kg,
+                                          v.frontal_area_m2, v.drag_coefficient, v.rolling_resistance,
+                                          v.air_density_kgpm3, v.mass_factor, v.road_grade_rad)
+    x = df["x_m"].to_numpy()
+    # The measured segment: x in [0, last stop line] on the corridor, the whole trip on a user's network
+    df["in_segment"] = True if sc.network.external else (x >= 0.0) & (x <= sc.segment_end_m)
+    df["power_demand_w"] = df["power_demand_w"].astype(np.float64)

@@ -1,0 +1,408 @@
+"""The plant: the only module that talks to libsumo.
+
+:class:`SumoPlant` owns one libsumo session as a context manager (libsumo allows one simulation per
+process, so parallel sweeps use processes). It reads raw vehicle and signal data, applies speed
+commands and steps the simulation; :mod:`cosim.sim.v2x` turns its data into observations.
+
+Time convention: SUMO labels its outputs (fcd, tripinfo) with the *start* of the step that produced
+them, so after a ``simulationStep()`` that moved the clock to T the state read back is the state at
+``T - step`` — the time we report everywhere (:attr:`time_s`). In those labels, a vehicle whose
+position at label t is past a stop line crossed it under the signal state read at the same label.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import libsumo as ls
+
+from sumo_net import detectors as queue_sensors
+from sumo_net.build import SumoFiles, sumo_binary
+
+# Speed mode 31 (SUMO's default): safe speed, max accel, max decel, right of way, brake at red. We keep
+# every check as a safety net under our controllers and count each step where it overrides a command.
+SPEED_MODE_SAFETY_NET = 31
+# Speed mode 30: the same without SUMO's car-following safe speed (bit 0), for a controller that
+# enforces its own hard safe gap; accel/decel limits and the red-light check stay.
+SPEED_MODE_OWN_GAP = 30
+OVERRIDE_TOL_MPS = 0.01
+# The GLOSA option that reads queues: a run that sets it gets its network's queue sensors
+# (sumo_net.detectors: E2 detectors and delay_based copies of the static programs) in its sumo folder.
+GLOSA_USE_QUEUE = "--device.glosa.use-queue"
+# How far ahead a vehicle looks for its leader along its own lanes [m]; beyond it the road is free. Long
+# enough that a platoon split into groups one cycle apart keeps its V2V chain.
+LEADER_RANGE_M = 3000.0
+
+
+@dataclass(frozen=True)
+class SignalProgram:
+    """A static program read back from SUMO: its phases and the absolute start of phase 0 [s]."""
+
+    tls_id: str
+    stop_line_m: float
+    durations_s: tuple[float, ...]
+    states: tuple[str, ...]          # 'r', 'y' or 'g' per phase
+    phase0_start_s: float            # some absolute time at which phase 0 starts
+
+    @property
+    def cycle_s(self) -> float:
+        return float(sum(self.durations_s))
+
+    def state_at(self, t_s: float) -> str:
+        tau = (t_s - self.phase0_start_s) % self.cycle_s
+        acc = 0.0
+        for dur, st in zip(self.durations_s, self.states):
+            acc += dur
+            if tau < acc - 1e-9:
+                return st
+        return self.states[-1]
+
+    def green_windows(self, t_s: float, horizon_s: float) -> list[tuple[float, float]]:
+        """Green intervals [start, end) overlapping [t_s, t_s + horizon_s], ascending [s]."""
+        out = []
+        c = self.cycle_s
+        base = self.phase0_start_s + math.floor((t_s - self.phase0_start_s) / c) * c
+        while base <= t_s + horizon_s:
+            acc = base
+            for dur, st in zip(self.durations_s, self.states):
+                if st == "g" and acc + dur > t_s and acc <= t_s + horizon_s:
+                    if out and abs(out[-1][1] - acc) < 1e-9:
+                        out[-1] = (out[-1][0], acc + dur)
+                    else:
+                        out.append((acc, acc + dur))
+                acc += dur
+            base += c
+        return out
+
+
+def _along_x_link(tls_id: str) -> int:
+    """The first link of a light whose incoming lane ends heading +x (the generated corridor's link at a
+    junction with a cross street); 0 when there is none (a plain corridor light has one link)."""
+    for i, links in enumerate(ls.trafficlight.getControlledLinks(tls_id)):
+        if links:
+            shape = ls.lane.getShape(links[0][0])
+            dx, dy = shape[-1][0] - shape[-2][0], shape[-1][1] - shape[-2][1]
+            if dx > abs(dy):
+                return i
+    return 0
+
+
+# SUMO reads a device's ``explicit`` id list once per process and keeps it for every later simulation
+# (MSDevice::myExplicitIDs is static; libsumo's close does not clear it), so a second run in the same
+# process with other equipped ids would silently equip the first run's. This records the first list.
+_GLOSA_EXPLICIT: frozenset[str] | None = None
+
+
+def _note_glosa_explicit(options) -> None:
+    global _GLOSA_EXPLICIT
+    opts = list(options)
+    if "--device.glosa.explicit" in opts and _GLOSA_EXPLICIT is None:
+        _GLOSA_EXPLICIT = frozenset(opts[opts.index("--device.glosa.explicit") + 1].split(","))
+
+
+def glosa_explicit_fits(vehicle_ids, equipped) -> bool:
+    """Whether this process's libsumo would equip exactly ``equipped`` among ``vehicle_ids`` through
+    ``--device.glosa.explicit`` (see ``_GLOSA_EXPLICIT``); if not, the run needs a fresh process."""
+    if _GLOSA_EXPLICIT is None or not equipped:
+        return True
+    return (_GLOSA_EXPLICIT & set(vehicle_ids)) == set(equipped)
+
+
+def _simple_state(s: str) -> str:
+    ch = s[0]
+    return "g" if ch in "Gg" else ("y" if ch in "yY" else "r")
+
+
+class SumoPlant:
+    """One SUMO run through libsumo. Use as ``with SumoPlant(files, dt, ...) as plant:``."""
+
+    def __init__(self, files: SumoFiles, step_s: float, out_dir: Path, extra_options: tuple[str, ...] = (),
+                 write_outputs: bool = True, gui: bool = False):
+        self.files, self.step_s, self.out_dir = files, step_s, out_dir
+        self.extra_options, self.write_outputs = extra_options, write_outputs
+        self.collisions: list[tuple[float, str, str]] = []
+        self.queue_sensors: queue_sensors.QueueSensors | None = None
+        self._open = False
+        self._logics: dict = {}
+        self._vtype_cache: dict[str, tuple[float, float, float, float, float]] = {}
+
+    # ---- session -----------------------------------------------------------------------------
+    def __enter__(self) -> "SumoPlant":
+        _note_glosa_explicit(self.extra_options)
+        ls.start(self._command())
+        self._open = True
+        self.tls_ids: tuple[str, ...] = tuple(ls.trafficlight.getIDList())
+        return self
+
+    def reload(self, files: SumoFiles, out_dir: Path | None = None, extra_options: tuple[str, ...] | None = None):
+        """Load another simulation into the open session (``libsumo.load``: one SUMO per process), e.g. a
+        gymnasium reset; the plant's per-run state is cleared."""
+        self.files = files
+        self.out_dir = self.out_dir if out_dir is None else out_dir
+        self.extra_options = self.extra_options if extra_options is None else extra_options
+        self.collisions, self._logics, self._vtype_cache = [], {}, {}
+        ls.load(self._command()[1:])
+        self.tls_ids = tuple(ls.trafficlight.getIDList())
+
+    def _command(self) -> list[str]:
+        # The configs cosim writes name no outputs (sumo_net.build.write_sumocfg, sumo_net.external): the
+        # run's go here, and a config's output-prefix (kept for reruns by hand) is cleared.
+        cmd = [sumo_binary("sumo"), "-c", str(self.files.config), "--no-warnings", "true",
+               "--no-step-log", "true", "--output-prefix", ""]
+        for option, name in getattr(self.files, "outputs", ()):      # sumo_net.external.ExternalFiles
+            cmd += [f"--{option}", str(self.out_dir / name)]
+        if self.write_outputs:
+            cmd += ["--fcd-output", str(self.out_dir / "fcd.xml"), "--fcd-output.acceleration", "true",
+                    "--tripinfo-output", str(self.out_dir / "tripinfo.xml")]
+        else:
+            # No fcd; tripinfo is small and the metrics of a user's network read it, so it is kept.
+            cmd += ["--fcd-output", os.devnull, "--tripinfo-output", str(self.out_dir / "tripinfo.xml")]
+        return cmd + self._queue_sensor_options() + list(self.extra_options)
+
+    def _queue_sensor_options(self) -> list[str]:
+        """:func:`sumo_net.detectors.sensor_options` when the options turn on ``device.glosa.use-queue``
+        (the sensors file in the run's sumo folder); :attr:`queue_sensors` keeps what it holds."""
+        opts = list(self.extra_options)
+        self.queue_sensors = None
+        if GLOSA_USE_QUEUE not in opts or opts[opts.index(GLOSA_USE_QUEUE) + 1] != "true":
+            return []
+        try:
+            self.queue_sensors, cmd = queue_sensors.sensor_options(self.files.config, self.files.net)
+        except queue_sensors.InputError as exc:
+            from cosim.settings.config import ScenarioError
+            raise ScenarioError(str(exc)) from None
+        return cmd
+
+    def queue_readings(self) -> dict[str, tuple[int, float]]:
+        """Per lane with a queue sensor: (halting vehicles, jam length [m]) seen by its E2 detector in the
+        last step ({} when the run has none)."""
+        dets = self.queue_sensors.detectors if self.queue_sensors else ()
+        return {d.lane_id: (ls.lanearea.getLastStepHaltingNumber(d.detector_id),
+                            ls.lanearea.getJamLengthMeters(d.detector_id)) for d in dets}
+
+    def __exit__(self, *exc) -> None:
+        if self._open:
+            ls.close()
+            self._open = False
+
+    # ---- clock -------------------------------------------------------------------------------
+    def step(self) -> None:
+        ls.simulationStep()
+        for c in ls.simulation.getCollisions():
+            self.collisions.append((self.time_s, c.collider, c.victim))
+
+    @property
+    def time_s(self) -> float:
+        """Label of the state currently readable (see module docstring) [s]."""
+        return ls.simulation.getTime() - self.step_s
+
+    def expected_vehicles(self) -> int:
+        return ls.simulation.getMinExpectedNumber()
+
+    # ---- signals -----------------------------------------------------------------------------
+    def signal_programs(self) -> dict[str, SignalProgram]:
+        """Read every light's program, current phase and next switch from SUMO (call after step 1)."""
+        progs = {}
+        for tid in self.tls_ids:
+            logic = ls.trafficlight.getAllProgramLogics(tid)[0]
+            durs = tuple(float(p.duration) for p in logic.phases)
+            link = _along_x_link(tid)
+            states = tuple(_simple_state(p.state[link]) for p in logic.phases)
+            phase = ls.trafficlight.getPhase(tid)
+            # The phase readable now ends at getNextSwitch, which is already in our label clock: the
+            # switch at SUMO time T is applied before the vehicles move in the step labelled T.
+            end = ls.trafficlight.getNextSwitch(tid)
+            start0 = end - sum(durs[: phase + 1])
+            lane = ls.trafficlight.getControlledLinks(tid)[link][0][0]
+            shape = ls.lane.getShape(lane)
+            progs[tid] = SignalProgram(tid, float(shape[-1][0]), durs, states, float(start0))
+        return progs
+
+    def link_program(self, tls_id: str, link_index: int) -> SignalProgram:
+        """The program of one signal link (a vehicle's own movement at the light), anchored on the phase
+        running now: its states per phase and the absolute start of phase 0 [s].
+
+        The running phase ends at ``getNextSwitch``: exact for a static program; for an actuated one it
+        is the earliest end (J2735 ``minEndTime``), so the coming windows are a forecast that is
+        re-anchored whenever the phase or its switch time changes. ``stop_line_m`` is not known here
+        (it depends on the vehicle's route) and is NaN."""
+        logic = self._logic(tls_id)
+        durs = tuple(float(p.duration) for p in logic.phases)
+        states = tuple(_simple_state(p.state[link_index]) for p in logic.phases)
+        phase = ls.trafficlight.getPhase(tls_id)
+        end = ls.trafficlight.getNextSwitch(tls_id)
+        return SignalProgram(tls_id, math.nan, durs, states, float(end - sum(durs[: phase + 1])))
+
+    def _logic(self, tls_id: str):
+        program = ls.trafficlight.getProgram(tls_id)
+        key = (tls_id, program)
+        logic = self._logics.get(key)
+        if logic is None:
+            logic = next((lg for lg in ls.trafficlight.getAllProgramLogics(tls_id) if lg.programID == program),
+                         ls.trafficlight.getAllProgramLogics(tls_id)[0])
+            self._logics[key] = logic
+        return logic
+
+    def phase_key(self, tls_id: str) -> tuple[int, float]:
+        """(running phase index, its switch time [s]): changes exactly when a link program must be
+        re-anchored."""
+        return ls.trafficlight.getPhase(tls_id), ls.trafficlight.getNextSwitch(tls_id)
+
+    def signal_strings(self) -> dict[str, str]:
+        """Every light's full state string now (one character per link)."""
+        g = ls.trafficlight.getRedYellowGreenState
+        return {tid: g(tid) for tid in self.tls_ids}
+
+    def link_state(self, tls_id: str, link_index: int) -> str:
+        """SUMO's own state character of one link now ('r', 'u', 'y', 'Y', 'G', 'g', 's', 'o', 'O')."""
+        return ls.trafficlight.getRedYellowGreenState(tls_id)[link_index]
+
+    def signal_state(self, tls_id: str) -> tuple[str, float]:
+        """Current simple state ('r', 'y', 'g') and time to the next switch [s]."""
+        st = _simple_state(ls.trafficlight.getRedYellowGreenState(tls_id))
+        return st, ls.trafficlight.getNextSwitch(tls_id) - self.time_s
+
+    # ---- vehicles ----------------------------------------------------------------------------
+    def vehicle_ids(self) -> tuple[str, ...]:
+        return ls.vehicle.getIDList()
+
+    def read(self, ids) -> tuple[list[float], list[float], list[float]]:
+        """Front-bumper x [m], speed [m/s] and fuel rate [mg/s] of ``ids``."""
+        gp, gs, gf = ls.vehicle.getPosition, ls.vehicle.getSpeed, ls.vehicle.getFuelConsumption
+        return [gp(v)[0] for v in ids], [gs(v) for v in ids], [gf(v) for v in ids]
+
+    def route_read(self, vid: str) -> tuple[float, tuple, tuple | None, float, float, str]:
+        """What one vehicle's own route tells: odometer [m] (distance driven since insertion), the
+        lights ahead on its route ``((tls_id, link_index, distance_m, state), ...)`` nearest first, the
+        leader on its lane ``(leader_id, gap_m)`` within ``LEADER_RANGE_M`` or None (the gap is
+        bumper to bumper: SUMO's value excludes the follower's minGap, added back here), the speed
+        it may drive on its lane [m/s] (SUMO's ``getAllowedSpeed``: the lane's limit times the
+        vehicle's own speedFactor, at most its vType's maxSpeed, which is what SUMO lets it drive
+        whatever it is commanded; NaN while the vehicle is on no lane: parked at a stop,
+        teleporting), its length [m] and its vType id."""
+        vt = ls.vehicle.getTypeID(vid)
+        par = self.vtype_params(vt)
+        lead = ls.vehicle.getLeader(vid, LEADER_RANGE_M)
+        if lead is not None and (not lead[0]):
+            lead = None
+        elif lead is not None:
+            lead = (lead[0], lead[1] + par[1])
+        lane = ls.vehicle.getLaneID(vid)
+        return (ls.vehicle.getDistance(vid), tuple(ls.vehicle.getNextTLS(vid)), lead,
+                ls.vehicle.getAllowedSpeed(vid) if lane else math.nan, par[0], vt)
+
+    def vtype_params(self, vtype: str) -> tuple[float, float, float, float, float]:
+        """(length [m], minGap [m], accel, decel, emergencyDecel [m/s^2]) of a vType, read once."""
+        c = self._vtype_cache.get(vtype)
+        if c is None:
+            vt = ls.vehicletype
+            c = self._vtype_cache[vtype] = (vt.getLength(vtype), vt.getMinGap(vtype), vt.getAccel(vtype),
+                                            vt.getDecel(vtype), vt.getEmergencyDecel(vtype))
+        return c
+
+    def vtype_brakes(self, vtype: str) -> tuple[float, float]:
+        """(decel, emergencyDecel) of a vType [m/s^2]."""
+        c = self.vtype_params(vtype)
+        return c[3], c[4]
+
+    def vehicle_type(self, vid: str) -> str:
+        return ls.vehicle.getTypeID(vid)
+
+    def arrived_ids(self) -> tuple[str, ...]:
+        """Vehicles that left the network in the last step (arrived or removed)."""
+        return tuple(ls.simulation.getArrivedIDList())
+
+    def teleported_ids(self) -> tuple[str, ...]:
+        """Vehicles that started a teleport in the last step (SUMO's jam resolution)."""
+        return tuple(ls.simulation.getStartingTeleportIDList())
+
+    def take_control(self, vid: str, speed_mode: int = SPEED_MODE_SAFETY_NET) -> None:
+        ls.vehicle.setSpeedMode(vid, speed_mode)
+
+    def set_speed(self, vid: str, speed_mps: float) -> None:
+        ls.vehicle.setSpeed(vid, speed_mps)
+
+    def release(self, vid: str) -> None:
+        """Hand the vehicle back to SUMO's car-following."""
+        ls.vehicle.setSpeed(vid, -1.0)
+
+    # ---- what a roadside unit knows (SPaT provider, cosim.sim.spat) ---------------------------------
+    def tls_logic(self, tls_id: str) -> tuple[tuple[str, float, float, float], ...]:
+        """The running program's phases: (state string, duration, minDur, maxDur) [s] each."""
+        return tuple((p.state, float(p.duration), float(p.minDur), float(p.maxDur))
+                     for p in self._logic(tls_id).phases)
+
+    def tls_is_actuated(self, tls_id: str) -> bool:
+        return self._logic(tls_id).type != 0     # libsumo: 0 = static, 3 = actuated, 4 = delay_based, ...
+
+    def tls_now(self, tls_id: str) -> tuple[int, float, float]:
+        """(running phase, getNextSwitch [s, label clock], time spent in the phase [s])."""
+        tl = ls.trafficlight
+        return tl.getPhase(tls_id), tl.getNextSwitch(tls_id), tl.getSpentDuration(tls_id)
+
+    def tls_max_gap_s(self, tls_id: str) -> float:
+        """The actuated logic's ``max-gap`` (SUMO default 3 s) [s]."""
+        raw = ls.trafficlight.getParameter(tls_id, "max-gap")
+        return float(raw) if raw else 3.0
+
+    def tls_lane_links(self, tls_id: str) -> tuple[tuple[int, str], ...]:
+        """(link index, incoming lane) of every link of a light."""
+        return tuple((i, links[0][0]) for i, links in enumerate(ls.trafficlight.getControlledLinks(tls_id))
+                     if links)
+
+    def loops_by_lane(self) -> dict[str, tuple[str, float]]:
+        """Every induction loop: lane -> (loop id, distance upstream of the lane's end [m])."""
+        il = ls.inductionloop
+        out = {}
+        for d in il.getIDList():
+            lane = il.getLaneID(d)
+            out.setdefault(lane, (d, ls.lane.getLength(lane) - il.getPosition(d)))
+        return out
+
+    def loop_reading(self, loop_id: str) -> tuple[float, int]:
+        """(time since the last detection [s], vehicles that passed in the last step)."""
+        il = ls.inductionloop
+        return il.getTimeSinceDetection(loop_id), il.getLastStepVehicleNumber(loop_id)
+
+    def approach_radar(self, lane_id: str, range_m: float) -> tuple[tuple[float, float], ...]:
+        """Vehicles on an incoming lane within ``range_m`` of its end: (distance to the end [m], speed
+        [m/s]), nearest first (a roadside radar; a lane-area detector on the lane's last metres)."""
+        length = ls.lane.getLength(lane_id)
+        v = ls.vehicle
+        out = []
+        for vid in ls.lane.getLastStepVehicleIDs(lane_id):
+            d = length - v.getLanePosition(vid)
+            if d <= range_m:
+                out.append((d, v.getSpeed(vid)))
+        out.sort()
+        return tuple(out)
+
+    def lane_speed_mps(self, lane_id: str) -> float:
+        return ls.lane.getMaxSpeed(lane_id)
+
+    def lane_queue(self, lane_id: str, halt_mps: float = 0.1) -> tuple[int, float, str]:
+        """The standing queue of an incoming lane (J2735 queueLength): halting vehicles (SUMO's halting
+        speed, 0.1 m/s) in one unbroken line from the lane's end, the distance from the lane's end to
+        the back of the last one [m], and the vType of the head vehicle ('' without a queue). A moving
+        vehicle or a gap above twice the vType's minGap ends the line."""
+        length = ls.lane.getLength(lane_id)
+        v = ls.vehicle
+        cars = sorted((length - v.getLanePosition(vid), vid) for vid in ls.lane.getLastStepVehicleIDs(lane_id))
+        n, back, head = 0, 0.0, ""
+        for d, vid in cars:
+            if v.getSpeed(vid) > halt_mps:
+                break
+            vt = v.getTypeID(vid)
+            par = self.vtype_params(vt)
+            if d - back > 2.0 * par[1] + 1.5:          # the line is broken (1.5 m: SUMO's stop offset)
+                break
+            n, back, head = n + 1, d + par[0], head or vt
+        return n, back, head
+
+    def vtype_follow(self, vtype: str) -> tuple[float, float]:
+        """(tau [s], Krauss sigma [-]) of a vType (SUMO's car-following parameters)."""
+        vt = ls.vehicletype
+        return vt.getTau(vtype), vt.getImperfection(vtype)

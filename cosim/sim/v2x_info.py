@@ -1,0 +1,207 @@
+"""What each vehicle knows of the lights and of its leader's plan: SPaT forecasts through the V2X channel.
+
+The loop (:mod:`cosim.sim.loop`) asks this layer for the lights ahead of a vehicle and for its leader's V2V
+plan. With the ideal channel (``v2x`` defaults) and the ``program`` forecast, the windows are the
+loop's own :class:`~cosim.sim.loop.SpatBoard` windows and the plan is the leader's previous-step plan, so
+every ideal run keeps its numbers; the J2735 fields (state, min/max/likely end, confidence) are added.
+
+Otherwise each vehicle holds the newest SPaT message of each light that reached it (:mod:`cosim.sim.channel`)
+and plans on that message's forecast at risk ``mpc.spat_risk`` (:mod:`cosim.sim.spat`); the V2V plan is the
+one of the newest message from the leader. Rules:
+
+- a light whose newest message is older than ``v2x.spat_max_age_s`` (or that never reached it) is
+  **unknown**: it gets one green window :data:`UNKNOWN_ONSET_S` from now, so the MPC's hard stop-line
+  bound and the CCC's stop cap keep the vehicle able to stop before it (re-issued every step);
+- the **camera**: the vehicle sees its own signal head, so when its next light is not green but the
+  (stale) message says it is, the window that holds now is dropped (the light is treated as unknown
+  if no later window is left);
+- a V2V plan older than ``v2x.plan_max_age_s`` is dropped: the leader is treated as unconnected (the
+  radar still gives gap, speed and acceleration);
+- the **queue** (``spat.queue``, :mod:`cosim.sim.queue_discharge`): the roadside unit measures, per approach
+  lane, the standing queue and sends it in the same message as the SPaT (same loss, latency and age);
+  with ``window``, the next light's first open green starts, for each vehicle, when the queued vehicles
+  ahead of it will have discharged. Connected vehicles ahead add nothing here: a standing one is already
+  in the measured queue, and a moving one's crossing reaches its follower as its V2V plan's gates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+from cosim.sim.channel import Channel, History
+from cosim.sim.observation import GreenWindow, LightSpat
+from cosim.sim.queue_discharge import LaneQueue, discharged_windows, link_lanes, read_queues, vehicles_ahead
+from cosim.sim.spat import SpatProvider, TlsForecast, load_model
+from cosim.sim.v2x import WINDOW_HORIZON_S
+
+UNKNOWN_ONSET_S = 20.0     # an unknown light shows a green this far ahead, re-issued every step [s]
+UNKNOWN_GREEN_S = 30.0
+
+
+def spat_risk(sc) -> float:
+    """``mpc.spat_risk`` (alpha)."""
+    return float(sc.mpc.spat_risk)
+
+
+class InfoLayer:
+    """SPaT provider + channel of one run (built after the first SUMO step)."""
+
+    def __init__(self, plant, sc):
+        self.plant, self.sc = plant, sc
+        model = load_model(sc.spat.model_file) if sc.spat.model_file else None
+        cfg = sc.v2x
+        self.provider = SpatProvider(plant, sc.spat.forecast, spat_risk(sc), sc.spat.radar_range_m, sc.sim.step_s,
+                                     WINDOW_HORIZON_S, model, sc.spat.log)
+        # the queues (spat.queue): measured with the SPaT and sent in the same message (its content is the
+        # pair; the queue part is kept in its own history under the same send times)
+        self.queue_on, self.queue_window = sc.spat.queue != "off", sc.spat.queue == "window"
+        self._lanes = {tid: link_lanes(plant.tls_lane_links(tid)) for tid in plant.tls_ids} if self.queue_on else {}
+        self.queues: dict[str, tuple] = {}
+        self.queue_shifts = 0     # light-observations whose window a queue moved (spat.queue = window)
+        self.channel = None if cfg.ideal else Channel(cfg, sc.seed, sc.sim.step_s)
+        self.direct = self.channel is None and sc.spat.forecast == "program"
+        keep = max(cfg.spat_max_age_s, cfg.plan_max_age_s) + 4.0 * max(cfg.latency_s, sc.sim.step_s) + 5.0
+        self.spat_hist, self.plan_hist, self.queue_hist = History(keep), History(keep), History(keep)
+        self.now: dict[str, TlsForecast] = {}
+        self._shared: dict[tuple, LightSpat] = {}
+        self.t_s = math.nan
+        self.unknown = 0          # light-observations without a valid SPaT (for the run summary)
+        self.dropped_plans = 0
+
+    def new_step(self, t_s: float) -> None:
+        self.t_s = t_s
+        self.now = self.provider.snapshot(t_s)
+        self._shared: dict[tuple, LightSpat] = {}
+        if self.queue_on:
+            self.queues = {tid: self._queue_message(tid, lanes) for tid, lanes in self._lanes.items()}
+        if self.channel is not None:
+            for tid, f in self.now.items():
+                self.spat_hist.put(tid, t_s, f)
+                if self.queue_on:
+                    self.queue_hist.put(tid, t_s, self.queues[tid])
+
+    def _queue_message(self, tid: str, lanes) -> tuple:
+        """Per link: the standing queue measured now; while the link is green and nothing stands at its
+        line, the queue it had when it last was not green (the one discharging in this green: the window
+        of a vehicle behind it starts at its discharge from the onset)."""
+        now, f, prev = read_queues(self.plant, lanes, self.sc.sim.step_s), self.now[tid], self.queues.get(tid)
+        if prev is None:
+            return now
+        return tuple(prev[k] if got[0].vehicles == 0 and f.link_state(k) == "g" else got for k, got in enumerate(now))
+
+    # ---- lights --------------------------------------------------------------------------------
+    def lights(self, vid: str, frame, position_m: float, next_tls: tuple, board_windows) -> tuple[LightSpat, ...]:
+        """SPaT of every light ahead on the route, nearest first, in the vehicle's frame (stop lines
+        fixed per vehicle by :class:`cosim.sim.v2x.RouteFrame`), with the J2735 fields and the channel."""
+        t, out = self.t_s, []
+        for i, (tls_id, link, dist, state) in enumerate(next_tls):
+            line = frame.stop_line(tls_id, link, position_m, dist)
+            age = 0.0
+            if self.channel is None:
+                # every vehicle heading to the same line gets the same object this step, so the MPC's
+                # per-step program lists are shared (cosim.planner.spat_shared)
+                qs = self.queues.get(tls_id, ())
+                key = (tls_id, link, line, _ahead(qs, link, dist) if self.queue_window and i == 0 else 0)
+                hit = self._shared.get(key)
+                if hit is not None:
+                    out.append(hit)
+                    continue
+                f = self.now[tls_id]
+            else:
+                sent = self.channel.receive(tls_id, vid, t, max(dist, 0.0))
+                f = self.spat_hist.at(tls_id, sent, before_first=True) if sent is not None else None
+                qs = self.queue_hist.at(tls_id, sent, before_first=True) if sent is not None and self.queue_on else ()
+                age = t - sent if sent is not None else math.inf
+                if age > self.sc.v2x.spat_max_age_s:
+                    f = None
+            if f is None:
+                out.append(self._unknown(tls_id, line, age))
+                continue
+            if self.direct:
+                wins = board_windows(tls_id, link)
+            else:
+                prog_cycle = sum(p[1] for p in f.logic) if f.logic else 0.0
+                wins = f.windows(link, t, WINDOW_HORIZON_S + 2.0 * prog_cycle)
+            st, lo, hi, likely = f.link_ends(link)
+            if self.channel is not None and i == 0 and state[:1] not in ("G", "g") and wins \
+                    and wins[0].start_s <= t:
+                wins = wins[1:]           # the camera sees red or yellow: that green is over
+                if not wins:
+                    out.append(self._unknown(tls_id, line, age))
+                    continue
+            q, model = _queue(qs, link) if self.queue_on else (None, None)
+            if q is None:
+                spat = LightSpat(tls_id, line, wins, st, lo, hi, likely, f.confidence, age, True)
+            else:
+                if self.queue_window and model is not None and i == 0:   # the next light: its coming green
+                    moved = discharged_windows(wins, vehicles_ahead(q, max(dist, 0.0), model.jam_spacing_m), model, t)
+                    self.queue_shifts += moved != wins
+                    wins = moved
+                spat = LightSpat(tls_id, line, wins, st, lo, hi, likely, f.confidence, age, True, q.vehicles, q.back_m)
+            if self.channel is None:
+                self._shared[key] = spat
+            out.append(spat)
+        if out:
+            frame.last_light_m = out[-1].stop_line_m
+        return tuple(out)
+
+    def _unknown(self, tls_id: str, line: float, age: float) -> LightSpat:
+        self.unknown += 1
+        a = self.t_s + UNKNOWN_ONSET_S
+        return LightSpat(tls_id, line, (GreenWindow(a, a + UNKNOWN_GREEN_S),), "", math.nan, math.nan, math.nan,
+                         0.0, age, False)
+
+    # ---- V2V -----------------------------------------------------------------------------------
+    def put_plan(self, vid: str, t_s: float, plan) -> None:
+        if self.channel is not None:
+            self.plan_hist.put(vid, t_s, plan)
+
+    def leader_plan(self, lid: str, vid: str, gap_m: float, plan_now):
+        """(plan or None, age of the newest message [s]) of a connected leader as the follower holds it."""
+        if self.channel is None:
+            return plan_now, (self.t_s - plan_now[0] if plan_now else 0.0)
+        t = self.t_s
+        if not self.plan_hist.has(lid):
+            return None, 0.0          # a leader that shares no plan (ccc): nothing to lose
+        sent = self.channel.receive(lid, vid, t, max(gap_m, 0.0))
+        if sent is None:
+            self.dropped_plans += 1
+            return None, math.inf
+        age = t - sent
+        plan = self.plan_hist.at(lid, sent, strict=True)
+        if plan is None or age > self.sc.v2x.plan_max_age_s:
+            self.dropped_plans += 1
+            return None, age
+        return plan, age
+
+    def plan_lost(self, lid: str) -> bool:
+        """True when the leader shares plans but none usable reached us (the loop then treats it as
+        unconnected); False on the ideal channel and for leaders that share no plan."""
+        return self.channel is not None and self.plan_hist.has(lid)
+
+    def with_age(self, leader, age_s: float):
+        return replace(leader, message_age_s=age_s) if leader is not None and age_s else leader
+
+    def forget(self, vid: str) -> None:
+        if self.channel is not None:
+            self.channel.forget(vid)
+            self.plan_hist.forget(vid)
+
+    def stats(self) -> dict:
+        ch = self.channel
+        out = {"messages_sent": ch.sent if ch else 0, "messages_delivered": ch.delivered if ch else 0,
+               "unknown_light_observations": self.unknown, "dropped_plans": self.dropped_plans}
+        if self.queue_window:
+            out["queue_shifted_windows"] = self.queue_shifts
+        return out
+
+
+def _queue(queues, link: int) -> tuple:
+    """(LaneQueue, DischargeModel or None) of one link in a light's queue message."""
+    return queues[link] if queues and link < len(queues) else (LaneQueue(), None)
+
+
+def _ahead(queues, link: int, dist: float) -> int:
+    q, model = _queue(queues, link)
+    return vehicles_ahead(q, max(dist, 0.0), model.jam_spacing_m) if model is not None else 0

@@ -25,13 +25,17 @@ def small(sc: Scenario, **over) -> Scenario:
     return sc.with_overrides(base)
 
 
-def small_penetration_sweep(tmp_path: Path, controllers: list[str], shares: list[float]) -> Path:
-    """A penetration sweep file of corridor_demand cut to 2 lights and 2 minutes of 600 veh/h, seeds 1
-    and 2, written into ``tmp_path`` (its output goes to ``tmp_path / "out"``)."""
+def small_penetration_sweep(tmp_path: Path, controllers: list[str], shares: list[float], *,
+                            base: str = "corridor_demand.toml", seeds: tuple[int, ...] = (1, 2),
+                            extra: str = "", report: str = "") -> Path:
+    """A penetration sweep file of a demand scenario (default corridor_demand) cut to 2 lights and 2
+    minutes of 600 veh/h, seeds 1 and 2 unless ``seeds`` says otherwise, written into ``tmp_path`` (its
+    output goes to ``tmp_path / "out"``). ``extra`` adds lines to ``[set]``; ``report`` appends a
+    ``[report]`` section."""
     path = tmp_path / "pen.toml"
-    path.write_text(f'''base = "{ROOT / 'scenarios' / 'corridor_demand.toml'}"
+    path.write_text(f'''base = "{ROOT / 'scenarios' / base}"
 controllers = {json.dumps(controllers)}
-seeds = [1, 2]
+seeds = {json.dumps(list(seeds))}
 out = "{tmp_path / 'out'}"
 [grid]
 "traffic.connected_share" = {json.dumps(shares)}
@@ -40,5 +44,6 @@ out = "{tmp_path / 'out'}"
 "demand.duration_s" = 120.0
 "demand.flow_vph" = 600.0
 "sim.duration_s" = 400.0
-''')
+{extra}
+{report}''')
     return path

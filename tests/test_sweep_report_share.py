@@ -15,25 +15,12 @@ import pytest
 from cosim.cli import main
 from cosim.sweep.execute import run_sweep
 from cosim.sweep.spec import load_sweep
-from tests.conftest import ROOT
+from tests.conftest import ROOT, small_penetration_sweep
 
 
 def _sweep(tmp_path, base: str, shares: list[float], extra: str = "", metrics: list[str] | None = None):
-    path = tmp_path / "share.toml"
     report = f'[report]\nmetrics = {json.dumps(metrics)}\n' if metrics else ""
-    path.write_text(f'''base = "{ROOT / 'scenarios' / base}"
-controllers = ["ccc"]
-seeds = [1]
-out = "{tmp_path / 'out'}"
-[grid]
-"traffic.connected_share" = {json.dumps(shares)}
-[set]
-"corridor.signal_count" = 2
-"demand.duration_s" = 120.0
-"demand.flow_vph" = 600.0
-"sim.duration_s" = 400.0
-{extra}
-{report}''')
+    path = small_penetration_sweep(tmp_path, ["ccc"], shares, base=base, seeds=(1,), extra=extra, report=report)
     run_sweep(load_sweep(path), tmp_path / "out", workers=2)
     return path
 

@@ -12,6 +12,7 @@ All files are standard SUMO inputs and open in ``sumo-gui`` as they are.
 
 from __future__ import annotations
 
+import hashlib
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -180,13 +181,36 @@ def write_plain_xml(c: CorridorSpec, folder: Path) -> tuple[Path, Path, Path]:
     return paths
 
 
+# netconvert's output per input: a sweep or a test session builds the same corridor for every seed and
+# controller, and one netconvert call (~0.17 s) costs a quarter of a plain-SUMO corridor run
+_NETS: dict[str, bytes] = {}
+_NETS_KEPT = 32
+
+
 def run_netconvert(nod: Path, edg: Path, tll: Path, out: Path) -> None:
-    cmd = [sumo_binary("netconvert"), "--node-files", str(nod), "--edge-files", str(edg),
-           "--tllogic-files", str(tll), "--no-turnarounds", "true", "--junctions.corner-detail", "0",
-           "--offset.disable-normalization", "true", "--no-warnings", "true", "-o", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    """netconvert the plain XML files ``nod``, ``edg``, ``tll`` into ``out`` (all in one folder, which
+    the net's header names relatively). The same inputs give the same net: this process runs
+    netconvert once per input and writes its bytes again after that."""
+    binary = sumo_binary("netconvert")
+    key = hashlib.sha256("\0".join([binary, *(p.read_text() for p in (nod, edg, tll))]).encode()).hexdigest()
+    if key in _NETS:
+        out.write_bytes(_NETS[key])
+        return
+    folder = out.parent
+    cmd = [binary, "--node-files", _rel(nod, folder), "--edge-files", _rel(edg, folder),
+           "--tllogic-files", _rel(tll, folder), "--no-turnarounds", "true", "--junctions.corner-detail", "0",
+           "--offset.disable-normalization", "true", "--no-warnings", "true", "-o", out.name]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=folder)
     if proc.returncode != 0 or not out.is_file():
-        raise NetBuildError(f"netconvert failed (exit {proc.returncode}): {' '.join(cmd)}\n{proc.stderr.strip()}")
+        raise NetBuildError(f"netconvert failed (exit {proc.returncode}) in {folder}: {' '.join(cmd)}\n"
+                            f"{proc.stderr.strip()}")
+    if len(_NETS) >= _NETS_KEPT:
+        _NETS.pop(next(iter(_NETS)))
+    _NETS[key] = out.read_bytes()
+
+
+def _rel(path: Path, folder: Path) -> str:
+    return path.name if path.parent.resolve() == folder.resolve() else str(path.resolve())
 
 
 def write_vtypes(c: CorridorSpec, path: Path) -> None:

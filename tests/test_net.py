@@ -107,3 +107,26 @@ def test_observations_carry_spat_of_every_light_ahead(tmp_path, corridor8):
             assert w.end_s > obs.time_s and w.end_s - w.start_s == sc.signals.green_s
             assert abs((w.start_s - sc.signals.red_s - sc.light_offsets_s()[k]) % sc.cycle_s) < 1e-6
             assert light.green_windows[-1].end_s >= obs.time_s + 400.0
+
+
+def test_netconvert_runs_once_per_corridor_and_the_copy_is_its_net(tmp_path, corridor8, monkeypatch):
+    import subprocess
+
+    import sumo_net.build as net_build
+
+    monkeypatch.setattr(net_build, "_NETS", {})
+    calls = []
+    real = subprocess.run
+    monkeypatch.setattr(net_build.subprocess, "run", lambda cmd, **kw: calls.append(cmd) or real(cmd, **kw))
+    sc = small(corridor8)
+    first, _ = build(sc, tmp_path / "a")
+    again, _ = build(sc.with_overrides({"seed": 7}), tmp_path / "b")     # another seed: the same net
+    other, _ = build(small(corridor8, **{"signals.offset_s": 9.0}), tmp_path / "c")
+    assert len(calls) == 2                                                   # a and c, not b
+    assert again.net.read_bytes() == first.net.read_bytes()
+    assert other.net.read_bytes() != first.net.read_bytes()
+    # the net's header names its inputs relative to its own folder, so a copy names its own files
+    header = again.net.read_text()[:2000]
+    assert '<node-files value="corridor.nod.xml"/>' in header and str(tmp_path) not in header
+    net = sumolib.net.readNet(str(again.net), withPrograms=True)
+    assert len(net.getTrafficLights()) == sc.corridor.signal_count

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -16,6 +19,34 @@ CORRIDOR8 = ROOT / "scenarios" / "corridor8.toml"
 @pytest.fixture(scope="session")
 def corridor8() -> Scenario:
     return load_scenario(CORRIDOR8)
+
+
+@pytest.fixture(scope="session")
+def shared_run(tmp_path_factory):
+    """``shared_run(sc, controller, glosa_range_m=None, fresh=False)``: a real run that every test file of
+    the session shares, across xdist workers, instead of each making its own.
+
+    The same scenario, controller and range give the same numbers (one seed drives everything), so a
+    test that only reads a run may take another file's. The folder is cosim's own run cache
+    (``run_once`` reuses a complete folder of the same inputs and code); a lock per folder makes a
+    second worker wait for the first. SUMO's outputs are always kept, so any reader finds them.
+    ``fresh``: make it in a new interpreter (libsumo keeps the GLOSA device's ids per process). A test
+    that writes into a run, or times one, makes its own."""
+    from cosim.runner import _in_fresh_interpreter, run_once
+
+    base = tmp_path_factory.getbasetemp()
+    root = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "shared-runs"
+    root.mkdir(exist_ok=True)
+
+    def run(sc: Scenario, controller: str, glosa_range_m: float | None = None, fresh: bool = False):
+        name = hashlib.sha256(repr((sc, controller, glosa_range_m)).encode()).hexdigest()[:16]
+        with open(root / f"{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            out = root / f"{controller}-{name}"
+            if fresh and not (out / "summary.json").is_file():     # made already: only read back
+                return _in_fresh_interpreter((sc, controller, out, glosa_range_m, True, True, True))
+            return run_once(sc, controller, out, glosa_range_m=glosa_range_m)
+    return run
 
 
 def small(sc: Scenario, **over) -> Scenario:

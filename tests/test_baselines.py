@@ -10,21 +10,19 @@ import pandas as pd
 import pytest
 
 from cosim.results.metrics import crossing_time
-from cosim.runner import run_once
 
 SEEDS = (1, 2, 3, 4, 5)
 CONFIGS = (("sumo", None), ("glosa", 100.0), ("glosa", 300.0), ("glosa", 500.0), ("ccc", None))
 
 
 @pytest.fixture(scope="module")
-def runs(corridor8, tmp_path_factory):
-    base = tmp_path_factory.mktemp("baselines")
+def runs(corridor8, shared_run):
     out = {}
     for seed in SEEDS:
         sc = corridor8.with_overrides({"seed": seed})
         for name, rng in CONFIGS:
             label = f"{name}{'' if rng is None else int(rng)}"
-            out[(label, seed)] = run_once(sc, name, base / f"{label}-{seed}", glosa_range_m=rng)
+            out[(label, seed)] = shared_run(sc, name, rng)
     return out
 
 

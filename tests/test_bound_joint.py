@@ -56,13 +56,12 @@ def test_gap_rule_binds():
     assert res.status == "Solve_Succeeded" and res.shortfall_m[1] > 1.0
 
 
-def test_a_real_run_is_a_witness(corridor8, tmp_path):
+def test_a_real_run_is_a_witness(corridor8, shared_run, tmp_path):
     # The MPC's own run keeps the gap rule and SUMO's red-light rule, and on a 4-vehicle, 3-light corridor
     # it crosses every light in the bound's green: so the joint program on the bound's schedule must be
     # feasible, the witness no later than the run (it drives the same schedule as early as it can), and
     # no earlier than the bound (the bound relaxes the program)
-    out = tmp_path / "mpc"
-    run_once(small(corridor8), "mpc", out, keep_sumo_outputs=False)
+    out = shared_run(small(corridor8), "mpc").out_dir
     res, rows = check_run(out)
     assert res.feasible, rows
     assert len(rows) == 4
@@ -85,7 +84,7 @@ def test_a_run_without_platoon_gets_a_clear_error(tmp_path, capsys):
     assert "no generated platoon" in capsys.readouterr().err
 
 
-def test_two_lights_per_green_only_on_a_green_s_last_row(corridor8, tmp_path, capsys):
+def test_two_lights_per_green_only_on_a_green_s_last_row(corridor8, shared_run, capsys):
     # Red 15 s / green 30 s, 500 m, 5 lights, 8 vehicles: the bound lets 4 vehicles pass lights 2 and
     # 3 in one green (4 + 4), the MPC 3 (3 + 3 + 2). The 4th crosses light 3 on the last row its green
     # admits: with every green one step (0.5 s) shorter, v3 and v7 stay short of lights 3 and 4
@@ -94,8 +93,7 @@ def test_two_lights_per_green_only_on_a_green_s_last_row(corridor8, tmp_path, ca
     # on the full corridor).
     sc = corridor8.with_overrides({"corridor.signal_count": 5, "sim.duration_s": 400.0,
                                    "signals.red_s": 15.0, "signals.green_s": 30.0})
-    out = tmp_path / "mpc"
-    run_once(sc, "mpc", out, keep_sumo_outputs=False)
+    out = shared_run(sc, "mpc").out_dir
     res, rows = check_run(out)
     assert res.feasible, rows
     step, rows_step = check_run(out, end_margin_s=0.5)

@@ -12,16 +12,14 @@ import pytest
 from cosim.results.bound import (Light, crossing_windows, launch_time_s, min_crossing_headway_s, own_exit_time_lb,
                          platoon_exit_times_lb)
 from cosim.results.metrics import platoon_headway_s
-from cosim.runner import _in_fresh_interpreter, run_once
 from tests.conftest import small
 
 
-def run(sc, ctrl, out, rng=None):
-    """One run; GLOSA in a fresh interpreter: libsumo keeps the device's explicit ids per process, and a
-    later test of this worker that starts SUMO's GLOSA by hand (tests/test_external.py) would inherit them."""
-    if ctrl == "glosa":
-        return _in_fresh_interpreter((sc, ctrl, out, rng, True, False, True))
-    return run_once(sc, ctrl, out, glosa_range_m=rng, keep_sumo_outputs=False)
+def run(shared_run, sc, ctrl, rng=None):
+    """One shared run; GLOSA in a fresh interpreter: libsumo keeps the device's explicit ids per process,
+    and a later test of this worker that starts SUMO's GLOSA by hand (tests/test_external.py) would
+    inherit them."""
+    return shared_run(sc, ctrl, rng, fresh=ctrl == "glosa")
 
 
 def test_least_crossing_headway_by_hand():
@@ -132,9 +130,8 @@ def test_never_below_the_own_bound_nor_the_leader_plus_headway():
 
 
 @pytest.fixture(scope="module")
-def corridor8_runs(corridor8, tmp_path_factory):
-    base = tmp_path_factory.mktemp("platoon_bound")
-    return {c: run(corridor8, c, base / c, 300.0 if c == "glosa" else None) for c in ("sumo", "glosa", "ccc", "mpc")}
+def corridor8_runs(corridor8, shared_run):
+    return {c: run(shared_run, corridor8, c, 300.0 if c == "glosa" else None) for c in ("sumo", "glosa", "ccc", "mpc")}
 
 
 def test_corridor8_no_controller_beats_the_platoon_bound(corridor8_runs, corridor8):
@@ -163,11 +160,11 @@ def test_corridor8_no_controller_beats_the_platoon_bound(corridor8_runs, corrido
     ("14 vehicles, 600 m, yellow 3 s", {"platoon.vehicles": 14, "corridor.signal_spacing_m": 600.0,
                                         "signals.yellow_s": 3.0}),
 ])
-def test_overflowing_platoons_never_beat_the_bound(name, over, corridor8, tmp_path):
+def test_overflowing_platoons_never_beat_the_bound(name, over, corridor8, shared_run):
     # three lights keep it short; the platoon does not fit one green, so the tail's bound waits a cycle
     sc = small(corridor8, **over)
     for ctrl, rng in (("mpc", None), ("glosa", 300.0), ("sumo", None), ("ccc", None)):
-        res = run(sc, ctrl, tmp_path / ctrl, rng)
+        res = run(shared_run, sc, ctrl, rng)
         assert res.summary["total_platoon_bound_violations"] == 0, (name, ctrl)
         assert res.summary["unfinished_vehicles"] == 0, (name, ctrl)
 

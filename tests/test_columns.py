@@ -23,19 +23,14 @@ from cosim.results.class_table import aggregate, read_class_rows
 from cosim.results.columns_tables import CI95, CLASS_PATTERN, CLASS_TABLE, COMPARE, SWEEP, SWEEP_CLASS_COLUMNS
 from cosim.settings.config import load_scenario
 from cosim.commands.console import COMPARE_COLUMNS, compare_table
-from cosim.runner import run_once
 from tests.conftest import ROOT, small
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory, corridor8):
-    base = tmp_path_factory.mktemp("columns")
-    corridor = {c: base / c for c in ("sumo", "mpc")}
-    for c, d in corridor.items():
-        run_once(small(corridor8), c, d, keep_sumo_outputs=False)
-    arterial = load_scenario(ROOT / "scenarios" / "arterial.toml", {"sim.end_s": 120.0})
-    run_once(arterial, "mpc", base / "arterial", keep_sumo_outputs=False)
-    return {"corridor": list(corridor.values()), "network": [base / "arterial"]}
+def runs(shared_run, corridor8):
+    corridor = [shared_run(small(corridor8), c).out_dir for c in ("sumo", "mpc")]
+    arterial = load_scenario(ROOT / "scenarios" / "arterial.toml", {"sim.end_s": 60.0})
+    return {"corridor": corridor, "network": [shared_run(arterial, "mpc").out_dir]}
 
 
 def _summaries(dirs):

@@ -16,16 +16,16 @@ import pytest
 from cosim.replay.export import PLAIN_CFG, REPLAY_CFG, export_run, replay_deviation
 from cosim.replay.command import register
 from cosim.runner import run_once
+from cosim.settings.config import load_scenario
 from sumo_net.build import sumo_binary
 from tests.conftest import ROOT, small
 from tests.user_net import write_user_scenario
 
 
 @pytest.fixture(scope="module")
-def runs(corridor8, tmp_path_factory):
+def runs(corridor8, shared_run):
     sc = small(corridor8)
-    root = tmp_path_factory.mktemp("export")
-    return {c: run_once(sc, c, root / c).out_dir for c in ("sumo", "ccc", "glosa")}
+    return {c: shared_run(sc, c).out_dir for c in ("sumo", "ccc", "glosa")}
 
 
 def _cli(argv):
@@ -97,16 +97,12 @@ def _cosim(*args, cwd):
 
 
 @pytest.fixture(scope="module")
-def network_runs(tmp_path_factory):
-    """`cosim run` of mpc on the shipped arterial (10 % connected, cut at 60 s) and on a user-style
-    sumocfg (tests/user_net.py: netconvert, routes, a detector, the TOML)."""
-    root = tmp_path_factory.mktemp("network-export")
-    toml = write_user_scenario(root / "city")
-    runs = {"arterial": (ARTERIAL, ("--set", "sim.end_s=60")), "user": (toml, ())}
-    for name, (scenario, sets) in runs.items():
-        proc = _cosim("run", str(scenario), "-c", "mpc", "--out", str(root / name), *sets, cwd=root)
-        assert proc.returncode == 0, proc.stderr
-    return {name: root / name for name in runs}
+def network_runs(tmp_path_factory, shared_run):
+    """mpc on the shipped arterial (10 % connected, cut at 60 s) and on a user-style sumocfg
+    (tests/user_net.py: netconvert, routes, a detector, the TOML)."""
+    toml = write_user_scenario(tmp_path_factory.mktemp("network-export") / "city")
+    return {"arterial": shared_run(load_scenario(ARTERIAL, {"sim.end_s": 60.0}), "mpc").out_dir,
+            "user": shared_run(load_scenario(toml), "mpc").out_dir}
 
 
 @pytest.mark.parametrize("name", ["arterial", "user"])

@@ -8,7 +8,6 @@ import math
 import pandas as pd
 import pytest
 
-from cosim.cli import main
 from cosim.settings.config import load_scenario
 from cosim.results.glosa_reach import can_slow, max_absorb_s, reach, report_lines
 from tests.conftest import CORRIDOR8
@@ -28,14 +27,13 @@ def test_the_manoeuvre_by_hand():
     assert not can_slow(100.0, 4.0, 20.0, 20.0, 2.6, 4.5)          # arrives after the green: nothing to do
 
 
-def test_glosa_at_100m_cannot_act_on_corridor8(tmp_path):
-    runs = {}
-    for label, extra in (("sumo", []), ("glosa100", ["--glosa-range", "100"]), ("glosa300", ["--glosa-range", "300"])):
-        ctrl = "sumo" if label == "sumo" else "glosa"
-        assert main(["run", str(CORRIDOR8), "-c", ctrl, "--out", str(tmp_path / label), *extra]) == 0
-        runs[label] = pd.read_csv(tmp_path / label / "vehicles.csv")
-    near = reach(tmp_path / "sumo", 100.0, 20.0, 2.6, 4.5)
-    far = reach(tmp_path / "sumo", 300.0, 20.0, 2.6, 4.5)
+def test_glosa_at_100m_cannot_act_on_corridor8(corridor8, shared_run):
+    done = {"sumo": shared_run(corridor8, "sumo"), "glosa100": shared_run(corridor8, "glosa", 100.0),
+            "glosa300": shared_run(corridor8, "glosa", 300.0)}
+    runs = {label: pd.read_csv(r.out_dir / "vehicles.csv") for label, r in done.items()}
+    sumo = done["sumo"].out_dir
+    near = reach(sumo, 100.0, 20.0, 2.6, 4.5)
+    far = reach(sumo, 300.0, 20.0, 2.6, 4.5)
     # measured (seed 1): 79 of 80 approaches enter 100 m at red and early, 10.7 s of red to absorb, at most 1.8 s
     # absorbable, GLOSA can act on 1; at 300 m on 58 of 62
     assert near["early"] >= 0.9 * near["approaches"] and near["can_act"] <= 0.05 * near["early"]
@@ -44,5 +42,5 @@ def test_glosa_at_100m_cannot_act_on_corridor8(tmp_path):
     fuel = {k: float(v["fuel_sumo_g"].mean()) for k, v in runs.items()}
     assert fuel["glosa100"] == pytest.approx(fuel["sumo"], rel=2e-3)              # 407.996 vs 407.705 g
     assert fuel["glosa300"] < 0.9 * fuel["sumo"]                                  # 347.983 g
-    lines = report_lines(load_scenario(CORRIDOR8), tmp_path / "sumo", (100.0, 300.0))
+    lines = report_lines(load_scenario(CORRIDOR8), sumo, (100.0, 300.0))
     assert any(ln.startswith("- 100 m:") and f"GLOSA can act on {near['can_act']} of" in ln for ln in lines)

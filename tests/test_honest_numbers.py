@@ -26,14 +26,12 @@ def strict_json(text: str) -> dict:
 
 
 @pytest.fixture(scope="module")
-def runs(corridor8, tmp_path_factory):
-    base = tmp_path_factory.mktemp("honest")
+def runs(corridor8, shared_run):
     out = {}
     for green, red in ((15.0, 30.0), (10.0, 35.0)):          # a short green delays the followers
         sc = small(corridor8, **{"signals.green_s": green, "signals.red_s": red})
         for ctrl, rng in CONTROLLERS:
-            out[(ctrl, green)] = run_once(sc, ctrl, base / f"{ctrl}-{green:g}", glosa_range_m=rng,
-                                          keep_sumo_outputs=False)
+            out[(ctrl, green)] = shared_run(sc, ctrl, rng)
     return out
 
 

@@ -15,16 +15,14 @@ RECOVERY_S = 10.0      # the random start may sit inside the safe gap; the recov
 
 
 @pytest.fixture(scope="module")
-def runs(corridor8, tmp_path_factory):
-    base = tmp_path_factory.mktemp("mpc_corridor8")
+def runs(corridor8, shared_run):
     out = {}
     for seed in SEEDS:
         sc = corridor8.with_overrides({"seed": seed})
-        out[("mpc", seed)] = run_once(sc, "mpc", base / f"mpc-{seed}", keep_sumo_outputs=False)
-        out[("sumo", seed)] = run_once(sc, "sumo", base / f"sumo-{seed}", keep_sumo_outputs=False)
+        out[("mpc", seed)] = shared_run(sc, "mpc")
+        out[("sumo", seed)] = shared_run(sc, "sumo")
         for rng in sc.glosa.ranges_m:
-            out[(f"glosa{rng:g}", seed)] = run_once(sc, "glosa", base / f"glosa{rng:g}-{seed}", glosa_range_m=rng,
-                                                     keep_sumo_outputs=False)
+            out[(f"glosa{rng:g}", seed)] = shared_run(sc, "glosa", rng)
     return out
 
 

@@ -11,7 +11,6 @@ import pytest
 
 from cosim.planner.mpc_exit import exit_speed_mps, exit_speeds
 from cosim.planner.mpc_schedule import Gate
-from cosim.runner import run_once
 from tests.conftest import small
 
 
@@ -51,14 +50,14 @@ def _last_crossing_speeds(res) -> pd.Series:
     return last.merge(st[["time_s", "vehicle_id", "speed_mps"]], on=["time_s", "vehicle_id"])["speed_mps"]
 
 
-def test_exit_at_a_share_of_v_max_saves_fuel_without_losing_time(corridor8, tmp_path):
+def test_exit_at_a_share_of_v_max_saves_fuel_without_losing_time(corridor8, shared_run):
     # 3 lights, 4 vehicles, seed 1. Measured 22 Dec 2026: crossing speeds at the last light (first row
     # past it) 15.8-17.5 m/s at 0.94 against 16.1-18.1 at 1.0; mean travel 120.513 against 120.534 s,
     # HBEFA4 fuel 75.73 against 76.52 g
     out = {}
     for share in (0.94, 1.0):
         sc = small(corridor8, **{"mpc.exit_speed_share": share})
-        out[share] = res = run_once(sc, "mpc", tmp_path / f"mpc-{share}", keep_sumo_outputs=False)
+        out[share] = res = shared_run(sc, "mpc")
         v = res.vehicles
         assert (v[["stops", "red_light_violations", "collisions"]] == 0).all().all(), share
         assert res.summary["total_platoon_bound_violations"] == 0

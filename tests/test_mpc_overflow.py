@@ -14,7 +14,6 @@ from cosim.planner.context import ControllerContext
 from cosim.planner.mpc_overflow import launch_delay_s, overflow_sizing, valley_speeds
 from cosim.planner.mpc_reference import Planner
 from cosim.planner.mpc_schedule import LightProgram, crossing_headway_s, slot
-from cosim.runner import _in_fresh_interpreter, run_once
 from tests.conftest import small
 
 
@@ -101,9 +100,9 @@ def test_valley_profile_covers_the_leg():
     assert valley_speeds(0.0, 0.0, 18.5, 1.0, 50.0, 5.0, 1.0, 2.6, ts) is None
 
 
-def _glosa(sc, out):
+def _glosa(shared_run, sc):
     # a fresh interpreter: libsumo keeps GLOSA's explicit device ids per process (tests/test_bound_platoon.py)
-    return _in_fresh_interpreter((sc, "glosa", out, 300.0, True, False, True))
+    return shared_run(sc, "glosa", 300.0, fresh=True)
 
 
 # seed 1, 3 lights, measured 22 Dec 2026: mpc 119.8 s / 81.6 g against glosa@300 123.1 s / 99.1 g
@@ -121,23 +120,23 @@ PLANS = {
 
 
 @pytest.mark.parametrize("name", list(PLANS))
-def test_overflowing_plans_against_glosa(name, corridor8, tmp_path):
+def test_overflowing_plans_against_glosa(name, corridor8, shared_run):
     over, stops = PLANS[name]
     sc = small(corridor8, **over)
-    res = run_once(sc, "mpc", tmp_path / "mpc", keep_sumo_outputs=False)
+    res = shared_run(sc, "mpc")
     v, summ = res.vehicles, res.summary
     assert len(v) == sc.platoon.vehicles and np.isfinite(v["exit_time_s"]).all()
     assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all(), name
     assert v["stops"].sum() <= stops, (name, v["stops"].tolist())
     assert summ["total_platoon_bound_violations"] == 0, name
-    g = _glosa(sc, tmp_path / "glosa").vehicles
+    g = _glosa(shared_run, sc).vehicles
     assert v["stops"].sum() <= g["stops"].sum(), name
     assert v["travel_time_s"].mean() <= g["travel_time_s"].mean(), (name, v["travel_time_s"].mean(),
                                                                     g["travel_time_s"].mean())
     assert v["fuel_sumo_g"].mean() <= 0.90 * g["fuel_sumo_g"].mean(), name
 
 
-def test_two_lights_in_one_green_keeps_the_split_group_together(corridor8, tmp_path):
+def test_two_lights_in_one_green_keeps_the_split_group_together(corridor8, shared_run):
     # red 15 s / green 30 s, 500 m: at 20 m/s a vehicle crossing a light early in its green reaches the
     # next one 25 s later in the same green. The front three pass two lights per green; the others
     # fall a cycle behind at light 3 and head what is left of the group. Their followers take their
@@ -146,7 +145,7 @@ def test_two_lights_in_one_green_keeps_the_split_group_together(corridor8, tmp_p
     # 160.36 s mean travel, 3 vehicles a cycle behind the front at light 5, against 155.42 s and 2).
     sc = corridor8.with_overrides({"corridor.signal_count": 5, "sim.duration_s": 400.0,
                                    "signals.red_s": 15.0, "signals.green_s": 30.0})
-    res = run_once(sc, "mpc", tmp_path / "mpc", keep_sumo_outputs=False)
+    res = shared_run(sc, "mpc")
     v = res.vehicles
     assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all() and v["stops"].sum() == 0
     assert res.summary["total_platoon_bound_violations"] == 0
@@ -154,7 +153,7 @@ def test_two_lights_in_one_green_keeps_the_split_group_together(corridor8, tmp_p
     last = c[c["tls_id"] == "J5"].set_index("vehicle_id")["time_s"]
     front = last["v0"]
     assert int((last > front + 15.0).sum()) <= 2, last.sort_values().tolist()
-    g = _glosa(sc, tmp_path / "glosa").vehicles
+    g = _glosa(shared_run, sc).vehicles
     assert v["travel_time_s"].mean() < g["travel_time_s"].mean() - 1.0, (v["travel_time_s"].mean(),
                                                                           g["travel_time_s"].mean())
     assert v["fuel_sumo_g"].mean() <= 0.90 * g["fuel_sumo_g"].mean()
@@ -162,13 +161,13 @@ def test_two_lights_in_one_green_keeps_the_split_group_together(corridor8, tmp_p
 
 @pytest.mark.parametrize("name", ["12 vehicles, green 15 s", "8 vehicles, green 10 s",
                                   "14 vehicles, 600 m, yellow 3 s"])
-def test_full_corridor_overflow_within_one_percent_of_the_bound(name, corridor8, tmp_path):
+def test_full_corridor_overflow_within_one_percent_of_the_bound(name, corridor8, shared_run):
     # The full corridor (10 lights), seed 1: every vehicle's travel time within 1 % of its platoon-aware
     # bound (issue 14). Measured 22 Dec 2026, worst vehicle: 1.0066 (v11), 1.0051 (v7), 1.0053 (v8);
     # before the overflow profile aimed followers at their gate's earliest slot and sized groups at the
     # log's green end: 1.0060 with 11 + 1 vehicles, 1.0904 (v7 a cycle behind), 1.0874 (v8: one stop).
     over, _ = PLANS[name]
-    res = run_once(corridor8.with_overrides(over), "mpc", tmp_path / "mpc", keep_sumo_outputs=False)
+    res = shared_run(corridor8.with_overrides(over), "mpc")
     v = res.vehicles
     assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all() and v["stops"].sum() == 0
     assert res.summary["total_platoon_bound_violations"] == 0

@@ -18,6 +18,7 @@ from cosim.replay.command import register
 from cosim.runner import run_once
 from cosim.settings.config import load_scenario
 from sumo_net.build import sumo_binary
+from sumo_net.detectors import SENSORS_FILE
 from tests.conftest import ROOT, small
 from tests.user_net import write_user_scenario
 
@@ -25,7 +26,7 @@ from tests.user_net import write_user_scenario
 @pytest.fixture(scope="module")
 def runs(corridor8, shared_run):
     sc = small(corridor8)
-    return {c: shared_run(sc, c).out_dir for c in ("sumo", "ccc", "glosa")}
+    return {c: shared_run(sc, c).out_dir for c in ("sumo", "ccc", "glosa", "glosa_queue")}
 
 
 def _cli(argv):
@@ -51,9 +52,13 @@ def test_replay_reproduces_every_recorded_position(runs, controller, tmp_path):
     assert dev["max_abs_dx_m"] <= 0.05
 
 
-@pytest.mark.parametrize("controller", ["sumo", "glosa"])
+@pytest.mark.parametrize("controller", ["sumo", "glosa", "glosa_queue"])
 def test_exported_configs_load_without_errors_and_plain_sumo_is_the_run(runs, controller, tmp_path):
     dest = export_run(runs[controller], tmp_path / "exp")
+    if controller == "glosa_queue":       # SUMO's queue-aware GLOSA reads the run's E2 sensors
+        assert (dest / SENSORS_FILE).is_file() and SENSORS_FILE in (dest / PLAIN_CFG).read_text()
+        assert 'device.glosa.use-queue value="true"' in (dest / PLAIN_CFG).read_text()
+        assert "= this run" in (dest / "README.txt").read_text()
     for cfg in (REPLAY_CFG, PLAIN_CFG):
         proc = _sumo(dest / cfg)
         assert proc.returncode == 0, proc.stderr

@@ -37,10 +37,11 @@ import os
 import re
 import shutil
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from cosim.replay.view import gui_only_options, gui_settings_xml
+from sumo_net.detectors import SENSORS_FILE
 
 REPLAY_CFG = "replay.sumocfg"
 PLAIN_CFG = "run.sumocfg"
@@ -235,11 +236,26 @@ def _add_gui_only(cfg: Path) -> None:
     ET.ElementTree(root).write(cfg, encoding="utf-8", xml_declaration=True)
 
 
+def _sumo_drives(m: dict) -> bool:
+    """Whether SUMO itself drove the run (plain ``sumo``, or one of SUMO's GLOSA rows): then the plain
+    config of an export is the run."""
+    from cosim import controllers
+
+    row = controllers.find(m["controller"])
+    return row is not None and row.fleet is None          # no fleet: SUMO drives its vehicles
+
+
 def _glosa_options(m: dict, sc: dict) -> dict[str, str]:
-    """SUMO's GLOSA device as the run had it: on the run's connected vehicles, its range and model."""
-    if m["controller"] != "glosa":
+    """SUMO's GLOSA device as the run had it: on the run's connected vehicles, its range and model, and
+    for ``glosa_queue`` its queue input (the run's E2 sensors are then among the export's files)."""
+    from cosim import controllers
+
+    row = controllers.find(m["controller"])
+    if row is None or row.section != "glosa":               # the rows of SUMO's GLOSA device
         return {}
     opts = {"device.glosa.range": f"{m['controller_options']['range_m']:g}"}
+    if m["controller_options"].get("use_queue"):
+        opts["device.glosa.use-queue"] = "true"
     if m.get("connected"):
         opts["device.glosa.explicit"] = ",".join(sorted(m["connected"]))
     if (sc.get("glosa") or {}).get("ignore_cfmodel"):
@@ -269,6 +285,11 @@ def export_run(run_dir: Path, dest: Path) -> Path:
     m = _manifest(run_dir)
     sc = m["scenario"]
     inputs, run_cfg = run_inputs(run_dir)
+    if m.get("controller_options", {}).get("use_queue"):     # glosa_queue: its sensors, as the plant added them
+        sensors = run_dir / "sumo" / SENSORS_FILE
+        if not sensors.is_file():
+            raise ExportError(f"{run_dir}: a glosa_queue run without its queue sensors (sumo/{SENSORS_FILE})")
+        inputs = replace(inputs, additionals=(*inputs.additionals, sensors))
     names = _export_names(inputs)
     check_output_folder(dest, allow_names({*RESERVED, *names.values()}), "a cosim export")
     make_dirs(dest)
@@ -281,7 +302,7 @@ def export_run(run_dir: Path, dest: Path) -> Path:
     (dest / GUI_SETTINGS).write_text(_view(sc, inputs.net))
     for cfg in (plain, dest / REPLAY_CFG):        # the same view for both (sumo ignores gui_only)
         _add_gui_only(cfg)
-    same = m["controller"] in ("sumo", "glosa")
+    same = _sumo_drives(m)
     (dest / README).write_text(
         f"Run {run_dir.name}: scenario {sc.get('name', '?')}, controller {m['controller']}, seed {m['seed']}.\n"
         f"  sumo-gui -c {REPLAY_CFG}   replay what cosim recorded (view: {GUI_SETTINGS}, vehicles coloured by speed)\n"

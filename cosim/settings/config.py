@@ -301,9 +301,6 @@ def _traffic_checks(sc: Scenario, source: str) -> None:
                             f"{t.tau_s:g} s (one vehicle per tau + (length + minGap) / v)")
 
 
-CONTROLLER_NAMES = controllers.names()       # the shipped families (cosim.controllers is the table)
-
-
 def from_dict(data: dict, source: str = "<dict>") -> Scenario:
     sc = _build(Scenario, data, "", source)
     _cross_checks(sc, source)

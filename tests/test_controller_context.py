@@ -110,13 +110,13 @@ def test_speed_bound_is_the_observations_limit_also_when_it_changes():
 
 
 def test_batch_fleet_solves_each_vehicle_under_its_own_limit():
-    """Two vehicles of one step on lanes of 12 and 18 m/s: two batches, each plan within its limit."""
+    """Two vehicles of one step on lanes of 12 and 18 m/s: one batch, each plan within its own limit."""
     fleet = BatchFleet(_ctx(traffic_mode=True))
     light = (_light(3000.0, 0.0, green_s=300.0, cycle_s=350.0),)
     obs = {"a": _obs(1.0, 0.0, 12.0, light, vmax=12.0, vid="a"),
            "b": _obs(1.0, 200.0, 12.0, light, vmax=18.0, vid="b")}
     cmds = fleet.make_steps(obs)
-    assert fleet.batch_sizes == [1, 1] and all(c.solve.success for c in cmds.values())
+    assert fleet.batch_sizes == [2] and all(c.solve.success for c in cmds.values())
     assert max(cmds["a"].plan_speed_mps) <= 12.0 + 1e-6
     assert max(cmds["b"].plan_speed_mps) <= 18.0 + 1e-6 and max(cmds["b"].plan_speed_mps) > 15.0
 

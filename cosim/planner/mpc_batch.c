@@ -1,10 +1,14 @@
 /* Eq. 7 for K vehicles in one call: the primal-dual interior-point method of cosim/planner/mpc_batch.py
  * (same rows, same elimination, same Mehrotra steps), one vehicle after another in C. The Python module
- * prepends the layout's #defines (horizon N, parameter offsets) and compiles this file once per machine. */
+ * prepends the layout's #defines (horizon N, parameter offsets) and compiles this file once per machine.
+ * Each vehicle brings its own limits (v_min, v_max [m/s], max decel, max accel [m/s^2]: LIM doubles per
+ * vehicle), so vehicles on lanes of any speed limit share one call; each vehicle's iterations, stopping
+ * test and result depend on its own data only. */
 #include <math.h>
 #include <string.h>
 
 #define R 14
+#define LIM 4     /* per-vehicle limits: v_min, v_max, max decel, max accel */
 enum { TR, WHI, WLO, BR, GAP, CL, ST, AMAX, AMIN, VMAX, VMIN, RB, RS, RE };
 
 typedef struct {
@@ -216,8 +220,9 @@ static double max_step(double x[R][N], double dx[R][N], double cap) {
     return a;
 }
 
-static int solve_one(const double *p, const double *w0, double *w, double vmin, double vmax, double dmax,
-                     double amax, double tol, int max_iter, int *iters) {
+static int solve_one(const double *p, const double *w0, double *w, const double *lim, double tol, int max_iter,
+                     int *iters) {
+    const double vmin = lim[0], vmax = lim[1], dmax = lim[2], amax = lim[3];
     Data d;
     double V[N], b[N], sg[N], ep[N], tr[N], brk[N], stp[N];
     double g[R][N], s[R][N], lam[R][N], sig[R][N], rp[R][N], rc[R][N], psi[R][N], y[R][N], jd[R][N];
@@ -345,10 +350,10 @@ static int solve_one(const double *p, const double *w0, double *w, double vmin, 
     return ok;
 }
 
-void mpc_batch_solve(int K, const double *P, const double *W0, double *W, int *ok, int *iters, double vmin,
-                     double vmax, double dmax, double amax, double tol, int max_iter) {
+void mpc_batch_solve(int K, const double *P, const double *W0, double *W, int *ok, int *iters, const double *lim,
+                     double tol, int max_iter) {
     int i;
     for (i = 0; i < K; i++)
-        ok[i] = solve_one(P + (long)i * NP, W0 + (long)i * NW, W + (long)i * NW, vmin, vmax, dmax, amax, tol,
-                          max_iter, iters + i);
+        ok[i] = solve_one(P + (long)i * NP, W0 + (long)i * NW, W + (long)i * NW, lim + (long)i * LIM, tol, max_iter,
+                          iters + i);
 }

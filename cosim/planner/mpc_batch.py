@@ -20,7 +20,9 @@ production path runs the same method in C (:mod:`cosim.planner.mpc_batch_c`, one
 check that both take the same iterates) and the fallback without a C compiler.
 
 Per vehicle the solver reports success, iterations and a status; a vehicle that has converged is
-frozen while the others iterate. Tolerances are tighter than fatrop's default 1e-4, so the result
+frozen while the others iterate. Each vehicle's limits (v_min, v_max, max decel, max accel) are per-row
+data of the call (``limits``), so vehicles on lanes of different speed limits share one batch; no
+vehicle's iterates depend on another's. Tolerances are tighter than fatrop's default 1e-4, so the result
 is the exact optimum to ~1e-6 m/s (fatrop's sits up to ~1e-2 m/s from it).
 """
 
@@ -33,6 +35,14 @@ from cosim.planner.mpc_problem import NU, Layout
 # constraint rows (index into the (K, R, N) arrays)
 R_TRACT, R_WHI, R_WLO, R_BRAKE, R_GAP, R_CLOSE, R_STOP, R_AMAX, R_AMIN, R_VMAX, R_VMIN, R_B, R_SG, R_EP = range(14)
 N_ROWS = 14
+N_LIMITS = 4     # per vehicle: v_min [m/s], v_max [m/s], max decel [m/s^2], max accel [m/s^2]
+
+
+def limits_array(limits, default: tuple[float, float, float, float], k: int) -> np.ndarray:
+    """Per-vehicle limits as a contiguous (K, 4) array: ``limits`` (K, 4) if given, else ``default``
+    (v_min, v_max, decel, accel) for every vehicle. A vehicle with a non-finite limit fails alone (its
+    residuals are not finite), as it did in a batch of its own."""
+    return np.ascontiguousarray(np.broadcast_to(default if limits is None else limits, (k, N_LIMITS)), dtype=float)
 
 
 def _revcumsum(x: np.ndarray) -> np.ndarray:
@@ -57,10 +67,11 @@ def _shift_left(x: np.ndarray) -> np.ndarray:
 class BatchIPM:
     """Solve eq. 7 for a stack of parameter vectors (one row per vehicle) in one call."""
 
-    def __init__(self, layout: Layout, vmin_mps: float, vmax_mps: float, decel_mps2: float, accel_mps2: float,
-                 tol: float = 1e-7, max_iter: int = 60):
+    def __init__(self, layout: Layout, vmin_mps: float = float("nan"), vmax_mps: float = float("nan"),
+                 decel_mps2: float = float("nan"), accel_mps2: float = float("nan"), tol: float = 1e-7,
+                 max_iter: int = 60):
         self.lay, self.n = layout, layout.n
-        self.vmin, self.vmax, self.decel, self.accel = vmin_mps, vmax_mps, decel_mps2, accel_mps2
+        self.limits = (vmin_mps, vmax_mps, decel_mps2, accel_mps2)   # default of solve() without limits
         self.tol, self.max_iter = tol, max_iter
         i = np.arange(self.n)
         self.l_incl = (i[None, :] <= i[:, None]).astype(float)      # [k, j]: j <= k
@@ -71,7 +82,7 @@ class BatchIPM:
         self.sup = (i[:-1], i[1:])
 
     # ---- problem data ------------------------------------------------------------------------
-    def _data(self, P: np.ndarray) -> dict:
+    def _data(self, P: np.ndarray, lim: np.ndarray) -> dict:
         ix, n = self.lay.index, self.n
         d = {k: P[:, ix[k]][:, None] for k in ("v0", "dt", "decel", "min_gap", "t_hw", "length", "tau", "c_drag",
                                                "c_roll", "brake_loss", "w_fuel", "w_space", "w_effort",
@@ -89,6 +100,8 @@ class BatchIPM:
         d["c_gap"] = d["min_gap"] - (ls[:, 1:] - d["length"]) - d["gap_relief"]
         d["c_close"] = d["min_gap"] + d["buffer"] - (ls[:, 1:] - d["length"])
         d["fuel_lin"] = d["w_fuel"] * d["v_bar"] * dt             # g/km weight times dt, per unit a
+        for j, k in enumerate(("vmin", "vmax", "dmax", "amax")):   # the vehicle's limits, (K, 1)
+            d[k] = lim[:, j:j + 1]
         return d
 
     def _rows(self, d: dict, V, b, sg, ep) -> np.ndarray:
@@ -107,10 +120,10 @@ class BatchIPM:
         g[:, R_GAP] = d["t_hw"] * V + Pk + d["c_gap"]
         g[:, R_CLOSE] = d["t_hw"] * V + Pk - ep + d["c_close"]
         g[:, R_STOP] = Pk + d["stop_env"] * D - d["stop_ub"]
-        g[:, R_AMAX] = a - self.accel
-        g[:, R_AMIN] = -self.decel - a
-        g[:, R_VMAX] = V - self.vmax
-        g[:, R_VMIN] = self.vmin - V
+        g[:, R_AMAX] = a - d["amax"]
+        g[:, R_AMIN] = -d["dmax"] - a
+        g[:, R_VMAX] = V - d["vmax"]
+        g[:, R_VMIN] = d["vmin"] - V
         g[:, R_B] = -b
         g[:, R_SG] = -sg
         g[:, R_EP] = -ep
@@ -210,14 +223,16 @@ class BatchIPM:
         return M, h
 
     # ---- solve -------------------------------------------------------------------------------
-    def solve(self, P: np.ndarray, W0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
-        """Decision vectors (K, n_w) in the production layout, success flags, iterations, statuses."""
+    def solve(self, P: np.ndarray, W0: np.ndarray,
+              limits: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+        """Decision vectors (K, n_w) in the production layout, success flags, iterations, statuses;
+        ``limits`` (K, 4): each vehicle's v_min, v_max, decel, accel (None: the constructor's for all)."""
         P = np.atleast_2d(np.asarray(P, dtype=float))
         W0 = np.atleast_2d(np.asarray(W0, dtype=float))
         K, n = P.shape[0], self.n
-        d = self._data(P)
+        d = self._data(P, limits_array(limits, self.limits, K))
         blk = W0.reshape(K, n, NU + 2)
-        V = np.clip(blk[:, :, NU + 1], self.vmin, self.vmax)
+        V = np.clip(blk[:, :, NU + 1], d["vmin"], d["vmax"])
         b = np.maximum(blk[:, :, 1], 0.0) + 1e-2
         sg = np.maximum(blk[:, :, 2], 0.0) + 1e-2
         ep = np.maximum(blk[:, :, 3], 0.0) + 1e-2

@@ -6,6 +6,9 @@ per step. The layout's horizon and parameter offsets are prepended as ``#define`
 is compiled once per machine into the MPC cache folder (:func:`cosim.planner.mpc_cache.cache_root`)
 under a name that hashes the generated source and the compiler flags, renamed atomically like the
 fatrop libraries, so a code change recompiles and concurrent workers never load half a file.
+
+Each vehicle's limits (v_min, v_max, max decel, max accel) are data of the call, not of the library
+or the solver object, so one call serves every vehicle of a step whatever its lane's speed limit.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import numpy as np
 
 from cosim.atomic import build_file
 from cosim.planner import mpc_cache
+from cosim.planner.mpc_batch import limits_array
 from cosim.planner.mpc_problem import Layout
 
 _C_SOURCE = Path(__file__).with_name("mpc_batch.c")
@@ -65,34 +69,41 @@ def compile_library(layout: Layout, cache_dir: str = "") -> tuple[Path, float]:
 
 class CBatch:
     """:class:`cosim.planner.mpc_batch.BatchIPM`'s method in C: one ctypes call for all K vehicles of a
-    step; same ``solve(P, W0) -> (W, ok, iterations, status)``."""
+    step; same ``solve(P, W0, limits) -> (W, ok, iterations, status)``. The limits given here are the
+    default of a ``solve`` called without per-vehicle ``limits``."""
 
-    def __init__(self, layout: Layout, vmin_mps: float, vmax_mps: float, decel_mps2: float, accel_mps2: float,
-                 tol: float = 1e-7, max_iter: int = 60, cache_dir: str = ""):
+    def __init__(self, layout: Layout, vmin_mps: float = float("nan"), vmax_mps: float = float("nan"),
+                 decel_mps2: float = float("nan"), accel_mps2: float = float("nan"), tol: float = 1e-7,
+                 max_iter: int = 60, cache_dir: str = ""):
         self.lay = layout
-        self.args = (vmin_mps, vmax_mps, decel_mps2, accel_mps2, tol, max_iter)
+        self.limits = (vmin_mps, vmax_mps, decel_mps2, accel_mps2)
+        self.args = (tol, max_iter)
         key = (library_key(layout), cache_dir)
         if key not in _LIBS:
             lib, secs = compile_library(layout, cache_dir)
             dll = ctypes.CDLL(str(lib))
             ptr = ctypes.POINTER(ctypes.c_double)
             iptr = ctypes.POINTER(ctypes.c_int)
-            dll.mpc_batch_solve.argtypes = [ctypes.c_int, ptr, ptr, ptr, iptr, iptr] + [ctypes.c_double] * 5 + \
-                [ctypes.c_int]
+            dll.mpc_batch_solve.argtypes = [ctypes.c_int, ptr, ptr, ptr, iptr, iptr, ptr, ctypes.c_double,
+                                            ctypes.c_int]
             dll.mpc_batch_solve.restype = None
             _LIBS[key] = (dll, {"library": str(lib), "compile_s": secs})
         self.dll, self.info = _LIBS[key]
 
-    def solve(self, P: np.ndarray, W0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    def solve(self, P: np.ndarray, W0: np.ndarray,
+              limits: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+        """Decision vectors (K, n_w), success flags, iterations, statuses; ``limits`` (K, 4): each
+        vehicle's v_min, v_max [m/s], max decel, max accel [m/s^2] (None: the constructor's for all)."""
         P = np.ascontiguousarray(np.atleast_2d(P), dtype=float)
         W0 = np.ascontiguousarray(np.atleast_2d(W0), dtype=float)
         K = P.shape[0]
+        lim = limits_array(limits, self.limits, K)
         W = np.empty((K, self.lay.n_w))
         ok = np.zeros(K, dtype=np.intc)
         it = np.zeros(K, dtype=np.intc)
         dp = ctypes.POINTER(ctypes.c_double)
         ip = ctypes.POINTER(ctypes.c_int)
         self.dll.mpc_batch_solve(K, P.ctypes.data_as(dp), W0.ctypes.data_as(dp), W.ctypes.data_as(dp),
-                                 ok.ctypes.data_as(ip), it.ctypes.data_as(ip), *self.args)
+                                 ok.ctypes.data_as(ip), it.ctypes.data_as(ip), lim.ctypes.data_as(dp), *self.args)
         okb = ok.astype(bool)
         return W, okb, it.astype(int), ["Solve_Succeeded" if o else "Maximum_Iterations_Exceeded" for o in okb]

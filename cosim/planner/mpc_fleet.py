@@ -12,9 +12,12 @@ Per step, :meth:`BatchFleet.make_steps`:
    follower, fallback). A vehicle whose batched solve did not converge is re-solved by the
    per-vehicle fatrop path before any fallback, and its status says so.
 
-The NLP's speed bounds are each vehicle's road limits (the observation's v_min and speed limit), so
-vehicles on roads of different limits are solved in one batch per (v_min, v_max); each vehicle's
-problem is independent of the others in its batch.
+The NLP's speed and acceleration bounds are each vehicle's own (the observation's v_min and speed
+limit, the vType's max decel and accel) and go to the solver as per-vehicle data beside the parameter
+vector, so every vehicle of a step with the same horizon is solved in one call, whatever its lane's
+limit and speed factor. Each vehicle's problem, iterations and stopping test are its own, so a plan
+does not depend on which vehicles share its batch (``split_by_bounds`` = True restores the old one
+batch per (v_min, v_max), for the tests that show this: tests/test_batch_keys.py).
 
 Per-vehicle status and iterations come from the batch; the batch's wall time is split over its
 vehicles in proportion to their iterations (each vehicle's ``solve_ms``).
@@ -44,25 +47,29 @@ from cosim.planner.mpc_batch_c import CBatch
 
 class BatchFleet:
     """The ``make_steps`` / ``remove`` fleet of :class:`cosim.planner.per_vehicle.PerVehicleFleet`,
-    with one batched solve per step."""
+    with one batched solve per step and horizon."""
+
+    split_by_bounds = False     # True: one batch per (v_min, v_max) as before issue 29 item 1 (tests only)
 
     def __init__(self, ctx: ControllerContext, rescue: bool = True):
         self.ctx, self.rescue = ctx, rescue
         self.controllers: dict[str, MPCController] = {}
-        self.solvers: dict[tuple, object] = {}      # by (v_min, v_max, decel, accel)
+        self.solvers: dict[int, object] = {}        # by horizon (one C library per layout)
         self.batch_sizes: list[int] = []
 
     def _solver(self, ctl: MPCController):
-        key = (ctl.vmin, ctl.vmax, ctl.decel, ctl.accel)
-        solver = self.solvers.get(key)
+        solver = self.solvers.get(ctl.layout.n)
         if solver is None:
-            args = (ctl.layout, *key)
             try:
-                solver = CBatch(*args, cache_dir=self.ctx.mpc.cache_dir)
+                solver = CBatch(ctl.layout, cache_dir=self.ctx.mpc.cache_dir)
             except (RuntimeError, OSError):          # no C compiler: the same method in numpy
-                solver = BatchIPM(*args)
-            self.solvers[key] = solver
+                solver = BatchIPM(ctl.layout)
+            self.solvers[ctl.layout.n] = solver
         return solver
+
+    def _key(self, ctl: MPCController) -> tuple:
+        """The batch of a vehicle: its horizon (the NLP's structure), and its speed bounds if split."""
+        return (ctl.layout.n, ctl.vmin, ctl.vmax) if self.split_by_bounds else (ctl.layout.n,)
 
     def make_steps(self, observations: dict) -> dict:
         """Commands for every vehicle of ``observations`` (vehicle id -> Observation), same keys."""
@@ -78,15 +85,16 @@ class BatchFleet:
             else:
                 todo.append((vid, obs, ctl, prep))
         groups: dict[tuple, list] = {}
-        for item in todo:                            # one batch per (v_min, v_max): the NLP's bounds
-            groups.setdefault((item[2].vmin, item[2].vmax), []).append(item)
+        for item in todo:                            # one batch per horizon: the NLP's structure
+            groups.setdefault(self._key(item[2]), []).append(item)
         for batch in groups.values():
             solver = self._solver(batch[0][2])
             P = np.stack([c.p for _, _, c, _ in batch])
             W0 = np.stack([prep[2] for _, _, _, prep in batch])
+            limits = np.array([(c.vmin, c.vmax, c.decel, c.accel) for _, _, c, _ in batch])
             t0 = time.perf_counter()
             try:
-                W, ok, iters, status = solver.solve(P, W0)
+                W, ok, iters, status = solver.solve(P, W0, limits)
             except Exception as exc:                 # never crash the loop: every vehicle re-solves alone
                 W, ok = np.full_like(W0, np.nan), np.zeros(len(batch), dtype=bool)
                 iters, status = np.zeros(len(batch), dtype=int), [f"error: {type(exc).__name__}"] * len(batch)

@@ -34,7 +34,6 @@ import math
 import os
 import shutil
 import time
-import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -243,62 +242,21 @@ def _dask_run_point(task: dict) -> dict:
     return run_point(task)
 
 
-def local_cluster(n_workers: int):
-    """A ``LocalCluster`` on loopback only: processes, one thread each (one SUMO per process), no dashboard."""
-    from dask.distributed import LocalCluster
-
-    return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address=None)
-
-
 def run_dask(tasks: list[dict], finish: Callable[[str, dict], None], out: Outcome, scheduler: str | None,
              scheduler_file: str | None, workers: int | None, emit: Event) -> float:
-    """Submit ``tasks`` to a Dask cluster, write each result as it completes; return the run time [s]."""
-    from dask.distributed import Client, as_completed
+    """Submit ``tasks`` to a Dask cluster (:mod:`cosim.dask_cluster`), write each result as it completes;
+    return the run time [s]."""
+    from cosim.dask_cluster import ClusterError, connect, submit_all, worker_warnings
 
-    cluster = None
     try:
-        if scheduler_file:
-            client = Client(scheduler_file=scheduler_file, timeout="10s")
-        elif scheduler == "local":
-            cluster = local_cluster(workers or os.cpu_count() or 1)
-            client = Client(cluster)
-        else:
-            client = Client(scheduler, timeout="10s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        if cluster is not None:
-            cluster.close()
-        raise SweepError(f"cannot reach the Dask scheduler {scheduler_file or scheduler}: {exc}") from None
-    try:
-        info = client.scheduler_info()["workers"]
-        out.workers = len(info)             # worker processes: one simulation at a time each
-        if not info:
-            out.warnings.append("the Dask cluster had no workers when the sweep started; points wait for workers")
-        for addr, w in info.items():
-            if int(w.get("nthreads", 1)) > 1:
-                out.warnings.append(f"Dask worker {addr} has {w['nthreads']} threads: its points run one at a time "
-                                    f"(libsumo: one simulation per process); start workers with --nthreads 1")
-        emit("plan", {"total": out.total, "skipped": out.skipped, "pending": len(tasks), "workers": out.workers,
-                      "engine": f"dask {client.scheduler.address}"})
-        t_run = time.perf_counter()
-        tag = uuid.uuid4().hex[:8]
-        futures = {client.submit(_dask_run_point, t, key=f"cosim-point-{t['point_id']}-{tag}", pure=False):
-                   t["point_id"] for t in tasks}
-        try:
-            for fut in as_completed(list(futures)):
-                pid = futures.pop(fut)
-                if fut.status == "finished":
-                    row = fut.result()
-                else:
-                    exc = fut.exception()
-                    row = _crash_row(f"{type(exc).__name__}: {' '.join(str(exc).split())}")
-                fut.release()
-                finish(pid, row)
-        finally:
-            if futures:
-                client.cancel(list(futures))
-        return time.perf_counter() - t_run
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        with connect(scheduler, scheduler_file, workers) as client:
+            out.workers, warnings = worker_warnings(client)     # worker processes: one simulation each
+            out.warnings.extend(warnings)
+            emit("plan", {"total": out.total, "skipped": out.skipped, "pending": len(tasks), "workers": out.workers,
+                          "engine": f"dask {client.scheduler.address}"})
+            t_run = time.perf_counter()
+            submit_all(client, _dask_run_point, {t["point_id"]: t for t in tasks},
+                       lambda pid, ok, row: finish(pid, row if ok else _crash_row(row)), prefix="cosim-point")
+            return time.perf_counter() - t_run
+    except ClusterError as exc:
+        raise SweepError(str(exc)) from None

@@ -16,7 +16,8 @@ vehicles of vType ``rl``. Layout of ``OUT``::
 
 A finished row is never rerun: an interrupted bench resumes where it stopped (a failed run is tried
 again). Units run in-process with one worker, else on a local process pool (``forkserver``, one
-simulation per process: libsumo allows one).
+simulation per process: libsumo allows one), or on a Dask cluster (:mod:`cosim.dask_cluster`: a
+worker per core of every machine it has; ``OUT`` on a filesystem they share).
 
 GLOSA as its best users configure it (SUMO 1.28 ``device.glosa.*``): ``range`` = the approach's length
 to the stop line (rounded up to 10 m, at least 100 m), so every equipped vehicle is advised from the
@@ -68,6 +69,10 @@ class BenchPlan:
     """keep each run folder (fcd.xml about 10 MB per run)"""
     resources_dir: Path | None = None
     """IntersectionZoo's resources/ (default: two levels above city_dir)"""
+    scheduler: str | None = None
+    """a Dask scheduler (``tcp://HOST:PORT`` or ``"local"``: ``workers`` processes here); None: no Dask"""
+    scheduler_file: str | None = None
+    """a Dask scheduler file instead of ``scheduler``"""
 
 
 def share_label(p: float) -> str:
@@ -223,7 +228,9 @@ def run_bench(plan: BenchPlan, emit: Event | None = None) -> Path:
     emit("plan", {"units": len(units), "pending_units": len(pending),
                   "runs": sum(len(u["all"]) for u in units), "pending_runs": sum(len(u["todo"]) for u in pending)})
     try:
-        if plan.workers <= 1:
+        if plan.scheduler or plan.scheduler_file:
+            _run_dask(plan, pending, emit)
+        elif plan.workers <= 1:
             for task in pending:
                 emit("unit", {"task": task, "rows": run_unit(task)})
         else:                # cosim's one process pool (cosim.pool), as `cosim scenario` and sweeps use
@@ -242,3 +249,20 @@ def run_bench(plan: BenchPlan, emit: Event | None = None) -> Path:
     finally:
         path = write_results(out)
     return path
+
+
+def _run_dask(plan: BenchPlan, pending: list[dict], emit: Event) -> None:
+    """Every pending unit as one Dask task (:func:`run_unit` by reference); rows arrive as units end."""
+    from cosim.dask_cluster import connect, submit_all, worker_warnings
+
+    by_name = {t["unit"]: t for t in pending}
+
+    def done(name: str, ok: bool, rows) -> None:
+        if not ok:           # run_unit records a failing run as a row; this is a crash
+            raise RuntimeError(f"zoo unit {name}: {rows}")
+        emit("unit", {"task": by_name[name], "rows": rows})
+
+    with connect(plan.scheduler, plan.scheduler_file, plan.workers) as client:
+        workers, warnings = worker_warnings(client)
+        emit("cluster", {"address": client.scheduler.address, "workers": workers, "warnings": warnings})
+        submit_all(client, run_unit, by_name, done, prefix="cosim-zoo")

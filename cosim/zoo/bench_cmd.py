@@ -175,12 +175,15 @@ def _cmd_bench(args) -> int:
         ids = ids[:args.limit]
     if args.workers < 1:
         raise ScenarioError(f"--workers {args.workers}: allowed >= 1")
+    if args.scheduler and args.scheduler_file:
+        raise ScenarioError("--scheduler and --scheduler-file: allowed one of them")
     plan = BenchPlan(city_dir=city, out_dir=Path(args.out), intersections=tuple(ids),
                      controllers=_controllers(args.controllers),
                      penetrations=_list(args.penetrations, "penetrations", _share, "shares 0..1, e.g. 0.1,1/3,1"),
                      seeds=_list(args.seeds, "seeds", int, "integers, e.g. 1,2,3"), workers=args.workers,
                      keep_runs=args.keep_runs,
-                     resources_dir=Path(args.resources) if args.resources else None)
+                     resources_dir=Path(args.resources) if args.resources else None,
+                     scheduler=args.scheduler, scheduler_file=args.scheduler_file)
     from cosim.zoo.importer import check_draw
 
     for seed in plan.seeds:                  # the import's own ranges, before anything is written
@@ -200,6 +203,10 @@ def _cmd_bench(args) -> int:
             if kind == "plan":
                 done = info["runs"] - info["pending_runs"]
                 task = prog.add_task(f"runs ({info['units']} units)", total=info["runs"], completed=done)
+            elif kind == "cluster":
+                con.print(f"Dask {info['address']}: {info['workers']} workers", highlight=False)
+                for w in info["warnings"]:
+                    con.print(f"warning: {w}", highlight=False)
             elif kind == "unit":
                 t = info["task"]
                 failed = sum(r["status"] != "done" for r in info["rows"])
@@ -207,7 +214,12 @@ def _cmd_bench(args) -> int:
                             description=f"{t['intersection']} a{t['approach']} p{t['penetration']:.2f} s{t['seed']}"
                                         + (f" ({failed} failed)" if failed else ""))
 
-        run_bench(plan, emit)
+        from cosim.dask_cluster import ClusterError
+
+        try:
+            run_bench(plan, emit)
+        except ClusterError as exc:
+            raise ScenarioError(str(exc)) from None
     return score_folder(Path(args.out), con)
 
 
@@ -233,7 +245,11 @@ def register_bench(zsub) -> None:
     b.add_argument("--controllers", default="sumo,glosa,mpc", help="controllers (sumo, the baseline, always runs)")
     b.add_argument("--penetrations", default="0.1,1/3,1", help="shares of connected vehicles (default 0.1,1/3,1)")
     b.add_argument("--seeds", default="1,2,3", help="seeds (default 1,2,3: IntersectionZoo evaluates 3 times)")
-    b.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    b.add_argument("--workers", type=int, default=1,
+                   help="processes (default 1); with --scheduler local, the local Dask cluster's workers")
+    b.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the units on a Dask cluster: tcp://HOST:PORT, or 'local' for one on this machine")
+    b.add_argument("--scheduler-file", metavar="FILE", help="the Dask cluster's scheduler file instead")
     b.add_argument("--keep-runs", action="store_true", help="keep each run folder (about 10 MB of fcd each)")
     b.add_argument("--resources", metavar="DIR", help="IntersectionZoo's resources/ folder")
     b.set_defaults(func=_cmd_bench)

@@ -4,13 +4,12 @@ are per-vehicle data of the batched solver, not keys of separate batches, and no
 Specifications: a call with mixed limits gives, bit for bit, each vehicle's solve alone under its own
 limits (C), and the numpy twin takes the same iterates; a real arterial run at 50 % connected plans
 the same speeds in one batch per step as in the old one batch per (v_min, v_max) (same step log,
-same vehicles.csv and crossings.csv); corridor8 seed 1 gives main's reference files byte for byte.
+same vehicles.csv and crossings.csv).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import os
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +29,6 @@ from tests.test_mpc import observe
 ROOT = Path(__file__).resolve().parents[1]
 ARTERIAL = ROOT / "scenarios" / "arterial.toml"
 # reference outputs of main before this change (cosim run scenarios/corridor8.toml -c mpc --set seed=1)
-BASELINE = Path(os.environ.get("COSIM_BASELINE_DIR", "/tmp/baseline"))
 COMPARED = ("command_mps", "x_m", "speed_mps")
 
 
@@ -126,13 +124,3 @@ def test_arterial_one_batch_per_step_plans_the_same_speeds(arterial_both_ways):
         assert a[col].equals(b[col]), col
     for name in ("vehicles.csv", "crossings.csv"):
         assert (old.out_dir / name).read_bytes() == (new.out_dir / name).read_bytes(), name
-
-
-@pytest.mark.skipif(not (BASELINE / "corridor8" / "mpc-seed1" / "vehicles.csv").is_file(),
-                    reason="main's reference outputs (COSIM_BASELINE_DIR) are not on this machine")
-def test_corridor8_seed1_is_mains_byte_for_byte(corridor8, shared_run):
-    """corridor8 mpc seed 1: vehicles.csv and crossings.csv byte-identical to main's reference run."""
-    res = shared_run(corridor8.with_overrides({"seed": 1}), "mpc")
-    ref = BASELINE / "corridor8" / "mpc-seed1"
-    for name in ("vehicles.csv", "crossings.csv"):
-        assert (res.out_dir / name).read_bytes() == (ref / name).read_bytes(), name

@@ -15,9 +15,13 @@ fits keeps the taut-string schedule exactly), every light is crossed so:
   12 at a 15 s green, 8 at 10 s, 9 at 12 s usable (600 m, yellow 3 s) on corridor8's road;
 - **profile** (:func:`valley_speeds`): after its crossing every vehicle holds v_fast until its
   group's tail has crossed (its own crossing + ``behind`` headways), so nobody brakes a follower
-  before its line; then it slows at ``mpc.reference_firm_decel_mps2`` to the cruise speed that,
-  with the ramp at the end, meets the next crossing: the front's launch point (onset - dt, on the
-  stop envelope, at the launch speed) or a follower's earliest slot at the line at v_fast.
+  before its line, if the front's leg still fits a slow-down after that hold
+  (:func:`tail_hold_fits`); else (a short leg: 400 m at a 45 s cycle) each vehicle holds only over
+  ``behind`` jam spacings past the line (:func:`hold_spacing_m`), the place where the follower that
+  copies its slow-down reaches its own line; then it slows at ``mpc.reference_firm_decel_mps2`` to
+  the cruise speed that, with the ramp at the end, meets the next crossing: the front's launch point
+  (onset - dt, on the stop envelope, at the launch speed) or a follower's earliest slot at the line at
+  v_fast.
 
 Units: times absolute [s], positions front-bumper x [m], speeds [m/s], rates [m/s^2].
 """
@@ -139,6 +143,47 @@ def overflow_speeds(t_s: float, x_m: float, v_mps: float, hold: tuple[float, flo
     return [min(v_top_mps, v1 + accel_mps2 * (t - t1)) if t > t1 else s for s, t in zip(sp, times_s)]
 
 
+def hold_spacing_m(pl) -> float:
+    """Distance past a line over which a vehicle holds its crossing speed for each vehicle behind it in
+    its group [m]: L + S0 + ``mpc.gap_margin_m`` (the spacing of the hard gap S0 + t_hw v at standstill,
+    Newell's jam spacing), plus t_hw^2 b / 2, the gap a follower at t_hw behind loses while its leader
+    slows at b = ``mpc.reference_firm_decel_mps2``. A follower that copies its leader's slow-down one
+    such spacing further back (the hard gap makes it) starts it only after its own line, so the group's
+    tail crosses at the crossing speed; holding until the tail had *crossed* carried the front
+    (behind x h_hard) x v_fast past the line (244 m with 12 vehicles), more than a 400 m leg can spare."""
+    cfg, v = pl.cfg, pl.veh
+    lost_m = 0.5 * cfg.time_headway_s ** 2 * cfg.reference_firm_decel_mps2
+    return v.length_m + v.min_gap_m + cfg.gap_margin_m + lost_m
+
+
+def hold_s(d_m: float, v_mps: float, accel_mps2: float, v_top_mps: float) -> float:
+    """Time to cover ``d_m`` from ``v_mps``, ramping at ``accel_mps2`` up to ``v_top_mps`` [s]."""
+    v, a = max(v_mps, 0.1), accel_mps2
+    t_top = max(v_top_mps - v, 0.0) / a
+    d_top = v * t_top + 0.5 * a * t_top ** 2
+    if d_m <= d_top:
+        return (-v + math.sqrt(v * v + 2.0 * a * d_m)) / a
+    return t_top + (d_m - d_top) / max(v_top_mps, 0.1)
+
+
+def tail_hold_fits(pl, obs, gate, next_gate, v_top_mps: float) -> bool:
+    """True if the group front of planner ``pl``'s group at ``gate`` can still hold ``v_top_mps`` until
+    the group's tail has crossed (every vehicle of the group slows at once, so every gap opens) and then
+    slow down into its launch at ``next_gate``: a :func:`valley_speeds` leg exists from the end of that
+    hold to the launch point. Every vehicle of the group computes the same front (its gate's onset, the
+    group's size, the sized front delay and headway), so the group decides alike. False: a 400 m leg
+    (12 vehicles, cycle 45 s): the hold ends 244 m past the line and no slow-down reaches the launch."""
+    cfg, dt = pl.cfg, obs.step_s
+    size = pl.slot.rank + pl.slot.behind + 1
+    t0 = gate.onset_s + pl.front_delay_s + (size - 1) * pl.hard_headway_s
+    x0 = gate.stop_line_m + v_top_mps * (t0 - gate.onset_s - pl.front_delay_s)
+    last = cfg.exit_sprint and next_gate.stop_line_m >= obs.segment_end_m - 0.5
+    v1 = min(cfg.exit_launch_mps if last else pl.launch_mps, exit_speed_mps(pl) if last else pl.v_fast)
+    t1, x1 = launch_point(next_gate.onset_s, next_gate.stop_line_m, v1, pl.decel, dt, cfg.stop_margin_m)
+    return valley_speeds(t0, x0, v_top_mps, t1, x1, v1, cfg.reference_firm_decel_mps2, pl.overflow_ramp, (),
+                         pl.vmax) is not None
+
+
 def leader_offset_s(pl, t: float, x_l: float, v_l: float) -> float:
     """Planner ``pl`` of an overflowing platoon: the leader's measured offset behind its window's group
     front at the last light it passed: its crossing (recorded the first step it is seen past the
@@ -184,6 +229,10 @@ def overflow_reference(pl, obs, gates, taus: np.ndarray, v_ref: np.ndarray, head
         t_cross = t1 = g.lo_s                     # (the far edge, mpc.gate_flex_s, cost 0.05-0.09 s each)
         x1, v1 = line, v_top
     end = t_cross + pl.slot.behind * pl.hard_headway_s
+    if not last and len(gates) >= 2 and not tail_hold_fits(pl, obs, g, gates[1], v_top):
+        # the group slows one after the other instead, each once those behind it no longer need it
+        v_line = min(v_top, math.sqrt(v1 * v1 + 2.0 * pl.overflow_ramp * max(line - x1, 0.0)))
+        end = t_cross + hold_s(pl.slot.behind * hold_spacing_m(pl), v_line, pl.overflow_ramp, v_top)
     pl._holds[line] = (end, v_top)
     sp = overflow_speeds(t, x, v, hold, (t1, x1, v1), taus, v_top, pl.overflow_ramp,
                          cfg.reference_firm_decel_mps2, pl.vmax, dt)

@@ -1,16 +1,17 @@
 """Issue 28: no sprint-and-wait where a stop-free pass exists.
 
 On every plan of the grid spacing {400, 500} m x red/green {30/15, 25/20} s x platoon {8, 12} (corridor8
-otherwise, cut to 5 lights) where the platoon-aware bound's joint witness (``cosim joint-check``,
+otherwise, cut to 3 lights) where the platoon-aware bound's joint witness (``cosim joint-check``,
 :func:`cosim.results.bound_joint.check_run`) says every vehicle can cross every light in the bound's
 green at once, the MPC's connected vehicles make 0 stops, with 0 red-light violations, collisions and
-overrides. 5 lights give the same witness verdict as the full 10 on every grid point (measured 23 Dec
-2026: feasible on all 8 at both lengths).
+overrides. 3 lights give the same witness verdict as the full 10 on every grid point (measured 24 Dec
+2026: feasible on all 8), and the issue's plan (400 m, 30/15 s, 12 vehicles) must have a feasible
+witness, so that the test is not vacuous where the fault was.
 
 Before the overflow hold was counted in space (cosim.planner.mpc_overflow.hold_spacing_m), the group
 front held v_fast until its group's tail had crossed, 244 m past the light with 12 vehicles, and at
 400 m the rest of the leg was too short to slow down into the next launch: 12 vehicles at 400 m made
-13 stops (30/15 s) and 11 (25/20 s) on these 5 lights, 30 and 28 on 10; now 0. ~80 s for the file.
+6 stops (30/15 s) and 6 (25/20 s) on these 3 lights, 13 and 11 on 5, 30 and 28 on 10; now 0.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ GRID = [(spacing, red, green, n) for spacing in (400.0, 500.0) for red, green in
 
 
 def _plan(corridor8, spacing_m: float, red_s: float, green_s: float, vehicles: int):
-    return corridor8.with_overrides({"corridor.signal_spacing_m": spacing_m, "corridor.signal_count": 5,
+    return corridor8.with_overrides({"corridor.signal_spacing_m": spacing_m, "corridor.signal_count": 3,
                                      "signals.red_s": red_s, "signals.green_s": green_s,
                                      "platoon.vehicles": vehicles, "sim.duration_s": 500.0})
 
@@ -38,13 +39,8 @@ def test_no_stop_where_the_joint_witness_is_stop_free(corridor8, shared_run, spa
     assert len(v) == vehicles and v["exit_time_s"].notna().all()
     assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all()
     assert (v["overrides"] == 0).all()
-    witness, _ = check_run(res.out_dir)
+    witness, rows = check_run(res.out_dir)
+    if (spacing_m, red_s, green_s, vehicles) == (400.0, 30.0, 15.0, 12):       # the plan of the issue
+        assert witness.feasible, rows
     if witness.feasible:
         assert v["stops"].sum() == 0, v["stops"].tolist()
-
-
-def test_the_400_m_plan_has_a_stop_free_witness(corridor8, shared_run):
-    # the plan of the issue (12 vehicles, 400 m, 30/15 s): the grid test above is not vacuous there
-    res = shared_run(_plan(corridor8, 400.0, 30.0, 15.0, 12), "mpc")
-    witness, rows = check_run(res.out_dir)
-    assert witness.feasible, rows

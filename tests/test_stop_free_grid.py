@@ -12,6 +12,12 @@ Before the overflow hold was counted in space (cosim.planner.mpc_overflow.hold_s
 front held v_fast until its group's tail had crossed, 244 m past the light with 12 vehicles, and at
 400 m the rest of the leg was too short to slow down into the next launch: 12 vehicles at 400 m made
 6 stops (30/15 s) and 6 (25/20 s) on these 3 lights, 13 and 11 on 5, 30 and 28 on 10; now 0.
+
+Off the grid, 450 m x 16 vehicles at 25/20 s: with that space hold (Newell's copy, one jam spacing per
+vehicle behind) the slow-down ran back faster than the crossings, the tail reached light 1 as it
+turned red and SUMO stopped it at -22.9 m/s^2 (1 stop, 1 override, on these 3 lights as on 10). With
+the hold counted as the wave of hard-gap followers (cosim.planner.mpc_overflow.wave_hold_s): 0 and 0,
+every crossing at least 1.1 s before the red.
 """
 
 from __future__ import annotations
@@ -44,3 +50,16 @@ def test_no_stop_where_the_joint_witness_is_stop_free(corridor8, shared_run, spa
         assert witness.feasible, rows
     if witness.feasible:
         assert v["stops"].sum() == 0, v["stops"].tolist()
+
+
+def test_the_tail_of_16_crosses_before_the_red_at_450m(corridor8, shared_run):
+    """The off-grid plan of issue 28 (450 m, 25/20 s, 16 vehicles, one overflowing group per green):
+    0 stops, overrides, red-light violations and collisions, and its joint witness is feasible."""
+    res = shared_run(_plan(corridor8, 450.0, 25.0, 20.0, 16), "mpc")
+    v = res.vehicles
+    assert len(v) == 16 and v["exit_time_s"].notna().all()
+    assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all()
+    assert v["overrides"].sum() == 0, v["overrides"].tolist()
+    assert v["stops"].sum() == 0, v["stops"].tolist()
+    witness, rows = check_run(res.out_dir)
+    assert witness.feasible, rows

@@ -16,9 +16,9 @@ fits keeps the taut-string schedule exactly), every light is crossed so:
 - **profile** (:func:`valley_speeds`): after its crossing every vehicle holds v_fast until its
   group's tail has crossed (its own crossing + ``behind`` headways), so nobody brakes a follower
   before its line, if the front's leg still fits a slow-down after that hold
-  (:func:`tail_hold_fits`); else (a short leg: 400 m at a 45 s cycle) each vehicle holds only over
-  ``behind`` jam spacings past the line (:func:`hold_spacing_m`), the place where the follower that
-  copies its slow-down reaches its own line; then it slows at ``mpc.reference_firm_decel_mps2`` to
+  (:func:`tail_hold_fits`); else (a short leg: 400 m at a 45 s cycle) each vehicle holds only
+  ``behind`` x (h - dt) (:func:`wave_hold_s`): a follower at the hard gap copies the slow-down one
+  step later, so the wave reaches the tail just after it has crossed; then it slows at ``mpc.reference_firm_decel_mps2`` to
   the cruise speed that, with the ramp at the end, meets the next crossing: the front's launch point
   (onset - dt, on the stop envelope, at the launch speed) or a follower's earliest slot at the line at
   v_fast.
@@ -143,27 +143,18 @@ def overflow_speeds(t_s: float, x_m: float, v_mps: float, hold: tuple[float, flo
     return [min(v_top_mps, v1 + accel_mps2 * (t - t1)) if t > t1 else s for s, t in zip(sp, times_s)]
 
 
-def hold_spacing_m(pl) -> float:
-    """Distance past a line over which a vehicle holds its crossing speed for each vehicle behind it in
-    its group [m]: L + S0 + ``mpc.gap_margin_m`` (the spacing of the hard gap S0 + t_hw v at standstill,
-    Newell's jam spacing), plus t_hw^2 b / 2, the gap a follower at t_hw behind loses while its leader
-    slows at b = ``mpc.reference_firm_decel_mps2``. A follower that copies its leader's slow-down one
-    such spacing further back (the hard gap makes it) starts it only after its own line, so the group's
-    tail crosses at the crossing speed; holding until the tail had *crossed* carried the front
-    (behind x h_hard) x v_fast past the line (244 m with 12 vehicles), more than a 400 m leg can spare."""
-    cfg, v = pl.cfg, pl.veh
-    lost_m = 0.5 * cfg.time_headway_s ** 2 * cfg.reference_firm_decel_mps2
-    return v.length_m + v.min_gap_m + cfg.gap_margin_m + lost_m
-
-
-def hold_s(d_m: float, v_mps: float, accel_mps2: float, v_top_mps: float) -> float:
-    """Time to cover ``d_m`` from ``v_mps``, ramping at ``accel_mps2`` up to ``v_top_mps`` [s]."""
-    v, a = max(v_mps, 0.1), accel_mps2
-    t_top = max(v_top_mps - v, 0.0) / a
-    d_top = v * t_top + 0.5 * a * t_top ** 2
-    if d_m <= d_top:
-        return (-v + math.sqrt(v * v + 2.0 * a * d_m)) / a
-    return t_top + (d_m - d_top) / max(v_top_mps, 0.1)
+def wave_hold_s(pl, step_s: float) -> float:
+    """Time after its crossing over which a vehicle of planner ``pl``'s group holds its crossing speed
+    where the tail hold does not fit [s]: ``behind`` x (h - dt), with h the hard-gap crossing headway
+    and dt the control step. A follower at the hard gap S0 + t_hw v (plus ``mpc.gap_margin_m``) has no
+    slack to wait: it copies its leader's slow-down within one step, so a slow-down started at t
+    reaches the vehicle j places back at t + j dt while that one crosses j h after its leader
+    (measured on 450 m x 16 vehicles at 25/20 s: the wave ran back 0.5 s per vehicle). Holding
+    ``behind`` (h - dt) lets the group's tail cross before the wave reaches it; each vehicle's hold
+    then ends one step after its leader's, which is the wave itself. Newell's copy (t_hw later, one
+    jam spacing back, the earlier space hold) assumed a slack follower: the wave outran the crossings
+    and the last of 16 slowed from 17.7 to 12.6 m/s before its line and met the red."""
+    return pl.slot.behind * max(pl.hard_headway_s - step_s, 0.0)
 
 
 def tail_hold_fits(pl, obs, gate, next_gate, v_top_mps: float) -> bool:
@@ -230,9 +221,8 @@ def overflow_reference(pl, obs, gates, taus: np.ndarray, v_ref: np.ndarray, head
         x1, v1 = line, v_top
     end = t_cross + pl.slot.behind * pl.hard_headway_s
     if not last and len(gates) >= 2 and not tail_hold_fits(pl, obs, g, gates[1], v_top):
-        # the group slows one after the other instead, each once those behind it no longer need it
-        v_line = min(v_top, math.sqrt(v1 * v1 + 2.0 * pl.overflow_ramp * max(line - x1, 0.0)))
-        end = t_cross + hold_s(pl.slot.behind * hold_spacing_m(pl), v_line, pl.overflow_ramp, v_top)
+        # the group slows one after the other instead, the wave one step per vehicle behind the tail
+        end = t_cross + wave_hold_s(pl, dt)
     pl._holds[line] = (end, v_top)
     sp = overflow_speeds(t, x, v, hold, (t1, x1, v1), taus, v_top, pl.overflow_ramp,
                          cfg.reference_firm_decel_mps2, pl.vmax, dt)

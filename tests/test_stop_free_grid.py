@@ -8,7 +8,7 @@ overrides. 3 lights give the same witness verdict as the full 10 on every grid p
 2026: feasible on all 8), and the issue's plan (400 m, 30/15 s, 12 vehicles) must have a feasible
 witness, so that the test is not vacuous where the fault was.
 
-Before the overflow hold was counted in space (cosim.planner.mpc_overflow.hold_spacing_m), the group
+Before the overflow hold was counted in space (b263f14, one jam spacing per vehicle behind), the group
 front held v_fast until its group's tail had crossed, 244 m past the light with 12 vehicles, and at
 400 m the rest of the leg was too short to slow down into the next launch: 12 vehicles at 400 m made
 6 stops (30/15 s) and 6 (25/20 s) on these 3 lights, 13 and 11 on 5, 30 and 28 on 10; now 0.

@@ -63,3 +63,16 @@ def test_the_tail_of_16_crosses_before_the_red_at_450m(corridor8, shared_run):
     assert v["stops"].sum() == 0, v["stops"].tolist()
     witness, rows = check_run(res.out_dir)
     assert witness.feasible, rows
+
+
+@pytest.mark.parametrize("spacing_m,vehicles", [(300.0, 8), (350.0, 12)], ids=["300m-8veh", "350m-12veh"])
+def test_short_legs_spend_the_greens_slack_before_the_tail_hold(corridor8, shared_run, spacing_m, vehicles):
+    """Off-grid short legs (30/15 s): a group whose green has room behind its tail holds less by that
+    slack (mpc_overflow.overflow_reference), so the slow-down fits the leg. Holding the full wave hold
+    there made 6 stops on each of these plans at 3 lights (and 27 / 20 at 10 lights); now 0, with 0
+    overrides, red-light violations and collisions."""
+    res = shared_run(_plan(corridor8, spacing_m, 30.0, 15.0, vehicles), "mpc")
+    v = res.vehicles
+    assert len(v) == vehicles and v["exit_time_s"].notna().all()
+    assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all()
+    assert v["overrides"].sum() == 0 and v["stops"].sum() == 0, (v["overrides"].tolist(), v["stops"].tolist())

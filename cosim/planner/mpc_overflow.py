@@ -18,7 +18,9 @@ fits keeps the taut-string schedule exactly), every light is crossed so:
   before its line, if the front's leg still fits a slow-down after that hold
   (:func:`tail_hold_fits`); else (a short leg: 400 m at a 45 s cycle) each vehicle holds only
   ``behind`` x (h - dt) (:func:`wave_hold_s`): a follower at the hard gap copies the slow-down one
-  step later, so the wave reaches the tail just after it has crossed; then it slows at ``mpc.reference_firm_decel_mps2`` to
+  step later, so the wave reaches the tail just after it has crossed; less the slack the green leaves
+  behind the group's tail (its usable end past the tail's slot: a tail that the wave reaches that
+  much early still crosses in time); then it slows at ``mpc.reference_firm_decel_mps2`` to
   the cruise speed that, with the ramp at the end, meets the next crossing: the front's launch point
   (onset - dt, on the stop envelope, at the launch speed) or a follower's earliest slot at the line at
   v_fast.
@@ -222,7 +224,8 @@ def overflow_reference(pl, obs, gates, taus: np.ndarray, v_ref: np.ndarray, head
     end = t_cross + pl.slot.behind * pl.hard_headway_s
     if not last and len(gates) >= 2 and not tail_hold_fits(pl, obs, g, gates[1], v_top):
         # the group slows one after the other instead, the wave one step per vehicle behind the tail
-        end = t_cross + wave_hold_s(pl, dt)
+        # less by the slack the group's green leaves its tail (its usable end past the tail's slot)
+        end = t_cross + max(wave_hold_s(pl, dt) - max(g.end_s - end, 0.0), 0.0)
     pl._holds[line] = (end, v_top)
     sp = overflow_speeds(t, x, v, hold, (t1, x1, v1), taus, v_top, pl.overflow_ramp,
                          cfg.reference_firm_decel_mps2, pl.vmax, dt)

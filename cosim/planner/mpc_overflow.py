@@ -145,6 +145,15 @@ def overflow_speeds(t_s: float, x_m: float, v_mps: float, hold: tuple[float, flo
     return [min(v_top_mps, v1 + accel_mps2 * (t - t1)) if t > t1 else s for s, t in zip(sp, times_s)]
 
 
+def top_and_launch_mps(pl, last: bool) -> tuple[float, float]:
+    """(v_top, v_launch) of planner ``pl`` at a light [m/s]: the crossing speed (the exit speed at the
+    segment's last light, ``last``, else v_fast) and the speed a group front launches at on the stop
+    envelope (``mpc.exit_launch_mps`` at the last light, else the planner's launch speed), at most
+    v_top."""
+    v_top = exit_speed_mps(pl) if last else pl.v_fast
+    return v_top, min(pl.cfg.exit_launch_mps if last else pl.launch_mps, v_top)
+
+
 def wave_hold_s(pl, step_s: float) -> float:
     """Time after its crossing over which a vehicle of planner ``pl``'s group holds its crossing speed
     where the tail hold does not fit [s]: ``behind`` x (h - dt), with h the hard-gap crossing headway
@@ -171,7 +180,7 @@ def tail_hold_fits(pl, obs, gate, next_gate, v_top_mps: float) -> bool:
     t0 = gate.onset_s + pl.front_delay_s + (size - 1) * pl.hard_headway_s
     x0 = gate.stop_line_m + v_top_mps * (t0 - gate.onset_s - pl.front_delay_s)
     last = cfg.exit_sprint and next_gate.stop_line_m >= obs.segment_end_m - 0.5
-    v1 = min(cfg.exit_launch_mps if last else pl.launch_mps, exit_speed_mps(pl) if last else pl.v_fast)
+    v1 = top_and_launch_mps(pl, last)[1]
     t1, x1 = launch_point(next_gate.onset_s, next_gate.stop_line_m, v1, pl.decel, dt, cfg.stop_margin_m)
     return valley_speeds(t0, x0, v_top_mps, t1, x1, v1, cfg.reference_firm_decel_mps2, pl.overflow_ramp, (),
                          pl.vmax) is not None
@@ -210,10 +219,10 @@ def overflow_reference(pl, obs, gates, taus: np.ndarray, v_ref: np.ndarray, head
     for p in [p for p in pl._holds if p < x]:     # the light just crossed: hold for the group's tail
         h = pl._holds.pop(p) if t >= pl._holds[p][0] else pl._holds[p]
         hold = h if t < h[0] else hold
-    v_top = exit_speed_mps(pl) if last else pl.v_fast
+    v_top, v_launch = top_and_launch_mps(pl, last)
     line = g.stop_line_m
     if heads:                                     # launch on the stop envelope at onset - dt
-        v1 = min(cfg.exit_launch_mps if last else pl.launch_mps, v_top)
+        v1 = v_launch
         t1, x1 = launch_point(g.onset_s, line, v1, pl.decel, dt, cfg.stop_margin_m)
         t_cross = g.onset_s + pl.front_delay_s
         if t1 <= t + _EPS or x1 <= x + _EPS:      # launched: keep ramping

@@ -20,6 +20,12 @@ that applies, in this order:
 8. ``high_iterations``: more interior-point iterations than the run's 95th percentile of iterations;
 9. ``other``.
 
+Below the table, the run's batch misses and fallbacks as issue 29 item 2 read them (:func:`miss_report`):
+how many stood (v < 0.1 m/s), had a leader and at what median gap, were within 30 m of the stop line
+or saw red, followed a miss of the same vehicle on the previous step (episodes), and how many
+vehicles had one; before the start relief (cosim.planner.mpc_problem.relieve_start) these were the
+standing vehicles of a queue.
+
 In the batch backend a vehicle's ``solve_ms`` is its share of its batch's wall time, in proportion to
 its iterations + 1 (:mod:`cosim.planner.mpc_fleet`), so a big batch raises every member's time; the
 table therefore also gives, per cause, the median batch size of the step (connected vehicles solved
@@ -39,6 +45,9 @@ CAUSES = ("run_first_step", "vehicle_first_solve", "batch_miss_fatrop", "fallbac
           "new_light", "high_iterations", "other")
 STALL_FACTOR = 10.0
 COLUMNS = ["time_s", "vehicle_id", "solve_ms", "solve_status", "solve_iterations", "fallback", "leader_id", "tls_id"]
+MISS_COLUMNS = ["speed_mps", "gap_m", "signal_distance_m", "signal_state"]
+STANDING_MPS = 0.1       # a solve of a vehicle slower than this is a standing start [m/s]
+NEAR_LINE_M = 30.0       # "near the stop line" [m]
 
 
 def classify(steps: pd.DataFrame) -> pd.DataFrame:
@@ -101,6 +110,45 @@ def tail_report(steps: pd.DataFrame, q: float = 95.0) -> dict:
             "causes": causes, "slow_statuses": {k: int(v) for k, v in statuses.head(8).items()}}
 
 
+def miss_report(steps: pd.DataFrame, step_s: float = 0.5) -> dict:
+    """The batch misses (the batch did not converge, fatrop re-solved) and the fallbacks of a step log
+    (``COLUMNS`` + ``MISS_COLUMNS``): counts, the share standing (< :data:`STANDING_MPS`), with a
+    leader, near the line (< :data:`NEAR_LINE_M`), seeing red; the median gap [m]; misses that follow
+    a miss of the same vehicle ``step_s`` earlier; vehicles with a miss; the misses fatrop failed too."""
+    df = steps.loc[np.isfinite(steps["solve_ms"].to_numpy(dtype=float))]
+    status = df["solve_status"].astype(str)
+    miss = status.str.startswith("batch ") & status.str.contains("->", regex=False)
+    fb = df["fallback"].fillna("").astype(str) != ""
+    m = df[miss]
+    keys = set(zip(m["vehicle_id"], np.round(m["time_s"].to_numpy(dtype=float) / step_s).astype(int)))
+    follow = sum((v, k - 1) in keys for v, k in keys)
+
+    def share(mask) -> float | None:
+        return float(np.mean(mask)) if len(m) else None
+
+    gap = m["gap_m"].to_numpy(dtype=float)
+    return {"solves": int(len(df)), "batch_misses": int(miss.sum()), "fallbacks": int(fb.sum()),
+            "misses_fatrop_failed": int((miss & fb).sum()),
+            "standing_share": share(m["speed_mps"].to_numpy(dtype=float) < STANDING_MPS),
+            "standing_share_all": float(np.mean(df["speed_mps"].to_numpy(dtype=float) < STANDING_MPS)) if len(df) else None,
+            "leader_share": share(np.isfinite(gap)),
+            "median_gap_m": float(np.nanmedian(gap)) if np.isfinite(gap).any() else None,
+            "near_line_share": share(m["signal_distance_m"].to_numpy(dtype=float) < NEAR_LINE_M),
+            "red_share": share(m["signal_state"].astype(str).str.lower().str.startswith("r")),
+            "follow_previous_miss": int(follow), "vehicles_with_miss": int(m["vehicle_id"].nunique())}
+
+
+def _misses(r: dict) -> str:
+    if not r["batch_misses"]:
+        return f"batch misses 0, fallbacks {r['fallbacks']}"
+    gap = f"{r['median_gap_m']:.2f} m" if r["median_gap_m"] is not None else "-"
+    return (f"batch misses {r['batch_misses']} ({r['batch_misses'] / r['solves']:.1%} of the solves; fatrop failed too "
+            f"in {r['misses_fatrop_failed']}), fallbacks {r['fallbacks']}; of the misses {r['standing_share']:.0%} "
+            f"standing (all solves {r['standing_share_all']:.0%}), {r['leader_share']:.0%} with a leader at a median gap "
+            f"of {gap}, {r['near_line_share']:.0%} within {NEAR_LINE_M:.0f} m of the line, {r['red_share']:.0%} at red; "
+            f"{r['follow_previous_miss']} follow a miss of the same vehicle; {r['vehicles_with_miss']} vehicles")
+
+
 def _table(name: str, r: dict) -> str:
     if not r.get("solves"):
         return f"{name}: no solves"
@@ -120,15 +168,23 @@ def _table(name: str, r: dict) -> str:
     return "\n".join(lines)
 
 
+def _step_s(steps: pd.DataFrame) -> float:
+    """The run's step [s]: the smallest positive difference of its times (0.5 if it has one time)."""
+    d = np.diff(np.unique(steps["time_s"].to_numpy(dtype=float)))
+    return float(d[d > 0].min()) if (d > 0).any() else 0.5
+
+
 def main(argv: list[str]) -> int:
     as_json = "--json" in argv
     out = {}
     for d in (a for a in argv if a != "--json"):
-        out[d] = tail_report(pd.read_parquet(Path(d) / "steps.parquet", columns=COLUMNS))
+        steps = pd.read_parquet(Path(d) / "steps.parquet", columns=COLUMNS + MISS_COLUMNS)
+        out[d] = tail_report(steps)
+        out[d]["misses"] = miss_report(steps, _step_s(steps))
     if as_json:
         print(json.dumps(out, indent=2))
     else:
-        print("\n\n".join(_table(k, v) for k, v in out.items()))
+        print("\n\n".join(_table(k, v) + "\n" + _misses(v["misses"]) for k, v in out.items()))
     return 0
 
 

@@ -73,6 +73,7 @@ from cosim.planner.context import ControllerContext
 from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
 from cosim.planner.mpc_problem import NU
 from cosim.planner.mpc_reference import Planner, Reference
+from cosim.planner.mpc_reference_fast import FastPlanner
 from cosim.planner.mpc_traffic import (SAFETY_NET_MODE, hold_line, keep_up, leader_brake_mps2, plan_less_leader,
                                        queue_cap_mps, rolling_green)
 
@@ -85,6 +86,10 @@ class MPCController:
     """One vehicle's eq. 7 MPC. ``index`` is the platoon position (0 = front). ``ctx`` gives the
     settings, the step and the vehicle (:mod:`cosim.planner.context`); the road's v_max and v_min come
     from each observation, and the NLP with those speed bounds is picked per step (:meth:`observe_road`)."""
+
+    # the reference planner: its C kernels (issue 29 item 1), or ``Planner``, the Python reference
+    # implementation they reproduce (tests/test_reference_fast.py switches between the two)
+    planner_class: type = FastPlanner
 
     def __init__(self, ctx: ControllerContext, index: int):
         self.ctx, self.cfg, self.index = ctx, ctx.mpc, index
@@ -100,7 +105,7 @@ class MPCController:
         _solver, sym, _info = mpc_cache.solver_for(self.n, self.cfg.solver, self.cfg.jit, self.cfg.tol,
                                                    self.cfg.max_iter, self.cfg.cache_dir)
         self.layout = sym.layout
-        self.planner = Planner(ctx, index)
+        self.planner = self.planner_class(ctx, index)
         self.p = np.zeros(self.layout.n_p)
         ix = self.layout.index
         self.ix = ix

@@ -22,12 +22,21 @@ every crossing at least 1.1 s before the red.
 
 from __future__ import annotations
 
+import pandas as pd
 import pytest
 
 from cosim.results.bound_joint import check_run
 
 GRID = [(spacing, red, green, n) for spacing in (400.0, 500.0) for red, green in ((30.0, 15.0), (25.0, 20.0))
         for n in (8, 12)]
+
+
+def _planned_throughout(res) -> None:
+    """No solve fell back after the first 10 s (the random start may sit inside the safe gap, as
+    test_mpc_closed_loop allows): a fallback silently drives the safe controller instead of the plan."""
+    st = pd.read_parquet(res.out_dir / "steps.parquet", columns=["time_s", "vehicle_id", "fallback"])
+    late = st[(st["fallback"] != "") & (st["time_s"] > 10.0)]
+    assert late.empty, late.head().to_dict("records")
 
 
 def _plan(corridor8, spacing_m: float, red_s: float, green_s: float, vehicles: int):
@@ -44,6 +53,7 @@ def test_no_stop_where_the_joint_witness_is_stop_free(corridor8, shared_run, spa
     v = res.vehicles
     assert len(v) == vehicles and v["exit_time_s"].notna().all()
     assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all()
+    _planned_throughout(res)
     assert (v["overrides"] == 0).all()
     witness, rows = check_run(res.out_dir)
     if (spacing_m, red_s, green_s, vehicles) == (400.0, 30.0, 15.0, 12):       # the plan of the issue
@@ -59,6 +69,7 @@ def test_the_tail_of_16_crosses_before_the_red_at_450m(corridor8, shared_run):
     v = res.vehicles
     assert len(v) == 16 and v["exit_time_s"].notna().all()
     assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all()
+    _planned_throughout(res)
     assert v["overrides"].sum() == 0, v["overrides"].tolist()
     assert v["stops"].sum() == 0, v["stops"].tolist()
     witness, rows = check_run(res.out_dir)
@@ -75,4 +86,5 @@ def test_short_legs_spend_the_greens_slack_before_the_tail_hold(corridor8, share
     v = res.vehicles
     assert len(v) == vehicles and v["exit_time_s"].notna().all()
     assert (v["red_light_violations"] == 0).all() and (v["collisions"] == 0).all()
+    _planned_throughout(res)
     assert v["overrides"].sum() == 0 and v["stops"].sum() == 0, (v["overrides"].tolist(), v["stops"].tolist())

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
+from sumo_net.routes_xml import open_xml
 from sumo_net.spec import InputError
 
 PROGRAM_ID = "cosim_queue"          # programID of the delay_based copies
@@ -84,8 +85,9 @@ def _active_programs(net_file: Path, additional_files) -> dict[str, ET.Element]:
     out: dict[str, ET.Element] = {}
     for path in (net_file, *additional_files):
         try:
-            root = ET.parse(path).getroot()
-        except (ET.ParseError, OSError):
+            with open_xml(Path(path)) as fh:             # SUMO reads .xml.gz nets and additionals alike
+                root = ET.parse(fh).getroot()
+        except (ET.ParseError, OSError, EOFError):
             continue                     # not ours to check: SUMO reports a broken additional file itself
         for tl in root.iter("tlLogic"):
             out[tl.get("id")] = tl
@@ -95,7 +97,8 @@ def _active_programs(net_file: Path, additional_files) -> dict[str, ET.Element]:
 def plan(net_file: Path, additional_files=()) -> QueueSensors:
     """The queue sensors of ``net_file`` (and the ``tlLogic`` programs of ``additional_files``, which
     SUMO loads after the net, so the last one per light is the active one)."""
-    net = ET.parse(net_file).getroot()
+    with open_xml(Path(net_file)) as fh:                 # a user's net may be gzipped (.net.xml.gz)
+        net = ET.parse(fh).getroot()
     lane_len = {ln.get("id"): float(ln.get("length")) for e in net.iter("edge") if e.get("function") != "internal"
                 for ln in e.iter("lane")}
     incoming: dict[str, list[str]] = {}

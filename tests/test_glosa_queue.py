@@ -5,6 +5,7 @@ changes what GLOSA does on a queued approach with no red crossed and no collisio
 
 from __future__ import annotations
 
+import gzip
 import json
 
 import pandas as pd
@@ -73,6 +74,17 @@ def test_the_sensor_file_has_one_whole_lane_detector_per_incoming_lane_and_a_fix
     assert sa.programs == () and {k for _, k in sa.kept} == {"actuated"}     # actuated lights are kept,
     assert len(sa.rotated) == 2 and sa.unsafe == ()              # rotated off a green phase 0 (module doc)
     assert all('programID="cosim_queue"' in r and 'minDur="5"' in r for r in sa.rotated)
+
+
+def test_a_gzipped_net_gets_the_same_sensors(tmp_path):
+    """A user's net as SUMO also reads it, ``.net.xml.gz`` (DLR's TAVF Hamburg ships one): the plan is
+    the plain net's. Before, ``glosa_queue`` on such a net died with an XML ParseError traceback."""
+    sc = _scenario(STATIC)
+    files, _ = build(sc, tmp_path / "sumo")
+    gz = tmp_path / "net.net.xml.gz"
+    gz.write_bytes(gzip.compress(files.net.read_bytes()))
+    plain, zipped = detectors.plan(files.net), detectors.plan(gz)
+    assert zipped == plain and len(plain.detectors) > 0
 
 
 def test_a_rotation_keeps_every_state_at_the_same_time():

@@ -5,7 +5,8 @@ dotted overrides, e.g. ``traffic.connected_share=0.5 sim.end_s=200``) while timi
 ``BatchFleet.make_steps``, ``MPCController.prepare`` / ``finish`` / ``solve_prepared`` (the fatrop
 re-solve), ``Planner.reference`` and ``CBatch.solve`` (with its batch size K) in CPU
 (``time.process_time``) and wall time, and prints per part: calls, CPU ms per connected vehicle-step,
-share of the controller's CPU, per-call CPU and wall p50 / p95 / p99. ``--json`` prints the figures.
+share of the controller's CPU, per-call CPU and wall p50 / p95 / p99. ``--json`` prints the figures;
+``--reference-py`` plans with the Python reference planner (``Planner``) instead of its C kernels.
 """
 
 from __future__ import annotations
@@ -24,7 +25,6 @@ def measure(scenario: str, out_dir: str, overrides: dict) -> dict:
     import cosim.planner.mpc as mpc
     import cosim.planner.mpc_batch_c as mbc
     import cosim.planner.mpc_fleet as mf
-    import cosim.planner.mpc_reference as mr
     from cosim.settings.config import load_scenario
     from cosim.runner import run_once
 
@@ -47,7 +47,7 @@ def measure(scenario: str, out_dir: str, overrides: dict) -> dict:
     wrap(mpc.MPCController, "prepare", "prepare")
     wrap(mpc.MPCController, "finish", "finish")
     wrap(mpc.MPCController, "solve_prepared", "rescue")
-    wrap(mr.Planner, "reference", "reference")
+    wrap(mpc.MPCController.planner_class, "reference", "reference")
     wrap(mbc.CBatch, "solve", "csolve", sized=True)
     try:
         run_once(load_scenario(scenario, overrides), "mpc", Path(out_dir), reuse=False, keep_sumo_outputs=False)
@@ -75,7 +75,11 @@ def measure(scenario: str, out_dir: str, overrides: dict) -> dict:
 
 def main(argv: list[str]) -> int:
     as_json = "--json" in argv
-    args = [a for a in argv if a != "--json"]
+    if "--reference-py" in argv:          # the Python reference planner instead of its C kernels
+        import cosim.planner.mpc as mpc
+        import cosim.planner.mpc_reference as mr
+        mpc.MPCController.planner_class = mr.Planner
+    args = [a for a in argv if a not in ("--json", "--reference-py")]
     over = {}
     for kv in args[2:]:
         key, _, value = kv.partition("=")

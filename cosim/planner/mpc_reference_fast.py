@@ -1,0 +1,245 @@
+"""The MPC's reference planner with its hot loops in C (issue 29 item 1): same decisions, less CPU.
+
+:class:`FastPlanner` is :class:`cosim.planner.mpc_reference.Planner` (the reference implementation,
+kept unchanged and selectable: ``MPCController.planner_class = Planner``) with the per-vehicle
+arithmetic of :meth:`~cosim.planner.mpc_reference.Planner.reference` moved into ``mpc_reference.c``:
+
+- the gate chain of the vehicle and of its leader (:func:`cosim.planner.mpc_schedule.chain_gates`),
+- the taut string and its leg speeds (:func:`~cosim.planner.mpc_schedule.taut_string`,
+  :func:`~cosim.planner.mpc_schedule.leg_speeds`),
+- the per-stage tail: rate limit, reference positions, eq. 4 bands (``Planner._bands``) and the
+  stop-line bounds.
+
+The C functions repeat the Python arithmetic operation by operation (see the C file's header), so
+every :class:`~cosim.planner.mpc_reference.Reference` field is the same double as the Python path's
+(tests/test_reference_fast.py checks 1e-9 on recorded steps and byte-identical closed-loop outputs).
+The rest (leader alignment, exit sprint, overflow, the firm slow-down) stays Python and is shared
+with the reference class. Why C and not numpy: the work per vehicle is a chain over ~10 lights with
+data-dependent loops (window search, funnel), and a vehicle-step costs ~40 small numpy calls at
+~1-3 us each; one ctypes call per part, on buffers allocated once per planner, replaces them.
+
+The library is compiled once per machine into the MPC cache folder like the batched solver
+(:mod:`cosim.planner.mpc_batch_c`); without a C compiler the reference Python path is used.
+Units: times absolute [s], positions front-bumper x [m], speeds [m/s].
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import importlib.machinery
+import importlib.util
+import math
+import subprocess
+import sysconfig
+from pathlib import Path
+
+import numpy as np
+
+from cosim.atomic import build_file
+from cosim.planner import mpc_cache, spat_shared
+from cosim.planner.mpc_exit import exit_speeds
+from cosim.planner.mpc_overflow import leader_offset_s, overflow_reference
+from cosim.planner.mpc_predict import leader_front_m
+from cosim.planner.mpc_reference import Planner, Reference, _plan_crossing
+from cosim.planner.mpc_schedule import Gate, crossing_headway_s, settle_speed
+
+_C_SOURCE = Path(__file__).with_name("mpc_reference.c")
+CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-builtin", "-ffp-contract=off")
+MAX_LIGHTS = 64          # lights ahead the C buffers hold; a longer chain takes the Python path
+_EPS = 1e-6
+_LIB: dict[str, object] = {}
+
+
+def library(cache_dir: str = ""):
+    """The compiled kernels (the ``_mpc_reference`` extension module, process-wide), or None if no C
+    compiler or no Python headers are found or compiling fails (then the Python path plans)."""
+    if cache_dir in _LIB:
+        return _LIB[cache_dir]
+    src = _C_SOURCE.read_text()
+    include, suffix = sysconfig.get_paths()["include"], sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    digest = hashlib.sha256("\n".join((src, " ".join(CFLAGS), include, suffix)).encode()).hexdigest()[:16]
+    try:
+        folder = mpc_cache.cache_root(cache_dir)
+        folder.mkdir(parents=True, exist_ok=True)
+        lib = folder / f"mpc_reference_{digest}{suffix}"
+        if not lib.is_file():
+            def build(tmp: Path) -> Path:
+                (tmp / "mpc_reference.c").write_text(src)
+                cmd = [mpc_cache.compiler(), *CFLAGS, f"-I{include}", str(tmp / "mpc_reference.c"),
+                       "-o", str(tmp / "lib.so"), "-lm"]
+                proc = subprocess.run(cmd, capture_output=True, text=True)
+                if proc.returncode != 0:
+                    raise RuntimeError(f"compiling the reference kernels failed: {' '.join(cmd)}\n{proc.stderr}")
+                return tmp / "lib.so"
+            build_file(lib, build)
+        loader = importlib.machinery.ExtensionFileLoader("_mpc_reference", str(lib))
+        spec = importlib.util.spec_from_file_location("_mpc_reference", str(lib), loader=loader)
+        mod = importlib.util.module_from_spec(spec)
+        loader.exec_module(mod)
+    except (RuntimeError, OSError, ImportError):
+        mod = None
+    _LIB[cache_dir] = mod
+    return mod
+
+
+def _gate(line, lo, hi, onset, end, number, _new=object.__new__):
+    """A :class:`Gate` from the C chain's row (the frozen dataclass's fields, set directly)."""
+    g = _new(Gate)
+    g.__dict__.update(stop_line_m=line, lo_s=lo, hi_s=hi, onset_s=onset, end_s=end, number=int(number))
+    return g
+
+
+class FastPlanner(Planner):
+    """:class:`~cosim.planner.mpc_reference.Planner` with :meth:`reference` on the C kernels."""
+
+    def __init__(self, ctx, index: int):
+        super().__init__(ctx, index)
+        self.lib = library(ctx.mpc.cache_dir)
+        m = MAX_LIGHTS
+        # work buffers: the lights ahead (5 doubles each), the gates (own, leader's; 6 each), kinematics
+        self._lights = (ctypes.c_double * (5 * m))()
+        self._lights_key: tuple = ()
+        self._lights_src: list = []
+        self._g = (ctypes.c_double * (6 * m))()
+        self._gl = (ctypes.c_double * (6 * m))()
+        self._kin = (ctypes.c_double * 12)()
+        self._kin_src = None
+
+    def _kin_buf(self):
+        k = self.kin
+        if k is not self._kin_src:
+            self._kin[:] = [k.vmax_mps, k.amax_mps2, k.decel_mps2, k.step_s, k.stop_margin_m, k.onset_floor_s,
+                            k.end_margin_s, k.flex_s, k.time_headway_s, k.spacing_m, k.nominal_headway_s,
+                            k.follow_lag_s]
+            self._kin_src = k
+        return self._kin
+
+    def _load_lights(self, lights: list) -> None:
+        """The lights ahead into the C buffer (rewritten only when the program objects change)."""
+        key = tuple(map(id, lights))
+        if key != self._lights_key:
+            self._lights[:5 * len(lights)] = [v for lp in lights for v in (lp.stop_line_m, lp.offset_s, lp.red_s,
+                                                                            lp.green_s, lp.cycle_s)]
+            # the list is kept, so its programs stay alive and no other object can take their ids
+            self._lights_key, self._lights_src = key, lights
+
+    def _aligned_fast(self, obs, lights: list) -> list | None:
+        """:meth:`Planner._aligned` with the leader's chain in C (same logic, same order); ``lights``
+        are in the C buffer already."""
+        ld = obs.leader
+        if ld is None:
+            return None
+        x_l, v_l, t = leader_front_m(obs), ld.speed_mps, obs.time_s
+        sel = [i for i, lp in enumerate(lights) if lp.stop_line_m >= x_l - 1e-9]
+        lead_slot = self.slots[self.index - 1] if self.index > 0 else self.slot
+        before = lead_slot.before_s
+        if self.overflow:
+            before = min(before, leader_offset_s(self, t, x_l, v_l))
+        own = {}
+        if sel:
+            # the lights ahead of the leader are a suffix of ours when the lines ascend (the chain's
+            # premise); otherwise they get a buffer of their own
+            if sel[-1] - sel[0] == len(sel) - 1 and sel[-1] == len(lights) - 1:
+                buf, first = self._lights, sel[0]
+            else:
+                flat = [v for i in sel for v in (lights[i].stop_line_m, lights[i].offset_s, lights[i].red_s,
+                                                 lights[i].green_s, lights[i].cycle_s)]
+                buf, first = (ctypes.c_double * len(flat))(*flat), 0
+            rows = self.lib.chain(buf, first, len(sel), self._kin_buf(), None, t, x_l, v_l, lead_slot.behind, False,
+                                  before, None, 0.0, self.front_delay_s if self.overflow else None, self._gl)
+            own = {rows[6 * k]: (int(rows[6 * k + 5]), rows[6 * k + 1]) for k in range(len(sel))}
+        heads_group = self.slot.rank == 0 and self.slot.group > 0
+        plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
+        announced = ({round(line, 3): (n, tc) for line, n, tc in ld.plan_gates}
+                     if (self.cfg.use_leader_plan and ld.connected and not self.traffic and not self.overflow)
+                     else {})
+        out = []
+        veh, cfg = self.veh, self.cfg
+        for lp in lights:
+            p = lp.stop_line_m
+            v_c = v_l
+            if p in own:
+                n_l, lo_l = own[p]
+                tc = _plan_crossing(ld.plan_t0_s, plan_x, ld.plan_speed_mps, obs.step_s, p)
+                if tc is not None:
+                    lo_l, v_c = tc
+                    n_l = math.floor((lo_l - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
+                else:
+                    n_l, lo_l = announced.get(round(p, 3), (n_l, lo_l))
+                    v_c = self.v_cross
+            else:
+                lo_l = t - (x_l - p) / max(v_l, 1.0)
+                n_l = math.floor((lo_l - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
+            h = crossing_headway_s(cfg.time_headway_s, veh.length_m, veh.min_gap_m, cfg.spacing_buffer_m, max(v_c, 1.0))
+            follow = (n_l, lo_l + min(h, self.headway_s))
+            if heads_group:
+                first_w = self._head_window.setdefault(p, n_l + 1)
+                out.append(follow if n_l >= first_w else (n_l + 1, None))
+            else:
+                out.append(follow)
+        return out
+
+    def reference(self, obs, n: int) -> Reference:
+        if self.lib is None or not self.cfg.lookahead:
+            return super().reference(obs, n)
+        self.observe_road(obs)
+        t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
+        lights = [lp for lp in spat_shared.programs(obs) if lp.stop_line_m >= x - 1e-9]
+        if not lights or len(lights) > MAX_LIGHTS:
+            # no light ahead or a very long chain: the reference path as it is
+            return super().reference(obs, n)
+        for lp in lights:
+            self.programs[lp.stop_line_m] = lp
+        if self.kin is None:
+            self.configure(lights, x)
+        self._load_lights(lights)
+        lib, cfg, nl = self.lib, self.cfg, len(lights)
+        kept = self.kept.get(lights[0].stop_line_m)
+        aligned = self._aligned_fast(obs, lights)
+        rows = lib.chain(self._lights, 0, nl, self._kin_buf(), aligned, t, x, v, self.slot.behind,
+                         self._committed(obs, lights), 0.0, kept, dt + 0.1, None, self._g)
+        gates = [_gate(*rows[6 * k:6 * k + 6]) for k in range(nl)]
+        self.kept = {lights[0].stop_line_m: gates[0].number}
+        # this step's arrays: stage labels, v_ref, v_lo, v_hi, stop_ub, stop_env (rows of one block)
+        block = np.empty((6, n))
+        flat = lib.string(self._g, nl, t, x, v, self.vmax, dt, block)
+        pts = [(flat[2 * k], flat[2 * k + 1]) for k in range(len(flat) // 2)]
+        taus, v_ref = block[0], block[1]
+        string_ref = v_ref
+        sprint = over = False
+        if cfg.exit_sprint and len(pts) > 1 and gates[-1].stop_line_m >= obs.segment_end_m - 0.5:
+            v_ref, sprint = exit_speeds(self, t, x, v, dt, pts, gates, taus, v_ref)
+        if self.overflow:
+            al = aligned[0] if aligned else None
+            v_ov = overflow_reference(self, obs, gates, taus, v_ref,
+                                      al is None or al[1] is None or gates[0].number > al[0])
+            if v_ov is not None:
+                v_ref, over = v_ov, True
+        up = max(cfg.reference_accel_mps2, self.sprint_accel if cfg.exit_sprint else 0.0)
+        down = cfg.reference_decel_mps2
+        if self.overflow:
+            down = max(down, cfg.reference_firm_decel_mps2)
+        heads = not aligned or aligned[0] is None or aligned[0][1] is None or gates[0].number > aligned[0][0]
+        leg_t, leg_x = (pts[1][0] - t, pts[1][1] - x) if heads and len(pts) > 1 else (0.0, 0.0)
+        if (not self.overflow and leg_t > _EPS and v * leg_t > leg_x + _EPS
+                and settle_speed(v, leg_t, leg_x, down) is None):
+            firm = max(down, cfg.reference_firm_decel_mps2)
+            c = settle_speed(v, leg_t, leg_x, firm)
+            if c is not None:
+                down = firm
+                v_ref = np.where(taus <= pts[1][0] + _EPS, np.minimum(v_ref, c), v_ref)
+        if v_ref is not string_ref:
+            block[1] = v_ref
+        lib.tail(self._g, nl, t, x, v, dt, down, up, self.vmin, self.vmax, self.traffic, cfg.traffic_window_s,
+                 cfg.stop_margin_m, block)
+        _, v_ref, v_lo, v_hi, stop_ub, stop_env = block
+        if over:
+            band = cfg.overflow_band_mps
+            v_lo, v_hi = np.maximum(v_lo, v_ref - band), np.minimum(v_hi, v_ref + band)
+        v0 = float(v_ref[0])
+        lo0, hi0 = self._band_now(gates, t, x)
+        lo0, hi0 = min(lo0, v0), max(hi0, v0)
+        if over:
+            lo0, hi0 = max(lo0, v0 - band), min(hi0, v0 + band)
+        return Reference(v_ref, v_lo, v_hi, stop_ub, stop_env, v0, (lo0, hi0), tuple(gates), sprint)

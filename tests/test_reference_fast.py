@@ -1,0 +1,135 @@
+"""The reference planner's C kernels make the same decisions as the Python reference (issue 29 item 1).
+
+Specifications:
+
+- on real closed-loop steps (the arterial at 50 % connected for 75 s, corridor8's first 60 s, and a
+  platoon that overflows one green: 12 vehicles, lights 400 m apart, 3 lights) every field of the
+  :class:`~cosim.planner.mpc_reference.Reference` that :class:`~cosim.planner.mpc_reference_fast.FastPlanner`
+  returns (v_ref, v_lo, v_hi, stop_ub, stop_env, gates, target, window, sprint) equals the one the
+  Python :class:`~cosim.planner.mpc_reference.Planner` returns for the same observation within 1e-9
+  (each vehicle's twin planner is fed the same observations in lockstep), and the C path, not its
+  Python fallback, planned those steps;
+- in closed loop, ``vehicles.csv`` and ``crossings.csv`` are byte-identical between the two paths
+  (corridor8 seed 1 whole run; the arterial at 10 % whole run).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.settings.config import load_scenario
+from cosim.planner import mpc, mpc_reference_fast
+from cosim.planner.mpc_reference import Planner
+from cosim.planner.mpc_reference_fast import FastPlanner
+from cosim.runner import run_once
+
+ROOT = Path(__file__).resolve().parents[1]
+ARTERIAL = ROOT / "scenarios" / "arterial.toml"
+CORRIDOR8 = ROOT / "scenarios" / "corridor8.toml"
+ARRAYS = ("v_ref", "v_lo", "v_hi", "stop_ub", "stop_env")
+GATE_FLOATS = ("stop_line_m", "lo_s", "hi_s", "onset_s", "end_s")
+
+pytestmark = pytest.mark.skipif(mpc_reference_fast.library() is None, reason="no C compiler")
+
+
+def reference_gap(a, b) -> float:
+    """Largest difference between two References over every field (inf where a discrete one differs:
+    gate count, window numbers, sprint, an infinite bound on one side only)."""
+    if a.sprint != b.sprint or len(a.gates) != len(b.gates) or any(
+            type(g.number) is not type(h.number) or g.number != h.number for g, h in zip(a.gates, b.gates)):
+        return math.inf
+    worst = 0.0
+    for f in ARRAYS:
+        x, y = np.asarray(getattr(a, f), float), np.asarray(getattr(b, f), float)
+        if x.shape != y.shape or not np.array_equal(np.isinf(x), np.isinf(y)) or not np.array_equal(x[np.isinf(x)],
+                                                                                                    y[np.isinf(y)]):
+            return math.inf
+        fin = np.isfinite(x)
+        if len(x[fin]):
+            worst = max(worst, float(np.max(np.abs(x[fin] - y[fin]))))
+    worst = max(worst, abs(a.target_mps - b.target_mps), *(abs(p - q) for p, q in zip(a.window_mps, b.window_mps)))
+    for g, h in zip(a.gates, b.gates):
+        worst = max(worst, *(abs(getattr(g, f) - getattr(h, f)) for f in GATE_FLOATS))
+    return worst
+
+
+def lockstep(sc, out: Path) -> dict:
+    """Run ``mpc`` on ``sc`` with every vehicle's FastPlanner shadowed by a Python Planner fed the same
+    observations: steps compared, the largest gap, steps the C path planned, overflowing planners."""
+    rec = {"steps": 0, "gap": 0.0, "c_steps": 0, "overflow": 0, "worst": None}
+    orig_super = Planner.reference
+
+    class Twin(FastPlanner):
+        def __init__(self, ctx, index):
+            super().__init__(ctx, index)
+            self.twin = Planner(ctx, index)
+
+        def reference(self, obs, n):
+            fell_back = []
+
+            def spy(pl, o, k):
+                fell_back.append(1)
+                return orig_super(pl, o, k)
+            Planner.reference = spy           # counts the fast path's fallbacks to the Python one
+            try:
+                a = super().reference(obs, n)
+            finally:
+                Planner.reference = orig_super
+            b = self.twin.reference(obs, n)
+            gap = reference_gap(a, b)
+            rec["steps"] += 1
+            rec["c_steps"] += not fell_back
+            rec["overflow"] += self.overflow and self.twin.overflow
+            if not gap <= rec["gap"]:
+                rec["gap"], rec["worst"] = gap, (obs.time_s, a, b)
+            return a
+
+    saved = mpc.MPCController.planner_class
+    mpc.MPCController.planner_class = Twin
+    try:
+        run_once(sc, "mpc", out, reuse=False, keep_sumo_outputs=False)
+    finally:
+        mpc.MPCController.planner_class = saved
+    return rec
+
+
+@pytest.mark.parametrize("name,path,over,min_steps", [
+    ("arterial 50 % 75 s", ARTERIAL, {"traffic.connected_share": 0.5, "sim.end_s": 75.0}, 2000),
+    ("corridor8 60 s", CORRIDOR8, {"sim.duration_s": 60.0}, 900),
+    ("overflowing platoon", CORRIDOR8, {"platoon.vehicles": 12, "corridor.signal_spacing_m": 400.0,
+                                        "corridor.signal_count": 3}, 2000),
+])
+def test_every_reference_field_equals_the_python_planner(tmp_path, name, path, over, min_steps):
+    rec = lockstep(load_scenario(path, over), tmp_path / "run")
+    assert rec["steps"] >= min_steps, rec["steps"]
+    # the kernels ran, not the fallback (which plans the steps past the last light)
+    assert rec["c_steps"] >= 0.8 * rec["steps"], rec
+    assert rec["gap"] <= 1e-9, rec["worst"]
+    if name == "overflowing platoon":
+        assert rec["overflow"] > 0                           # the overflow profile was compared too
+
+
+def _run(sc, out: Path, planner: type) -> Path:
+    saved = mpc.MPCController.planner_class
+    mpc.MPCController.planner_class = planner
+    try:
+        run_once(sc, "mpc", out, reuse=False, keep_sumo_outputs=False)
+    finally:
+        mpc.MPCController.planner_class = saved
+    return out
+
+
+@pytest.mark.parametrize("path,over", [(CORRIDOR8, {"seed": 1}), (ARTERIAL, {"traffic.connected_share": 0.1})],
+                         ids=["corridor8 seed 1", "arterial 10 %"])
+def test_closed_loop_outputs_byte_identical(tmp_path, path, over):
+    sc = load_scenario(path, over)
+    fast = _run(sc, tmp_path / "fast", FastPlanner)
+    slow = _run(sc, tmp_path / "python", Planner)
+    for name in ("vehicles.csv", "crossings.csv"):
+        a, b = (fast / name).read_bytes(), (slow / name).read_bytes()
+        assert len(a.splitlines()) > 2
+        assert a == b, name

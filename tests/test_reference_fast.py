@@ -8,7 +8,8 @@ Specifications:
   returns (v_ref, v_lo, v_hi, stop_ub, stop_env, gates, target, window, sprint) equals the one the
   Python :class:`~cosim.planner.mpc_reference.Planner` returns for the same observation within 1e-9
   (each vehicle's twin planner is fed the same observations in lockstep), and the C path, not its
-  Python fallback, planned those steps;
+  Python fallback, planned those steps; and the warm start of every step equals, bit for bit, the
+  shifted decision vector packed as before (:func:`packed_warm_start`);
 - in closed loop, ``vehicles.csv`` and ``crossings.csv`` are byte-identical between the two paths
   (corridor8 seed 1 whole run; the arterial at 10 % whole run).
 """
@@ -23,6 +24,7 @@ import pytest
 
 from cosim.settings.config import load_scenario
 from cosim.planner import mpc, mpc_reference_fast
+from cosim.planner.mpc_problem import NU
 from cosim.planner.mpc_reference import Planner
 from cosim.planner.mpc_reference_fast import FastPlanner
 from cosim.runner import run_once
@@ -57,10 +59,29 @@ def reference_gap(a, b) -> float:
     return worst
 
 
+def packed_warm_start(ctl, obs) -> np.ndarray:
+    """MPCController._warm_start as it was written before it filled the vector in place (reference)."""
+    n, lay = ctl.n, ctl.layout
+    if ctl.w_prev is not None and ctl.plan_t0 is not None and \
+            abs(obs.time_s - ctl.plan_t0 - ctl.dt) < 1e-6 and ctl.plan_x is not None:
+        s, v, u = lay.split(ctl.w_prev)
+        s_new, v_new, u_new = np.empty(n), np.empty(n), np.empty((n, NU))
+        s_new[:-1] = ctl.plan_x[1:] - obs.position_m
+        v_new[:-1] = v[1:]
+        v_new[-1] = v[-1]
+        s_new[-1] = s_new[-2] + v_new[-1] * ctl.dt
+        u_new[:-1] = u[1:]
+        u_new[-1] = u[-1]
+        u_new[-1, 0] = 0.0
+        return lay.pack(s_new, v_new, u_new)
+    v0 = min(max(obs.speed_mps, ctl.vmin), ctl.vmax)
+    return lay.pack(v0 * ctl.dt * np.arange(1, n + 1), np.full(n, v0), np.zeros((n, NU)))
+
+
 def lockstep(sc, out: Path) -> dict:
     """Run ``mpc`` on ``sc`` with every vehicle's FastPlanner shadowed by a Python Planner fed the same
     observations: steps compared, the largest gap, steps the C path planned, overflowing planners."""
-    rec = {"steps": 0, "gap": 0.0, "c_steps": 0, "overflow": 0, "worst": None}
+    rec = {"steps": 0, "gap": 0.0, "c_steps": 0, "overflow": 0, "worst": None, "warm": 0, "warm_same": 0}
     orig_super = Planner.reference
 
     class Twin(FastPlanner):
@@ -88,12 +109,22 @@ def lockstep(sc, out: Path) -> dict:
                 rec["gap"], rec["worst"] = gap, (obs.time_s, a, b)
             return a
 
+    warm = mpc.MPCController._warm_start
+
+    def checked_warm_start(ctl, obs):
+        w0 = warm(ctl, obs)
+        rec["warm"] += 1
+        rec["warm_same"] += bool(np.array_equal(w0, packed_warm_start(ctl, obs)))
+        return w0
+
     saved = mpc.MPCController.planner_class
     mpc.MPCController.planner_class = Twin
+    mpc.MPCController._warm_start = checked_warm_start
     try:
         run_once(sc, "mpc", out, reuse=False, keep_sumo_outputs=False)
     finally:
         mpc.MPCController.planner_class = saved
+        mpc.MPCController._warm_start = warm
     return rec
 
 
@@ -109,6 +140,7 @@ def test_every_reference_field_equals_the_python_planner(tmp_path, name, path, o
     # the kernels ran, not the fallback (which plans the steps past the last light)
     assert rec["c_steps"] >= 0.8 * rec["steps"], rec
     assert rec["gap"] <= 1e-9, rec["worst"]
+    assert rec["warm"] >= rec["steps"] and rec["warm_same"] == rec["warm"]
     if name == "overflowing platoon":
         assert rec["overflow"] > 0                           # the overflow profile was compared too
 

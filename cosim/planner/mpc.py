@@ -283,7 +283,7 @@ class MPCController:
         cfg = self.cfg
         width = max(ref.window_mps[1] - ref.window_mps[0], 0.0)
         w0 = cfg.window_ref_mps
-        dist = max(float(np.sum(v_bar)) * self.dt, n * self.dt * 1.0)
+        dist = max(float(np.add.reduce(v_bar)) * self.dt, n * self.dt * 1.0)     # np.sum's own reduction
         phi1 = cfg.fuel_weight * width / (width + w0)
         w_track = cfg.tracking_weight * (cfg.tracking_floor + (1.0 - cfg.tracking_floor) * w0 / (width + w0))
         if self.discharging:
@@ -320,18 +320,16 @@ class MPCController:
         if self.w_prev is not None and self.plan_t0 is not None and \
                 abs(obs.time_s - self.plan_t0 - self.dt) < 1e-6 and self.plan_x is not None:
             s, v, u = lay.split(self.w_prev)
-            s_abs = self.plan_x
-            s_new = np.empty(n)
-            v_new = np.empty(n)
-            u_new = np.empty((n, NU))
-            s_new[:-1] = s_abs[1:] - obs.position_m
+            w0 = np.empty(lay.n_w)
+            s_new, v_new, u_new = lay.split(w0)      # views into w0: written in place, no pack
+            s_new[:-1] = self.plan_x[1:] - obs.position_m
             v_new[:-1] = v[1:]
             v_new[-1] = v[-1]
             s_new[-1] = s_new[-2] + v_new[-1] * self.dt
             u_new[:-1] = u[1:]
             u_new[-1] = u[-1]
             u_new[-1, 0] = 0.0
-            return lay.pack(s_new, v_new, u_new)
+            return w0
         v0 = min(max(obs.speed_mps, self.vmin), self.vmax)
         s_new = v0 * self.dt * np.arange(1, n + 1)
         u_new = np.zeros((n, NU))

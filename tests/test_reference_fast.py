@@ -165,3 +165,29 @@ def test_closed_loop_outputs_byte_identical(tmp_path, path, over):
         a, b = (fast / name).read_bytes(), (slow / name).read_bytes()
         assert len(a.splitlines()) > 2
         assert a == b, name
+
+
+def test_exit_profiles_as_arrays_equal_the_lists():
+    """sprint_speeds_array / launch_speeds_array (the C path's exit sprint) give the per-stage lists'
+    values exactly, and None where the lists are None, on 2,000 random legs."""
+    from cosim.planner.mpc_schedule import launch_speeds, launch_speeds_array, sprint_speeds, sprint_speeds_array
+    rng = np.random.default_rng(1)
+    taus = 100.0 + 0.5 * np.arange(1, 21)
+    some = nones = 0
+    for _ in range(2000):
+        t0, x0 = 100.0 + rng.uniform(-2, 5), rng.uniform(0, 50)
+        t1, x1 = t0 + rng.uniform(0.1, 30), x0 + rng.uniform(-5, 400)
+        v_exit, a = rng.uniform(5, 20), rng.uniform(0.5, 3)
+        ref, arr = sprint_speeds(t0, x0, t1, x1, taus, v_exit, a), sprint_speeds_array(t0, x0, t1, x1, taus, v_exit, a)
+        assert (ref is None) == (arr is None)
+        if ref is not None:
+            assert np.array_equal(np.asarray(ref), arr)
+        args = (t0, x0, t1, x1 + 20.0, taus, rng.uniform(5, 14), a, 4.5, 0.5, 1.0, 20.0)
+        ref, arr = launch_speeds(*args), launch_speeds_array(*args)
+        assert (ref is None) == (arr is None)
+        if ref is not None:
+            some += 1
+            assert np.array_equal(np.asarray(ref), arr)
+        else:
+            nones += 1
+    assert some > 100 and nones > 100

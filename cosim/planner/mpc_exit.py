@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from cosim.results.bound import free_flow
-from cosim.planner.mpc_schedule import launch_speeds, sprint_speeds
+from cosim.planner.mpc_schedule import launch_speeds, launch_speeds_array, sprint_speeds, sprint_speeds_array
 
 _EPS = 1e-6
 
@@ -49,28 +49,32 @@ def exit_speed_mps(pl) -> float:
 
 
 def exit_speeds(pl, t: float, x: float, v: float, dt: float, pts, gates, taus: np.ndarray,
-                v_ref: np.ndarray) -> tuple[np.ndarray, bool]:
+                v_ref: np.ndarray, arrays: bool = False) -> tuple[np.ndarray, bool]:
     """(target speeds at ``taus``, sprinting) of planner ``pl``
     (:class:`cosim.planner.mpc_reference.Planner`) at (t, x, v) on the leg into the last light,
     whose taut string ends with the points ``pts`` (time [s], position [m]) at the ``gates``;
     ``v_ref`` (the taut string's speeds) is kept before the leg and where no sprint fits.
-    ``sprinting``: the last green is open, and the target ramps at a_max."""
+    ``sprinting``: the last green is open, and the target ramps at a_max. ``arrays``: the profiles as
+    numpy arrays (:func:`~cosim.planner.mpc_schedule.sprint_speeds_array`, the same values; the C
+    path's planner) instead of the per-stage lists."""
     cfg = pl.cfg
     (ta, xa), (tb, xb) = pts[-2], pts[-1]
     sp, g, sprint = None, gates[-1], False
     v_exit = exit_speed_mps(pl)
     if pl.slot.rank == 0 and g.onset_s > t + dt + _EPS:
-        sp = launch_speeds(ta, xa, g.onset_s, xb, taus, min(cfg.exit_launch_mps, v_exit), pl.sprint_accel,
-                           pl.decel, dt, cfg.stop_margin_m, v_exit)
+        sp = (launch_speeds_array if arrays else launch_speeds)(
+            ta, xa, g.onset_s, xb, taus, min(cfg.exit_launch_mps, v_exit), pl.sprint_accel, pl.decel, dt,
+            cfg.stop_margin_m, v_exit)
     if sp is None:
-        sp = sprint_speeds(ta, xa, tb, xb, taus, v_exit, pl.sprint_accel)
+        sp = (sprint_speeds_array if arrays else sprint_speeds)(ta, xa, tb, xb, taus, v_exit, pl.sprint_accel)
     if len(gates) == 1 and g.onset_s <= t + dt + _EPS:
         sprint = True
         # up to v_exit, unless only v_max still reaches the line inside the gate (a group passing
         # two lights per green: at v_exit the 6th of 8 missed the last one, corridor8 at green 30 s)
         T = max(g.hi_s - t, dt)
         cap = v_exit if free_flow(g.stop_line_m - x, v, v_exit, pl.go_accel)[0] <= T else pl.vmax
-        sp = list(np.minimum(cap, v + pl.go_accel * (taus - t)))
+        sp = np.minimum(cap, v + pl.go_accel * (taus - t))
+        sp = sp if arrays else list(sp)
     if sp is None:
         return v_ref, sprint
     return np.where(taus > ta, np.asarray(sp), v_ref), sprint

@@ -209,7 +209,7 @@ class FastPlanner(Planner):
         string_ref = v_ref
         sprint = over = False
         if cfg.exit_sprint and len(pts) > 1 and gates[-1].stop_line_m >= obs.segment_end_m - 0.5:
-            v_ref, sprint = exit_speeds(self, t, x, v, dt, pts, gates, taus, v_ref)
+            v_ref, sprint = exit_speeds(self, t, x, v, dt, pts, gates, taus, v_ref, arrays=True)
         if self.overflow:
             al = aligned[0] if aligned else None
             v_ov = overflow_reference(self, obs, gates, taus, v_ref,

@@ -170,7 +170,8 @@ def test_closed_loop_outputs_byte_identical(tmp_path, path, over):
 def test_exit_profiles_as_arrays_equal_the_lists():
     """sprint_speeds_array / launch_speeds_array (the C path's exit sprint) give the per-stage lists'
     values exactly, and None where the lists are None, on 2,000 random legs."""
-    from cosim.planner.mpc_schedule import launch_speeds, launch_speeds_array, sprint_speeds, sprint_speeds_array
+    from cosim.planner.mpc_exit import launch_speeds_array, sprint_speeds_array
+    from cosim.planner.mpc_schedule import launch_speeds, sprint_speeds
     rng = np.random.default_rng(1)
     taus = 100.0 + 0.5 * np.arange(1, 21)
     some = nones = 0

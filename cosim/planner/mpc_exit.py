@@ -26,10 +26,12 @@ Units: times absolute [s], positions front-bumper x [m], speeds [m/s], rates [m/
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from cosim.results.bound import free_flow
-from cosim.planner.mpc_schedule import launch_speeds, launch_speeds_array, sprint_speeds, sprint_speeds_array
+from cosim.planner.mpc_schedule import launch_point, launch_speeds, sprint_speeds
 
 _EPS = 1e-6
 
@@ -48,6 +50,37 @@ def exit_speed_mps(pl) -> float:
     return pl.cfg.exit_speed_share * pl.vmax
 
 
+def sprint_speeds_array(t0_s: float, x0_m: float, t1_s: float, x1_m: float, times_s: np.ndarray,
+                        v_exit_mps: float, accel_mps2: float) -> np.ndarray | None:
+    """:func:`~cosim.planner.mpc_schedule.sprint_speeds` over a numpy array of times, as an array: the same arithmetic per element
+    (the planner's C path, :mod:`cosim.planner.mpc_reference_fast`) [m/s]."""
+    T, D, a = t1_s - t0_s, x1_m - x0_m, accel_mps2
+    if T <= _EPS or D <= 0.0 or v_exit_mps * T <= D:
+        return None
+    disc = a * a * T * T - 2.0 * a * (v_exit_mps * T - D)
+    if disc >= 0.0:
+        u = a * T - math.sqrt(disc)
+        v_c = v_exit_mps - u
+    else:
+        v_c = (D - 0.5 * a * T * T) / T
+        u = a * T
+    if v_c < 0.0:
+        return None
+    t_ramp = t1_s - u / a
+    return np.where(times_s <= t_ramp, v_c, np.minimum(v_c + a * (times_s - t_ramp), v_c + u))
+
+
+def launch_speeds_array(t0_s: float, x0_m: float, onset_s: float, line_m: float, times_s: np.ndarray,
+                        v_launch_mps: float, accel_mps2: float, decel_mps2: float, step_s: float,
+                        stop_margin_m: float, vmax_mps: float) -> np.ndarray | None:
+    """:func:`~cosim.planner.mpc_schedule.launch_speeds` over a numpy array of times, as an array (same arithmetic) [m/s]."""
+    t_l, x_l = launch_point(onset_s, line_m, v_launch_mps, decel_mps2, step_s, stop_margin_m)
+    sp = sprint_speeds_array(t0_s, x0_m, t_l, x_l, times_s, v_launch_mps, accel_mps2)
+    if sp is None:
+        return None
+    return np.where(times_s <= t_l, sp, np.minimum(vmax_mps, v_launch_mps + accel_mps2 * (times_s - t_l)))
+
+
 def exit_speeds(pl, t: float, x: float, v: float, dt: float, pts, gates, taus: np.ndarray,
                 v_ref: np.ndarray, arrays: bool = False) -> tuple[np.ndarray, bool]:
     """(target speeds at ``taus``, sprinting) of planner ``pl``
@@ -55,7 +88,7 @@ def exit_speeds(pl, t: float, x: float, v: float, dt: float, pts, gates, taus: n
     whose taut string ends with the points ``pts`` (time [s], position [m]) at the ``gates``;
     ``v_ref`` (the taut string's speeds) is kept before the leg and where no sprint fits.
     ``sprinting``: the last green is open, and the target ramps at a_max. ``arrays``: the profiles as
-    numpy arrays (:func:`~cosim.planner.mpc_schedule.sprint_speeds_array`, the same values; the C
+    numpy arrays (:func:`sprint_speeds_array`, :func:`launch_speeds_array`: the same values; the C
     path's planner) instead of the per-stage lists."""
     cfg = pl.cfg
     (ta, xa), (tb, xb) = pts[-2], pts[-1]

@@ -43,8 +43,6 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-import numpy as np
-
 
 _EPS = 1e-6
 LONE_CYCLE_S = 1.0e4   # cycle given to a light whose SPaT shows a single green window [s]
@@ -412,33 +410,3 @@ def launch_speeds(t0_s: float, x0_m: float, onset_s: float, line_m: float, times
         return None
     return [v if t <= t_l else min(vmax_mps, v_launch_mps + accel_mps2 * (t - t_l)) for v, t in zip(sp, times_s)]
 
-
-def sprint_speeds_array(t0_s: float, x0_m: float, t1_s: float, x1_m: float, times_s: np.ndarray,
-                        v_exit_mps: float, accel_mps2: float) -> np.ndarray | None:
-    """:func:`sprint_speeds` over a numpy array of times, as an array: the same arithmetic per element
-    (the planner's C path, :mod:`cosim.planner.mpc_reference_fast`) [m/s]."""
-    T, D, a = t1_s - t0_s, x1_m - x0_m, accel_mps2
-    if T <= _EPS or D <= 0.0 or v_exit_mps * T <= D:
-        return None
-    disc = a * a * T * T - 2.0 * a * (v_exit_mps * T - D)
-    if disc >= 0.0:
-        u = a * T - math.sqrt(disc)
-        v_c = v_exit_mps - u
-    else:
-        v_c = (D - 0.5 * a * T * T) / T
-        u = a * T
-    if v_c < 0.0:
-        return None
-    t_ramp = t1_s - u / a
-    return np.where(times_s <= t_ramp, v_c, np.minimum(v_c + a * (times_s - t_ramp), v_c + u))
-
-
-def launch_speeds_array(t0_s: float, x0_m: float, onset_s: float, line_m: float, times_s: np.ndarray,
-                        v_launch_mps: float, accel_mps2: float, decel_mps2: float, step_s: float,
-                        stop_margin_m: float, vmax_mps: float) -> np.ndarray | None:
-    """:func:`launch_speeds` over a numpy array of times, as an array (same arithmetic) [m/s]."""
-    t_l, x_l = launch_point(onset_s, line_m, v_launch_mps, decel_mps2, step_s, stop_margin_m)
-    sp = sprint_speeds_array(t0_s, x0_m, t_l, x_l, times_s, v_launch_mps, accel_mps2)
-    if sp is None:
-        return None
-    return np.where(times_s <= t_l, sp, np.minimum(vmax_mps, v_launch_mps + accel_mps2 * (times_s - t_l)))

@@ -409,4 +409,3 @@ def launch_speeds(t0_s: float, x0_m: float, onset_s: float, line_m: float, times
     if sp is None:
         return None
     return [v if t <= t_l else min(vmax_mps, v_launch_mps + accel_mps2 * (t - t_l)) for v, t in zip(sp, times_s)]
-

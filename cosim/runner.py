@@ -298,7 +298,8 @@ def _run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float
         veh.to_csv(tmp / "vehicles.csv", index=False)
         interrupts.check()
         wall = time.perf_counter() - t_start
-        extra = {"controller_options": spec.options, "steps": res.steps, "teleports": len(res.teleports)}
+        extra = {"controller_options": spec.options, "steps": res.steps, "teleports": len(res.teleports),
+                 "stop_link_handovers": len(res.stop_link_handovers)}
         if sc.network.external:
             summ = network_summary(veh, sc, controller, extra)
         else:

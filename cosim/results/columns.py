@@ -144,6 +144,8 @@ TOTALS = tuple(C(f"total_{n}", "-", f"sum of `{n}` over every vehicle")
 RUN_TAIL = (C("controller_options", "-", "e.g. `range_m` [m] of GLOSA, `speed_mode` of `mpc`"),
             C("steps", "-", "simulation steps run"),
             C("teleports", "-", "SUMO teleports during the run"),
+            C("stop_link_handovers", "-", "times SUMO drove a connected vehicle over a light it showed as `s` "
+                                          "(stop, then go when clear), from its halt first in line (cosim.sim.stop_links)"),
             C("classes", "-", "per vehicle class: the class figures below"),
             C("network", "-", "over every vehicle: the class figures below (on a user's network it replaces the "
                               "`\"external\"` marker)"),
@@ -194,7 +196,8 @@ SUMMARY = Output("summary", "`summary.json` on the corridor", HEAD + (
     C("total_solver_failures", "-", "sum of `solver_failures` (`mpc` only)"),
     *RUN_TAIL))
 
-SUMMARY_NETWORK = Output("summary_network", "`summary.json` on a user's network", HEAD[:3] + RUN_TAIL[4:5] + (
+_TAIL = {c.name: c for c in RUN_TAIL}
+SUMMARY_NETWORK = Output("summary_network", "`summary.json` on a user's network", HEAD[:3] + (_TAIL["network"],) + (
     HEAD[3], *DONE, MEAN_FIGURES[0],
     C("mean_time_loss_s", "s", f"mean `time_loss_s` {FINISHED}"),
     MEAN_FIGURES[1],
@@ -204,7 +207,7 @@ SUMMARY_NETWORK = Output("summary_network", "`summary.json` on a user's network"
     C("fleet_max_decel_mps2", "m/s²", "the largest `max_decel_mps2` of any vehicle (not a mean)"),
     *TOTALS,
     C("total_solver_failures", "-", "sum of `solver_failures` (`mpc` only)"),
-    *RUN_TAIL[:4], RUN_TAIL[5]))
+    *(c for c in RUN_TAIL if c.name not in ("network",))))
 
 CLASS_FIGURES = Output("class_figures", "`summary.json` → `classes.<class>` and `network` (one vehicle class, or "
                                         "every vehicle; cosim.results.classes)", (

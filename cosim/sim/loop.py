@@ -23,7 +23,8 @@ import numpy as np
 from cosim.settings.config import Scenario
 from cosim.interrupts import check as check_interrupt
 from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView
-from cosim.sim.plant import OVERRIDE_TOL_MPS, SumoPlant
+from cosim.sim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
+from cosim.sim.stop_links import stop_link_ahead
 from cosim.sim.v2x import WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w
 from cosim.sim.v2x_info import InfoLayer
 
@@ -52,6 +53,7 @@ class LoopResult:
     spat: list[list] = field(default_factory=list)        # cosim.sim.spat.SPAT_COLUMNS order (issue 12)
     spat_model: dict = field(default_factory=dict)        # the statistical forecast's learned model
     channel: dict = field(default_factory=dict)           # V2X channel counters (cosim.sim.v2x_info)
+    stop_link_handovers: list[tuple[float, str, str]] = field(default_factory=list)  # (t, vehicle, light): SUMO drove
 
 
 def _command_fields(cmd: Command) -> tuple:
@@ -131,6 +133,7 @@ class CoSimLoop:
         self._plans: dict[str, tuple] = {}
         self._new_plans: dict[str, tuple] = {}
         self._mode: dict[str, int] = {}            # SUMO speed mode set on each commanded vehicle
+        self._sumo_drives: dict[str, str] = {}     # vehicle -> the 's' light SUMO drives it over (stop_links)
         self._seen: dict[str, _Seen] = {}
         self._signal_now: dict[str, str] = {}
         self._ids: list[str] = []
@@ -187,9 +190,27 @@ class CoSimLoop:
             chain: dict[str, int] = {}
             for vid in ids:
                 # a vehicle on no lane (parked at a stop, teleporting) is SUMO's until it is back
-                if vid in self.connected and self._seen[vid].speed_limit_mps == self._seen[vid].speed_limit_mps:
+                if vid in self.connected and self._seen[vid].speed_limit_mps == self._seen[vid].speed_limit_mps \
+                        and not self._stop_link_is_sumos(vid, self._seen[vid], t):
                     obs[vid] = self._observation(vid, t, chain)
         return obs
+
+    def _stop_link_is_sumos(self, vid: str, s: _Seen, t: float) -> bool:
+        """True while SUMO drives ``vid`` because its next link shows ``s`` (:mod:`cosim.sim.stop_links`).
+        At the hand-over the command is released and SUMO's safety checks are all on (speed mode 31);
+        each hand-over is logged in ``res.stop_link_handovers``."""
+        tls_id = stop_link_ahead(s.next_tls)
+        if tls_id is None:
+            self._sumo_drives.pop(vid, None)            # the controller has it again
+            return False
+        if self._sumo_drives.get(vid) != tls_id:
+            self.plant.release(vid)
+            self.plant.take_control(vid, SPEED_MODE_SAFETY_NET)
+            self._mode[vid] = SPEED_MODE_SAFETY_NET
+            self._last_cmd.pop(vid, None)
+            self._sumo_drives[vid] = tls_id
+            self.res.stop_link_handovers.append((t, vid, tls_id))
+        return True
 
     def apply(self, commands: dict[str, Command]) -> None:
         """Send each command to SUMO (None hands the vehicle back to SUMO for this step)."""
@@ -317,7 +338,7 @@ class CoSimLoop:
                          state, dist, s.fuel_mgps * dt, *f[1:], s.overridden, s.position_m, vid in self.connected))
 
     def _forget(self, vid: str) -> None:
-        for d in (self._frames, self._prev_speed, self._prev_tls, self._last_cmd, self._plans):
+        for d in (self._frames, self._prev_speed, self._prev_tls, self._last_cmd, self._plans, self._sumo_drives):
             d.pop(vid, None)
         if self.info is not None:
             self.info.forget(vid)

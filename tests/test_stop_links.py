@@ -1,0 +1,75 @@
+"""Right turn on red (SUMO link state ``s``): SUMO drives a connected vehicle while its next link
+shows ``s`` (cosim.sim.stop_links), on a real netconvert junction of type
+``traffic_light_right_on_red`` and real SUMO, under the MPC.
+
+Before: the MPC saw ``s`` as closed and held its right-turners at the line through the whole phase
+(IntersectionZoo SLC 10 a0 at 100 %: they crossed 11.9 s later than plain SUMO's drivers at that light).
+"""
+
+from __future__ import annotations
+
+import subprocess
+
+import pandas as pd
+import pytest
+
+from cosim.runner import run_once
+from cosim.settings.config import from_dict
+from cosim.sim.stop_links import stop_link_ahead
+from sumo_net.build import sumo_binary
+
+END_S = 200.0
+
+
+def test_only_a_link_showing_s_is_sumos():
+    assert stop_link_ahead((("J", 3, 80.0, "s"), ("K", 0, 400.0, "r"))) == "J"
+    assert stop_link_ahead((("J", 3, 1.2, "r"),)) is None                      # a red is a red
+    assert stop_link_ahead((("J", 3, 1.2, "G"), ("K", 0, 400.0, "s"))) is None  # only the next light counts
+    assert stop_link_ahead(()) is None
+
+
+@pytest.fixture(scope="module")
+def junction(tmp_path_factory):
+    """A four-leg junction with SUMO's right-on-red lights; connected right-turners west -> south
+    merge into the north -> south stream, which has green while the west approach shows them 's'."""
+    d = tmp_path_factory.mktemp("ror")
+    (d / "n.nod.xml").write_text(
+        '<nodes><node id="c" x="0" y="0" type="traffic_light_right_on_red"/><node id="w" x="-400" y="0"/>'
+        '<node id="e" x="400" y="0"/><node id="n" x="0" y="400"/><node id="s" x="0" y="-400"/></nodes>')
+    (d / "n.edg.xml").write_text(
+        '<edges>' + "".join(f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
+                            for a, b in (("w", "c"), ("c", "e"), ("n", "c"), ("c", "s"), ("e", "c"), ("c", "w"),
+                                         ("s", "c"), ("c", "n"))) + '</edges>')
+    subprocess.run([sumo_binary("netconvert"), "-n", str(d / "n.nod.xml"), "-e", str(d / "n.edg.xml"),
+                    "-o", str(d / "n.net.xml"), "--no-turnarounds"], check=True, capture_output=True)
+    (d / "n.rou.xml").write_text(
+        '<routes><vType id="cav"/><vType id="car"/>'
+        '<flow id="right" type="cav" from="wc" to="cs" begin="0" end="120" period="3"/>'
+        '<flow id="thru" type="car" from="nc" to="cs" begin="0" end="120" period="6"/></routes>')
+    (d / "run.sumocfg").write_text('<configuration><input><net-file value="n.net.xml"/>'
+                                   '<route-files value="n.rou.xml"/></input></configuration>')
+    return d
+
+
+def _run(junction, controller, out):
+    sc = from_dict({"name": "ror", "seed": 1, "network": {"sumocfg": str(junction / "run.sumocfg")},
+                    "traffic": {"connected_vtypes": ["cav"], "connected_share": 1.0},
+                    "sim": {"step_s": 0.5, "end_s": END_S}}, "ror.toml")
+    return run_once(sc, controller, out)
+
+
+def test_connected_right_turners_go_on_s_as_sumos_drivers_do(junction, tmp_path):
+    mpc, sumo = _run(junction, "mpc", tmp_path / "mpc"), _run(junction, "sumo", tmp_path / "sumo")
+    x = pd.read_csv(mpc.out_dir / "crossings.csv")
+    on_s = x[x["connected"] & x["state"].str.startswith("s")]
+    assert len(on_s) > 0, x["state"].value_counts().to_dict()               # before: none (they waited)
+    assert mpc.summary["stop_link_handovers"] >= len(on_s)
+    for res in (mpc, sumo):
+        v = res.vehicles
+        assert v["collisions"].sum() == 0 and v["red_light_violations"].sum() == 0
+    # the right-turners lose no time against SUMO's own drivers on the same vehicles (measured: -0.9 s,
+    # 36 vehicles; without the hand-over +5.8 s, and not one connected crossing on 's')
+    a, b = (r.vehicles.set_index("vehicle_id") for r in (mpc, sumo))
+    both = a.index[a["connected"] & a["travel_time_s"].notna()].intersection(b.index[b["travel_time_s"].notna()])
+    assert len(both) >= 8
+    assert a.loc[both, "travel_time_s"].mean() <= b.loc[both, "travel_time_s"].mean() + 2.0

@@ -60,7 +60,10 @@ static int ref_chain(int nl, const double *L, const double *K, int n_al, const d
             dt = 0.0;
             v_arr = vc;
         } else {
-            double v0 = PMIN(vc, vmax), d_acc = (pow(vmax, 2.0) - pow(v0, 2.0)) / (2 * amax);
+            double v0 = PMIN(vc, vmax), d_acc;
+            if (amax == 0.0) return -1;          /* where Python raises ZeroDivisionError */
+            d_acc = (pow(vmax, 2.0) - pow(v0, 2.0)) / (2 * amax);
+            if (d_m >= d_acc && vmax == 0.0) return -1;
             if (d_m >= d_acc) {
                 dt = (vmax - v0) / amax + (d_m - d_acc) / vmax;
                 v_arr = vmax;
@@ -122,15 +125,18 @@ static int ref_chain(int nl, const double *L, const double *K, int n_al, const d
 
 /* taut_string and leg_speeds: the breakpoints (t, x) into P [(ng + 1) * 2] (their count is returned),
  * the leg speed at each of the n stage labels taus into V, and the speed after the last point
- * (min(last leg's speed or v, v_max)) as leg_speeds' after_mps. */
+ * (min(last leg's speed or v, v_max)) as leg_speeds' after_mps. -1 where the Python divides by zero
+ * (v_max = 0, two gates on one line), -2 for more than 64 gates. */
 static int ref_string(int ng, const double *G, double t_s, double x_m, double v_mps, double vmax_mps, int n,
                const double *taus, double *P, double *V) {
     double lo[64], hi[64], p[64];
-    double t0 = t_s, x0 = x_m, pace_min = 1.0 / vmax_mps, last, after;
+    double t0 = t_s, x0 = x_m, pace_min, last, after;
     int np_ = 1, k0 = 0, j, k, jj;
     P[0] = t_s;
     P[1] = x_m;
-    if (ng > 64) return -1;
+    if (ng > 64) return -2;
+    if (ng > 0 && vmax_mps == 0.0) return -1;
+    pace_min = 1.0 / vmax_mps;
     if (ng > 0) {
         for (j = 0; j < ng; j++) {
             p[j] = G[6 * j];
@@ -154,7 +160,10 @@ static int ref_string(int ng, const double *G, double t_s, double x_m, double v_
             continue;
         }
         for (j = k0; j < ng; j++) {
-            double d = p[j] - x0, l_j = (lo[j] - t0) / d, u_j = (hi[j] - t0) / d;
+            double d = p[j] - x0, l_j, u_j;
+            if (d == 0.0) return -1;             /* two gates on one line: Python raises ZeroDivisionError */
+            l_j = (lo[j] - t0) / d;
+            u_j = (hi[j] - t0) / d;
             if (l_j > smax + 1e-12) {
                 jn = jmax; pace = smax; found = 1;
                 break;
@@ -316,9 +325,14 @@ static PyObject *py_chain(PyObject *self, PyObject *const *a, Py_ssize_t na) {
     if (!buf(a[0], &L, 5 * (first + nl))) return NULL;
     if (!buf(a[3], &K, 12)) { PyBuffer_Release(&L); return NULL; }
     if (!buf(a[14], &G, 6 * nl)) { PyBuffer_Release(&L); PyBuffer_Release(&K); return NULL; }
-    ref_chain((int)nl, (const double *)L.buf + 5 * first, (const double *)K.buf, n_al, AL, t, x, v, (int)behind,
-              committed, before, has_keep, keep, keep_margin, 0, has_front, front, (double *)G.buf);
-    res = floats((const double *)G.buf, 6 * (int)nl);
+    if (ref_chain((int)nl, (const double *)L.buf + 5 * first, (const double *)K.buf, n_al, AL, t, x, v,
+                  (int)behind, committed, before, has_keep, keep, keep_margin, 0, has_front, front,
+                  (double *)G.buf) < 0) {
+        PyErr_SetString(PyExc_ZeroDivisionError, "float division by zero");
+        res = NULL;
+    } else {
+        res = floats((const double *)G.buf, 6 * (int)nl);
+    }
     PyBuffer_Release(&L); PyBuffer_Release(&K); PyBuffer_Release(&G);
     return res;
 }
@@ -343,6 +357,10 @@ static PyObject *py_string(PyObject *self, PyObject *const *a, Py_ssize_t na) {
     for (k = 0; k < n; k++) taus[k] = t + dt * (double)(k + 1);
     np_ = ref_string((int)ng, (const double *)G.buf, t, x, v, vmax, n, taus, P, taus + n);
     PyBuffer_Release(&G); PyBuffer_Release(&B);
+    if (np_ < 0) {
+        PyErr_SetString(PyExc_ZeroDivisionError, "float division by zero");
+        return NULL;
+    }
     return floats(P, 2 * np_);
 }
 

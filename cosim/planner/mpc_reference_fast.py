@@ -42,13 +42,14 @@ from cosim.planner.mpc_exit import exit_speeds
 from cosim.planner.mpc_overflow import leader_offset_s, overflow_reference
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_reference import Planner, Reference, _plan_crossing
-from cosim.planner.mpc_schedule import Gate, crossing_headway_s, settle_speed
+from cosim.planner.mpc_schedule import Gate, settle_speed
 
 _C_SOURCE = Path(__file__).with_name("mpc_reference.c")
 CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-builtin", "-ffp-contract=off")
 MAX_LIGHTS = 64          # lights ahead the C buffers hold; a longer chain takes the Python path
 _EPS = 1e-6
 _LIB: dict[str, object] = {}
+_ROUND3: dict[float, float] = {}
 
 
 def library(cache_dir: str = ""):
@@ -81,6 +82,16 @@ def library(cache_dir: str = ""):
         mod = None
     _LIB[cache_dir] = mod
     return mod
+
+
+def _round3(x: float) -> float:
+    """round(x, 3), memoised (stop lines and announced gate lines repeat every step)."""
+    r = _ROUND3.get(x)
+    if r is None:
+        if len(_ROUND3) > 4096:
+            _ROUND3.clear()
+        r = _ROUND3[x] = round(x, 3)
+    return r
 
 
 def _gate(line, lo, hi, onset, end, number, _new=object.__new__):
@@ -151,11 +162,13 @@ class FastPlanner(Planner):
             own = {rows[6 * k]: (int(rows[6 * k + 5]), rows[6 * k + 1]) for k in range(len(sel))}
         heads_group = self.slot.rank == 0 and self.slot.group > 0
         plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
-        announced = ({round(line, 3): (n, tc) for line, n, tc in ld.plan_gates}
+        announced = ({_round3(line): (n, tc) for line, n, tc in ld.plan_gates}
                      if (self.cfg.use_leader_plan and ld.connected and not self.traffic and not self.overflow)
                      else {})
         out = []
         veh, cfg = self.veh, self.cfg
+        # crossing_headway_s inlined: t_hw + (L + S0 + buffer) / max(v, 1), the same sums in the same order
+        thw, spacing = cfg.time_headway_s, veh.length_m + veh.min_gap_m + cfg.spacing_buffer_m
         for lp in lights:
             p = lp.stop_line_m
             v_c = v_l
@@ -166,12 +179,12 @@ class FastPlanner(Planner):
                     lo_l, v_c = tc
                     n_l = math.floor((lo_l - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
                 else:
-                    n_l, lo_l = announced.get(round(p, 3), (n_l, lo_l))
+                    n_l, lo_l = announced.get(_round3(p), (n_l, lo_l))
                     v_c = self.v_cross
             else:
                 lo_l = t - (x_l - p) / max(v_l, 1.0)
                 n_l = math.floor((lo_l - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
-            h = crossing_headway_s(cfg.time_headway_s, veh.length_m, veh.min_gap_m, cfg.spacing_buffer_m, max(v_c, 1.0))
+            h = thw + spacing / max(v_c, 1.0)
             follow = (n_l, lo_l + min(h, self.headway_s))
             if heads_group:
                 first_w = self._head_window.setdefault(p, n_l + 1)

@@ -29,6 +29,11 @@ No scenario section is read here: settings, step, vehicle and platoon size come 
 crossing speed = light spacing / cycle) is fixed from the first SPaT the vehicle receives, which
 every vehicle of the platoon receives alike at t = 0 (all lights ahead). An observation without
 ``lights_ahead`` falls back on its next light's ``signal`` view.
+
+:class:`Planner` is the reference implementation. The controller plans with
+:class:`cosim.planner.mpc_reference_fast.FastPlanner`, the same planner with the gate chain, the taut
+string and the per-stage tail in C, which reproduces it double for double
+(tests/test_reference_fast.py); ``MPCController.planner_class = Planner`` plans with this code.
 """
 
 from __future__ import annotations

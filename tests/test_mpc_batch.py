@@ -18,6 +18,7 @@ from cosim.planner.mpc import MPCController
 from cosim.planner.mpc_batch import BatchIPM
 from cosim.planner.mpc_batch_c import CBatch
 from cosim.planner.mpc_fleet import BatchFleet
+from cosim.planner.mpc_problem import Layout
 from cosim.planner.per_vehicle import PerVehicleFleet
 from cosim.planner.registry import make_fleet
 from cosim.runner import run_once
@@ -81,15 +82,21 @@ def test_batch_solves_the_same_nlp_as_fatrop(sc):
 
 
 def test_infeasible_start_is_reported_and_rescued(sc):
-    """20 m/s at 5 m before a red line cannot stop: the batch does not converge, the fleet re-solves with
-    fatrop (which fails too) and falls back to the safe brake; the record says all of it."""
-    fleet = BatchFleet(ControllerContext.from_scenario(sc))
+    """20 m/s at 5 m before a red line cannot stop: the start relief (mpc_problem.relieve_start) makes
+    its NLP feasible (the full brake), the first-move check refuses that plan, and the fleet falls back
+    to the safe brake. A batch that does not converge (here: allowed 2 iterations) is re-solved with
+    fatrop first; the record says all of it."""
+    ctx = ControllerContext.from_scenario(sc)
     obs = observe(sc, 2.0, 95.0, 20.0)
-    cmd = fleet.make_steps({"v0": obs})["v0"]
-    assert not cmd.solve.success
-    assert cmd.solve.status.startswith("batch ") and "->" in cmd.solve.status
-    assert cmd.solve.fallback in ("shifted", "brake")
-    assert cmd.speed_mps >= 20.0 - sc.vehicle.max_decel_mps2 * sc.sim.step_s - 1e-9
+    for max_iter in (60, 2):
+        fleet = BatchFleet(ctx)
+        fleet.solvers[ctx.mpc.horizon_steps] = CBatch(Layout(ctx.mpc.horizon_steps), max_iter=max_iter)
+        cmd = fleet.make_steps({"v0": obs})["v0"]
+        assert not cmd.solve.success
+        assert cmd.solve.status.endswith("unsafe first move"), cmd.solve.status
+        assert cmd.solve.status.startswith("batch ") == (max_iter == 2) and ("->" in cmd.solve.status) == (max_iter == 2)
+        assert cmd.solve.fallback in ("shifted", "brake")
+        assert cmd.speed_mps >= 20.0 - sc.vehicle.max_decel_mps2 * sc.sim.step_s - 1e-9
 
 
 def test_make_fleet_backends_and_vehicles_that_come_and_go(sc):

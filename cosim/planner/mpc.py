@@ -71,7 +71,7 @@ from cosim.sim.observation import Command, Observation, SolveInfo
 from cosim.planner import mpc_cache
 from cosim.planner.context import ControllerContext
 from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
-from cosim.planner.mpc_problem import NU
+from cosim.planner.mpc_problem import NU, relieve_start
 from cosim.planner.mpc_reference import Planner, Reference
 from cosim.planner.mpc_reference_fast import FastPlanner
 from cosim.planner.mpc_traffic import (SAFETY_NET_MODE, hold_line, keep_up, leader_brake_mps2, plan_less_leader,
@@ -158,6 +158,7 @@ class MPCController:
         prep = self.prepare(obs)
         if isinstance(prep, str):
             return self.finish(obs, None, None, None, prep, 0, False, (time.perf_counter() - t0) * 1e3)
+        relieve_start(self.p, self.layout, self.vmin)    # the start relief, as the batch fleet applies it
         return self.solve_prepared(obs, prep)
 
     def solve_prepared(self, obs: Observation, prep: tuple, prefix: str = "", iters0: int = 0,

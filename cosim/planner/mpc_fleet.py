@@ -12,6 +12,12 @@ Per step, :meth:`BatchFleet.make_steps`:
    follower, fallback). A vehicle whose batched solve did not converge is re-solved by the
    per-vehicle fatrop path before any fallback, and its status says so.
 
+Between 1 and 2 the stacked parameters get the start relief
+(:func:`cosim.planner.mpc_problem.relieve_start`, vectorised over the batch: ~2 us per vehicle): a
+vehicle standing where SUMO let it stop, inside the NLP's hard gap or braking condition or past its
+stop-line bound, has a feasible problem instead of a 60-iteration miss, a fatrop re-solve and a
+fallback.
+
 The NLP's speed and acceleration bounds are each vehicle's own (the observation's v_min and speed
 limit, the vType's max decel and accel) and go to the solver as per-vehicle data beside the parameter
 vector, so every vehicle of a step with the same horizon is solved in one call, whatever its lane's
@@ -43,6 +49,7 @@ from cosim.planner.context import ControllerContext
 from cosim.planner.mpc import MPCController
 from cosim.planner.mpc_batch import BatchIPM
 from cosim.planner.mpc_batch_c import CBatch
+from cosim.planner.mpc_problem import relieve_start
 
 
 class BatchFleet:
@@ -92,6 +99,10 @@ class BatchFleet:
             P = np.stack([c.p for _, _, c, _ in batch])
             W0 = np.stack([prep[2] for _, _, _, prep in batch])
             limits = np.array([(c.vmin, c.vmax, c.decel, c.accel) for _, _, c, _ in batch])
+            # a start no trajectory keeps inside the hard rows gets the least relief (mpc_problem.relieve_start),
+            # in the vehicle's own parameters too: a fatrop rescue solves the same problem
+            for i in np.flatnonzero(relieve_start(P, batch[0][2].layout, limits[:, 0])):
+                batch[i][2].p[:] = P[i]
             t0 = time.perf_counter()
             try:
                 W, ok, iters, status = solver.solve(P, W0, limits)

@@ -31,6 +31,21 @@ e = 1 when the move into label k+1 happens under red, which is SUMO's "can still
 accel/decel and speed limits. D(v) = (v - b dt / 2)^2 / (2 b) bounds the Euler braking distance
 from above. Soft: the speed window v_lo - sigma <= v <= v_hi + sigma.
 
+Start relief (:func:`relieve_start`): a start that no trajectory can keep inside the three hard rows
+(gap, braking condition, stop line) is made feasible by the least relaxation that admits the full
+brake (max_decel from v0 down to v_min, then held): each row of each stage is relaxed by what that
+trajectory violates it by, plus :data:`RELIEF_MARGIN_M` (an interior for the interior-point methods),
+written into the row's own parameter (gap_relief, leader_brake, stop_ub). Of all trajectories the
+full brake has the least tau v_{k+1} + D(v_{k+1}) + s_k, t_hw v_{k+1} + s_{k+1} and s_{k+1} + D(v_{k+1})
+at every stage (each grows with the speeds when tau >= dt / 2), so a start from which some trajectory
+keeps a row at a stage needs no relief there, and where a relief is given
+the plan is held to the full brake's value of the row (within the margin): no closer, no further on.
+The argument needs tau >= dt / 2 (tau is dt or SUMO's Krauss tau, 1 s); with a shorter tau the relief
+still admits the full brake, but may relax a row some slower-braking trajectory could keep.
+Measured on IntersectionZoo (docs/planner_cost.md): every batch miss was such a start, a vehicle
+standing where SUMO had let it stop: behind its leader closer than minGap + gap margin + D(0)
+(D(0) = b dt^2 / 8, the bound's excess at standstill), or just past the stop-line bound at red.
+
 Every physical constant enters as a parameter, so the generated C code depends only on N and the
 solver, and one compiled library (see :mod:`cosim.planner.mpc_cache`) serves every scenario.
 """
@@ -168,6 +183,67 @@ def build_symbolic(n: int) -> Symbolic:
         f += cost
         s, v = x1[0], x1[1]
     return Symbolic(ca.vertcat(*w), P, f, ca.vertcat(*g), np.array(lbg), np.array(ubg), tuple(eq), lay)
+
+
+RELIEF_MARGIN_M = 1e-4    # room the start relief leaves above the full brake's row value [m] (see relieve_start)
+
+
+def full_brake(v0_mps, decel_mps2, dt_s, vmin_mps, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(s[.., 1..n] [m], v[.., 1..n] [m/s]) of braking at ``decel_mps2`` from v0 down to
+    max(v_min, 0) (at most v0), then holding it, with SUMO's Euler update (the plant of
+    :func:`stage`). Arguments are floats or (K, 1) columns; the result is (n,) or (K, n)."""
+    floor = np.minimum(np.maximum(vmin_mps, 0.0), v0_mps)
+    v = np.maximum(v0_mps - decel_mps2 * dt_s * np.arange(1.0, n + 1.0), floor)
+    return np.cumsum(v, axis=-1) * dt_s, v
+
+
+def hard_rows(P: np.ndarray, lay: Layout, s: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three hard rows of :func:`stage` (braking condition, safe gap, stop line; <= 0 holds) [m] of
+    the trajectories s[:, 1..N], v[:, 1..N] under the parameter vectors ``P`` (K, n_p), each (K, N)."""
+    ix, n = lay.index, lay.n
+
+    def col(name: str) -> np.ndarray:
+        return P[:, ix[name]][:, None]
+
+    rear = P[:, ix["leader_s"]] - col("length")        # the leader's rear in the relative frame: gap = rear - s
+    s_prev = np.zeros_like(s)
+    s_prev[:, 1:] = s[:, :-1]
+    d = brake_distance(v, col("decel"), col("dt"))
+    mg = col("min_gap")
+    brake = col("tau") * v + d - (rear[:, :n] - s_prev) + mg - P[:, ix["leader_brake"]]
+    gap = mg + col("t_hw") * v - (rear[:, 1:] - s) - P[:, ix["gap_relief"]]
+    stop = s + P[:, ix["stop_env"]] * d - P[:, ix["stop_ub"]]
+    return brake, gap, stop
+
+
+def relieve_start(P: np.ndarray, lay: Layout, vmin_mps, margin_m: float = RELIEF_MARGIN_M) -> np.ndarray:
+    """Relax, in place, each hard row of each stage that the full brake (:func:`full_brake`) violates
+    by that violation plus ``margin_m`` (module docstring, "Start relief"): the gap row through
+    ``gap_relief``, the braking condition through ``leader_brake`` (it enters that row only), the stop
+    line through ``stop_ub``. ``P``: one parameter vector (n_p,) or a stack (K, n_p); ``vmin_mps``: the
+    NLP's v_min (a float or K of them). Stages the full brake keeps with more than ``margin_m`` to
+    spare are not touched, so a start that needs no relief keeps its parameters bit for bit. Returns
+    which vehicles were relaxed ((K,) bools).
+
+    The margin is the interior the interior-point methods need (with none, a standing start's relaxed
+    rows and v >= v_min meet in one point, and the C method and its numpy twin part by ~2e-3 m/s); it
+    lets a standing vehicle creep at most 2 margin / dt (tau >= dt): 4e-4 m/s at 1e-4 m and dt = 0.5 s,
+    under the 1e-3 m/s the first-move check allows (:mod:`cosim.planner.mpc`). With 1e-3 m a creep of
+    ~4e-3 m/s failed that check twice in 400 s on IntersectionZoo; 1e-4 m solves every recorded
+    miss in a median of 9 iterations."""
+    P2 = P[None, :] if P.ndim == 1 else P              # a view: the relief lands in P
+    ix = lay.index
+    col = P2[:, [ix["v0"], ix["decel"], ix["dt"]]]
+    vmin = np.reshape(np.asarray(vmin_mps, dtype=float), (-1, 1))
+    s, v = full_brake(col[:, :1], col[:, 1:2], col[:, 2:], vmin, lay.n)
+    changed = np.zeros(P2.shape[0], dtype=bool)
+    for name, row in zip(("leader_brake", "gap_relief", "stop_ub"), hard_rows(P2, lay, s, v)):
+        row += margin_m
+        hit = row.max(axis=1) > 0.0
+        if hit.any():
+            P2[hit, ix[name]] += np.maximum(row[hit], 0.0)
+            changed |= hit
+    return changed
 
 
 def variable_bounds(lay: Layout, vmin_mps: float, vmax_mps: float, decel_mps2: float,

@@ -1,0 +1,141 @@
+"""Standing starts in a queue (issue 29 item 2): the NLP of a vehicle SUMO has parked closer than the
+NLP's hard rows allow is made feasible by the start relief (cosim.planner.mpc_problem.relieve_start).
+
+Real cases: three batch misses recorded on IntersectionZoo (tests/fixtures/standing_start.json: the
+parameter vectors and warm starts the batch solver got, which it and fatrop could not solve), and a
+real SUMO run of a connected platoon standing at the gaps SUMO's Krauss leaves (2.1-2.3 m at minGap
+2.0 m, under the 2.44 m the NLP's braking condition asks of a standing vehicle). Before the relief
+the recorded cases ran the batch to its 60-iteration limit and the platoon run had 35 batch misses,
+each a fallback.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.planner import mpc_cache
+from cosim.planner.context import ControllerContext
+from cosim.planner.mpc import MPCController
+from cosim.planner.mpc_batch import BatchIPM
+from cosim.planner.mpc_batch_c import CBatch
+from cosim.planner.mpc_problem import (RELIEF_MARGIN_M, SCALARS, STAGE_ARRAYS, Layout, full_brake, hard_rows,
+                                       relieve_start, stage, unpack)
+from cosim.planner.settings import MPCConfig
+from cosim.runner import run_once
+from cosim.settings.config import load_scenario
+from cosim.sim.observation import LeaderView
+from tests.test_mpc import observe
+
+ROOT = Path(__file__).resolve().parents[1]
+FIXTURE = ROOT / "tests" / "fixtures" / "standing_start.json"
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    """(cases, layout, P (K, n_p), W0 (K, n_w), limits (K, 4)) of the recorded misses."""
+    doc = json.loads(FIXTURE.read_text())
+    lay = Layout(doc["horizon_steps"])
+    P = np.zeros((len(doc["cases"]), lay.n_p))
+    for i, case in enumerate(doc["cases"]):
+        for name in SCALARS + tuple(name for name, _ in STAGE_ARRAYS):
+            P[i, lay.index[name]] = case["params"][name]
+    W0 = np.array([c["w0"] for c in doc["cases"]])
+    limits = np.array([c["limits"] for c in doc["cases"]])
+    return doc["cases"], lay, P, W0, limits
+
+
+def test_hard_rows_are_the_nlps_rows(recorded):
+    """The relief's vectorised rows are the NLP's own (mpc_problem.stage) on the full brake, 1e-12."""
+    cases, lay, P, _, limits = recorded
+    ix = lay.index
+    col = P[:, [ix["v0"], ix["decel"], ix["dt"]]]
+    s, v = full_brake(col[:, :1], col[:, 1:2], col[:, 2:], limits[:, :1], lay.n)
+    rows = hard_rows(P, lay, s, v)
+    for i in range(len(cases)):
+        q, arr = unpack(P[i], lay)
+        s_k, v_k = 0.0, float(P[i, ix["v0"]])
+        for k in range(lay.n):
+            a = (v[i, k] - v_k) / float(q["dt"])
+            _, _, nlp_rows, _ = stage(q, arr, k, lay.n, s_k, v_k, (a, 0.0, 0.0, 0.0))
+            for mine, nlp in zip(rows, (nlp_rows[3], nlp_rows[4], nlp_rows[6])):
+                assert abs(mine[i, k] - float(nlp[0])) < 1e-12
+            s_k, v_k = s[i, k], v[i, k]
+
+
+def test_recorded_standing_starts_solve_after_the_relief(recorded):
+    """Before: the batch runs to its limit on every recorded case. After: every case solves, the C
+    method and its numpy twin take the same iterates, fatrop solves it too, and the plan does not move
+    the vehicle closer than the full brake: a standing vehicle stays within 2 margin / dt m/s of
+    standing while the relief holds it."""
+    cases, lay, P, W0, limits = recorded
+    c = CBatch(lay)
+    _, ok, iters, _ = c.solve(P, W0, limits)
+    assert not ok.any() and (iters == 60).all()
+    P2 = P.copy()
+    assert relieve_start(P2, lay, limits[:, 0]).all()
+    W, ok, iters, _ = c.solve(P2, W0, limits)
+    assert ok.all() and iters.max() < 40, iters
+    Wn, okn, itn, _ = BatchIPM(lay).solve(P2, W0, limits)
+    assert okn.all() and (itn == iters).all() and np.abs(Wn - W).max() < 1e-6
+    cfg = MPCConfig()
+    dt = float(P[0, lay.index["dt"]])
+    for i, case in enumerate(cases):
+        eng = mpc_cache.engine(lay.n, "fatrop", cfg.jit, cfg.tol, cfg.max_iter, cfg.cache_dir, *limits[i])
+        wf = np.asarray(eng.step(W0[i], P2[i]), dtype=float).ravel()
+        assert eng.step.stats().get("success", False), case["vehicle_id"]
+        _, v, _ = lay.split(W[i])
+        _, vf, _ = lay.split(wf)
+        assert abs(vf[0] - v[0]) < 1e-2
+        if case["speed_mps"] == 0.0:
+            assert v[0] <= 2.0 * RELIEF_MARGIN_M / dt + 1e-9, (case["vehicle_id"], v[0])
+
+
+def test_no_relief_where_none_is_needed():
+    """A free approach and followers at ordinary gaps keep their parameter vectors bit for bit."""
+    sc = load_scenario(ROOT / "scenarios" / "corridor8.toml",
+                       {"corridor.signal_count": 1, "corridor.signal_spacing_m": 100.0})
+    cases = [(0, dict(t=2.0, x=20.0, v=12.0)),
+             (1, dict(t=5.0, x=10.0, v=14.0, leader=LeaderView("v0", 22.0, 9.0, 0.0, False))),
+             (1, dict(t=8.0, x=30.0, v=10.0, leader=LeaderView("v0", 16.0, 9.0, -1.5, False))),
+             (1, dict(t=10.0, x=60.0, v=0.0, leader=LeaderView("v0", 3.0, 0.0, 0.0, False)))]
+    for index, kw in cases:
+        ctl = MPCController(ControllerContext.from_scenario(sc), index)
+        obs = observe(sc, kw["t"], kw["x"], kw["v"], 0.0, kw.get("leader"), index)
+        assert not isinstance(ctl.prepare(obs), str)
+        p = ctl.p.copy()
+        assert not relieve_start(ctl.p, ctl.layout, ctl.vmin).any()
+        assert np.array_equal(ctl.p, p)
+
+
+def test_platoon_standing_at_sumos_gaps(tmp_path):
+    """corridor8's platoon standing at t = 0 at gaps of 2.1-2.3 m (minGap 2.0 m), two lights 100 m
+    apart: every follower starts inside the NLP's braking condition, and every solve succeeds (no
+    batch miss, no fallback; 35 of each before the relief), with no collision, no red-light
+    violation, and no follower closer to its leader than it started."""
+    sc = load_scenario(ROOT / "scenarios" / "corridor8.toml",
+                       {"platoon.speed_mps": [0.0, 0.0], "platoon.gap_m": [2.1, 2.3], "sim.duration_s": 60.0,
+                        "corridor.signal_count": 2, "corridor.signal_spacing_m": 100.0})
+    res = run_once(sc, "mpc", tmp_path / "run")
+    df = pd.read_parquet(res.out_dir / "steps.parquet")
+    first = df[(df["time_s"] == 0.0) & df["gap_m"].notna()]
+    cfg = MPCConfig()
+    b, dt = sc.vehicle.max_decel_mps2, sc.sim.step_s
+    # a standing vehicle's braking condition: gap >= minGap + gap margin + D(0), D(0) = b dt^2 / 8
+    need_m = sc.vehicle.min_gap_m + cfg.gap_margin_m + b * dt * dt / 8.0
+    assert sc.vehicle.min_gap_m == 2.0 and abs(need_m - 2.440625) < 1e-9
+    assert len(first) == sc.platoon.vehicles - 1 and (first["speed_mps"] == 0.0).all()
+    assert (first["gap_m"] < need_m).all(), first["gap_m"].tolist()
+    solves = df[np.isfinite(df["solve_ms"].to_numpy(dtype=float))]
+    assert len(solves) > 0
+    assert not solves["solve_status"].astype(str).str.startswith("batch").any()
+    assert (solves["fallback"].fillna("").astype(str) == "").all()
+    assert res.summary["total_collisions"] == 0
+    assert res.summary["total_red_light_violations"] == 0
+    start = first.set_index("vehicle_id")["gap_m"]
+    closest = df[df["gap_m"].notna()].groupby("vehicle_id")["gap_m"].min()
+    assert (closest[start.index] >= start - 1e-3).all(), (closest - start).min()

@@ -22,7 +22,7 @@ import numpy as np
 
 from cosim.settings.config import Scenario
 from cosim.interrupts import check as check_interrupt
-from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView
+from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView, frozen_new
 from cosim.sim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
 from cosim.sim.stop_links import stop_link_ahead
 from cosim.sim.v2x import WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w
@@ -66,7 +66,7 @@ def _command_fields(cmd: Command) -> tuple:
             s.solve_ms if s else nan, s.status if s else "", s.iterations if s else 0, s.fallback if s else "")
 
 
-@dataclass
+@dataclass(slots=True)
 class _Seen:
     """What the loop read of one vehicle at one label."""
 
@@ -98,10 +98,15 @@ class SpatBoard:
     def new_step(self, t_s: float) -> None:
         self._t, self._keys = t_s, {}
 
-    def windows(self, tls_id: str, link: int) -> tuple[GreenWindow, ...]:
+    def phase_key(self, tls_id: str) -> tuple[int, float]:
+        """:meth:`SumoPlant.phase_key` of a light, read once per step."""
         key = self._keys.get(tls_id)
         if key is None:
             key = self._keys[tls_id] = self.plant.phase_key(tls_id)
+        return key
+
+    def windows(self, tls_id: str, link: int) -> tuple[GreenWindow, ...]:
+        key = self.phase_key(tls_id)
         cur = self._cache.get((tls_id, link))
         t = self._t
         if cur is None or cur[0] != key or not cur[1] or cur[1][0].end_s <= t:
@@ -172,26 +177,33 @@ class CoSimLoop:
         self._ids = ids
         xs, vs, fuels = plant.read(ids)
         seen = self._seen = {}
+        route_read, frames, prev_speed, last_cmd, prev_tls, dt = plant.route_read, self._frames, self._prev_speed, \
+            self._last_cmd, self._prev_tls, self.dt
+        # the lane's speed limit is read for the vehicles that get an observation only
+        planned = self.connected if self.spec.commands_speed else ()
         for j, vid in enumerate(ids):
-            odo, tls, lead, vlim, length, _vt = plant.route_read(vid)
-            frame = self._frames.get(vid)
+            odo, tls, lead, vlim, length, _vt = route_read(vid, vid in planned)
+            frame = frames.get(vid)
             if frame is None:
-                frame = self._frames[vid] = RouteFrame(xs[j] - odo)
+                frame = frames[vid] = RouteFrame(xs[j] - odo)
             v = vs[j]
-            prev = self._prev_speed.get(vid)
-            a = (v - prev) / self.dt if prev is not None else 0.0
-            self._prev_speed[vid] = v
-            last = self._last_cmd.get(vid)
+            prev = prev_speed.get(vid)
+            a = (v - prev) / dt if prev is not None else 0.0
+            prev_speed[vid] = v
+            last = last_cmd.get(vid)
             seen[vid] = _Seen(xs[j], v, fuels[j], a, odo + frame.offset_m, tls, lead, vlim, length, _vt,
                               last is not None and abs(v - last) > OVERRIDE_TOL_MPS)
-            self._check_crossings(vid, tls, odo, t)
+            before = prev_tls.get(vid)
+            prev_tls[vid] = (odo, tls)
+            if before is not None and len(tls) < len(before[1]):
+                self._check_crossings(vid, before, tls, odo, t)
         obs = {}
         if self.spec.commands_speed:
             chain: dict[str, int] = {}
             for vid in ids:
                 # a vehicle on no lane (parked at a stop, teleporting) is SUMO's until it is back
-                if vid in self.connected and self._seen[vid].speed_limit_mps == self._seen[vid].speed_limit_mps \
-                        and not self._stop_link_is_sumos(vid, self._seen[vid], t):
+                if vid in planned and seen[vid].speed_limit_mps == seen[vid].speed_limit_mps \
+                        and not self._stop_link_is_sumos(vid, seen[vid], t):
                     obs[vid] = self._observation(vid, t, chain)
         return obs
 
@@ -261,8 +273,8 @@ class CoSimLoop:
         signal = None
         if lights:
             tls_id, _link, dist, state = s.next_tls[0]
-            switch = self.plant.phase_key(tls_id)[1] - t
-            signal = SignalView(tls_id, lights[0].stop_line_m, max(dist, 0.0), _simple(state), switch,
+            switch = self.spat.phase_key(tls_id)[1] - t
+            signal = frozen_new(SignalView, tls_id, lights[0].stop_line_m, max(dist, 0.0), _simple(state), switch,
                                 lights[0].green_windows)
         leader = None
         if s.leader is not None:
@@ -276,14 +288,13 @@ class CoSimLoop:
                 heard = conn and (plan is not None or not self.info.plan_lost(lid))   # V2V plan not lost/stale
                 leader = leader_view_route(lid, gap, ls_.speed_mps, ls_.accel_mps2, heard, plan,
                                            ls_.position_m, s.position_m, s.length_m,
-                                           decel if commanded else emergency)
-                leader = self.info.with_age(leader, age)
+                                           decel if commanded else emergency, age if age else 0.0)
         index = self._chain_index(vid, chain)
         end = frame.last_light_m if math.isfinite(frame.last_light_m) else s.position_m + 1e9
         _len, min_gap, accel, decel, emergency = self.plant.vtype_params(s.vtype)
-        return Observation(t, self.dt, vid, index, s.position_m, s.speed_mps, s.accel_mps2, s.length_m,
-                           s.speed_limit_mps, sc.corridor.min_speed_mps, accel, decel,
-                           end, signal, leader, lights, min_gap, emergency)
+        return frozen_new(Observation, t, self.dt, vid, index, s.position_m, s.speed_mps, s.accel_mps2, s.length_m,
+                          s.speed_limit_mps, sc.corridor.min_speed_mps, accel, decel,
+                          end, signal, leader, lights, min_gap, emergency)
 
     def _chain_index(self, vid: str, chain: dict[str, int]) -> int:
         """Position in the chain of consecutive connected vehicles: 0 when the leader is human or none."""
@@ -306,17 +317,14 @@ class CoSimLoop:
             chain[p] = chain[self._seen[p].leader[0]] + 1
         return chain[vid]
 
-    def _check_crossings(self, vid: str, next_tls: tuple, odometer_m: float, t: float) -> None:
+    def _check_crossings(self, vid: str, prev: tuple, next_tls: tuple, odometer_m: float, t: float) -> None:
         """Lights crossed during the move into this label, logged with the state of the vehicle's own
-        link (its lane's link at the previous label) at this label.
+        link (its lane's link at the previous label) at this label; ``prev`` is (odometer, lights ahead)
+        at the previous label, called when the list is shorter now.
 
         The lights ahead on a route only ever drop off the front, so when the list is shorter than at
         the previous label its first entries were crossed. A lane change changes the link index, not
         the count; a light counts as crossed only if it was within the distance driven (+ 1 m)."""
-        prev = self._prev_tls.get(vid)
-        self._prev_tls[vid] = (odometer_m, next_tls)
-        if prev is None or len(next_tls) >= len(prev[1]):
-            return
         moved = odometer_m - prev[0]
         for tls_id, link, dist, _state in prev[1][: len(prev[1]) - len(next_tls)]:
             if dist <= moved + 1.0:
@@ -325,17 +333,18 @@ class CoSimLoop:
 
     def _log(self) -> None:
         rows, t, nan, dt = self.res.rows, self.t_s, math.nan, self.dt
+        seen, fields, order, connected, append = self._seen, self._fields, self.order, self.connected, rows.append
         for vid in self._ids:
-            s = self._seen[vid]
-            f = self._fields.get(vid, _NO_CMD)
+            s = seen[vid]
+            f = fields.get(vid, _NO_CMD)
             lid, gap = s.leader if s.leader is not None else ("", nan)
             if s.next_tls:
                 tls, _link, dist, state = s.next_tls[0]
                 state = _simple(state)
             else:
                 tls, state, dist = "", "", nan
-            rows.append((t, vid, self.order.get(vid, -1), s.x_m, s.speed_mps, s.accel_mps2, f[0], gap, lid, tls,
-                         state, dist, s.fuel_mgps * dt, *f[1:], s.overridden, s.position_m, vid in self.connected))
+            append((t, vid, order.get(vid, -1), s.x_m, s.speed_mps, s.accel_mps2, f[0], gap, lid, tls,
+                    state, dist, s.fuel_mgps * dt, *f[1:], s.overridden, s.position_m, vid in connected))
 
     def _forget(self, vid: str) -> None:
         for d in (self._frames, self._prev_speed, self._prev_tls, self._last_cmd, self._plans, self._sumo_drives):

@@ -9,7 +9,7 @@ start of the measured segment; times are absolute simulation times [s].
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Protocol
 
 
@@ -157,3 +157,21 @@ class ControllerSpec:
     commands_speed: bool = True          # False: SUMO drives (sumo, glosa baselines)
     speed_mode: int = 31                 # SUMO speed mode of commanded vehicles (see cosim.sim.plant)
     options: dict = field(default_factory=dict)
+
+
+_FIELDS = {cls: tuple(f.name for f in fields(cls)) for cls in (SignalView, LightSpat, LeaderView, Observation)}
+_new = object.__new__
+
+
+def frozen_new(cls, *values):
+    """``cls(*values)`` for :class:`SignalView`, :class:`LightSpat`, :class:`LeaderView` or
+    :class:`Observation` given every field, in order, without the generated ``__init__``'s one
+    ``object.__setattr__`` per field. The loop builds these for every connected vehicle and step
+    (an Observation: 6.5 -> 3.8 us). The object is the same: equal, hashed, printed and
+    ``dataclasses.replace``-d alike, still frozen (these classes have no ``__post_init__``)."""
+    names = _FIELDS[cls]
+    if len(values) != len(names):
+        raise TypeError(f"frozen_new({cls.__name__}): {len(values)} values for {len(names)} fields")
+    obj = _new(cls)
+    obj.__dict__.update(zip(names, values))
+    return obj

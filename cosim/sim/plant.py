@@ -127,6 +127,8 @@ class SumoPlant:
         self.queue_sensors: queue_sensors.QueueSensors | None = None
         self._open = False
         self._logics: dict = {}
+        self._logic_rows: dict[int, tuple] = {}      # id of a cached logic -> (logic, tls_logic rows)
+        self._link_rows: dict[tuple, tuple] = {}     # (id of rows, link) -> (rows, durations, link states)
         self._vtype_cache: dict[str, tuple[float, float, float, float, float]] = {}
 
     # ---- session -----------------------------------------------------------------------------
@@ -143,7 +145,7 @@ class SumoPlant:
         self.files = files
         self.out_dir = self.out_dir if out_dir is None else out_dir
         self.extra_options = self.extra_options if extra_options is None else extra_options
-        self.collisions, self._logics, self._vtype_cache = [], {}, {}
+        self.collisions, self._logics, self._logic_rows, self._link_rows, self._vtype_cache = [], {}, {}, {}, {}
         ls.load(self._command()[1:])
         self.tls_ids = tuple(ls.trafficlight.getIDList())
 
@@ -228,10 +230,15 @@ class SumoPlant:
         The running phase ends at ``getNextSwitch``: exact for a static program; for an actuated one it
         is the earliest end (J2735 ``minEndTime``), so the coming windows are a forecast that is
         re-anchored whenever the phase or its switch time changes. ``stop_line_m`` is not known here
-        (it depends on the vehicle's route) and is NaN."""
-        logic = self._logic(tls_id)
-        durs = tuple(float(p.duration) for p in logic.phases)
-        states = tuple(_simple_state(p.state[link_index]) for p in logic.phases)
+        (it depends on the vehicle's route) and is NaN. Durations and states come from :meth:`tls_logic`
+        (read once per program; SWIG's phase objects are slow to read), kept per program and link."""
+        rows = self.tls_logic(tls_id)
+        key = (id(rows), link_index)
+        got = self._link_rows.get(key)
+        if got is None or got[0] is not rows:
+            got = self._link_rows[key] = (rows, tuple(r[1] for r in rows),
+                                          tuple(_simple_state(r[0][link_index]) for r in rows))
+        _rows, durs, states = got
         phase = ls.trafficlight.getPhase(tls_id)
         end = ls.trafficlight.getNextSwitch(tls_id)
         return SignalProgram(tls_id, math.nan, durs, states, float(end - sum(durs[: phase + 1])))
@@ -274,7 +281,7 @@ class SumoPlant:
         gp, gs, gf = ls.vehicle.getPosition, ls.vehicle.getSpeed, ls.vehicle.getFuelConsumption
         return [gp(v)[0] for v in ids], [gs(v) for v in ids], [gf(v) for v in ids]
 
-    def route_read(self, vid: str) -> tuple[float, tuple, tuple | None, float, float, str]:
+    def route_read(self, vid: str, speed_limit: bool = True) -> tuple[float, tuple, tuple | None, float, float, str]:
         """What one vehicle's own route tells: odometer [m] (distance driven since insertion), the
         lights ahead on its route ``((tls_id, link_index, distance_m, state), ...)`` nearest first, the
         leader on its lane ``(leader_id, gap_m)`` within ``LEADER_RANGE_M`` or None (the gap is
@@ -282,17 +289,15 @@ class SumoPlant:
         it may drive on its lane [m/s] (SUMO's ``getAllowedSpeed``: the lane's limit times the
         vehicle's own speedFactor, at most its vType's maxSpeed, which is what SUMO lets it drive
         whatever it is commanded; NaN while the vehicle is on no lane: parked at a stop,
-        teleporting), its length [m] and its vType id."""
-        vt = ls.vehicle.getTypeID(vid)
-        par = self.vtype_params(vt)
-        lead = ls.vehicle.getLeader(vid, LEADER_RANGE_M)
-        if lead is not None and (not lead[0]):
-            lead = None
-        elif lead is not None:
-            lead = (lead[0], lead[1] + par[1])
-        lane = ls.vehicle.getLaneID(vid)
-        return (ls.vehicle.getDistance(vid), tuple(ls.vehicle.getNextTLS(vid)), lead,
-                ls.vehicle.getAllowedSpeed(vid) if lane else math.nan, par[0], vt)
+        teleporting; NaN too, unread, with ``speed_limit=False``), its length [m] and its vType id."""
+        v = ls.vehicle
+        vt = v.getTypeID(vid)
+        par = self._vtype_cache.get(vt) or self.vtype_params(vt)
+        lead = v.getLeader(vid, LEADER_RANGE_M)
+        if lead is not None:
+            lead = (lead[0], lead[1] + par[1]) if lead[0] else None
+        return (v.getDistance(vid), tuple(v.getNextTLS(vid)), lead,
+                v.getAllowedSpeed(vid) if speed_limit and v.getLaneID(vid) else math.nan, par[0], vt)
 
     def vtype_params(self, vtype: str) -> tuple[float, float, float, float, float]:
         """(length [m], minGap [m], accel, decel, emergencyDecel [m/s^2]) of a vType, read once."""
@@ -331,9 +336,14 @@ class SumoPlant:
 
     # ---- what a roadside unit knows (SPaT provider, cosim.sim.spat) ---------------------------------
     def tls_logic(self, tls_id: str) -> tuple[tuple[str, float, float, float], ...]:
-        """The running program's phases: (state string, duration, minDur, maxDur) [s] each."""
-        return tuple((p.state, float(p.duration), float(p.minDur), float(p.maxDur))
-                     for p in self._logic(tls_id).phases)
+        """The running program's phases: (state string, duration, minDur, maxDur) [s] each; the same
+        tuple object for as long as the light runs the same program (read once)."""
+        logic = self._logic(tls_id)
+        got = self._logic_rows.get(id(logic))
+        if got is None or got[0] is not logic:
+            rows = tuple((p.state, float(p.duration), float(p.minDur), float(p.maxDur)) for p in logic.phases)
+            got = self._logic_rows[id(logic)] = (logic, rows)
+        return got[1]
 
     def tls_is_actuated(self, tls_id: str) -> bool:
         return self._logic(tls_id).type != 0     # libsumo: 0 = static, 3 = actuated, 4 = delay_based, ...

@@ -87,7 +87,14 @@ class TlsForecast:
 
     def link_ends(self, link: int) -> tuple[str, float, float, float]:
         """J2735 MovementEvent of one signal group: its state now and when that state ends (earliest,
-        latest, likely) [s]: the running phase's end plus the following phases of the same state."""
+        latest, likely) [s]: the running phase's end plus the following phases of the same state.
+        Computed once per message and link (every receiver of the message asks the same)."""
+        got = self._cache.get(("ends", link))
+        if got is None:
+            got = self._cache[("ends", link)] = self._link_ends(link)
+        return got
+
+    def _link_ends(self, link: int) -> tuple[str, float, float, float]:
         st = self.link_state(link)
         lo, hi, likely = self.min_end_s, self.max_end_s, self.likely_end_s
         n = len(self.logic)
@@ -163,6 +170,7 @@ class SpatProvider:
         self._loops: dict[str, list[tuple[str, float, int]]] = {}
         self._loop_ids: dict[str, str] = {}
         self._loop_cache: dict[str, tuple[float, int]] = {}
+        self._later_cache: dict[tuple, tuple] = {}     # (id of a program's rows, phase) -> (rows, _later)
         self._raw: dict[str, tuple[float, int, float, float]] = {}   # statistical: (raw end, radar n,
         #                                                             radar far, confidence) per light
         self._setup(model)
@@ -246,7 +254,15 @@ class SpatProvider:
         return f
 
     def _later(self, logic, phase: int, lr: Learner) -> tuple[tuple[float, ...], ...]:
-        """Duration quantiles of the phases after the running one, over two cycles (+ the horizon)."""
+        """Duration quantiles of the phases after the running one, over two cycles (+ the horizon): a
+        function of the program and the phase only, so kept per (program, phase)."""
+        key = (id(logic), phase)
+        got = self._later_cache.get(key)
+        if got is None or got[0] is not logic:
+            got = self._later_cache[key] = (logic, self._later_of(logic, phase))
+        return got[1]
+
+    def _later_of(self, logic, phase: int) -> tuple[tuple[float, ...], ...]:
         n = len(logic)
         cycle = sum(p[1] for p in logic)
         reps = 2 + int(self.horizon_s // max(cycle, 1.0))
@@ -321,13 +337,15 @@ class SpatProvider:
 
     def _learn(self, tid: str, lr: Learner, phase: int, t: float, spent: float) -> None:
         """At a phase change: close the running phase's rows with its real end, learn their errors and
-        the phase's duration; every step: the loops' detections."""
-        cache = self._loop_cache
-        for lane, _d, _link in self._loops[tid]:
-            since, n = self.plant.loop_reading(self._loop_ids[lane])
-            cache[lane] = (since, n)
-            lr.detections += n
-            lr.loop_time_s += self.dt
+        the phase's duration; every step: the loops' detections (read by the statistical forecast only,
+        and saved in its model only)."""
+        if self.forecast == "statistical":
+            cache = self._loop_cache
+            for lane, _d, _link in self._loops[tid]:
+                since, n = self.plant.loop_reading(self._loop_ids[lane])
+                cache[lane] = (since, n)
+                lr.detections += n
+                lr.loop_time_s += self.dt
         prev = self._last.get(tid)
         self._last[tid] = (phase, t - spent)
         if prev is None or prev[0] == phase:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass
 
-from cosim.sim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView
+from cosim.sim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView, frozen_new
 from cosim.sim.plant import SignalProgram
 
 WINDOW_HORIZON_S = 400.0   # SPaT look-ahead carried in each observation [s]
@@ -63,13 +63,15 @@ def signal_view(prog: SignalProgram, x_m: float, state: str, time_to_switch_s: f
 
 
 def leader_view(vid: str, gap_m: float, speed_mps: float, accel_mps2: float, connected: bool,
-                plan: tuple | None, max_brake_mps2: float = float("nan")) -> LeaderView:
-    """The leader with its V2V plan ``(t0, positions, speeds[, gates])`` as sent (no frame shift)."""
+                plan: tuple | None, max_brake_mps2: float = float("nan"), message_age_s: float = 0.0) -> LeaderView:
+    """The leader with its V2V plan ``(t0, positions, speeds[, gates])`` as sent (no frame shift) and the
+    age of its last message [s]."""
     if plan is None or not connected:
-        return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, max_brake_mps2=max_brake_mps2)
+        return frozen_new(LeaderView, vid, gap_m, speed_mps, accel_mps2, connected, 0.0, (), (), message_age_s,
+                          max_brake_mps2, ())
     t0, pos, spd = plan[:3]
-    return LeaderView(vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd,
-                      max_brake_mps2=max_brake_mps2, plan_gates=plan[3] if len(plan) > 3 else ())
+    return frozen_new(LeaderView, vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd, message_age_s,
+                      max_brake_mps2, plan[3] if len(plan) > 3 else ())
 
 
 def power_demand_w(speed_mps, accel_mps2, mass_kg: float, frontal_area_m2: float, drag_coefficient: float,
@@ -117,7 +119,8 @@ class RouteFrame:
 
 def leader_view_route(vid: str, gap_m: float, speed_mps: float, accel_mps2: float, connected: bool,
                       plan: tuple | None, leader_position_m: float, own_position_m: float,
-                      own_length_m: float, max_brake_mps2: float = float("nan")) -> LeaderView:
+                      own_length_m: float, max_brake_mps2: float = float("nan"),
+                      message_age_s: float = 0.0) -> LeaderView:
     """The leader as the follower sees it. A V2V plan ``(t0, positions, speeds[, gates])`` (absolute
     front positions and gate stop lines in the *leader's* frame) is shifted into the follower's frame
     so that the leader's front now sits at ``own_position + gap + own_length`` (the planners place it
@@ -127,4 +130,4 @@ def leader_view_route(vid: str, gap_m: float, speed_mps: float, accel_mps2: floa
         t0, pos, spd = plan[:3]
         gates = plan[3] if len(plan) > 3 else ()
         plan = (t0, tuple(p + shift for p in pos), spd, tuple((line + shift, n, tc) for line, n, tc in gates))
-    return leader_view(vid, gap_m, speed_mps, accel_mps2, connected, plan, max_brake_mps2)
+    return leader_view(vid, gap_m, speed_mps, accel_mps2, connected, plan, max_brake_mps2, message_age_s)

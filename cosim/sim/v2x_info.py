@@ -27,10 +27,8 @@ one of the newest message from the leader. Rules:
 from __future__ import annotations
 
 import math
-from dataclasses import replace
-
 from cosim.sim.channel import Channel, History
-from cosim.sim.observation import GreenWindow, LightSpat
+from cosim.sim.observation import GreenWindow, LightSpat, frozen_new
 from cosim.sim.queue_discharge import LaneQueue, discharged_windows, link_lanes, read_queues, vehicles_ahead
 from cosim.sim.spat import SpatProvider, TlsForecast, load_model
 from cosim.sim.v2x import WINDOW_HORIZON_S
@@ -65,6 +63,14 @@ class InfoLayer:
         self.spat_hist, self.plan_hist, self.queue_hist = History(keep), History(keep), History(keep)
         self.now: dict[str, TlsForecast] = {}
         self._shared: dict[tuple, LightSpat] = {}
+        # per-step caches (issue 29 item 3): one light's SPaT for one link is the same for every vehicle of a
+        # step ((tls, link) -> (windows, state, min, max, likely end, confidence), the previous step's tuple
+        # when nothing changed); a vehicle's LightSpat by (tls, link, stop line), kept across steps while
+        # its link's content is the same object (two generations: this step's and the previous one's)
+        self._links: dict[tuple, tuple] = {}
+        self._links_prev: dict[tuple, tuple] = {}
+        self._spat_now: dict[tuple, tuple] = {}
+        self._spat_prev: dict[tuple, tuple] = {}
         self.t_s = math.nan
         self.unknown = 0          # light-observations without a valid SPaT (for the run summary)
         self.dropped_plans = 0
@@ -73,6 +79,8 @@ class InfoLayer:
         self.t_s = t_s
         self.now = self.provider.snapshot(t_s)
         self._shared: dict[tuple, LightSpat] = {}
+        self._links_prev, self._links = self._links, {}
+        self._spat_prev, self._spat_now = self._spat_now, {}
         if self.queue_on:
             self.queues = {tid: self._queue_message(tid, lanes) for tid, lanes in self._lanes.items()}
         if self.channel is not None:
@@ -94,6 +102,8 @@ class InfoLayer:
     def lights(self, vid: str, frame, position_m: float, next_tls: tuple, board_windows) -> tuple[LightSpat, ...]:
         """SPaT of every light ahead on the route, nearest first, in the vehicle's frame (stop lines
         fixed per vehicle by :class:`cosim.sim.v2x.RouteFrame`), with the J2735 fields and the channel."""
+        if self.channel is None and not self.queue_on:
+            return self._lights_ideal(frame, position_m, next_tls, board_windows)
         t, out = self.t_s, []
         for i, (tls_id, link, dist, state) in enumerate(next_tls):
             line = frame.stop_line(tls_id, link, position_m, dist)
@@ -118,12 +128,11 @@ class InfoLayer:
             if f is None:
                 out.append(self._unknown(tls_id, line, age))
                 continue
-            if self.direct:
-                wins = board_windows(tls_id, link)
+            if self.channel is None:
+                wins, st, lo, hi, likely, _conf = self._link(tls_id, link, board_windows)
             else:
-                prog_cycle = sum(p[1] for p in f.logic) if f.logic else 0.0
-                wins = f.windows(link, t, WINDOW_HORIZON_S + 2.0 * prog_cycle)
-            st, lo, hi, likely = f.link_ends(link)
+                wins = _forecast_windows(f, link, t)
+                st, lo, hi, likely = f.link_ends(link)
             if self.channel is not None and i == 0 and state[:1] not in ("G", "g") and wins \
                     and wins[0].start_s <= t:
                 wins = wins[1:]           # the camera sees red or yellow: that green is over
@@ -142,6 +151,44 @@ class InfoLayer:
             if self.channel is None:
                 self._shared[key] = spat
             out.append(spat)
+        if out:
+            frame.last_light_m = out[-1].stop_line_m
+        return tuple(out)
+
+    def _link(self, tls_id: str, link: int, board_windows) -> tuple:
+        """(windows, state, min end, max end, likely end, confidence) of one link of a light now, as the
+        ideal channel delivers it: once per step, and the previous step's very tuple when it is equal."""
+        key = (tls_id, link)
+        got = self._links.get(key)
+        if got is None:
+            f = self.now[tls_id]
+            wins = board_windows(tls_id, link) if self.direct else _forecast_windows(f, link, self.t_s)
+            got = (wins, *f.link_ends(link), f.confidence)
+            old = self._links_prev.get(key)
+            if old is not None and old == got:
+                got = old
+            self._links[key] = got
+        return got
+
+    def _lights_ideal(self, frame, position_m: float, next_tls: tuple, board_windows) -> tuple[LightSpat, ...]:
+        """:meth:`lights` on the ideal channel without queues: every vehicle heading to the same line gets
+        the same object (so the MPC's per-step program lists are shared, cosim.planner.spat_shared), and
+        the same object as at the previous step while its link's SPaT has not changed."""
+        out = []
+        stop_line, now, prev = frame.stop_line, self._spat_now, self._spat_prev
+        for tls_id, link, dist, _state in next_tls:
+            line = stop_line(tls_id, link, position_m, dist)
+            key = (tls_id, link, line)
+            hit = now.get(key)
+            if hit is None:
+                content = self._link(tls_id, link, board_windows)
+                hit = prev.get(key)
+                if hit is None or hit[0] is not content:
+                    wins, st, lo, hi, likely, conf = content
+                    spat = frozen_new(LightSpat, tls_id, line, wins, st, lo, hi, likely, conf, 0.0, True, 0, 0.0)
+                    hit = (content, spat)
+                now[key] = hit
+            out.append(hit[1])
         if out:
             frame.last_light_m = out[-1].stop_line_m
         return tuple(out)
@@ -180,9 +227,6 @@ class InfoLayer:
         unconnected); False on the ideal channel and for leaders that share no plan."""
         return self.channel is not None and self.plan_hist.has(lid)
 
-    def with_age(self, leader, age_s: float):
-        return replace(leader, message_age_s=age_s) if leader is not None and age_s else leader
-
     def forget(self, vid: str) -> None:
         if self.channel is not None:
             self.channel.forget(vid)
@@ -195,6 +239,12 @@ class InfoLayer:
         if self.queue_window:
             out["queue_shifted_windows"] = self.queue_shifts
         return out
+
+
+def _forecast_windows(f: TlsForecast, link: int, t_s: float) -> tuple[GreenWindow, ...]:
+    """A forecast's green windows of one link still open at ``t_s`` (over the SPaT look-ahead)."""
+    prog_cycle = sum(p[1] for p in f.logic) if f.logic else 0.0
+    return f.windows(link, t_s, WINDOW_HORIZON_S + 2.0 * prog_cycle)
 
 
 def _queue(queues, link: int) -> tuple:

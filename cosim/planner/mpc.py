@@ -75,7 +75,7 @@ from cosim.planner.mpc_problem import NU, relieve_start
 from cosim.planner.mpc_reference import Planner, Reference
 from cosim.planner.mpc_reference_fast import FastPlanner
 from cosim.planner.mpc_traffic import (SAFETY_NET_MODE, hold_line, keep_up, leader_brake_mps2, plan_less_leader,
-                                       queue_cap_mps, rolling_green)
+                                       queue_cap_mps, reaction_s, rolling_green)
 
 FAR_M = 1.0e4            # "no constraint" distance in the relative frame [m]
 CHECK_TOL_M = 0.05       # slack of the first-move safety check [m]
@@ -236,7 +236,7 @@ class MPCController:
         # in traffic mode SUMO's safe speed is the net on every step: it also plans the approach to a
         # yielding link (a permissive left turn, 'g'), which the MPC does not see (cosim.planner.mpc_traffic)
         self.mode = SAFETY_NET_MODE if (human or self.planner.traffic) else None
-        p[ix["tau"]] = self.veh.tau_s if human else self.react_s
+        p[ix["tau"]] = reaction_s(self)
         if obs.leader is not None:
             xs, vs, self.leader_source = predict_leader(obs, n, self.cfg.use_leader_plan, self.vmax)
             p[ix["leader_s"]] = xs - x

@@ -12,7 +12,10 @@ tests/test_mpc_traffic.py):
    does every step in traffic mode (``mpc.traffic``): SUMO's safe speed also plans the approach to a
    yielding link (a permissive left turn, lowercase 'g', that the SPaT and the MPC see as green);
    without it a connected left-turner reached the junction at 17.8 m/s, SUMO's right-of-way check
-   stopped it there in one step and its connected follower ran into it (arterial, 50 %).
+   stopped it there in one step and its connected follower ran into it (arterial, 50 %). Whenever
+   the net is on, the braking condition uses the vType's tau as SUMO's safe speed does
+   (:func:`reaction_s`), behind a connected leader too: the plan then never asks for more than SUMO
+   lets the vehicle drive behind its leader.
 2. **The leader's braking** (:func:`leader_brake_mps2`): a connected leader never brakes harder than
    its decel (the observation's ``max_brake_mps2``); behind a human, ``mpc.human_leader_brake``
    chooses between the vehicle's own decel (``"decel"``, the default: the assumption SUMO's own
@@ -57,6 +60,18 @@ def plan_less_leader(obs: Observation) -> bool:
     """True if the leader is human or a connected vehicle without a (received) plan."""
     ld = obs.leader
     return ld is not None and not (ld.connected and len(ld.plan_position_m) >= 2)
+
+
+def reaction_s(ctl) -> float:
+    """The reaction time of this step's braking condition [s] (rule 1): the vType's Krauss tau
+    whenever SUMO's safe speed is the net of the step (speed mode 31: behind a leader without a plan,
+    and on every step in traffic mode), else the controller's own (one step, the exact Euler stopping
+    check). Call after ``ctl.mode`` is set. SUMO's safe speed is maximumSafeStopSpeedEuler(gap - minGap
+    + brakeGap(v_l)) with headway tau: tau v + D(v) <= gap - S0 + D_l(v_l), the braking condition with
+    r = tau, so a plan built with r = dt behind a connected leader in traffic was cut by SUMO to that
+    speed on every step it came closer than S0 + tau v (arterial 50 %, first 200 s: 457 of the 489
+    overridden steps behind a leader matched SUMO's formula to 1 mm/s)."""
+    return ctl.veh.tau_s if ctl.mode == SAFETY_NET_MODE else ctl.react_s
 
 
 def leader_brake_mps2(ctl, obs: Observation) -> float:

@@ -1,0 +1,92 @@
+"""SUMO does not lower the MPC's command in traffic (issue 28: at most 1 step per connected vehicle).
+
+In traffic mode every connected step runs under SUMO's Krauss safe speed (speed mode 31), so the
+braking condition of the plan must use the vType's reaction time tau, as SUMO's
+maximumSafeStopSpeedEuler does (:func:`cosim.planner.mpc_traffic.reaction_s`). With one step (dt)
+instead, SUMO cut the command behind every connected leader closer than S0 + tau v: 8.7 overrides per
+connected vehicle on the arterial at 50 % in the first 200 s (5,707 over the whole run, 28 per
+vehicle), 325 per vehicle on corridor_demand at 50 %.
+
+Pure: a speed the braking condition passes with r = tau is one SUMO's own formula allows (the
+Euler stopping check, written below as SUMO's MSCFModel::maximumSafeStopSpeedEuler writes it). Real SUMO:
+corridor_demand at 50 % connected for 200 s, overrides per connected vehicle <= 1, no collision, no
+red-light violation.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from cosim.planner.mpc_predict import brake_gap_lower_m
+from cosim.planner.mpc_schedule import brake_distance
+from cosim.planner.mpc_traffic import SAFETY_NET_MODE, reaction_s
+from cosim.settings.config import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+CORRIDOR_DEMAND = ROOT / "scenarios" / "corridor_demand.toml"
+DT_S, TAU_S, DECEL_MPS2, MIN_GAP_M = 0.5, 1.0, 4.5, 2.5
+
+
+def _krauss_safe_mps(room_m: float, decel_mps2: float, tau_s: float, dt_s: float) -> float:
+    """SUMO's maximumSafeStopSpeedEuler(room, decel, headway = tau) [m/s]: the largest speed that stops
+    within ``room_m`` after reacting tau, braking decel dt per step (room = gap - minGap + the leader's
+    brakeGap, as MSCFModel::maximumSafeFollowSpeed passes it)."""
+    g = room_m - 1e-5
+    if g <= 0:
+        return 0.0
+    bs = decel_mps2 * dt_s
+    n = math.floor(0.5 - (tau_s - 0.5 * math.sqrt(dt_s * dt_s + 4.0 * (dt_s * (2.0 * g / bs - tau_s)
+                                                                      + tau_s * tau_s))) / dt_s)
+    h = 0.5 * n * (n - 1) * bs * dt_s + n * bs * tau_s
+    return n * bs + (g - h) / (n * dt_s + tau_s)
+
+
+def test_reaction_time_is_the_vtype_tau_under_sumo_safe_speed():
+    ctl = SimpleNamespace(veh=SimpleNamespace(tau_s=TAU_S), react_s=DT_S, mode=SAFETY_NET_MODE)
+    assert reaction_s(ctl) == TAU_S
+    ctl.mode = None                     # speed mode 30: no Krauss net, the exact Euler check (one step)
+    assert reaction_s(ctl) == DT_S
+
+
+@pytest.mark.parametrize("v_leader_mps", [0.0, 5.0, 11.4, 16.7])
+def test_braking_condition_with_tau_never_asks_more_than_krauss(v_leader_mps):
+    """For every gap, the largest next speed of the braking condition (r = tau, D(v) the NLP's bound)
+    is at most SUMO's safe speed maximumSafeStopSpeedEuler(gap - minGap + brakeGap(v_l)), and within
+    0.3 m/s of it (D's upper bound on the Euler braking distance); with r = dt it exceeds it."""
+    brake_l = float(brake_gap_lower_m(np.array([v_leader_mps]), DECEL_MPS2, DT_S)[0])
+    worse = 0
+    for gap_m in np.linspace(MIN_GAP_M + 0.5, 60.0, 80):
+        krauss = _krauss_safe_mps(gap_m - MIN_GAP_M + brake_l, DECEL_MPS2, TAU_S, DT_S)
+
+        def largest(r_s: float) -> float:
+            vs = np.linspace(0.0, 40.0, 40001)
+            ok = r_s * vs + brake_distance(vs, DECEL_MPS2, DT_S) <= gap_m - MIN_GAP_M + brake_l
+            return float(vs[ok].max()) if ok.any() else 0.0
+        v_tau = largest(TAU_S)
+        assert v_tau <= krauss + 1e-3, (gap_m, v_tau, krauss)
+        assert v_tau >= krauss - 0.3, (gap_m, v_tau, krauss)
+        worse += largest(DT_S) > krauss + 0.05
+    assert worse > 0                    # the one-step reaction asks for more than SUMO lets it drive
+
+
+def test_corridor_demand_50_percent_no_override(tmp_path):
+    """corridor_demand at 50 % connected, 90 s of arrivals, 200 s: 577 overrides for 8 connected
+    vehicles (72 each, all behind a connected leader, a median 0.23 m/s off the command) with r = dt;
+    none with r = tau (measured)."""
+    from cosim.runner import run_once
+
+    sc = load_scenario(CORRIDOR_DEMAND, {"traffic.connected_share": 0.5, "demand.duration_s": 90.0,
+                                         "sim.duration_s": 200.0})
+    res = run_once(sc, "mpc", tmp_path / "mpc", reuse=False, keep_sumo_outputs=False)
+    s = res.summary
+    connected = s["classes"]["connected"]["vehicles"]
+    assert connected >= 5               # the run is not vacuous: connected vehicles behind connected ones
+    per_vehicle = s["total_overrides"] / connected
+    assert per_vehicle <= 1.0, f"{s['total_overrides']} overrides for {connected} connected vehicles"
+    assert s["total_collisions"] == 0
+    assert s["total_red_light_violations"] == 0

@@ -249,6 +249,26 @@ static void ref_tail(int n, int ng, const double *G, double t_s, double x_m, dou
     }
 }
 
+/* Planner._band_now (the eq. 4 band at the current state, for the log), widened to contain v0:
+ * out[0], out[1] = min(lo, v0), max(hi, v0). */
+static void band_now(int ng, const double *G, double t_s, double x_m, double vmin, double vmax, int traffic,
+                     double traffic_window_s, double v0, double *out) {
+    double lo = vmin, hi = vmax;
+    int j;
+    for (j = 0; j < ng; j++) {
+        const double *g = G + 6 * j, d = g[0] - x_m;
+        double end;
+        if (d <= EPS) continue;
+        hi = g[3] > t_s + EPS ? PMIN(PMAX(d / (g[3] - t_s), vmin), vmax) : vmax;
+        end = traffic ? PMIN(g[4], g[2] + traffic_window_s) : g[4];
+        lo = end > t_s + EPS ? d / (end - t_s) : hi;
+        lo = PMIN(PMAX(lo, vmin), hi);
+        break;
+    }
+    out[0] = PMIN(lo, v0);
+    out[1] = PMAX(hi, v0);
+}
+
 /* ---- CPython wrappers ------------------------------------------------------------------------- */
 
 static int dbl(PyObject *o, double *out) {
@@ -364,11 +384,12 @@ static PyObject *py_string(PyObject *self, PyObject *const *a, Py_ssize_t na) {
     return floats(P, 2 * np_);
 }
 
-/* tail(gates, ng, t, x, v, dt, down, up, vmin, vmax, traffic, traffic_window_s, stop_margin_m, block):
- * block rows 1..5 (v_ref in, then v_ref, v_lo, v_hi, stop_ub, stop_env out) from row 0's labels. */
+/* tail(gates, ng, t, x, v, dt, down, up, vmin, vmax, traffic, traffic_window_s, stop_margin_m, block)
+ * -> (lo0, hi0): block rows 1..5 (v_ref in, then v_ref, v_lo, v_hi, stop_ub, stop_env out) from row 0's
+ * labels, and the band now widened to contain v_ref[0]. */
 static PyObject *py_tail(PyObject *self, PyObject *const *a, Py_ssize_t na) {
     Py_buffer G, B;
-    double s[11], *b;
+    double s[10], now[2], *b;
     long ng;
     int n, i, traffic;
     (void)self;
@@ -385,8 +406,9 @@ static PyObject *py_tail(PyObject *self, PyObject *const *a, Py_ssize_t na) {
     b = (double *)B.buf;
     ref_tail(n, (int)ng, (const double *)G.buf, s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], traffic, s[8],
              s[9], b, b + n, b + 2 * n, b + 3 * n, b + 4 * n, b + 5 * n);
+    band_now((int)ng, (const double *)G.buf, s[0], s[1], s[6], s[7], traffic, s[8], n > 0 ? b[n] : NAN, now);
     PyBuffer_Release(&G); PyBuffer_Release(&B);
-    Py_RETURN_NONE;
+    return Py_BuildValue("(dd)", now[0], now[1]);
 }
 
 static PyMethodDef methods[] = {

@@ -244,15 +244,13 @@ class FastPlanner(Planner):
                 v_ref = np.where(taus <= pts[1][0] + _EPS, np.minimum(v_ref, c), v_ref)
         if v_ref is not string_ref:
             block[1] = v_ref
-        lib.tail(self._g, nl, t, x, v, dt, down, up, self.vmin, self.vmax, self.traffic, cfg.traffic_window_s,
-                 cfg.stop_margin_m, block)
+        # the band now (Planner._band_now) widened to contain v_ref[0], computed by the tail too
+        lo0, hi0 = lib.tail(self._g, nl, t, x, v, dt, down, up, self.vmin, self.vmax, self.traffic,
+                            cfg.traffic_window_s, cfg.stop_margin_m, block)
         _, v_ref, v_lo, v_hi, stop_ub, stop_env = block
+        v0 = float(v_ref[0])
         if over:
             band = cfg.overflow_band_mps
             v_lo, v_hi = np.maximum(v_lo, v_ref - band), np.minimum(v_hi, v_ref + band)
-        v0 = float(v_ref[0])
-        lo0, hi0 = self._band_now(gates, t, x)
-        lo0, hi0 = min(lo0, v0), max(hi0, v0)
-        if over:
             lo0, hi0 = max(lo0, v0 - band), min(hi0, v0 + band)
         return Reference(v_ref, v_lo, v_hi, stop_ub, stop_env, v0, (lo0, hi0), tuple(gates), sprint)

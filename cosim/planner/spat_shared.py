@@ -15,7 +15,7 @@ from cosim.planner.mpc_schedule import LightProgram
 
 _MAX_PROGRAMS = 4096
 _PROGRAMS: dict[tuple, LightProgram] = {}
-_STEP: dict = {"time": None, "lists": {}}
+_STEP: dict = {"time": None, "lists": {}, "lights": {}}
 
 
 def program(stop_line_m: float, windows) -> LightProgram:
@@ -37,11 +37,21 @@ def programs(obs: Observation) -> list[LightProgram]:
         sig = obs.signal
         return [program(sig.stop_line_m, sig.green_windows)] if sig is not None and sig.green_windows else []
     if _STEP["time"] != obs.time_s:
-        _STEP["time"], _STEP["lists"] = obs.time_s, {}
+        _STEP["time"], _STEP["lists"], _STEP["lights"] = obs.time_s, {}, {}
     lists = _STEP["lists"]
-    key = tuple(id(ls) for ls in spat)
+    key = tuple(map(id, spat))
     hit = lists.get(key)
     if hit is None:
-        # the LightSpat objects are kept with the list, so their ids stay theirs for the whole step
-        hit = lists[key] = (spat, [program(ls.stop_line_m, ls.green_windows) for ls in spat if ls.green_windows])
+        # vehicles on different routes share some lights: each LightSpat's program once per step too.
+        # The LightSpat objects are kept with the list and the program, so their ids stay theirs for
+        # the whole step
+        lights = _STEP["lights"]
+        out = []
+        for ls in spat:
+            e = lights.get(id(ls))
+            if e is None:
+                e = lights[id(ls)] = (ls, program(ls.stop_line_m, ls.green_windows) if ls.green_windows else None)
+            if e[1] is not None:
+                out.append(e[1])
+        hit = lists[key] = (spat, out)
     return hit[1]

@@ -26,6 +26,7 @@ from cosim.planner.mpc_predict import brake_gap_lower_m
 from cosim.planner.mpc_schedule import brake_distance
 from cosim.planner.mpc_traffic import SAFETY_NET_MODE, reaction_s
 from cosim.settings.config import load_scenario
+from cosim.sim.sumo_cf import PROBE_GAP_M, follow_model, idm_speed_mps
 
 ROOT = Path(__file__).resolve().parents[1]
 CORRIDOR_DEMAND = ROOT / "scenarios" / "corridor_demand.toml"
@@ -90,3 +91,56 @@ def test_corridor_demand_50_percent_no_override(tmp_path):
     assert per_vehicle <= 1.0, f"{s['total_overrides']} overrides for {connected} connected vehicles"
     assert s["total_collisions"] == 0
     assert s["total_red_light_violations"] == 0
+
+
+# SUMO 1.28's own answers (libsumo vehicle.getFollowSpeed on IntersectionZoo 10/a0, vType 'rl': IDM,
+# accel 2.6, decel 4.5, tau 1.0, minGap 2.0, on lanes whose allowed speed is v0)
+IDM_RL = dict(accel_mps2=2.6, decel_mps2=4.5, tau_s=1.0, min_gap_m=2.0, dt_s=DT_S)
+
+
+@pytest.mark.parametrize("v0_mps, gap_m, sumo_mps", [(11.670802, 13.0, 8.7616659190738),
+                                                     (10.278892, 13.0, 8.547076144779936),
+                                                     (9.851816, 13.0, 8.451353177743611),
+                                                     (11.670802, 1e5, 9.390584091219866)])
+def test_idm_speed_is_sumo_s(v0_mps, gap_m, sumo_mps):
+    """getFollowSpeed(v 8.5, gap, v_l 8.5) (the gap without minGap, as SUMO passes it) to 1e-9."""
+    got = idm_speed_mps(8.5, gap_m + IDM_RL["min_gap_m"], 8.5, v0_mps, **IDM_RL)
+    assert got == pytest.approx(sumo_mps, abs=1e-9)
+
+
+def test_follow_model_tells_idm_from_krauss():
+    v0 = 11.670802
+    v = v0 / 2.0
+    idm = idm_speed_mps(v, PROBE_GAP_M + 2.0, v, v0, **IDM_RL)
+    assert follow_model(idm, v, v0, 2.6, 4.5, 1.0, 2.0, DT_S) == "IDM"
+    assert follow_model(v + 2.6 * DT_S, v, v0, 2.6, 4.5, 1.0, 2.0, DT_S) == "Krauss"
+    assert follow_model(v + 0.3, v, v0, 2.6, 4.5, 1.0, 2.0, DT_S) == ""
+    assert idm < v + 2.6 * DT_S - 0.1        # IDM's free-road term: never the full acceleration short of v0
+
+
+def test_idm_connected_vehicles_on_a_zoo_approach_no_override(tmp_path):
+    """IntersectionZoo's connected vType is IDM: SUMO's safe speed is IDM's speed, and the plan is
+    clipped to it (mpc_traffic.net_clip). The synthetic city's intersection 3, approach 0, 1/3
+    connected, 85 s: 4 overrides for 2 connected vehicles without the clip (behind a human, IDM's
+    (s*/s)^2 term), none with it; no collision, no red-light violation. (Over 300 s: 65 -> 7 for 4
+    vehicles; the 7 are IDM's braking for a red light the plan reaches just after its onset, and a
+    turn's lower speed ahead, which the plan does not model.)"""
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from zoo_nets import build_city
+    from cosim.runner import run_once
+    from cosim.zoo.importer import import_scenario
+
+    city = build_city(tmp_path / "zoo")
+    toml = import_scenario(city, "3", 0, seed=1, penetration=1 / 3, out_dir=tmp_path / "a0")
+    sc = load_scenario(toml, {"sim.end_s": 85.0})
+    res = run_once(sc, "mpc", tmp_path / "mpc", reuse=False, keep_sumo_outputs=False)
+    s = res.summary
+    connected = s["classes"]["connected"]["vehicles"]
+    assert connected >= 2
+    assert s["total_overrides"] / connected <= 1.0, f"{s['total_overrides']} overrides, {connected} connected"
+    assert s["total_collisions"] == 0
+    assert s["total_red_light_violations"] == 0
+    import pandas as pd
+    steps = pd.read_parquet(tmp_path / "mpc" / "steps.parquet")
+    assert steps["solve_status"].str.contains("idm clip").any()     # the IDM net did bind, and was counted

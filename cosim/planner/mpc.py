@@ -75,7 +75,8 @@ from cosim.planner.mpc_problem import NU, relieve_start
 from cosim.planner.mpc_reference import Planner, Reference
 from cosim.planner.mpc_reference_fast import FastPlanner
 from cosim.planner.mpc_traffic import (SAFETY_NET_MODE, hold_line, keep_up, leader_brake_mps2, plan_less_leader,
-                                       queue_cap_mps, reaction_s, rolling_green)
+                                       net_clip, queue_cap_mps, reaction_s,
+                                       rolling_green)
 
 FAR_M = 1.0e4            # "no constraint" distance in the relative frame [m]
 CHECK_TOL_M = 0.05       # slack of the first-move safety check [m]
@@ -214,6 +215,9 @@ class MPCController:
             ok, status = False, f"error: {type(exc).__name__}: {exc}"[:200]
         self.solves += 1
         if ok:
+            s_net, v_net, clipped = net_clip(self, obs, s, v)     # SUMO's IDM net, when it is the model
+            if clipped:
+                s, v, status = s_net, v_net, f"{status}|idm clip"
             self.w_prev = w
             self._store_plan(obs, obs.position_m + s, v)
             info = SolveInfo(status, True, iters, solve_ms)

@@ -294,7 +294,8 @@ class CoSimLoop:
         _len, min_gap, accel, decel, emergency = self.plant.vtype_params(s.vtype)
         return frozen_new(Observation, t, self.dt, vid, index, s.position_m, s.speed_mps, s.accel_mps2, s.length_m,
                           s.speed_limit_mps, sc.corridor.min_speed_mps, accel, decel,
-                          end, signal, leader, lights, min_gap, emergency)
+                          end, signal, leader, lights, min_gap, emergency,
+                          self.plant.follow_model(vid, s.vtype, s.speed_limit_mps), self.plant.vtype_follow(s.vtype)[0])
 
     def _chain_index(self, vid: str, chain: dict[str, int]) -> int:
         """Position in the chain of consecutive connected vehicles: 0 when the leader is human or none."""

@@ -109,6 +109,10 @@ class Observation:
     # minGap is a collision by SUMO's default rule) [m], and the hardest braking SUMO allows it [m/s^2]
     min_gap_m: float = float("nan")
     emergency_decel_mps2: float = float("nan")
+    # ... and its car-following model, which SUMO's safe speed (speed mode 31) applies to a command
+    # (cosim.sim.sumo_cf: 'Krauss', 'IDM', '' unknown), with its reaction time / IDM headway tau [s]
+    follow_model: str = ""
+    tau_s: float = float("nan")
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import libsumo as ls
 
+from cosim.sim import sumo_cf
 from sumo_net import detectors as queue_sensors
 from sumo_net.build import SumoFiles, sumo_binary
 
@@ -130,6 +131,7 @@ class SumoPlant:
         self._logic_rows: dict[int, tuple] = {}      # id of a cached logic -> (logic, tls_logic rows)
         self._link_rows: dict[tuple, tuple] = {}     # (id of rows, link) -> (rows, durations, link states)
         self._vtype_cache: dict[str, tuple[float, float, float, float, float]] = {}
+        self._cf_models: dict[str, str] = {}         # vType -> its carFollowModel as sumo_cf tells it
 
     # ---- session -----------------------------------------------------------------------------
     def __enter__(self) -> "SumoPlant":
@@ -307,6 +309,19 @@ class SumoPlant:
             c = self._vtype_cache[vtype] = (vt.getLength(vtype), vt.getMinGap(vtype), vt.getAccel(vtype),
                                             vt.getDecel(vtype), vt.getEmergencyDecel(vtype))
         return c
+
+    def follow_model(self, vid: str, vtype: str, v0_mps: float) -> str:
+        """The carFollowModel of ``vid``'s vType ('Krauss', 'IDM' or '' for another), read once per vType
+        from one call of SUMO's own model at v0 / 2 on a free road (:func:`cosim.sim.sumo_cf.follow_model`);
+        '' while ``v0_mps`` (its allowed speed) is unknown."""
+        got = self._cf_models.get(vtype)
+        if got is None and math.isfinite(v0_mps) and v0_mps > 0:
+            _len, min_gap, accel, decel, _em = self.vtype_params(vtype)
+            v = 0.5 * v0_mps
+            probe = ls.vehicle.getFollowSpeed(vid, v, sumo_cf.PROBE_GAP_M, v, decel)
+            got = self._cf_models[vtype] = sumo_cf.follow_model(probe, v, v0_mps, accel, decel,
+                                                                ls.vehicletype.getTau(vtype), min_gap, self.step_s)
+        return got or ""
 
     def vtype_brakes(self, vtype: str) -> tuple[float, float]:
         """(decel, emergencyDecel) of a vType [m/s^2]."""

@@ -11,7 +11,9 @@ Specifications:
   Python fallback, planned those steps; and the warm start of every step equals, bit for bit, the
   shifted decision vector packed as before (:func:`packed_warm_start`);
 - in closed loop, ``vehicles.csv`` and ``crossings.csv`` are byte-identical between the two paths
-  (corridor8 seed 1 whole run; the arterial at 10 % whole run).
+  (corridor8 seed 1 whole run; the arterial at 10 % whole run);
+- the exit sprint's array profiles equal the lists; without the compiled kernels the Python path
+  plans; a degenerate SPaT raises the same error on both paths.
 """
 
 from __future__ import annotations
@@ -192,3 +194,45 @@ def test_exit_profiles_as_arrays_equal_the_lists():
         else:
             nones += 1
     assert some > 100 and nones > 100
+
+
+def _synthetic_steps(sc):
+    """A front vehicle approaching corridor8's lights: 40 observations, 4 s apart, at 10-19 m/s."""
+    from tests.test_mpc import observe
+    return [observe(sc, 4.0 * k, 45.0 * k, 10.0 + (k % 10)) for k in range(40)]
+
+
+def test_without_the_kernels_the_python_path_plans():
+    """A FastPlanner whose library could not be built (no compiler, no headers) plans with the Python
+    planner's code: the same References as Planner, step by step."""
+    from cosim.planner.context import ControllerContext
+    sc = load_scenario(CORRIDOR8)
+    ctx = ControllerContext.from_scenario(sc)
+    fast, ref = FastPlanner(ctx, 0), Planner(ctx, 0)
+    fast.lib = None
+    for obs in _synthetic_steps(sc):
+        a, b = fast.reference(obs, ctx.mpc.horizon_steps), ref.reference(obs, ctx.mpc.horizon_steps)
+        assert reference_gap(a, b) == 0.0
+
+
+def test_a_degenerate_spat_fails_alike():
+    """An unordered SPaT whose second light sits exactly at the vehicle makes the Python taut string
+    divide by zero; the C path raises the same error (so prepare records the same status and the
+    vehicle takes the same fallback)."""
+    from dataclasses import replace
+    from cosim.planner.context import ControllerContext
+    from tests.test_mpc import observe
+    sc = load_scenario(CORRIDOR8)
+    ctx = ControllerContext.from_scenario(sc)
+    n = ctx.mpc.horizon_steps
+    spat = observe(sc, 10.0, 0.0, 12.0).lights_ahead
+    base = observe(sc, 10.0, spat[0].stop_line_m, 12.0)
+    obs = replace(base, lights_ahead=(spat[1], spat[0]))
+    errors = []
+    for cls in (Planner, FastPlanner):
+        try:
+            cls(ctx, 0).reference(obs, n)
+            errors.append(None)
+        except ZeroDivisionError as exc:
+            errors.append(str(exc))
+    assert errors[0] is not None and errors == [errors[0]] * 2, errors

@@ -157,11 +157,15 @@ def _run(sc, out: Path, planner: type) -> Path:
     return out
 
 
-@pytest.mark.parametrize("path,over", [(CORRIDOR8, {"seed": 1}), (ARTERIAL, {"traffic.connected_share": 0.1})],
-                         ids=["corridor8 seed 1", "arterial 10 %"])
-def test_closed_loop_outputs_byte_identical(tmp_path, path, over):
-    sc = load_scenario(path, over)
-    fast = _run(sc, tmp_path / "fast", FastPlanner)
+@pytest.mark.parametrize("case", ["corridor8 seed 1", "arterial 10 %"])
+def test_closed_loop_outputs_byte_identical(tmp_path, corridor8, shared_run, case):
+    assert mpc.MPCController.planner_class is FastPlanner        # the default plans with the kernels
+    if case == "corridor8 seed 1":        # the session's run (test_mpc_closed_loop reads the same)
+        sc = corridor8.with_overrides({"seed": 1})
+        fast = shared_run(sc, "mpc").out_dir
+    else:
+        sc = load_scenario(ARTERIAL, {"traffic.connected_share": 0.1})
+        fast = _run(sc, tmp_path / "fast", FastPlanner)
     slow = _run(sc, tmp_path / "python", Planner)
     for name in ("vehicles.csv", "crossings.csv"):
         a, b = (fast / name).read_bytes(), (slow / name).read_bytes()

@@ -417,6 +417,6 @@ static PyMethodDef methods[] = {
     {"tail", (PyCFunction)(void (*)(void))py_tail, METH_FASTCALL, "rate limit, eq. 4 bands, stop bounds"},
     {NULL, NULL, 0, NULL}};
 
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_mpc_reference", NULL, -1, methods};
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_mpc_reference", NULL, -1, methods, NULL, NULL, NULL, NULL};
 
 PyMODINIT_FUNC PyInit__mpc_reference(void) { return PyModule_Create(&module); }

@@ -24,7 +24,7 @@ from cosim.settings.config import Scenario
 from cosim.interrupts import check as check_interrupt
 from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView, frozen_new
 from cosim.sim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
-from cosim.sim.stop_links import stop_link_ahead
+from cosim.sim.handover import stop_link_ahead
 from cosim.sim.v2x import WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w
 from cosim.sim.v2x_info import InfoLayer
 
@@ -138,7 +138,7 @@ class CoSimLoop:
         self._plans: dict[str, tuple] = {}
         self._new_plans: dict[str, tuple] = {}
         self._mode: dict[str, int] = {}            # SUMO speed mode set on each commanded vehicle
-        self._sumo_drives: dict[str, str] = {}     # vehicle -> the 's' light SUMO drives it over (stop_links)
+        self._sumo_drives: dict[str, str] = {}     # vehicle -> the 's' light SUMO drives it over (handover)
         self._seen: dict[str, _Seen] = {}
         self._signal_now: dict[str, str] = {}
         self._ids: list[str] = []
@@ -208,7 +208,7 @@ class CoSimLoop:
         return obs
 
     def _stop_link_is_sumos(self, vid: str, s: _Seen, t: float) -> bool:
-        """True while SUMO drives ``vid`` because its next link shows ``s`` (:mod:`cosim.sim.stop_links`).
+        """True while SUMO drives ``vid`` because its next link shows ``s`` (:mod:`cosim.sim.handover`).
         At the hand-over the command is released and SUMO's safety checks are all on (speed mode 31);
         each hand-over is logged in ``res.stop_link_handovers``."""
         tls_id = stop_link_ahead(s.next_tls)

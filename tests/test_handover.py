@@ -1,5 +1,5 @@
 """Right turn on red (SUMO link state ``s``): SUMO drives a connected vehicle while its next link
-shows ``s`` (cosim.sim.stop_links), on a real netconvert junction of type
+shows ``s`` (cosim.sim.handover), on a real netconvert junction of type
 ``traffic_light_right_on_red`` and real SUMO, under the MPC.
 
 Before: the MPC saw ``s`` as closed and held its right-turners at the line through the whole phase
@@ -15,7 +15,7 @@ import pytest
 
 from cosim.runner import run_once
 from cosim.settings.config import from_dict
-from cosim.sim.stop_links import stop_link_ahead
+from cosim.sim.handover import stop_link_ahead
 from sumo_net.build import sumo_binary
 
 END_S = 200.0

@@ -13,7 +13,7 @@ So SUMO drives such a vehicle (its own car-following, junction model and safety 
 31) **while its next link shows** ``s``, as it drives every human there, and hands it back when the
 link shows anything else or the light is behind it. A first version handed over only once the vehicle
 halted first in line; the MPC then glided towards the next green instead of halting, and its
-followers lost the ``s`` phase all the same (on the test junction of tests/test_stop_links.py: 1
+followers lost the ``s`` phase all the same (on the test junction of tests/test_handover.py: 1
 hand-over, 2 connected crossings on ``s`` against plain SUMO's 8, +4.9 s of connected travel).
 Nothing else is decided here: SUMO does what SUMO does.
 """

@@ -166,7 +166,8 @@ class RefLoop(CoSimLoop):
         if self.spec.commands_speed:
             chain = {}
             for vid in ids:
-                if vid in self.connected and self._seen[vid].speed_limit_mps == self._seen[vid].speed_limit_mps:
+                if vid in self.connected and self._seen[vid].speed_limit_mps == self._seen[vid].speed_limit_mps \
+                        and not self._stop_link_is_sumos(vid, self._seen[vid], t):
                     obs[vid] = self._observation(vid, t, chain)
         return obs
 
@@ -199,7 +200,8 @@ class RefLoop(CoSimLoop):
         _len, min_gap, accel, decel, emergency = self.plant.vtype_params(s.vtype)
         return Observation(t, self.dt, vid, index, s.position_m, s.speed_mps, s.accel_mps2, s.length_m,
                            s.speed_limit_mps, sc.corridor.min_speed_mps, accel, decel,
-                           end, signal, leader, lights, min_gap, emergency)
+                           end, signal, leader, lights, min_gap, emergency,
+                           self.plant.follow_model(vid, s.vtype, s.speed_limit_mps), self.plant.vtype_follow(s.vtype)[0])
 
 
 # ---- comparison -------------------------------------------------------------------------------
@@ -284,5 +286,7 @@ def test_frozen_new_is_the_dataclass_init():
         assert replace(fast, **{name[type(obj)]: 1.5}) == replace(obj, **{name[type(obj)]: 1.5}) != obj
         with pytest.raises(dataclasses.FrozenInstanceError):
             setattr(fast, name[type(obj)], 1.0)
+    with pytest.raises(TypeError, match="not a frozen dataclass"):
+        frozen_new(_Seen, *range(11))
     with pytest.raises(TypeError, match="11 values for 12 fields"):
         frozen_new(LightSpat, *[getattr(light, f.name) for f in dataclasses.fields(light)][:11])

@@ -142,6 +142,8 @@ class CoSimLoop:
         self._seen: dict[str, _Seen] = {}
         self._signal_now: dict[str, str] = {}
         self._ids: list[str] = []
+        self._raw_ids: tuple[str, ...] | None = None   # SUMO's id list at the last label, and its sorted copy
+        self._sorted_ids: list[str] = []
         self._fields: dict[str, tuple] = {}
         self.t_s = math.nan
         self.info: InfoLayer | None = None      # SPaT forecasts + V2X channel (issue 12), built in start()
@@ -170,11 +172,14 @@ class CoSimLoop:
             if self._signal_now.get(tls_id) != state:
                 self._signal_now[tls_id] = state
                 self.res.signals.append((t, tls_id, state))
-        order = self.order
-        ids = sorted(plant.vehicle_ids(), key=lambda v: (order.get(v, len(order)), v))
-        if self._skip:
-            ids = [v for v in ids if not v.startswith(self._skip)]
-        self._ids = ids
+        raw = plant.vehicle_ids()
+        if raw != self._raw_ids:          # the log's order (route-file order) changes only with the id list
+            order = self.order
+            ids = sorted(raw, key=lambda v: (order.get(v, len(order)), v))
+            if self._skip:
+                ids = [v for v in ids if not v.startswith(self._skip)]
+            self._raw_ids, self._sorted_ids = raw, ids
+        ids = self._ids = self._sorted_ids
         xs, vs, fuels = plant.read(ids)
         seen = self._seen = {}
         route_read, frames, prev_speed, last_cmd, prev_tls, dt = plant.route_read, self._frames, self._prev_speed, \

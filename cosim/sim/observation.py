@@ -163,17 +163,22 @@ class ControllerSpec:
     options: dict = field(default_factory=dict)
 
 
-_FIELDS = {cls: tuple(f.name for f in fields(cls)) for cls in (SignalView, LightSpat, LeaderView, Observation)}
+_FIELDS: dict[type, tuple[str, ...]] = {}
 _new = object.__new__
 
 
 def frozen_new(cls, *values):
-    """``cls(*values)`` for :class:`SignalView`, :class:`LightSpat`, :class:`LeaderView` or
-    :class:`Observation` given every field, in order, without the generated ``__init__``'s one
+    """``cls(*values)`` for a frozen dataclass without ``__post_init__`` (:class:`SignalView`,
+    :class:`LightSpat`, :class:`LeaderView`, :class:`Observation`, the SPaT provider's forecast) given
+    every field, in order (a default factory's field too), without the generated ``__init__``'s one
     ``object.__setattr__`` per field. The loop builds these for every connected vehicle and step
     (an Observation: 6.5 -> 3.8 us). The object is the same: equal, hashed, printed and
-    ``dataclasses.replace``-d alike, still frozen (these classes have no ``__post_init__``)."""
-    names = _FIELDS[cls]
+    ``dataclasses.replace``-d alike, still frozen."""
+    names = _FIELDS.get(cls)
+    if names is None:
+        if not cls.__dataclass_params__.frozen or hasattr(cls, "__post_init__"):
+            raise TypeError(f"frozen_new({cls.__name__}): not a frozen dataclass without __post_init__")
+        names = _FIELDS[cls] = tuple(f.name for f in fields(cls))
     if len(values) != len(names):
         raise TypeError(f"frozen_new({cls.__name__}): {len(values)} values for {len(names)} fields")
     obj = _new(cls)

@@ -130,6 +130,9 @@ class SumoPlant:
         self._logics: dict = {}
         self._logic_rows: dict[int, tuple] = {}      # id of a cached logic -> (logic, tls_logic rows)
         self._link_rows: dict[tuple, tuple] = {}     # (id of rows, link) -> (rows, durations, link states)
+        # what a light shows until the next simulation step, read once per step: tls id -> (phase, next
+        # switch) and ('program', tls id) -> the running program's id (nothing in cosim sets a light)
+        self._tls_step: dict = {}
         self._vtype_cache: dict[str, tuple[float, float, float, float, float]] = {}
         self._cf_models: dict[str, str] = {}         # vType -> its carFollowModel as sumo_cf tells it
 
@@ -148,6 +151,7 @@ class SumoPlant:
         self.out_dir = self.out_dir if out_dir is None else out_dir
         self.extra_options = self.extra_options if extra_options is None else extra_options
         self.collisions, self._logics, self._logic_rows, self._link_rows, self._vtype_cache = [], {}, {}, {}, {}
+        self._tls_step = {}
         ls.load(self._command()[1:])
         self.tls_ids = tuple(ls.trafficlight.getIDList())
 
@@ -195,6 +199,7 @@ class SumoPlant:
     # ---- clock -------------------------------------------------------------------------------
     def step(self) -> None:
         ls.simulationStep()
+        self._tls_step = {}
         for c in ls.simulation.getCollisions():
             self.collisions.append((self.time_s, c.collider, c.victim))
 
@@ -241,13 +246,14 @@ class SumoPlant:
             got = self._link_rows[key] = (rows, tuple(r[1] for r in rows),
                                           tuple(_simple_state(r[0][link_index]) for r in rows))
         _rows, durs, states = got
-        phase = ls.trafficlight.getPhase(tls_id)
-        end = ls.trafficlight.getNextSwitch(tls_id)
+        phase, end = self.phase_key(tls_id)
         return SignalProgram(tls_id, math.nan, durs, states, float(end - sum(durs[: phase + 1])))
 
     def _logic(self, tls_id: str):
-        program = ls.trafficlight.getProgram(tls_id)
-        key = (tls_id, program)
+        key = self._tls_step.get(("program", tls_id))
+        if key is None:
+            key = self._tls_step[("program", tls_id)] = (tls_id, ls.trafficlight.getProgram(tls_id))
+        program = key[1]
         logic = self._logics.get(key)
         if logic is None:
             logic = next((lg for lg in ls.trafficlight.getAllProgramLogics(tls_id) if lg.programID == program),
@@ -257,8 +263,11 @@ class SumoPlant:
 
     def phase_key(self, tls_id: str) -> tuple[int, float]:
         """(running phase index, its switch time [s]): changes exactly when a link program must be
-        re-anchored."""
-        return ls.trafficlight.getPhase(tls_id), ls.trafficlight.getNextSwitch(tls_id)
+        re-anchored (read once per step)."""
+        got = self._tls_step.get(tls_id)
+        if got is None:
+            got = self._tls_step[tls_id] = (ls.trafficlight.getPhase(tls_id), ls.trafficlight.getNextSwitch(tls_id))
+        return got
 
     def signal_strings(self) -> dict[str, str]:
         """Every light's full state string now (one character per link)."""
@@ -365,8 +374,7 @@ class SumoPlant:
 
     def tls_now(self, tls_id: str) -> tuple[int, float, float]:
         """(running phase, getNextSwitch [s, label clock], time spent in the phase [s])."""
-        tl = ls.trafficlight
-        return tl.getPhase(tls_id), tl.getNextSwitch(tls_id), tl.getSpentDuration(tls_id)
+        return (*self.phase_key(tls_id), ls.trafficlight.getSpentDuration(tls_id))
 
     def tls_max_gap_s(self, tls_id: str) -> float:
         """The actuated logic's ``max-gap`` (SUMO default 3 s) [s]."""

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.results.bound import free_flow
-from cosim.sim.observation import GreenWindow
+from cosim.sim.observation import GreenWindow, frozen_new
 from cosim.sim.plant import SignalProgram
 from cosim.sim.spat_learn import MODEL_VERSION, Learner
 
@@ -171,6 +171,7 @@ class SpatProvider:
         self._loop_ids: dict[str, str] = {}
         self._loop_cache: dict[str, tuple[float, int]] = {}
         self._later_cache: dict[tuple, tuple] = {}     # (id of a program's rows, phase) -> (rows, _later)
+        self._rows_cache: dict[int, tuple] = {}        # id of a program's rows -> (rows, states, durations, reds)
         self._raw: dict[str, tuple[float, int, float, float]] = {}   # statistical: (raw end, radar n,
         #                                                             radar far, confidence) per light
         self._setup(model)
@@ -223,7 +224,7 @@ class SpatProvider:
         spent -= self.dt
         lr = self.learners[tid]
         self._learn(tid, lr, phase, t, spent)
-        states = tuple(p[0] for p in logic)
+        states, durs, reds = self._program_rows(logic)
         _st, dur, lo, hi = logic[phase]
         start = t - spent
         actuated = hi > lo
@@ -231,19 +232,19 @@ class SpatProvider:
         program = None
         raw = (math.nan, 0, 0.0, 1.0 if not actuated else 0.0)
         if self.forecast == "program":
-            durs = tuple(p[1] for p in logic)
-            program = SignalProgram(tid, math.nan, durs, tuple("r" for _ in durs), float(nxt - sum(durs[: phase + 1])))
+            program = SignalProgram(tid, math.nan, durs, reds, float(nxt - sum(durs[: phase + 1])))
             likely = nxt
             ends = (nxt,) * 5
         elif self.forecast == "min_end" or not actuated:
             likely, ends = nxt, (nxt,) * 5
         else:
             likely, ends = self._statistical(tid, lr, t, spent, logic[phase][0], min_end, max_end)
+            ends = tuple(float(e) for e in ends)
             raw = self._raw[tid]
         later = self._later(logic, phase, lr)
         conf = raw[3]
-        f = TlsForecast(tid, t, phase, states, start, tuple(float(e) for e in ends), later, min_end, max_end,
-                        float(likely), conf, program, logic)
+        f = frozen_new(TlsForecast, tid, t, phase, states, start, ends, later, min_end, max_end, float(likely), conf,
+                       program, logic, {})
         if actuated:
             raw_end = float(likely) if math.isnan(raw[0]) else raw[0]
             row = len(self.rows) if self.log else -1
@@ -252,6 +253,15 @@ class SpatProvider:
                 self.rows.append([t, tid, phase, actuated, spent, min_end, max_end, float(likely), nxt, conf,
                                   self.forecast, math.nan, raw_end, raw[1], raw[2]])
         return f
+
+    def _program_rows(self, logic) -> tuple[tuple[str, ...], tuple[float, ...], tuple[str, ...]]:
+        """A program's state strings and durations per phase, and an all-'r' state per phase (the
+        'program' forecast's placeholder), kept per program (``plant.tls_logic`` keeps its object)."""
+        got = self._rows_cache.get(id(logic))
+        if got is None or got[0] is not logic:
+            got = self._rows_cache[id(logic)] = (logic, tuple(p[0] for p in logic), tuple(p[1] for p in logic),
+                                                 tuple("r" for _ in logic))
+        return got[1:]
 
     def _later(self, logic, phase: int, lr: Learner) -> tuple[tuple[float, ...], ...]:
         """Duration quantiles of the phases after the running one, over two cycles (+ the horizon): a

@@ -167,9 +167,14 @@ class RefLoop(CoSimLoop):
             chain = {}
             for vid in ids:
                 if vid in self.connected and self._seen[vid].speed_limit_mps == self._seen[vid].speed_limit_mps \
-                        and not self._stop_link_is_sumos(vid, self._seen[vid], t):
+                        and not self._handed_to_sumo(vid, self._seen[vid], t):
                     obs[vid] = self._observation(vid, t, chain)
         return obs
+
+    def _handed_to_sumo(self, vid, s, t):
+        """The loop's own hand-over rule (cosim.sim.handover), not part of the glue: called as it is."""
+        gate = getattr(CoSimLoop, "_sumos_turn", None) or CoSimLoop._stop_link_is_sumos
+        return gate(self, vid, s, t)
 
     def _observation(self, vid, t, chain):
         s, sc = self._seen[vid], self.sc

@@ -15,6 +15,7 @@ red-light violation.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from types import SimpleNamespace
@@ -24,8 +25,9 @@ import pytest
 
 from cosim.planner.mpc_predict import brake_gap_lower_m
 from cosim.planner.mpc_schedule import brake_distance
-from cosim.planner.mpc_traffic import SAFETY_NET_MODE, reaction_s
+from cosim.planner.mpc_traffic import SAFETY_NET_MODE, reaction_s, red_bound
 from cosim.settings.config import load_scenario
+from cosim.sim.observation import GreenWindow, LightSpat, Observation, SignalView
 from cosim.sim.sumo_cf import PROBE_GAP_M, follow_model, idm_speed_mps
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -144,3 +146,35 @@ def test_idm_connected_vehicles_on_a_zoo_approach_no_override(tmp_path):
     import pandas as pd
     steps = pd.read_parquet(tmp_path / "mpc" / "steps.parquet")
     assert steps["solve_status"].str.contains("idm clip").any()     # the IDM net did bind, and was counted
+
+
+@dataclasses.dataclass(frozen=True)
+class _Ref:
+    stop_ub: np.ndarray
+    stop_env: np.ndarray
+    v_ref: np.ndarray
+
+
+def _red_obs(v_mps: float, d_m: float, t_s: float = 100.0, onset_s: float = 104.0) -> Observation:
+    line = 500.0
+    win = (GreenWindow(onset_s, onset_s + 20.0),)
+    sig = SignalView("J1", line, d_m, "r", onset_s - t_s, win)
+    return Observation(t_s, DT_S, "c0", 0, line - d_m, v_mps, 0.0, 5.0, 20.0, 0.0, 2.6, DECEL_MPS2, 2000.0, sig,
+                       None, (LightSpat("J1", line, win),), MIN_GAP_M, 9.0)
+
+
+def test_red_bound_where_the_reference_has_none():
+    """At a red the plan keeps SUMO's red-light check: a vehicle standing 1.0 m before the line (inside
+    the 1.1 m margin: SUMO stopped it there at a yellow the plan meant to cross) is held where it
+    stands until the next green (8 stages of 0.5 s before 104 s); one 40 m out at 10 m/s gets the
+    line's bound; a reference that bounds the line already is left as it is."""
+    ctl = SimpleNamespace(cfg=SimpleNamespace(stop_margin_m=1.1), decel=DECEL_MPS2)
+    n = 20
+    free = _Ref(np.full(n, math.inf), np.zeros(n), np.full(n, 5.0))
+    ref = red_bound(ctl, _red_obs(0.0, 1.0), free)
+    assert np.all(ref.stop_ub[:7] == 499.0) and np.all(ref.stop_env[:7] == 0.0) and np.all(ref.v_ref[:7] == 0.0)
+    assert np.all(np.isinf(ref.stop_ub[8:]))          # from the green's onset on the reference stands
+    ref = red_bound(ctl, _red_obs(10.0, 40.0), free)
+    assert np.all(ref.stop_ub[:7] == pytest.approx(500.0 - 1.1)) and np.all(ref.stop_env[:7] == 1.0)
+    held = _Ref(np.full(n, 500.0 - 1.1), np.ones(n), np.full(n, 5.0))
+    assert red_bound(ctl, _red_obs(10.0, 40.0), held) is held

@@ -170,6 +170,8 @@ def hold_line(ctl, obs: Observation, ref):
         return ref
     lp = lights[0]
     line, t = lp.stop_line_m, obs.time_s
+    if sig.state == "r":
+        return red_bound(ctl, obs, ref)
     if is_actuated(lp):
         return _yellow(ctl, obs, ref) if sig.state == "y" else ref
     win = next((w for w in lp.green_windows if w.start_s <= t + _EPS < w.end_s), None)
@@ -186,6 +188,32 @@ def hold_line(ctl, obs: Observation, ref):
     bound = line - ctl.cfg.stop_margin_m
     stop_ub = np.where(closed, np.minimum(ref.stop_ub, bound), ref.stop_ub)
     stop_env = np.where(closed, 1.0, ref.stop_env)
+    v_ref = np.where(closed, np.minimum(ref.v_ref, max(obs.speed_mps, 0.0)), ref.v_ref)
+    return dataclasses.replace(ref, stop_ub=stop_ub, stop_env=stop_env, v_ref=v_ref)
+
+
+def red_bound(ctl, obs: Observation, ref):
+    """Rule 3 at a red: the reference with the next light's red-light bound up to its next listed green,
+    where the reference has none now and the vehicle can still stop before it (SUMO's red-light check,
+    speed mode bit 4, holds it there anyway). A vehicle already inside the margin is held where it
+    stands. Without it a vehicle that SUMO stopped at a yellow the plan meant to cross (``_yellow``
+    drops the bound of a committed vehicle) asked for accel dt on every step of the red: 447 overrides
+    in 5 vehicles on TAVF Hamburg at 5 %."""
+    lp = obs.lights_ahead[0]
+    bound = lp.stop_line_m - ctl.cfg.stop_margin_m
+    if ref.stop_ub[0] <= max(bound, obs.position_m) + 1e-6:
+        return ref                                        # the reference holds it there already
+    if not can_stop(obs.signal.distance_m, obs.speed_mps, ctl.decel, obs.step_s, ctl.cfg.stop_margin_m) \
+            and obs.speed_mps > _EPS:
+        return ref                                        # committed: SUMO's own check decides
+    t = obs.time_s
+    nxt = next((w.start_s for w in lp.green_windows if w.start_s > t + _EPS), math.inf)
+    taus = t + obs.step_s * np.arange(1, len(ref.stop_ub) + 1)
+    closed = taus < nxt - _EPS
+    inside = bound <= obs.position_m                      # within the margin: hold in place
+    ub = max(bound, obs.position_m)
+    stop_ub = np.where(closed, np.minimum(ref.stop_ub, ub), ref.stop_ub)
+    stop_env = np.where(closed, 0.0 if inside else 1.0, ref.stop_env)
     v_ref = np.where(closed, np.minimum(ref.v_ref, max(obs.speed_mps, 0.0)), ref.v_ref)
     return dataclasses.replace(ref, stop_ub=stop_ub, stop_env=stop_env, v_ref=v_ref)
 

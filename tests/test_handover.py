@@ -15,7 +15,7 @@ import pytest
 
 from cosim.runner import run_once
 from cosim.settings.config import from_dict
-from cosim.sim.handover import stop_link_ahead
+from cosim.sim.handover import lane_offset, stop_link_ahead
 from sumo_net.build import sumo_binary
 
 END_S = 200.0
@@ -73,3 +73,51 @@ def test_connected_right_turners_go_on_s_as_sumos_drivers_do(junction, tmp_path)
     both = a.index[a["connected"] & a["travel_time_s"].notna()].intersection(b.index[b["travel_time_s"].notna()])
     assert len(both) >= 8
     assert a.loc[both, "travel_time_s"].mean() <= b.loc[both, "travel_time_s"].mean() + 2.0
+
+
+def test_a_lane_leads_on_unless_sumo_gives_it_an_offset():
+    best = (("a_0", 301.0, 0.0, 1, False, ()), ("a_1", 441.0, 0.0, 0, True, ("b_1",)))
+    assert lane_offset("a_0", best) == 1 and lane_offset("a_1", best) == 0
+    assert lane_offset(":J_3_0", best) == 0                     # inside a junction: not listed
+
+
+@pytest.fixture(scope="module")
+def wrong_lanes(tmp_path_factory):
+    """A two-lane approach whose right lane alone turns right and whose left lane alone goes straight;
+    every vehicle is connected and turns right, a third of them inserted on the left lane."""
+    d = tmp_path_factory.mktemp("lanes")
+    (d / "n.nod.xml").write_text(
+        '<nodes><node id="c" x="0" y="0" type="traffic_light"/><node id="w" x="-500" y="0"/>'
+        '<node id="e" x="300" y="0"/><node id="n" x="0" y="300"/><node id="s" x="0" y="-300"/></nodes>')
+    (d / "n.edg.xml").write_text(
+        '<edges><edge id="wc" from="w" to="c" numLanes="2" speed="13.89"/>'
+        + "".join(f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
+                  for a, b in (("c", "e"), ("n", "c"), ("c", "s"))) + '</edges>')
+    (d / "n.con.xml").write_text('<connections><connection from="wc" to="cs" fromLane="0" toLane="0"/>'
+                                 '<connection from="wc" to="ce" fromLane="1" toLane="0"/>'
+                                 '<connection from="nc" to="cs" fromLane="0" toLane="0"/></connections>')
+    subprocess.run([sumo_binary("netconvert"), "-n", str(d / "n.nod.xml"), "-e", str(d / "n.edg.xml"),
+                    "-x", str(d / "n.con.xml"), "-o", str(d / "n.net.xml"), "--no-turnarounds"],
+                   check=True, capture_output=True)
+    (d / "n.rou.xml").write_text(
+        '<routes><vType id="cav"/><vType id="car"/>'
+        '<flow id="ok" type="cav" from="wc" to="cs" begin="0" end="150" period="3" departLane="0"/>'
+        '<flow id="wrong" type="cav" from="wc" to="cs" begin="1" end="150" period="6" departLane="1"/>'
+        '<flow id="cross" type="car" from="nc" to="cs" begin="0" end="150" period="8"/></routes>')
+    (d / "run.sumocfg").write_text('<configuration><input><net-file value="n.net.xml"/>'
+                                   '<route-files value="n.rou.xml"/></input></configuration>')
+    return d
+
+
+def test_a_vehicle_on_a_lane_that_does_not_lead_on_is_sumos_until_it_has_changed(wrong_lanes, tmp_path):
+    """SUMO takes every connected vehicle inserted on the wrong lane, changes it over safely, and the
+    connected fleet finishes as SUMO's own drivers do. This junction is too light to lock without the
+    rule (36 finished before, 34 after, 35 under sumo): the lock needs IntersectionZoo 10 a1's demand
+    at 100 % connected (148 of 386 unfinished before, 70 after, plain SUMO 49; docs/real_networks.md)."""
+    mpc, sumo = _run(wrong_lanes, "mpc", tmp_path / "mpc"), _run(wrong_lanes, "sumo", tmp_path / "sumo")
+    assert mpc.summary["lane_change_handovers"] > 0
+    for res in (mpc, sumo):
+        v = res.vehicles
+        assert v["collisions"].sum() == 0 and v["red_light_violations"].sum() == 0
+    done = {k: int(r.vehicles["travel_time_s"].notna().sum()) for k, r in (("mpc", mpc), ("sumo", sumo))}
+    assert done["mpc"] >= done["sumo"] - 1, done

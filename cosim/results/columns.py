@@ -144,8 +144,10 @@ TOTALS = tuple(C(f"total_{n}", "-", f"sum of `{n}` over every vehicle")
 RUN_TAIL = (C("controller_options", "-", "e.g. `range_m` [m] of GLOSA, `speed_mode` of `mpc`"),
             C("steps", "-", "simulation steps run"),
             C("teleports", "-", "SUMO teleports during the run"),
-            C("stop_link_handovers", "-", "times SUMO drove a connected vehicle over a light it showed as `s` "
-                                          "(stop, then go when clear), from its halt first in line (cosim.sim.stop_links)"),
+            C("stop_link_handovers", "-", "times SUMO took a connected vehicle over a light showing `s` "
+                                          "(stop, then go when clear), driving it while it showed `s` (cosim.sim.handover)"),
+            C("lane_change_handovers", "-", "times SUMO drove a connected vehicle because its lane did not lead on along "
+                                            "its route, until it did (a strategic lane change; cosim.sim.handover)"),
             C("classes", "-", "per vehicle class: the class figures below"),
             C("network", "-", "over every vehicle: the class figures below (on a user's network it replaces the "
                               "`\"external\"` marker)"),

@@ -1,4 +1,7 @@
-"""Links SUMO shows as ``s``: stop, then go when the way is clear (a right turn on red).
+"""When SUMO drives a connected vehicle: what SUMO decides for its drivers and a speed command would
+take away from it. Two rules, each measured where it bit (IntersectionZoo, Salt Lake City 10):
+
+**1. Links SUMO shows as ``s``: stop, then go when the way is clear (a right turn on red).**
 
 SUMO's link state ``s`` ("green right-turn arrow requires stop", sumo.dlr.de/docs/Simulation/Traffic_Lights)
 lets a vehicle pass the stop line after it has come to a halt, when SUMO's junction model finds a gap
@@ -15,12 +18,38 @@ link shows anything else or the light is behind it. A first version handed over 
 halted first in line; the MPC then glided towards the next green instead of halting, and its
 followers lost the ``s`` phase all the same (on the test junction of tests/test_handover.py: 1
 hand-over, 2 connected crossings on ``s`` against plain SUMO's 8, +4.9 s of connected travel).
+
+**2. A lane that does not lead on along the route.** SUMO's route guidance (``getBestLanes``) gives
+each lane of the vehicle's edge its offset to the best lane; where the vehicle's own lane has a
+non-zero offset, a strategic lane change is due. SUMO's lane-change model makes it by adapting the
+vehicle's speed to a gap in the target lane (its ``patchSpeed`` requests), which a speed command
+overrides: the commanded vehicle drove to the end of its lane at the planned speed and stood there,
+waiting for a gap its connected neighbours never opened, and the lane behind it stopped too (10 a1 at
+100 % connected: 148 of 386 vehicles unfinished, against plain SUMO's 49). So SUMO drives such a
+vehicle while its lane's offset is not 0, and hands it back once it is on a lane that leads on.
+What it costs where lanes lead on anyway (seed 1, against the same code without the rule): on the
+arterial at 10 % connected travel +1.2 %, all vehicles +0.2 %, fleet fuel -0.4 %; on TAVF Hamburg at
+5 % connected +1.7 %, all +0.2 %, fuel +0.1 %. A narrower version, SUMO's only where its lane-change
+model reported the strategic change blocked (``getLaneChangeState``), was worse: asking SUMO for that
+state changes what its model does (arterial 10 %: connected travel +9 %, median +13 s per vehicle).
+
 Nothing else is decided here: SUMO does what SUMO does.
 """
 
 from __future__ import annotations
 
 STOP_STATE = "s"            # SUMO's link state: stop, then go when clear
+LANE_CHANGE = "lane change"   # the reason logged when rule 2 hands a vehicle over
+
+
+def lane_offset(lane_id: str, best_lanes: tuple) -> int:
+    """Lanes to change (sign: SUMO's, + to the left) for ``lane_id`` to lead on along the route, from
+    SUMO's ``getBestLanes`` entries ``(lane, length, occupation, offset, allows continuation, next
+    lanes)``; 0 also when the lane is not listed (an internal lane inside a junction)."""
+    for entry in best_lanes:
+        if entry[0] == lane_id:
+            return int(entry[3])
+    return 0
 
 
 def stop_link_ahead(next_tls: tuple) -> str | None:

@@ -24,7 +24,7 @@ from cosim.settings.config import Scenario
 from cosim.interrupts import check as check_interrupt
 from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView, frozen_new
 from cosim.sim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
-from cosim.sim.handover import stop_link_ahead
+from cosim.sim.handover import LANE_CHANGE, lane_offset, stop_link_ahead
 from cosim.sim.v2x import WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w
 from cosim.sim.v2x_info import InfoLayer
 
@@ -54,6 +54,7 @@ class LoopResult:
     spat_model: dict = field(default_factory=dict)        # the statistical forecast's learned model
     channel: dict = field(default_factory=dict)           # V2X channel counters (cosim.sim.v2x_info)
     stop_link_handovers: list[tuple[float, str, str]] = field(default_factory=list)  # (t, vehicle, light): SUMO drove
+    lane_change_handovers: list[tuple[float, str, str]] = field(default_factory=list)  # (t, vehicle, ''): the same
 
 
 def _command_fields(cmd: Command) -> tuple:
@@ -138,7 +139,7 @@ class CoSimLoop:
         self._plans: dict[str, tuple] = {}
         self._new_plans: dict[str, tuple] = {}
         self._mode: dict[str, int] = {}            # SUMO speed mode set on each commanded vehicle
-        self._sumo_drives: dict[str, str] = {}     # vehicle -> the 's' light SUMO drives it over (handover)
+        self._sumo_drives: dict[str, str] = {}     # vehicle -> why SUMO drives it (handover)
         self._seen: dict[str, _Seen] = {}
         self._signal_now: dict[str, str] = {}
         self._ids: list[str] = []
@@ -208,25 +209,29 @@ class CoSimLoop:
             for vid in ids:
                 # a vehicle on no lane (parked at a stop, teleporting) is SUMO's until it is back
                 if vid in planned and seen[vid].speed_limit_mps == seen[vid].speed_limit_mps \
-                        and not self._stop_link_is_sumos(vid, seen[vid], t):
+                        and not self._sumos_turn(vid, seen[vid], t):
                     obs[vid] = self._observation(vid, t, chain)
         return obs
 
-    def _stop_link_is_sumos(self, vid: str, s: _Seen, t: float) -> bool:
-        """True while SUMO drives ``vid`` because its next link shows ``s`` (:mod:`cosim.sim.handover`).
-        At the hand-over the command is released and SUMO's safety checks are all on (speed mode 31);
-        each hand-over is logged in ``res.stop_link_handovers``."""
-        tls_id = stop_link_ahead(s.next_tls)
-        if tls_id is None:
+    def _sumos_turn(self, vid: str, s: _Seen, t: float) -> bool:
+        """True while SUMO drives ``vid`` (:mod:`cosim.sim.handover`): its next link shows ``s``, or its
+        lane does not lead on along its route. At the hand-over the command is released and SUMO's
+        safety checks are all on (speed mode 31); each hand-over is logged (``res.stop_link_handovers``,
+        ``res.lane_change_handovers``)."""
+        why = stop_link_ahead(s.next_tls)
+        if why is None and lane_offset(*self.plant.best_lanes(vid)) != 0:
+            why = LANE_CHANGE
+        if why is None:
             self._sumo_drives.pop(vid, None)            # the controller has it again
             return False
-        if self._sumo_drives.get(vid) != tls_id:
+        if self._sumo_drives.get(vid) != why:
             self.plant.release(vid)
             self.plant.take_control(vid, SPEED_MODE_SAFETY_NET)
             self._mode[vid] = SPEED_MODE_SAFETY_NET
             self._last_cmd.pop(vid, None)
-            self._sumo_drives[vid] = tls_id
-            self.res.stop_link_handovers.append((t, vid, tls_id))
+            self._sumo_drives[vid] = why
+            log = self.res.lane_change_handovers if why == LANE_CHANGE else self.res.stop_link_handovers
+            log.append((t, vid, why))
         return True
 
     def apply(self, commands: dict[str, Command]) -> None:

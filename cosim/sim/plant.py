@@ -358,6 +358,11 @@ class SumoPlant:
         """Hand the vehicle back to SUMO's car-following."""
         ls.vehicle.setSpeed(vid, -1.0)
 
+    def best_lanes(self, vid: str) -> tuple[str, tuple]:
+        """The vehicle's lane and SUMO's route guidance for its edge (``getBestLanes``: per lane, (lane,
+        length, occupation, offset to the best lane, allows continuation, next lanes))."""
+        return ls.vehicle.getLaneID(vid), ls.vehicle.getBestLanes(vid)
+
     # ---- what a roadside unit knows (SPaT provider, cosim.sim.spat) ---------------------------------
     def tls_logic(self, tls_id: str) -> tuple[tuple[str, float, float, float], ...]:
         """The running program's phases: (state string, duration, minDur, maxDur) [s] each; the same

@@ -264,8 +264,9 @@ class MPCController:
             # the leader's predicted speed plus the speed that closes any surplus gap (mpc.close_gap_s)
             d_des = self.s0_m + self.cfg.time_headway_s * v + self.cfg.spacing_buffer_m
             self.discharging = keep_up(self, obs, ref)
-            # discharging through an open green the surplus gap closes faster (mpc.traffic_discharge_*)
-            close_s = self.cfg.traffic_discharge_close_gap_s if self.discharging else self.cfg.close_gap_s
+            # discharging through an open green the surplus gap closes within one reaction time of SUMO's
+            # drivers (the vehicle's own tau), as theirs does in the queue around it
+            close_s = self.veh.tau_s if self.discharging else self.cfg.close_gap_s
             cap = vs[1:] + max(obs.leader.gap_m - d_des, 0.0) / close_s
             v_lo, v_ref = np.minimum(v_lo, cap), np.minimum(v_ref, np.maximum(cap, v_lo))
             if self.planner.traffic and human:

@@ -157,7 +157,9 @@ class Planner:
         self.slots = _SLOTS[key]
         self.slot = self.slots[self.index]
         if self.traffic:
-            end_margin = min(end_margin, self.cfg.traffic_end_margin_s)
+            # in traffic the schedule gives up only the last control step of a green (the command acts
+            # one step late); a green SUMO's drivers still use is kept, the dilemma-zone hold keeps it safe
+            end_margin = min(end_margin, self.ctx.step_s)
         self.kin = Kinematics(self.vmax, self.amax, self.decel, self.ctx.step_s, self.cfg.stop_margin_m,
                               self.cfg.onset_delay_s, end_margin, self.cfg.gate_flex_s,
                               self.cfg.time_headway_s, v.length_m + v.min_gap_m + self.cfg.spacing_buffer_m,

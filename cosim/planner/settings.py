@@ -58,15 +58,6 @@ class MPCConfig:
                                                     "the eq. 4 window allows (3 s let the fuel term favour late "
                                                     "arrivals: corridor_demand 600 veh/h 50 %, seeds 1-3, 900 s: "
                                                     "delay 36.0 -> 33.3 s, fuel -1 %) [s]")
-    traffic_end_margin_s: float = spec(0.5, 0.0, 10.0, "in traffic mode, end_margin_s of the schedule (at most "
-                                                       "end_margin_s): a green SUMO's drivers still use is not "
-                                                       "given up; the dilemma-zone hold keeps it safe [s]")
-    traffic_discharge_close_gap_s: float = spec(1.0, 0.5, 60.0, "in traffic mode, close_gap_s while the vehicle "
-                                                "discharges behind a leader through an open green: SUMO's "
-                                                "drivers follow at their safe gap there (5 s: a queue of "
-                                                "connected and human vehicles left 0.3 s per vehicle later "
-                                                "than under GLOSA; corridor_demand 600 veh/h 50 %, seeds 1-3: "
-                                                "delay 49.9 -> 36.0 s); the tracking weight is then the narrow-window one [s]")
     human_leader_brake: str = spec("decel", doc="braking assumed of a human leader in the braking condition: "
                                                 "decel = the vehicle's own (what SUMO's safe speed assumes of "
                                                 "every leader; SUMO's safe speed stays on as the net behind a "

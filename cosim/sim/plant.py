@@ -151,6 +151,7 @@ class SumoPlant:
         self.out_dir = self.out_dir if out_dir is None else out_dir
         self.extra_options = self.extra_options if extra_options is None else extra_options
         self.collisions, self._logics, self._logic_rows, self._link_rows, self._vtype_cache = [], {}, {}, {}, {}
+        self._cf_models = {}                          # a new load may bring the same vType ids with other models
         self._tls_step = {}
         ls.load(self._command()[1:])
         self.tls_ids = tuple(ls.trafficlight.getIDList())

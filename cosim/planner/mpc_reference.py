@@ -226,7 +226,7 @@ class Planner:
             v_c = v_l                              # the leader's speed at its crossing
             if p in own:
                 n_l, lo_l = own[p]
-                tc = _plan_crossing(ld.plan_t0_s, plan_x, ld.plan_speed_mps, obs.step_s, p)
+                tc = plan_crossing(ld.plan_t0_s, plan_x, ld.plan_speed_mps, obs.step_s, p)
                 if tc is not None:
                     lo_l, v_c = tc
                     n_l = math.floor((lo_l - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
@@ -375,7 +375,7 @@ class Planner:
         return np.where(past, self.vmin, lo), np.where(past, self.vmax, hi)
 
 
-def _plan_crossing(t0_s: float, plan_x, plan_v, step_s: float, line_m: float) -> tuple[float, float] | None:
+def plan_crossing(t0_s: float, plan_x, plan_v, step_s: float, line_m: float) -> tuple[float, float] | None:
     """(time, speed) at which a broadcast plan (entries at t0 + (j+1) dt) reaches ``line_m`` within its
     first half, or None."""
     if len(plan_x) < 2 or plan_x[len(plan_x) // 2] <= line_m or plan_x[0] > line_m:

@@ -41,7 +41,7 @@ from cosim.planner import mpc_cache, spat_shared
 from cosim.planner.mpc_exit import exit_speeds
 from cosim.planner.mpc_overflow import leader_offset_s, overflow_reference
 from cosim.planner.mpc_predict import leader_front_m
-from cosim.planner.mpc_reference import Planner, Reference, _plan_crossing
+from cosim.planner.mpc_reference import Planner, Reference, plan_crossing
 from cosim.planner.mpc_schedule import Gate, settle_speed
 
 _C_SOURCE = Path(__file__).with_name("mpc_reference.c")
@@ -174,7 +174,7 @@ class FastPlanner(Planner):
             v_c = v_l
             if p in own:
                 n_l, lo_l = own[p]
-                tc = _plan_crossing(ld.plan_t0_s, plan_x, ld.plan_speed_mps, obs.step_s, p)
+                tc = plan_crossing(ld.plan_t0_s, plan_x, ld.plan_speed_mps, obs.step_s, p)
                 if tc is not None:
                     lo_l, v_c = tc
                     n_l = math.floor((lo_l - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)

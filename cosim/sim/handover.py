@@ -5,11 +5,9 @@ take away from it. Two rules, each measured where it bit (IntersectionZoo, Salt 
 
 SUMO's link state ``s`` ("green right-turn arrow requires stop", sumo.dlr.de/docs/Simulation/Traffic_Lights)
 lets a vehicle pass the stop line after it has come to a halt, when SUMO's junction model finds a gap
-in the conflicting streams. The planners see it as closed (the V2I windows open on ``G``/``g`` only),
-which is right up to the halt: they bring the vehicle to a stop at the line as the rule demands. From
-there the crossing is a gap-acceptance decision that SUMO makes for its human drivers; a planner that
-keeps the vehicle standing until the next green gives up the capacity every human behind it would
-use (IntersectionZoo's right-turn lanes: the connected vehicles waited through the whole ``s`` phase,
+in the conflicting streams: a gap-acceptance decision that SUMO makes for its human drivers. The
+planners see ``s`` as closed (the V2I windows open on ``G``/``g`` only) and so hold the vehicle, gliding
+or standing, until the next green, which gives up the capacity every human behind it would use (IntersectionZoo's right-turn lanes: the connected vehicles waited through the whole ``s`` phase,
 38 s a cycle, while plain SUMO's drivers left every 5.5 s).
 
 So SUMO drives such a vehicle (its own car-following, junction model and safety checks, speed mode

@@ -54,15 +54,7 @@ def idm_free_mps(v_mps: float, v0_mps: float, accel_mps2: float, decel_mps2: flo
     at v0) [m/s]; above v0 SUMO brakes towards it, which the MPC's speed bound already does."""
     if v_mps > v0_mps:
         return v0_mps
-    it = idm_iterations(dt_s)
-    two_sqrt_ab = 2.0 * math.sqrt(accel_mps2 * decel_mps2)
-    v, gap = v_mps, 1.0e6
-    for _ in range(it):
-        s = max(0.0, v * tau_s + v * (v - v0_mps) / two_sqrt_ab)
-        acc = accel_mps2 * (1.0 - (v / max(_EPS, v0_mps)) ** IDM_DELTA - (s * s) / (gap * gap))
-        v = max(0.0, v + acc * dt_s / it)
-        gap -= max(0.0, (v - v0_mps) * dt_s / it)
-    return max(0.0, v)
+    return idm_speed_mps(v_mps, 1.0e6, v0_mps, v0_mps, accel_mps2, decel_mps2, tau_s, 0.0, dt_s)
 
 
 PROBE_GAP_M = 1.0e5       # the probe's gap to a leader at the same speed: a free road [m]

@@ -31,6 +31,10 @@ Times absolute, label clock [s].
 
 from __future__ import annotations
 
+import math
+from bisect import bisect_right
+from itertools import accumulate
+
 from cosim.sim.observation import GreenWindow
 
 MIN_DURATIONS = 3      # completed durations of a phase before its median replaces the program's [-]
@@ -74,6 +78,44 @@ def chain_of(next_of: tuple[int, ...], phase: int, horizon_s: float, durations_s
     return tuple(out)
 
 
+_MAX_PREPARED = 4096
+_PREPARED: dict[tuple, tuple] = {}
+
+
+def _prepared(states: tuple[str, ...], link: int, chain: tuple[int, ...], later) -> tuple:
+    """(green per chain entry, planned duration per chain entry [s], whether every duration is finite
+    and >= 0, green runs per start index) of one link: a function of the program's states, the chain
+    and its durations only, which the provider keeps as the same objects from step to step
+    (:meth:`cosim.sim.spat.SpatProvider._learned_plan`), so built once per link and plan instead of once
+    per link and step (issue 29). The objects are kept with the entry, so their ids stay theirs while
+    it is cached."""
+    key = (id(states), link, id(chain), id(later))
+    got = _PREPARED.get(key)
+    if got is None or got[0] is not states or got[1] is not chain or got[2] is not later:
+        if len(_PREPARED) >= _MAX_PREPARED:
+            _PREPARED.clear()
+        green = tuple(_simple(states[p][link]) == "g" for p in chain)
+        later_s = tuple(q[3] if g else q[2] for q, g in zip(later, green))
+        ok = len(later_s) == len(green) and all(0.0 <= d < math.inf for d in later_s)
+        got = _PREPARED[key] = (states, chain, later, green, later_s, ok, {})
+    return got[3:]
+
+
+def _runs(green: tuple[bool, ...], k0: int) -> tuple[tuple[int, int], ...]:
+    """The green runs of ``green[k0:]`` as (first index, index of the first entry after it, len(green)
+    when it lasts to the end)."""
+    out, open_at = [], None
+    for k in range(k0, len(green)):
+        if green[k] and open_at is None:
+            open_at = k
+        elif not green[k] and open_at is not None:
+            out.append((open_at, k))
+            open_at = None
+    if open_at is not None:
+        out.append((open_at, len(green)))
+    return tuple(out)
+
+
 def green_windows(states: tuple[str, ...], link: int, phase: int, phase_start_s: float, min_end_s: float,
                   likely_end_s: float, chain: tuple[int, ...], later: tuple[tuple[float, ...], ...], t_s: float,
                   horizon_s: float, own_s: float) -> tuple[GreenWindow, ...]:
@@ -81,7 +123,68 @@ def green_windows(states: tuple[str, ...], link: int, phase: int, phase_start_s:
     ``min_end_s`` where it is green for the link and the green ends with it, else at ``likely_end_s``;
     then each phase of ``chain`` lasts its learned duration (``later[k][2]``), a green of this link its
     program duration (``later[k][3]``: module docstring); ``own_s`` is the running phase's program
-    duration (clipped) [s]."""
+    duration (clipped) [s].
+
+    Exactly :func:`green_windows_reference` (the same floats added in the same order: the boundaries
+    are its running sum, taken at once by ``accumulate``), with the per-chain lists and the green runs
+    built once per plan (:func:`_prepared`) and the end of the walk found by bisection (the
+    boundaries ascend: every duration is finite and >= 0, else the reference runs)."""
+    green, later_s, ok, runs_at = _prepared(states, link, chain, later)
+    if not ok:
+        return green_windows_reference(states, link, phase, phase_start_s, min_end_s, likely_end_s, chain, later,
+                                       t_s, horizon_s, own_s)
+    out: list[GreenWindow] = []
+    k, n = 0, len(chain)
+    if _simple(states[phase][link]) == "g":
+        # the running green: firm (minEndTime) as long as it lasts, then the likely timeline. It is
+        # shown as having begun its own planned duration before minEndTime, as the program forecast
+        # anchors it: the planner reads a light's green length and cycle off its first two windows
+        # (cosim.planner.mpc_schedule.LightProgram.from_windows)
+        end = min_end_s
+        while k < n and green[k]:
+            end += later_s[k]
+            k += 1
+        if end > t_s:
+            out.append(GreenWindow(min(min_end_s - own_s, t_s), end))
+        b = likely_end_s + sum(later_s[:k])
+        if k >= n:
+            return tuple(out)
+    else:
+        b = likely_end_s
+    limit = t_s + horizon_s
+    if not (math.isfinite(b) and math.isfinite(limit)):
+        return green_windows_reference(states, link, phase, phase_start_s, min_end_s, likely_end_s, chain, later,
+                                       t_s, horizon_s, own_s)
+    bounds = list(accumulate(later_s[k:], initial=b))   # bounds[m]: the walk's b before entry k + m
+    walked = bisect_right(bounds, limit, 0, n - k)      # entries the walk takes (while b <= limit)
+    stop = k + walked
+    runs = runs_at.get(k)
+    if runs is None:
+        runs = runs_at[k] = _runs(green, k)
+    for i, j in runs:
+        if i >= stop:
+            break
+        a = bounds[i - k]
+        if j < stop:
+            e = bounds[j - k]
+            if e > t_s:
+                out.append(GreenWindow(a, e))
+        else:                          # green through the horizon (or the chain's end)
+            out.append(GreenWindow(a, max(bounds[walked], a + 1.0)))
+            break
+    return tuple(out)
+
+
+def green_windows_reference(states: tuple[str, ...], link: int, phase: int, phase_start_s: float,
+                            min_end_s: float, likely_end_s: float, chain: tuple[int, ...],
+                            later: tuple[tuple[float, ...], ...], t_s: float, horizon_s: float,
+                            own_s: float) -> tuple[GreenWindow, ...]:
+    """Green windows [start, end) of one link still open at ``t_s``: the running phase ends at
+    ``min_end_s`` where it is green for the link and the green ends with it, else at ``likely_end_s``;
+    then each phase of ``chain`` lasts its learned duration (``later[k][2]``), a green of this link its
+    program duration (``later[k][3]``: module docstring); ``own_s`` is the running phase's program
+    duration (clipped) [s]. The plain version, kept as the reference :func:`green_windows` is checked
+    against (tests/test_observe_cache.py): it builds the two per-chain lists on every call."""
     green = [_simple(states[p][link]) == "g" for p in chain]
     later_s = [q[3] if g else q[2] for q, g in zip(later, green)]
     out: list[GreenWindow] = []

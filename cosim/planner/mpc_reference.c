@@ -424,6 +424,7 @@ static PyObject *py_valley(PyObject *self, PyObject *const *a, Py_ssize_t na);  
 static PyObject *py_overflow_speeds(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_overflow.c */
 static PyObject *py_align(PyObject *self, PyObject *const *a, Py_ssize_t na);    /* mpc_leader.c */
 static PyObject *py_leader(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_leader.c */
+static PyObject *py_net_clip(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_clip.c */
 
 static PyMethodDef methods[] = {
     {"chain", (PyCFunction)(void (*)(void))py_chain, METH_FASTCALL, "the gate chain (mpc_schedule.chain_gates)"},
@@ -433,6 +434,7 @@ static PyMethodDef methods[] = {
     {"overflow_speeds", (PyCFunction)(void (*)(void))py_overflow_speeds, METH_FASTCALL, "mpc_overflow.overflow_speeds"},
     {"align", (PyCFunction)(void (*)(void))py_align, METH_FASTCALL, "Planner._aligned's loop"},
     {"leader", (PyCFunction)(void (*)(void))py_leader, METH_FASTCALL, "predict_leader's plan branch"},
+    {"net_clip", (PyCFunction)(void (*)(void))py_net_clip, METH_FASTCALL, "mpc_traffic.net_clip's stage loop"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_mpc_reference", NULL, -1, methods, NULL, NULL, NULL, NULL};

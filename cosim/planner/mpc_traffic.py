@@ -99,13 +99,42 @@ def net_clip(ctl, obs: Observation, s_rel_m: np.ndarray, v_mps: np.ndarray) -> t
       after the IDM clip, a median 0.02 m/s off.
 
     The clipped plan is what the vehicle drives and what it broadcasts (every speed at most the planned
-    one, so every gap and every stop-line room at least the planned one)."""
+    one, so every gap and every stop-line room at least the planned one).
+
+    Cost (issue 29): under Krauss with no planned speed above the lanes' the plan stands (a turn cap is
+    never below its lane's speed: exact); else the stage loop runs in C (``mpc_clip.c``, the same
+    doubles) with ``ctl.lib`` (``MPCController.fast_glue``), or :func:`clip_stages`, the reference."""
     if ctl.mode != SAFETY_NET_MODE:
         return s_rel_m, v_mps, ""
     idm = obs.follow_model == "IDM" and math.isfinite(obs.tau_s)
     turn = math.isfinite(obs.next_lane_speed_mps) and math.isfinite(obs.next_link_m)
     if not (idm or turn):
         return s_rel_m, v_mps, ""
+    if (not idm and obs.step_s > 0.0 and obs.max_decel_mps2 >= 0.0    # freeSpeed >= its target speed
+            and float(np.max(v_mps, initial=-math.inf)) <= min(obs.next_lane_speed_mps, obs.after_lane_speed_mps)):
+        return s_rel_m, v_mps, ""
+    lib = getattr(ctl, "lib", None)
+    if lib is not None and obs.step_s > 0.0 and obs.max_decel_mps2 > 0.0 and (obs.max_accel_mps2 > 0.0 or not idm):
+        lead = ctl.p[ctl.ix["leader_s"]] if (idm and obs.leader is not None) else None
+        mg = obs.min_gap_m if math.isfinite(obs.min_gap_m) else ctl.veh.min_gap_m
+        n = len(v_mps)
+        out = np.empty(2 * n)
+        flags = lib.net_clip(v_mps, lead, idm, turn, obs.step_s, obs.max_accel_mps2, obs.max_decel_mps2,
+                             obs.speed_limit_mps, obs.tau_s, mg, obs.length_m, max(obs.speed_mps, 0.0),
+                             obs.leader.speed_mps if lead is not None else 0.0, obs.next_link_m,
+                             obs.next_lane_length_m, obs.next_lane_speed_mps, obs.after_lane_speed_mps, out)
+        if flags >= 0:                     # -1: the Python raises (it runs below)
+            return (out[:n], out[n:], _CLIP_LABELS[flags]) if flags else (s_rel_m, v_mps, "")
+    return clip_stages(ctl, obs, s_rel_m, v_mps, idm, turn)
+
+
+_CLIP_LABELS = ("", "idm clip", "turn clip", "idm+turn clip")   # by mpc_clip.c's flags
+
+
+def clip_stages(ctl, obs: Observation, s_rel_m: np.ndarray, v_mps: np.ndarray, idm: bool,
+                turn: bool) -> tuple[np.ndarray, np.ndarray, str]:
+    """:func:`net_clip`'s stage loop in Python (the reference of ``mpc_clip.c``): ``idm`` and ``turn``
+    say which of its two clips apply (at least one); the same return as :func:`net_clip`."""
     dt, a, b = obs.step_s, obs.max_accel_mps2, obs.max_decel_mps2
     v0, tau = obs.speed_limit_mps, obs.tau_s
     mg = obs.min_gap_m if math.isfinite(obs.min_gap_m) else ctl.veh.min_gap_m

@@ -95,7 +95,8 @@ class SumoPlant:
         self._vtype_cache: dict[str, tuple[float, float, float, float, float]] = {}
         self._cf_models: dict[str, str] = {}         # vType -> its carFollowModel as sumo_cf tells it
         self._vtype_vmax: dict[str, float] = {}       # vType -> its maxSpeed [m/s]
-        self._lane_len: dict[str, float] = {}         # internal lane -> its length [m]
+        self._lane_len: dict[str, float] = {}         # lane -> its length [m] (fixed by the net)
+        self._vtype_tau: dict[str, tuple[float, float]] = {}   # vType -> (tau, sigma), read once as vtype_params
 
     # ---- session -----------------------------------------------------------------------------
     def __enter__(self) -> "SumoPlant":
@@ -113,7 +114,7 @@ class SumoPlant:
         self.extra_options = self.extra_options if extra_options is None else extra_options
         self.collisions, self._logics, self._logic_rows, self._link_rows, self._vtype_cache = [], {}, {}, {}, {}
         self._cf_models = {}                          # a new load may bring the same vType ids with other models
-        self._vtype_vmax, self._lane_len = {}, {}
+        self._vtype_vmax, self._lane_len, self._vtype_tau = {}, {}, {}
         self._tls_step = {}
         ls.load(self._command()[1:])
         self.tls_ids = tuple(ls.trafficlight.getIDList())
@@ -337,7 +338,10 @@ class SumoPlant:
         lane = v.getLaneID(vid)
         if not lane:
             return "", math.nan, "", math.inf, True, math.inf, math.inf
-        left_m = ls.lane.getLength(lane) - v.getLanePosition(vid)
+        lane_m = self._lane_len.get(lane)
+        if lane_m is None:
+            lane_m = self._lane_len[lane] = ls.lane.getLength(lane)
+        left_m = lane_m - v.getLanePosition(vid)
         links = v.getNextLinks(vid)
         if not links and lane[:1] == ":":
             # inside a junction SUMO lists none: the internal lane's own links (a left turn's wait at the
@@ -472,6 +476,10 @@ class SumoPlant:
         return n, back, head
 
     def vtype_follow(self, vtype: str) -> tuple[float, float]:
-        """(tau [s], Krauss sigma [-]) of a vType (SUMO's car-following parameters)."""
-        vt = ls.vehicletype
-        return vt.getTau(vtype), vt.getImperfection(vtype)
+        """(tau [s], Krauss sigma [-]) of a vType (SUMO's car-following parameters), read once per vType
+        as :meth:`vtype_params` (nothing in cosim sets a vType's parameters)."""
+        c = self._vtype_tau.get(vtype)
+        if c is None:
+            vt = ls.vehicletype
+            c = self._vtype_tau[vtype] = (vt.getTau(vtype), vt.getImperfection(vtype))
+        return c

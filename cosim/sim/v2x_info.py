@@ -71,6 +71,7 @@ class InfoLayer:
         self._links_prev: dict[tuple, tuple] = {}
         self._spat_now: dict[tuple, tuple] = {}
         self._spat_prev: dict[tuple, tuple] = {}
+        self._cycles: dict[int, tuple] = {}      # id of a program -> (program, cycle [s])
         self.t_s = math.nan
         self.unknown = 0          # light-observations without a valid SPaT (for the run summary)
         self.dropped_plans = 0
@@ -165,13 +166,21 @@ class InfoLayer:
             # a light the forecast plans on its program (spat.forecast 'program'; 'learned' at a fixed-time
             # light) gets the loop's own windows
             wins = board_windows(tls_id, link) if self.direct or f.program is not None \
-                else _forecast_windows(f, link, self.t_s)
+                else _forecast_windows(f, link, self.t_s, self._cycle_s(f.logic))
             got = (wins, *f.link_ends(link), f.confidence)
             old = self._links_prev.get(key)
             if old is not None and old == got:
                 got = old
             self._links[key] = got
         return got
+
+    def _cycle_s(self, logic) -> float:
+        """The sum of a program's phase durations [s], once per program (``plant.tls_logic`` keeps its
+        object, so the provider's forecasts of one program share it)."""
+        got = self._cycles.get(id(logic))
+        if got is None or got[0] is not logic:
+            got = self._cycles[id(logic)] = (logic, sum(p[1] for p in logic) if logic else 0.0)
+        return got[1]
 
     def _lights_ideal(self, frame, position_m: float, next_tls: tuple, board_windows) -> tuple[LightSpat, ...]:
         """:meth:`lights` on the ideal channel without queues: every vehicle heading to the same line gets
@@ -244,9 +253,12 @@ class InfoLayer:
         return out
 
 
-def _forecast_windows(f: TlsForecast, link: int, t_s: float) -> tuple[GreenWindow, ...]:
-    """A forecast's green windows of one link still open at ``t_s`` (over the SPaT look-ahead)."""
-    prog_cycle = sum(p[1] for p in f.logic) if f.logic else 0.0
+def _forecast_windows(f: TlsForecast, link: int, t_s: float, prog_cycle: float | None = None
+                      ) -> tuple[GreenWindow, ...]:
+    """A forecast's green windows of one link still open at ``t_s`` (over the SPaT look-ahead: two of
+    its program's cycles ``prog_cycle`` [s], summed here unless given)."""
+    if prog_cycle is None:
+        prog_cycle = sum(p[1] for p in f.logic) if f.logic else 0.0
     return f.windows(link, t_s, WINDOW_HORIZON_S + 2.0 * prog_cycle)
 
 

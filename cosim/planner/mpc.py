@@ -69,7 +69,7 @@ import time
 import numpy as np
 
 from cosim.sim.observation import Command, Observation, SolveInfo
-from cosim.planner import mpc_cache
+from cosim.planner import mpc_cache, mpc_glue
 from cosim.planner.context import ControllerContext
 from cosim.planner import mpc_reference_fast
 from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
@@ -227,7 +227,8 @@ class MPCController:
                 s, v, status = s_net, v_net, f"{status}|{clipped}"
             self.w_prev = w
             self._store_plan(obs, obs.position_m + s, v)
-            info = SolveInfo(status, True, iters, solve_ms)
+            info = SolveInfo(status, True, iters, solve_ms) if self.lib is None else \
+                mpc_glue.solve_info(status, True, iters, solve_ms)
             return self._command(float(v[0]), info, ref)
         self.failures += 1
         return self._fallback(obs, ref, SolveInfo(status, False, iters, solve_ms))
@@ -336,6 +337,8 @@ class MPCController:
 
     def _warm_start(self, obs: Observation) -> np.ndarray:
         """Previous decision vector shifted by one stage, re-based on the current position."""
+        if self.lib is not None:
+            return mpc_glue.warm_start(self, obs)     # the same vector in fewer numpy calls
         n, lay = self.n, self.layout
         if self.w_prev is not None and self.plan_t0 is not None and \
                 abs(obs.time_s - self.plan_t0 - self.dt) < 1e-6 and self.plan_x is not None:
@@ -364,6 +367,8 @@ class MPCController:
         """The largest next speed that passes the braking condition and SUMO's red-light check [m/s].
         ``gap_tol_m``: slack on the gap (the first-move check of a solution that keeps S0 + margin
         allows solver round-off; the fallback allows none: its gap stays >= minGap)."""
+        if self.lib is not None:
+            return mpc_glue.safe_speed(self, obs, ref, lead, gap_tol_m)
         b, dt = self.decel, self.dt
         c = 0.5 * b * dt
         cap = self.vmax
@@ -392,6 +397,8 @@ class MPCController:
         self.plan_t0, self.plan_x, self.plan_v = obs.time_s, np.asarray(xs, float), np.asarray(vs, float)
 
     def _command(self, v1: float, info: SolveInfo, ref: Reference | None, mode: int | None = None) -> Command:
+        if self.lib is not None:
+            return mpc_glue.command(self, v1, info, ref, mode)
         lo = max(self.vmin, 0.0)
         v1 = min(max(v1, lo), self.vmax)
         target = ref.target_mps if ref is not None else None

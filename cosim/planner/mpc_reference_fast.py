@@ -48,8 +48,7 @@ from cosim.planner.mpc_schedule import Gate, settle_speed
 from cosim.planner.mpc_traffic import leader_brake_mps2
 
 # compiled as one translation unit, in this order (mpc_overflow.c uses mpc_reference.c's helpers)
-_C_SOURCES = tuple(Path(__file__).with_name(f) for f in ("mpc_reference.c", "mpc_overflow.c", "mpc_leader.c",
-                                                         "mpc_clip.c"))
+_C_SOURCES = tuple(Path(__file__).with_name(f) for f in ("mpc_reference.c", "mpc_overflow.c", "mpc_leader.c"))
 CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-builtin", "-ffp-contract=off")
 MAX_LIGHTS = 64          # lights ahead the C buffers hold; a longer chain takes the Python path
 _EPS = 1e-6
@@ -141,6 +140,33 @@ class FastPlanner(Planner):
         self._al = (ctypes.c_double * (4 * m))()      # the aligned rows (mpc_leader.c)
         self._kin = (ctypes.c_double * 12)()
         self._kin_src = None
+        self._gates_raw, self._gates, self._gate_rows, self._plan_gates = b"", (), {}, ()
+
+    def _gates_of(self, rows: list, nl: int) -> tuple:
+        """The chain's ``nl`` gates (rows of 6 in ``rows``, also in the buffer ``_g``) as :class:`Gate`
+        objects: the previous step's objects wherever a row is the same bytes (frozen, so shared; ~70 %
+        of the steps repeat every gate, ~90 % of the gates repeat), and their ``plan_gates`` tuple
+        (:meth:`plan_gates`)."""
+        raw = ctypes.string_at(self._g, 48 * nl)
+        if raw == self._gates_raw:
+            return self._gates
+        cache, fresh = self._gate_rows, {}
+        out = []
+        for k in range(nl):
+            key = raw[48 * k:48 * k + 48]
+            g = cache.get(key)
+            if g is None:
+                g = _gate(*rows[6 * k:6 * k + 6])
+            fresh[key] = g
+            out.append(g)
+        self._gate_rows, self._gates_raw, self._gates = fresh, raw, tuple(out)
+        self._plan_gates = tuple((g.stop_line_m, g.number, g.lo_s) for g in self._gates)
+        return self._gates
+
+    def plan_gates(self, gates: tuple) -> tuple | None:
+        """The command's ``plan_gates`` ((stop line, window number, earliest crossing) per gate) if
+        ``gates`` is this planner's last gate tuple, else None (the caller builds them)."""
+        return self._plan_gates if gates is self._gates else None
 
     def _valley(self, t0_s, x0_m, v0_mps, t1_s, x1_m, v1_mps, decel_mps2, accel_mps2, times_s,
                 vmax_mps=math.inf):
@@ -270,7 +296,7 @@ class FastPlanner(Planner):
             first = (int(aligned[1]), aligned[3])
         rows = lib.chain(self._lights, 0, nl, self._kin_buf(), aligned, t, x, v, self.slot.behind,
                          self._committed(obs, lights), 0.0, kept, dt + 0.1, None, self._g)
-        gates = [_gate(*rows[6 * k:6 * k + 6]) for k in range(nl)]
+        gates = self._gates_of(rows, nl)
         self.kept = {lights[0].stop_line_m: gates[0].number}
         # this step's arrays: stage labels, v_ref, v_lo, v_hi, stop_ub, stop_env (rows of one block)
         block = np.empty((6, n))

@@ -48,7 +48,8 @@ from cosim.planner.mpc_schedule import Gate, settle_speed
 from cosim.planner.mpc_traffic import leader_brake_mps2
 
 # compiled as one translation unit, in this order (mpc_overflow.c uses mpc_reference.c's helpers)
-_C_SOURCES = tuple(Path(__file__).with_name(f) for f in ("mpc_reference.c", "mpc_overflow.c", "mpc_leader.c"))
+_C_SOURCES = tuple(Path(__file__).with_name(f) for f in ("mpc_reference.c", "mpc_overflow.c", "mpc_leader.c",
+                                                         "mpc_clip.c"))
 CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-builtin", "-ffp-contract=off")
 MAX_LIGHTS = 64          # lights ahead the C buffers hold; a longer chain takes the Python path
 _EPS = 1e-6

@@ -81,8 +81,8 @@ from cosim.planner.mpc_traffic import (SAFETY_NET_MODE, hold_line, keep_up, lead
                                        rolling_green)
 from cosim.planner.settings import close_gap_s
 
-FAR_M = 1.0e4            # "no constraint" distance in the relative frame [m]
-CHECK_TOL_M = 0.05       # slack of the first-move safety check [m]
+FAR_M = mpc_glue.FAR_M              # "no constraint" distance in the relative frame [m]
+CHECK_TOL_M = mpc_glue.CHECK_TOL_M  # slack of the first-move safety check [m]
 G_MPS2 = 9.81
 
 
@@ -236,6 +236,8 @@ class MPCController:
     # ---- parameters --------------------------------------------------------------------------
     def _fill(self, obs: Observation, ref: Reference) -> tuple[float, float] | None:
         """Write this step's parameters; return the leader's (gap, brake gap) now, or None."""
+        if self.lib is not None:
+            return mpc_glue.fill(self, obs, ref)      # the same writes, fewer Python lookups
         p, ix, n, x, v = self.p, self.ix, self.n, obs.position_m, obs.speed_mps
         p[ix["v0"]] = v
         # the vehicle's own vType minGap (SUMO's collision rule), plus the V2V prediction margin

@@ -7,6 +7,8 @@ function here repeats its reference method operation for operation, on the same 
 same order, so every parameter vector, warm start and command is bit-identical
 (tests/test_reference_fast.py compares both paths on recorded closed-loop steps):
 
+- :func:`fill`: ``MPCController._fill`` with the leader's V2V plan predicted in C and the settings
+  read once per call;
 - :func:`warm_start`: ``MPCController._warm_start``, the shifted decision vector written as one
   block copy of the (N, NU + NX) rows plus the two corrected columns, no ``Layout.split``;
 - :func:`safe_speed`: ``MPCController._safe_speed`` inlined (no closure built per call);
@@ -24,9 +26,15 @@ import math
 import numpy as np
 
 from cosim.sim.observation import Command, SolveInfo, frozen_new
+from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
 from cosim.planner.mpc_problem import NU
+from cosim.planner.mpc_reference_fast import leader_plan
+from cosim.planner.mpc_traffic import (SAFETY_NET_MODE, keep_up, leader_brake_mps2, plan_less_leader, queue_cap_mps,
+                                       reaction_s)
+from cosim.planner.settings import close_gap_s
 
-CHECK_TOL_M = 0.05       # slack of the first-move safety check [m] (mpc.CHECK_TOL_M)
+FAR_M = 1.0e4            # "no constraint" distance in the relative frame [m]
+CHECK_TOL_M = 0.05       # slack of the first-move safety check [m]
 
 
 def warm_start(ctl, obs) -> np.ndarray:
@@ -101,3 +109,86 @@ def command(ctl, v1: float, info: SolveInfo, ref, mode: int | None = None) -> Co
 def solve_info(status: str, success: bool, iterations: int, solve_ms: float, fallback: str = "") -> SolveInfo:
     """``SolveInfo(...)`` without the generated ``__init__`` (the same object)."""
     return frozen_new(SolveInfo, status, success, iterations, solve_ms, fallback)
+
+
+def fill(ctl, obs, ref):
+    """``MPCController._fill``: this step's parameters into ``ctl.p``; the leader's (gap, brake gap)
+    now, or None. The same operations in the same order, with the leader's plan predicted in C
+    (:func:`cosim.planner.mpc_reference_fast.leader_plan`) and the index map's slices read once."""
+    p, ix, n, x, v, cfg = ctl.p, ctl.ix, ctl.n, obs.position_m, obs.speed_mps, ctl.cfg
+    p[ix["v0"]] = v
+    mg = obs.min_gap_m
+    s0 = ctl.s0_m = mg if math.isfinite(mg) else ctl.veh.min_gap_m
+    s0p = ctl.s0_plan_m = s0 + cfg.gap_margin_m
+    p[ix["min_gap"]] = s0p
+    lead = None
+    ld = obs.leader
+    traffic = ctl.planner.traffic
+    human = ld is not None and plan_less_leader(obs)
+    ctl.mode = SAFETY_NET_MODE if (human or traffic) else None
+    p[ix["tau"]] = reaction_s(ctl)
+    thw = cfg.time_headway_s
+    if ld is not None:
+        pred = leader_plan(ctl, obs)
+        if pred is None:
+            xs, vs, ctl.leader_source = predict_leader(obs, n, cfg.use_leader_plan, ctl.vmax)
+            if cfg.sumo_follow_check:
+                p[ix["leader_brake"]] = brake_gap_lower_m(vs[:n], leader_brake_mps2(ctl, obs), ctl.dt)
+        else:
+            xs, vs, brake = pred
+            ctl.leader_source = "plan"
+            if cfg.sumo_follow_check:
+                p[ix["leader_brake"]] = brake
+        p[ix["leader_s"]] = xs - x
+        gap = ld.gap_m
+        lead = (gap, float(p[ix["leader_brake"]][0]))
+        viol = s0p + thw * v - gap
+        p[ix["gap_relief"]] = max(viol, 0.0) * ctl.relief_shape
+    else:
+        p[ix["leader_s"]] = FAR_M
+        p[ix["gap_relief"]] = 0.0
+        ctl.leader_source = ""
+    stop_ub = ref.stop_ub
+    p[ix["stop_ub"]] = np.where(np.isfinite(stop_ub), stop_ub - x, FAR_M)
+    p[ix["stop_env"]] = ref.stop_env
+    v_lo, v_hi, v_ref = ref.v_lo, ref.v_hi, ref.v_ref
+    ctl.discharging = False
+    if ld is not None:
+        d_des = s0 + thw * v + cfg.spacing_buffer_m
+        disc = ctl.discharging = keep_up(ctl, obs, ref)
+        close_s = ctl.veh.tau_s if disc else close_gap_s(n, ctl.dt)
+        cap = vs[1:] + max(gap - d_des, 0.0) / close_s
+        v_lo, v_ref = np.minimum(v_lo, cap), np.minimum(v_ref, np.maximum(cap, v_lo))
+        if traffic and human:
+            v_ref = queue_cap_mps(obs, xs, vs, v_ref, s0p + cfg.spacing_buffer_m, thw, ctl.decel)
+            v_lo = np.minimum(v_lo, v_ref)
+        if disc:
+            v_lo = np.maximum(v_lo, np.minimum(cap, v_hi))
+            v_ref = np.maximum(v_ref, v_lo)
+        v_hi = np.maximum(v_hi, v_lo)
+    p[ix["v_lo"]] = v_lo
+    p[ix["v_hi"]] = v_hi
+    p[ix["v_ref"]] = v_ref
+    v_bar = ctl._shifted_speeds(obs)
+    if v_bar is None:
+        v_bar = ref.v_ref
+    p[ix["v_bar"]] = v_bar
+    lo_w, hi_w = ref.window_mps
+    width = max(hi_w - lo_w, 0.0)
+    w0 = cfg.window_ref_mps
+    dt = ctl.dt
+    dist = max(float(np.add.reduce(v_bar)) * dt, n * dt * 1.0)
+    phi1 = width / (width + w0)
+    w_track = cfg.tracking_weight * (cfg.tracking_floor + (1.0 - cfg.tracking_floor) * w0 / (width + w0))
+    if ctl.discharging:
+        w_track = cfg.tracking_weight
+    p[ix["w_fuel"]] = phi1 * ctl.fuel_g_km / dist
+    p[ix["w_track"]] = w_track
+    p[ix["w_track_end"]] = cfg.terminal_weight_factor * w_track
+    w_space = cfg.spacing_weight
+    if ld is not None:
+        w_space *= min(max((d_des / max(gap, 0.1)) ** 2, 1.0), 10.0)
+    p[ix["w_space"]] = w_space
+    ctl.weights = {"window_mps": width, "phi1": phi1, "phi2": w_space, "phi3": w_track,
+                   "phi4": cfg.effort_weight}
+    return lead

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.atomic import build_file
+from cosim.sim.observation import frozen_new
 from cosim.planner import mpc_cache, spat_shared
 from cosim.planner.mpc_exit import exit_speeds
 from cosim.planner.mpc_overflow import leader_offset_s, overflow_reference
@@ -338,4 +339,5 @@ class FastPlanner(Planner):
             band = cfg.overflow_band_mps
             v_lo, v_hi = np.maximum(v_lo, v_ref - band), np.minimum(v_hi, v_ref + band)
             lo0, hi0 = max(lo0, v0 - band), min(hi0, v0 + band)
-        return Reference(v_ref, v_lo, v_hi, stop_ub, stop_env, v0, (lo0, hi0), tuple(gates), sprint)
+        # Reference(...) without the generated __init__'s setattr per field (the same frozen object)
+        return frozen_new(Reference, v_ref, v_lo, v_hi, stop_ub, stop_env, v0, (lo0, hi0), gates, sprint)

@@ -19,6 +19,7 @@ Specifications:
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 from pathlib import Path
 
@@ -157,13 +158,29 @@ def _run(sc, out: Path, planner: type) -> Path:
     return out
 
 
+def _plain(x):
+    """``x`` with numpy scalars as Python ones (the C planner's gate times are floats, the Python
+    planner's numpy floats: the same doubles), tuples kept."""
+    if isinstance(x, tuple):
+        return tuple(_plain(y) for y in x)
+    return x.item() if isinstance(x, np.generic) else x
+
+
+def command_text(cmd) -> str:
+    """A command's fields as text, its solve time zeroed (the one field that is a clock, not a
+    decision): every float's shortest round-trip digits, so equal text is the same doubles."""
+    solve = dataclasses.replace(cmd.solve, solve_ms=0.0) if cmd.solve is not None else None
+    return repr(tuple(_plain(getattr(dataclasses.replace(cmd, solve=solve), f.name))
+                      for f in dataclasses.fields(cmd)))
+
+
 def shadowed(sc, out: Path) -> dict:
     """Run ``mpc`` on ``sc`` with a second fleet on the Python reference path fed the same observations
     at every step: vehicle-steps compared, those whose parameter vectors are equal, the largest
     difference of the commanded speeds, and the steps whose leader was predicted from its V2V plan (the C branch)."""
     import cosim.runner as runner
     from cosim.planner.context import ControllerContext
-    rec = {"steps": 0, "p_same": 0, "cmd_gap": 0.0, "plan_leader": 0, "same_status": 0}
+    rec = {"steps": 0, "p_same": 0, "cmd_gap": 0.0, "plan_leader": 0, "same_status": 0, "cmd_same": 0}
     make = runner.make_fleet
 
     def fleet_pair(name, scenario):
@@ -184,6 +201,7 @@ def shadowed(sc, out: Path) -> dict:
                 rec["cmd_gap"] = gap if not gap <= rec["cmd_gap"] else rec["cmd_gap"]      # NaN wins
                 rec["plan_leader"] += a.leader_source == "plan"
                 rec["same_status"] += cmd.solve.status == ref[vid].solve.status
+                rec["cmd_same"] += command_text(cmd) == command_text(ref[vid])
             return out_
 
         fleet.make_steps = make_steps
@@ -211,6 +229,9 @@ def test_parameters_and_commands_equal_the_python_path(tmp_path, name, path, ove
     assert rec["plan_leader"] >= 0.2 * rec["steps"], rec
     assert rec["p_same"] == rec["steps"] and rec["cmd_gap"] <= 1e-6, rec
     assert rec["same_status"] == rec["steps"], rec
+    # the whole command is the reference path's (mpc_glue: the plan, its gates, target, window, speed
+    # mode and solve record, bit for bit)
+    assert rec["cmd_same"] == rec["steps"], rec
 
 
 @pytest.mark.parametrize("case", ["corridor8 seed 1", "arterial 10 %"])
@@ -339,3 +360,29 @@ def test_a_degenerate_spat_fails_alike():
         except ZeroDivisionError as exc:
             errors.append(str(exc))
     assert errors[0] is not None and errors == [errors[0]] * 2, errors
+
+
+def test_repeated_gates_are_the_previous_objects_and_equal_a_fresh_chain():
+    """FastPlanner keeps the previous step's Gate objects where the C chain's rows repeat byte for
+    byte: the same observation planned twice gives the same gate tuple (and the command's plan_gates
+    from it), and every gate, reused or new, equals the Python planner's to 1e-9 (reference_gap) on
+    40 steps that change the chain."""
+    from cosim.planner.context import ControllerContext
+    from tests.test_mpc import observe
+    sc = load_scenario(CORRIDOR8)
+    ctx = ControllerContext.from_scenario(sc)
+    n = ctx.mpc.horizon_steps
+    fast, ref = FastPlanner(ctx, 0), Planner(ctx, 0)
+    obs = observe(sc, 10.0, 50.0, 12.0)
+    a = fast.reference(obs, n)
+    b = fast.reference(obs, n)
+    assert b.gates is a.gates and len(a.gates) == 10
+    assert fast.plan_gates(b.gates) == tuple((g.stop_line_m, g.number, g.lo_s) for g in b.gates)
+    assert fast.plan_gates(tuple(a.gates)[:1]) is None         # another tuple: the caller builds them
+    changed = 0
+    for o in _synthetic_steps(sc):
+        prev = fast._gates
+        got, want = fast.reference(o, n), ref.reference(o, n)
+        changed += got.gates is not prev
+        assert reference_gap(got, want) <= 1e-9
+    assert changed >= 30

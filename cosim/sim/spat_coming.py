@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from itertools import accumulate
+from itertools import accumulate, islice
 
 from cosim.sim.observation import GreenWindow
 
@@ -80,6 +80,10 @@ def chain_of(next_of: tuple[int, ...], phase: int, horizon_s: float, durations_s
 
 _MAX_PREPARED = 4096
 _PREPARED: dict[tuple, tuple] = {}
+_GREEN_BY_PHASE: dict[tuple, tuple] = {}   # (id of the states, link) -> (states, green per phase index)
+_CHUNK = 48                 # chain entries summed at a time for the walk's boundaries [-]
+_STATIC: dict[tuple, tuple] = {}   # green_windows' arguments but t and the horizon -> boundaries, outcomes
+_MAX_OUTCOMES = 64
 
 
 def _prepared(states: tuple[str, ...], link: int, chain: tuple[int, ...], later) -> tuple:
@@ -94,11 +98,37 @@ def _prepared(states: tuple[str, ...], link: int, chain: tuple[int, ...], later)
     if got is None or got[0] is not states or got[1] is not chain or got[2] is not later:
         if len(_PREPARED) >= _MAX_PREPARED:
             _PREPARED.clear()
-        green = tuple(_simple(states[p][link]) == "g" for p in chain)
-        later_s = tuple(q[3] if g else q[2] for q, g in zip(later, green))
+        by_phase = _GREEN_BY_PHASE.get((id(states), link))
+        if by_phase is None or by_phase[0] is not states:
+            if len(_GREEN_BY_PHASE) >= _MAX_PREPARED:
+                _GREEN_BY_PHASE.clear()
+            by_phase = _GREEN_BY_PHASE[(id(states), link)] = (states, tuple(_simple(st[link]) == "g" for st in states))
+        green = tuple(map(by_phase[1].__getitem__, chain))
+        later_s = tuple([q[3] if g else q[2] for q, g in zip(later, green)])
         ok = len(later_s) == len(green) and all(0.0 <= d < math.inf for d in later_s)
         got = _PREPARED[key] = (states, chain, later, green, later_s, ok, {})
     return got[3:]
+
+
+_MAX_WINDOWS = 65536
+_WINDOWS: dict[tuple[float, float], GreenWindow] = {}
+
+
+def _window(start_s: float, end_s: float) -> GreenWindow:
+    """``GreenWindow(start_s, end_s)``, one object per value pair: the windows of a link are mostly the
+    same from step to step, so the step's tuple compares equal to the previous one by identity
+    (:meth:`cosim.sim.v2x_info.InfoLayer._link`) and nothing is built. A window is frozen, so sharing it
+    is invisible; a zero (its sign), a non-finite or a non-float bound gets its own object."""
+    key = (start_s, end_s)
+    w = _WINDOWS.get(key)
+    if w is None:
+        w = GreenWindow(start_s, end_s)
+        if type(start_s) is float and type(end_s) is float and start_s and end_s \
+                and math.isfinite(start_s) and math.isfinite(end_s):
+            if len(_WINDOWS) >= _MAX_WINDOWS:
+                _WINDOWS.clear()
+            _WINDOWS[key] = w
+    return w
 
 
 def _runs(green: tuple[bool, ...], k0: int) -> tuple[tuple[int, int], ...]:
@@ -125,10 +155,79 @@ def green_windows(states: tuple[str, ...], link: int, phase: int, phase_start_s:
     program duration (``later[k][3]``: module docstring); ``own_s`` is the running phase's program
     duration (clipped) [s].
 
-    Exactly :func:`green_windows_reference` (the same floats added in the same order: the boundaries
-    are its running sum, taken at once by ``accumulate``), with the per-chain lists and the green runs
-    built once per plan (:func:`_prepared`) and the end of the walk found by bisection (the
-    boundaries ascend: every duration is finite and >= 0, else the reference runs)."""
+    Exactly :func:`green_windows_reference` (tests/test_observe_cache.py). The result depends on
+    ``t_s`` and ``horizon_s`` only through four things: whether the running green is still open, its
+    shown start, how many chain entries the walk takes and which closed windows have ended; from one
+    step to the next the other arguments are mostly the same (84 % of the calls on the arterial at
+    50 %), so per such set of arguments the boundaries are summed once and each outcome of the four is
+    walked once (:func:`_walk`) and then returned as the same tuple."""
+    if not (type(min_end_s) is float and type(likely_end_s) is float and type(own_s) is float
+            and min_end_s and likely_end_s and own_s and math.isfinite(min_end_s + likely_end_s + own_s)):
+        return _walk(states, link, phase, phase_start_s, min_end_s, likely_end_s, chain, later, t_s, horizon_s,
+                     own_s)
+    key = (id(states), link, phase, min_end_s, likely_end_s, id(chain), id(later), own_s)
+    e = _STATIC.get(key)
+    if e is None or e[0] is not states or e[1] is not chain or e[2] is not later:
+        if len(_STATIC) >= _MAX_PREPARED:
+            _STATIC.clear()
+        e = _STATIC[key] = (states, chain, later, *_static(states, link, phase, likely_end_s, min_end_s, chain,
+                                                            later), {})
+    _st, _ch, _la, usable, running, k, end, bounds, closes, outcomes = e
+    limit = t_s + horizon_s
+    if not usable or not math.isfinite(limit):
+        return _walk(states, link, phase, phase_start_s, min_end_s, likely_end_s, chain, later, t_s, horizon_s,
+                     own_s)
+    is_open = end > t_s if running else None
+    shown = min(min_end_s - own_s, t_s) if is_open else None
+    if bounds is None:                 # the running green lasts to the chain's end
+        outcome = (is_open, shown)
+    else:
+        outcome = (is_open, shown, bisect_right(bounds, limit, 0, len(bounds) - 1), bisect_right(closes, t_s))
+    got = outcomes.get(outcome)
+    if got is None:
+        if len(outcomes) >= _MAX_OUTCOMES:
+            outcomes.clear()
+        got = outcomes[outcome] = _walk(states, link, phase, phase_start_s, min_end_s, likely_end_s, chain, later,
+                                        t_s, horizon_s, own_s)
+    return got
+
+
+def _static(states, link: int, phase: int, likely_end_s: float, min_end_s: float, chain, later) -> tuple:
+    """(usable, running green, first chain entry after it, its end [s], the walk's boundaries over the
+    whole chain or None, the closing boundary of each closed green run [s]) of one link and plan, the
+    same additions as :func:`_walk`'s; ``usable`` False where :func:`_walk` would fall back."""
+    green, later_s, ok, runs_at = _prepared(states, link, chain, later)
+    k, n, end = 0, len(chain), math.nan
+    running = _simple(states[phase][link]) == "g"
+    if not ok:
+        return False, running, k, end, None, ()
+    if running:
+        end = min_end_s
+        while k < n and green[k]:
+            end += later_s[k]
+            k += 1
+        b = likely_end_s + sum(later_s[:k])
+        if k >= n:
+            return True, running, k, end, None, ()
+    else:
+        b = likely_end_s
+    if not math.isfinite(b):
+        return False, running, k, end, None, ()
+    bounds = tuple(accumulate(later_s[k:], initial=b))
+    runs = runs_at.get(k)
+    if runs is None:
+        runs = runs_at[k] = _runs(green, k)
+    return True, running, k, end, bounds, tuple(bounds[j - k] for _i, j in runs if j < n)
+
+
+def _walk(states: tuple[str, ...], link: int, phase: int, phase_start_s: float, min_end_s: float,
+          likely_end_s: float, chain: tuple[int, ...], later: tuple[tuple[float, ...], ...], t_s: float,
+          horizon_s: float, own_s: float) -> tuple[GreenWindow, ...]:
+    """:func:`green_windows_reference`'s walk with the per-chain lists and the green runs built once per
+    plan (:func:`_prepared`), the boundaries its running sum (``accumulate``, in chunks up to where the
+    walk stops: the same additions in the same order), the end of the walk found by bisection (the
+    boundaries ascend: every duration is finite and >= 0, else the reference runs) and each window one
+    shared object per value (:func:`_window`)."""
     green, later_s, ok, runs_at = _prepared(states, link, chain, later)
     if not ok:
         return green_windows_reference(states, link, phase, phase_start_s, min_end_s, likely_end_s, chain, later,
@@ -145,7 +244,7 @@ def green_windows(states: tuple[str, ...], link: int, phase: int, phase_start_s:
             end += later_s[k]
             k += 1
         if end > t_s:
-            out.append(GreenWindow(min(min_end_s - own_s, t_s), end))
+            out.append(_window(min(min_end_s - own_s, t_s), end))
         b = likely_end_s + sum(later_s[:k])
         if k >= n:
             return tuple(out)
@@ -155,8 +254,18 @@ def green_windows(states: tuple[str, ...], link: int, phase: int, phase_start_s:
     if not (math.isfinite(b) and math.isfinite(limit)):
         return green_windows_reference(states, link, phase, phase_start_s, min_end_s, likely_end_s, chain, later,
                                        t_s, horizon_s, own_s)
-    bounds = list(accumulate(later_s[k:], initial=b))   # bounds[m]: the walk's b before entry k + m
-    walked = bisect_right(bounds, limit, 0, n - k)      # entries the walk takes (while b <= limit)
+    # bounds[m]: the walk's b before entry k + m, summed in chunks until one passes the limit (the walk
+    # stops there) or the chain ends: the same additions, in the same order, as the walk's
+    bounds, have, chunk = [b], 0, _CHUNK
+    while True:
+        upto = min(have + chunk, n - k)
+        more = accumulate(islice(later_s, k + have, k + upto), initial=bounds[-1])
+        next(more)
+        bounds.extend(more)
+        have, chunk = upto, 2 * chunk
+        if have >= n - k or bounds[-1] > limit:
+            break
+    walked = bisect_right(bounds, limit, 0, have)       # entries the walk takes (while b <= limit)
     stop = k + walked
     runs = runs_at.get(k)
     if runs is None:
@@ -168,9 +277,9 @@ def green_windows(states: tuple[str, ...], link: int, phase: int, phase_start_s:
         if j < stop:
             e = bounds[j - k]
             if e > t_s:
-                out.append(GreenWindow(a, e))
+                out.append(_window(a, e))
         else:                          # green through the horizon (or the chain's end)
-            out.append(GreenWindow(a, max(bounds[walked], a + 1.0)))
+            out.append(_window(a, max(bounds[walked], a + 1.0)))
             break
     return tuple(out)
 

@@ -169,7 +169,7 @@ def test_hand_cases_c_equals_python():
 
 
 def test_c_stage_loop_equals_python_without_the_early_exit():
-    """The C call itself (what net_clip runs past the early exit) on every hand case, cut or not."""
+    """The C call itself (its early exit included) on every hand case, cut or not."""
     for ctl, obs, s, v in hand_cases():
         idm = obs.follow_model == "IDM" and math.isfinite(obs.tau_s)
         turn = math.isfinite(obs.next_lane_speed_mps) and math.isfinite(obs.next_link_m)
@@ -198,10 +198,11 @@ def test_early_exit_only_where_python_cuts_nothing():
                    next_lane_length_m=15.0, after_lane_speed_mps=after)
         s, v = _plan(min(lane, after) - 2.0, 0.0, rng)
         v = np.minimum(v, min(lane, after))
-        ctl = _ctl()
-        got = net_clip(ctl, obs, s, v)
-        assert got[2] == "" and got[0] is s and got[1] is v
-        assert python_clip(ctl, obs, s, v)[2] == ""
+        for lib in (LIB, None):                   # the exit in C and in Python
+            ctl = _ctl(lib=lib)
+            got = net_clip(ctl, obs, s, v)
+            assert got[2] == "" and got[0] is s and got[1] is v
+            assert python_clip(ctl, obs, s, v)[2] == ""
         stood += 1
     assert stood == 300
 

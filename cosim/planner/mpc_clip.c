@@ -60,7 +60,8 @@ static double cf_idm_free_speed(double v_mps, double dist_m, double target_mps, 
 
 /* the stage loop of net_clip; v (n speeds, stride sv bytes), lead (leader_s, >= n entries, stride sl,
  * or NULL: no leader or no IDM). P: idm, turn, dt, a, b, v0, tau, min gap, length, v start, leader
- * speed, next link, next lane length, next lane speed, after lane speed. Writes s_out, v_out; returns
+ * speed, next link, next lane length, next lane speed, after lane speed. Under Krauss first
+ * net_clip's exact early exit (0, nothing written). Else writes s_out, v_out; returns
  * bit 0 = an IDM cut, bit 1 = a turn cut (Python's by_idm, by_turn), or -1 where the Python raises
  * (the caller then runs it). Callers pass dt > 0, b > 0 and, with IDM, a > 0 (Python divides by them). */
 static int clip_stages(int n, const char *v, Py_ssize_t sv, const char *lead, Py_ssize_t sl, const double *P,
@@ -71,6 +72,16 @@ static int clip_stages(int n, const char *v, Py_ssize_t sv, const char *lead, Py
     double s_prev = 0.0, v_prev = P[9];
     int k, j, by_idm = 0, by_turn = 0;
     clip_bad = 0;
+    if (!idm && dt > 0.0 && b >= 0.0) {
+        /* net_clip's early exit: no speed above the slower lane's (np.max: a NaN never exits) */
+        double top = -INFINITY;
+        for (k = 0; k < n; k++) {
+            const double vk = *(const double *)(v + k * sv);
+            if (isnan(vk)) { top = NAN; break; }
+            if (vk > top) top = vk;
+        }
+        if (top <= PMIN(lane_mps, after_mps)) return 0;
+    }
     for (k = 0; k < n; k++) {
         const double vk = *(const double *)(v + k * sv);
         double cap = INFINITY, v_new;

@@ -102,16 +102,14 @@ def net_clip(ctl, obs: Observation, s_rel_m: np.ndarray, v_mps: np.ndarray) -> t
     one, so every gap and every stop-line room at least the planned one).
 
     Cost (issue 29): under Krauss with no planned speed above the lanes' the plan stands (a turn cap is
-    never below its lane's speed: exact); else the stage loop runs in C (``mpc_clip.c``, the same
-    doubles) with ``ctl.lib`` (``MPCController.fast_glue``), or :func:`clip_stages`, the reference."""
+    never below its lane's speed: exact); else the stage loop runs: in C (``mpc_clip.c``, the same
+    doubles, the early exit too) with ``ctl.lib`` (``MPCController.fast_glue``), else
+    :func:`clip_stages`, the reference."""
     if ctl.mode != SAFETY_NET_MODE:
         return s_rel_m, v_mps, ""
     idm = obs.follow_model == "IDM" and math.isfinite(obs.tau_s)
     turn = math.isfinite(obs.next_lane_speed_mps) and math.isfinite(obs.next_link_m)
     if not (idm or turn):
-        return s_rel_m, v_mps, ""
-    if (not idm and obs.step_s > 0.0 and obs.max_decel_mps2 >= 0.0    # freeSpeed >= its target speed
-            and float(np.max(v_mps, initial=-math.inf)) <= min(obs.next_lane_speed_mps, obs.after_lane_speed_mps)):
         return s_rel_m, v_mps, ""
     lib = getattr(ctl, "lib", None)
     if lib is not None and obs.step_s > 0.0 and obs.max_decel_mps2 > 0.0 and (obs.max_accel_mps2 > 0.0 or not idm):
@@ -125,6 +123,9 @@ def net_clip(ctl, obs: Observation, s_rel_m: np.ndarray, v_mps: np.ndarray) -> t
                              obs.next_lane_length_m, obs.next_lane_speed_mps, obs.after_lane_speed_mps, out)
         if flags >= 0:                     # -1: the Python raises (it runs below)
             return (out[:n], out[n:], _CLIP_LABELS[flags]) if flags else (s_rel_m, v_mps, "")
+    if (not idm and obs.step_s > 0.0 and obs.max_decel_mps2 >= 0.0    # freeSpeed >= its target speed
+            and float(np.max(v_mps, initial=-math.inf)) <= min(obs.next_lane_speed_mps, obs.after_lane_speed_mps)):
+        return s_rel_m, v_mps, ""             # the early exit (mpc_clip.c makes it too)
     return clip_stages(ctl, obs, s_rel_m, v_mps, idm, turn)
 
 
@@ -182,7 +183,8 @@ def clip_stages(ctl, obs: Observation, s_rel_m: np.ndarray, v_mps: np.ndarray, i
 def turn_cap_mps(dist_m: float, lane_speed_mps: float, decel_mps2: float, step_s: float) -> float:
     """The most SUMO lets a vehicle drive in the next step ``dist_m`` before a lane on which it may drive
     ``lane_speed_mps`` (MSCFModel::freeSpeed, :func:`cosim.sim.sumo_cf.free_speed_mps`; past the lane's
-    start, that lane's speed) [m/s]."""
+    start, that lane's speed) [m/s]; never below ``lane_speed_mps`` (net_clip's early exit relies on it).
+    mpc_clip.c repeats it."""
     if dist_m <= 0.0:
         return lane_speed_mps
     return free_speed_mps(dist_m, lane_speed_mps, decel_mps2, step_s)

@@ -15,6 +15,11 @@ its vType's carFollowModel:
 :func:`follow_model` tells the two apart from one call of SUMO's own cf model (libsumo's
 getFollowSpeed on a free road, done by the plant), so nothing here is fitted: every input is a vType
 parameter SUMO reports. Speeds [m/s], gaps bumper to bumper [m], accelerations [m/s^2], times [s].
+
+cosim/planner/mpc_clip.c repeats :func:`free_speed_mps`, :func:`idm_speed_mps`, :func:`idm_free_mps`
+and :func:`idm_free_speed_mps` operation by operation (the C path of
+:func:`cosim.planner.mpc_traffic.net_clip`, issue 29): a change here is a change there, and
+tests/test_net_clip_fast.py compares the two bit for bit.
 """
 
 from __future__ import annotations

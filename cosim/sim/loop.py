@@ -14,6 +14,8 @@ so red-light violations are checked on any network and any signal logic.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import time
 from dataclasses import dataclass, field
@@ -399,15 +401,34 @@ def run_loop(plant: SumoPlant, sc: Scenario, spec: ControllerSpec, fleet, order:
     loop = CoSimLoop(plant, sc, spec, fleet, connected, order, end_s)
     loop.start()
     clock = time.perf_counter
-    while not loop.finished:
-        check_interrupt()                                               # Ctrl-C (cosim.interrupts)
-        observations = loop.observe()                                   # V2I + V2V, per route
-        t0 = clock()
-        commands = fleet.make_steps(observations) if observations else {}   # higher level
-        loop.res.controller_s += clock() - t0
-        loop.apply(commands)
-        loop.advance()                                                  # log, SUMO step
+    with rare_collections():
+        while not loop.finished:
+            check_interrupt()                                           # Ctrl-C (cosim.interrupts)
+            observations = loop.observe()                               # V2I + V2V, per route
+            t0 = clock()
+            commands = fleet.make_steps(observations) if observations else {}   # higher level
+            loop.res.controller_s += clock() - t0
+            loop.apply(commands)
+            loop.advance()                                              # log, SUMO step
     return loop.result()
+
+
+GC_GEN0_OBJECTS = 50_000     # allocations between young collections inside the step loop (CPython: 700)
+
+
+@contextlib.contextmanager
+def rare_collections():
+    """CPython's cyclic garbage collector, run less often while the step loop runs, and as before after
+    it. Each step allocates thousands of short-lived frozen observations, plans and log rows, none in a
+    reference cycle, so at CPython's default threshold (700) the collector ran ~1,100 times in an
+    arterial run at 50 % connected, 3.0 s of it; at 50,000 it ran 11 times, 0.7 s, with byte-identical
+    outputs (reference counting frees the objects either way; the collector only finds cycles)."""
+    old = gc.get_threshold()
+    gc.set_threshold(GC_GEN0_OBJECTS, old[1], old[2])
+    try:
+        yield
+    finally:
+        gc.set_threshold(*old)
 
 
 def add_power_demand(df, sc: Scenario) -> None:

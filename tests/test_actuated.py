@@ -93,7 +93,8 @@ def test_statistical_forecast_beats_get_next_switch_and_stays_within_bounds(tmp_
     assert (closed["likely_end_s"] >= closed["min_end_s"] - 1e-6).all()
     assert (closed["likely_end_s"] <= closed["max_end_s"] + 1e-6).all()
     mae, mae_ns = _far_mae(df)
-    # measured 2.8 s against 13.8 s on this seed (10 minutes, learning from scratch)
+    # measured 1.98 s against 13.8 s on this seed (10 minutes, learning from scratch; 2.8 s while the loops
+    # counted a standing vehicle once per step)
     assert mae < 3.5 and mae < 0.25 * mae_ns
 
 
@@ -115,8 +116,9 @@ def test_a_model_saved_by_another_seed_sharpens_the_forecast_and_its_confidence(
     scratch, *_ = _provider_run(sc, tmp_path / "a", "statistical", 650.0)
     df, *_ = _provider_run(sc, tmp_path / "b", "statistical", 650.0, model=load_model(str(model)))
     (mae0, mae_ns), (mae, _ns) = _far_mae(scratch), _far_mae(df)
-    # measured 3.14 s from scratch, 2.27 s with the model, getNextSwitch 14.9 s
-    assert mae < mae0 - 0.5 and mae < 0.2 * mae_ns
+    # measured 2.53 s from scratch, 2.16 s with the model, getNextSwitch 14.9 s (before the loops counted
+    # a vehicle standing on them once, not once per step: 3.14 s and 2.27 s)
+    assert mae < mae0 - 0.25 and mae < 0.2 * mae_ns
     closed = df[df["actual_end_s"].notna()]
     within = (closed["likely_end_s"] - closed["actual_end_s"]).abs() <= 2.0
     sure, unsure = within[closed["confidence"] >= 0.8], within[closed["confidence"] < 0.5]
@@ -184,3 +186,15 @@ def test_a_model_file_of_other_lights_is_refused(tmp_path):
             loop = CoSimLoop(plant, sc, None, None, set())
             loop.start()
     assert math.isfinite(sc.sim.step_s)
+
+
+def test_loops_count_each_vehicle_once_not_once_per_step_on_the_loop(tmp_path):
+    # the statistical forecast's arrival rate: the detections of J1's loop per second of loop time. A
+    # vehicle standing on the loop at red was counted every step (getLastStepVehicleNumber): 434
+    # detections in 600 s at 600 veh/h demand, 2,604 veh/h; counted by entry time, 90 (540 veh/h, the
+    # first vehicles need a minute to reach J1)
+    model = tmp_path / "model.json"
+    _provider_run(_scenario(), tmp_path / "net", "statistical", 600.0, save=model)
+    light = json.loads(model.read_text())["lights"]["J1"]
+    rate_vph = 3600.0 * light["detections"] / light["loop_time_s"]
+    assert 0.75 * 600.0 <= rate_vph <= 1.05 * 600.0

@@ -436,9 +436,15 @@ class SumoPlant:
         return out
 
     def loop_reading(self, loop_id: str) -> tuple[float, int]:
-        """(time since the last detection [s], vehicles that passed in the last step)."""
+        """(time since the last detection [s], vehicles that entered the loop in the last step).
+        getLastStepVehicleNumber counts every vehicle on the loop, so a vehicle standing on it was
+        counted once per step; a vehicle's entry time (getVehicleData) lies in the last step once."""
         il = ls.inductionloop
-        return il.getTimeSinceDetection(loop_id), il.getLastStepVehicleNumber(loop_id)
+        since = il.getTimeSinceDetection(loop_id)
+        if since > self.step_s:                 # nothing on the loop since before the last step
+            return since, 0
+        after_s = ls.simulation.getTime() - self.step_s
+        return since, sum(1 for row in il.getVehicleData(loop_id) if row[2] > after_s + 1e-9)
 
     def approach_radar(self, lane_id: str, range_m: float) -> tuple[tuple[float, float], ...]:
         """Vehicles on an incoming lane within ``range_m`` of its end: (distance to the end [m], speed

@@ -11,8 +11,23 @@ or standing, until the next green, which gives up the capacity every human behin
 38 s a cycle, while plain SUMO's drivers left every 5.5 s).
 
 So SUMO drives such a vehicle (its own car-following, junction model and safety checks, speed mode
-31) **while its next link shows** ``s``, as it drives every human there, and hands it back when the
-link shows anything else or the light is behind it. A first version handed over only once the vehicle
+31) while its next link shows ``s`` and it is where SUMO's model decides for it, as it drives every human
+there, and hands it back when the link shows anything else or the light is behind it. Where: within
+:func:`reach_m` of the line (one step, its Euler braking distance, the foe visibility: where SUMO's
+junction model acts, as in rule 3), or on its way to reach the line while the link still shows ``s``
+with nothing in between but vehicles SUMO lets through on that ``s`` (:func:`arrives_on_s`,
+:func:`clear_to_line`): at free flow (its vType's accel up to the lane's speed limit) it is at the line
+before the link's next green window opens, and its leader before the line is a connected vehicle rule 1
+holds, or a vehicle within reach of the line or of such a leader (:func:`in_stop_queue`). Once given,
+the hand-over holds while the link shows ``s``. Upstream of that, a vehicle that would reach the line
+only once the green has opened (or behind a queue that does not go on ``s``) stays the planner's; until
+24 Dec SUMO drove it through the whole ``s`` phase from wherever it was (IntersectionZoo SLC 10 a0 and
+30 a0: connected right-turners SUMO's from 400 m out through every red and the planner's again at every
+green, the planner gliding for the green after the red and IDM driving up to the queue in turn, and the
+humans behind them paid for it: 30 a0 at 1/3 approach CO2 -8.3 % against plain SUMO, 100 hand-overs
+and 2.04 overrides per connected vehicle; with the reach and the arrival -2.1 %, 32 and 0.47; numbers in
+docs/intersectionzoo.md). A version with the reach alone left the all-connected right-turn lane of
+tests/test_handover.py gliding towards the green behind its first vehicle (+8.1 s against plain SUMO). A first version handed over only once the vehicle
 halted first in line; the MPC then glided towards the next green instead of halting, and its
 followers lost the ``s`` phase all the same (on the test junction of tests/test_handover.py: 1
 hand-over, 2 connected crossings on ``s`` against plain SUMO's 8, +4.9 s of connected travel).
@@ -53,6 +68,8 @@ from __future__ import annotations
 
 import math
 
+from cosim.results.bound import free_flow
+
 STOP_STATE = "s"            # SUMO's link state: stop, then go when clear
 LANE_CHANGE = "lane change"   # the reason logged when rule 2 hands a vehicle over
 YIELD = "yield"               # the reason logged when rule 3 hands a vehicle over
@@ -75,13 +92,58 @@ def lane_offset(lane_id: str, best_lanes: tuple) -> int:
     return 0
 
 
-def stop_link_ahead(next_tls: tuple) -> str | None:
-    """The light's id if the vehicle's next link shows ``s`` now, else None. ``next_tls`` is SUMO's
-    ``getNextTLS`` of the vehicle, ``((tls_id, link, distance_m, state), ...)`` nearest first."""
+def stop_link_ahead(next_tls: tuple, reach: float = math.inf, holding: bool = False,
+                    arrives_on_s: bool = False) -> str | None:
+    """Rule 1: the light's id if the vehicle's next link shows ``s`` now and the vehicle is within
+    ``reach`` [m] of its line (:func:`reach_m`; everywhere when not given), or rule 1 holds it already
+    (``holding``), or it reaches the line on ``s`` (``arrives_on_s``: :func:`arrives_on_s` and
+    :func:`clear_to_line`); else None. ``next_tls`` is SUMO's ``getNextTLS`` of the vehicle,
+    ``((tls_id, link, distance_m, state), ...)`` nearest first."""
     if not next_tls:
         return None
-    tls_id, _link, _distance_m, state = next_tls[0]
-    return tls_id if state[:1] == STOP_STATE else None
+    tls_id, _link, distance_m, state = next_tls[0]
+    if state[:1] != STOP_STATE:
+        return None
+    return tls_id if holding or arrives_on_s or distance_m <= reach else None
+
+
+def arrives_on_s(t_s: float, distance_m: float, speed_mps: float, limit_mps: float, accel_mps2: float,
+                 green_start_s: float) -> bool:
+    """True if a vehicle ``distance_m`` before the line at ``t_s`` [s], at free flow (accelerating at
+    ``accel_mps2`` up to ``limit_mps``), is at the line before its link's next green opens at
+    ``green_start_s`` [s] (``inf`` when no green is in the program's horizon)."""
+    return t_s + free_flow(max(distance_m, 0.0), speed_mps, limit_mps, accel_mps2)[0] < green_start_s
+
+
+def in_stop_queue(vid: str, tls_id: str, seen: dict, drives: dict, commanded, reach_of, depth: int = 0) -> bool:
+    """True if ``vid`` is in the queue SUMO lets through the ``s`` link of light ``tls_id``: its next link
+    is that light's and shows ``s``, and it is a connected vehicle rule 1 holds, or another vehicle
+    within its reach of the line or of a leader in that queue. ``seen``: vehicle -> what the loop read
+    (``next_tls``, ``leader`` ``(id, gap_m)``); ``drives``: connected vehicle -> why SUMO drives it (rule
+    1: the light's id); ``commanded``: the vehicles cosim commands; ``reach_of``: seen entry -> its
+    :func:`reach_m` [m]."""
+    s = seen.get(vid)
+    if s is None or not s.next_tls or s.next_tls[0][0] != tls_id or stop_link_ahead(s.next_tls) is None:
+        return False
+    if vid in drives or vid in commanded:
+        return drives.get(vid) == tls_id
+    reach = reach_of(s)
+    if s.next_tls[0][2] <= reach:
+        return True
+    return s.leader is not None and s.leader[1] <= reach and depth < 64 \
+        and in_stop_queue(s.leader[0], tls_id, seen, drives, commanded, reach_of, depth + 1)
+
+
+def clear_to_line(s, reach: float, seen: dict, drives: dict, commanded, reach_of) -> bool:
+    """True if nothing stands between the vehicle read as ``s`` and its next line but vehicles SUMO lets
+    through its ``s`` link: no leader before the line, a connected leader rule 1 holds, or another
+    leader within ``reach`` [m] in that queue (:func:`in_stop_queue`; the other arguments as there)."""
+    if s.leader is None or s.leader[1] >= s.next_tls[0][2]:
+        return True
+    lead, tls_id = s.leader[0], s.next_tls[0][0]
+    if lead in commanded:
+        return drives.get(lead) == tls_id
+    return s.leader[1] <= reach and in_stop_queue(lead, tls_id, seen, drives, commanded, reach_of)
 
 
 def yield_link(lane_id: str, left_m: float, state: str, speed_mps: float, decel_mps2: float, step_s: float,
@@ -99,9 +161,16 @@ def yield_link(lane_id: str, left_m: float, state: str, speed_mps: float, decel_
         return True
     if not left_m == left_m or not (state[:1] in YIELD_STATES or (state[:1] in PRIORITY_STATES and not is_open)):
         return False
+    return left_m <= reach_m(speed_mps, decel_mps2, step_s)
+
+
+def reach_m(speed_mps: float, decel_mps2: float, step_s: float) -> float:
+    """The distance before a link within which SUMO's junction model acts on a vehicle (rules 1 and 3):
+    one step at its speed, its Euler braking distance at ``decel_mps2`` (SUMO's brakeGap with step
+    ``step_s``) and :data:`FOE_VISIBILITY_M` [m]."""
     v = max(speed_mps, 0.0)
     red = decel_mps2 * step_s
     n = math.floor(v / red + 1e-9) if red > 0 else 0
     brake_m = max(step_s * (n * v - red * n * (n + 1.0) / 2.0), 0.0)
-    return left_m <= v * step_s + brake_m + FOE_VISIBILITY_M
+    return v * step_s + brake_m + FOE_VISIBILITY_M
 

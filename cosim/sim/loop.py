@@ -26,7 +26,8 @@ from cosim.settings.config import Scenario
 from cosim.interrupts import check as check_interrupt
 from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView, frozen_new
 from cosim.sim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
-from cosim.sim.handover import LANE_CHANGE, YIELD, lane_offset, stop_link_ahead, yield_link
+from cosim.sim.handover import (LANE_CHANGE, YIELD, arrives_on_s, clear_to_line, lane_offset, reach_m,
+                                stop_link_ahead, yield_link)
 from cosim.sim.handover_coop import COOPERATE, cooperating
 from cosim.sim.v2x import WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w
 from cosim.sim.v2x_info import InfoLayer
@@ -224,16 +225,21 @@ class CoSimLoop:
 
     def _sumos_turn(self, vid: str, s: _Seen, t: float) -> bool:
         """True while SUMO drives ``vid`` (:mod:`cosim.sim.handover`, :mod:`cosim.sim.handover_coop`): its
-        next link shows ``s``, its lane does not lead on along its route, it is at or on a minor link
+        next link shows ``s`` and it is within SUMO's reach of the line or on its way to reach it on ``s``
+        (:meth:`_arrives_on_s`), its lane does not lead on along its route, it is at or on a minor link
         SUMO's junction model decides, or it blocks a neighbour signalling into its lane. At the
         hand-over the command is released and SUMO's safety checks are all on (speed mode 31); each
         hand-over is logged (``res.stop_link_handovers``, ``res.lane_change_handovers``,
         ``res.yield_handovers``, ``res.cooperation_handovers``)."""
-        why = stop_link_ahead(s.next_tls)
+        decel = self.plant.vtype_params(s.vtype)[3]
+        reach = reach_m(s.speed_mps, decel, self.dt)
+        held = self._sumo_drives.get(vid)
+        why = stop_link_ahead(s.next_tls, reach, held is not None and held not in (LANE_CHANGE, YIELD, COOPERATE),
+                              self._arrives_on_s(s, t, reach))
         if why is None and lane_offset(*self.plant.best_lanes(vid)) != 0:
             why = LANE_CHANGE
         link = self._links[vid] = self.plant.next_link(vid)
-        if why is None and yield_link(link[0], link[1], link[2], s.speed_mps, self.plant.vtype_params(s.vtype)[3],
+        if why is None and yield_link(link[0], link[1], link[2], s.speed_mps, decel,
                                       self.dt, self._sumo_drives.get(vid) == YIELD, link[4]):
             why = YIELD
         if why is None and vid in self._coop:
@@ -252,6 +258,21 @@ class CoSimLoop:
                 why, self.res.stop_link_handovers)
             log.append((t, vid, why))
         return True
+
+    def _arrives_on_s(self, s: _Seen, t: float, reach: float) -> bool:
+        """Rule 1 upstream: the vehicle's next link shows ``s``, it reaches the line at free flow before the
+        link's next green (:func:`cosim.sim.handover.arrives_on_s`) and nothing but vehicles SUMO lets
+        through on ``s`` stands before it (:func:`cosim.sim.handover.clear_to_line`)."""
+        if stop_link_ahead(s.next_tls) is None:
+            return False
+        tls_id, link, dist, _state = s.next_tls[0]
+        wins = self.spat.windows(tls_id, link)
+        params = self.plant.vtype_params
+        if not arrives_on_s(t, dist, s.speed_mps, s.speed_limit_mps, params(s.vtype)[2],
+                            wins[0].start_s if wins else math.inf):
+            return False
+        return clear_to_line(s, reach, self._seen, self._sumo_drives, self.connected,
+                             lambda o: reach_m(o.speed_mps, params(o.vtype)[3], self.dt))
 
     def apply(self, commands: dict[str, Command]) -> None:
         """Send each command to SUMO (None hands the vehicle back to SUMO for this step)."""

@@ -358,3 +358,19 @@ void mpc_batch_solve(int K, const double *P, const double *W0, double *W, int *o
         ok[i] = solve_one(P + (long)i * NP, W0 + (long)i * NW, W + (long)i * NW, lim + (long)i * LIM, tol, max_iter,
                           iters + i);
 }
+
+/* The same solves, shared by the threads that call this at once on the same arrays: each takes the next
+ * unsolved vehicle from *next (an atomic counter starting at 0) until none is left. A vehicle's solve reads
+ * only its own rows of P, W0 and lim and writes only its own of W, ok and iters, and all scratch is on the
+ * calling thread's stack, so the doubles are those of mpc_batch_solve whatever the thread count. Returns how
+ * many vehicles this thread solved. */
+int mpc_batch_solve_shared(int K, const double *P, const double *W0, double *W, int *ok, int *iters,
+                            const double *lim, double tol, int max_iter, int *next) {
+    int i, done = 0;
+    while ((i = __atomic_fetch_add(next, 1, __ATOMIC_RELAXED)) < K) {
+        ok[i] = solve_one(P + (long)i * NP, W0 + (long)i * NW, W + (long)i * NW, lim + (long)i * LIM, tol, max_iter,
+                          iters + i);
+        done++;
+    }
+    return done;
+}

@@ -9,14 +9,27 @@ fatrop libraries, so a code change recompiles and concurrent workers never load 
 
 Each vehicle's limits (v_min, v_max, max decel, max accel) are data of the call, not of the library
 or the solver object, so one call serves every vehicle of a step whatever its lane's speed limit.
+
+Threads (issue 29, S7): a call's K vehicles are shared by T threads, the caller's and T - 1 of a
+process-wide pool, each running ``mpc_batch_solve_shared`` (ctypes releases the GIL during the call),
+which takes the next unsolved vehicle from one atomic counter. Every vehicle's solve reads and writes
+only its own rows and keeps its scratch on its thread's stack, so the results are the same doubles as
+one thread's. T = :func:`solver_threads`: the cores this process may use (``os.sched_getaffinity``),
+at most K // :data:`MIN_CHUNK`, at least 1; ``$COSIM_SOLVER_THREADS`` (or the module attribute
+:data:`THREADS`, which wins) caps it, and 1 forces the one-thread call (the bench's reference, tests).
+Processes that already fill every core (a sweep with a worker per core) gain nothing from T > 1 and
+should set ``COSIM_SOLVER_THREADS=1``.
 """
 
 from __future__ import annotations
 
 import ctypes
 import hashlib
+import os
 import subprocess
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +41,42 @@ from cosim.planner.mpc_problem import Layout
 
 _C_SOURCE = Path(__file__).with_name("mpc_batch.c")
 _LIBS: dict[tuple, object] = {}
+
+THREADS: int | None = None      # None: $COSIM_SOLVER_THREADS, else the usable cores; 1 forces one thread
+THREADS_ENV = "COSIM_SOLVER_THREADS"
+MIN_CHUNK = 4                   # vehicles per thread below which a second thread does not pay (measured)
+_POOL: dict[str, object] = {}   # "pool", "pid", "size"
+_POOL_LOCK = threading.Lock()
+
+
+def solver_threads(K: int) -> int:
+    """Threads for a call of ``K`` vehicles: the usable cores (capped by :data:`THREADS` or
+    ``$COSIM_SOLVER_THREADS``), at most ``K // MIN_CHUNK``, at least 1. A bad environment value is one
+    clear error naming the variable and the allowed range."""
+    cap = THREADS
+    if cap is None:
+        raw = os.environ.get(THREADS_ENV, "").strip()
+        if raw:
+            try:
+                cap = int(raw)
+            except ValueError:
+                cap = 0
+            if cap < 1:
+                raise ValueError(f"${THREADS_ENV} = {raw!r}: must be an integer >= 1")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    t = cores if cap is None else min(cap, cores)
+    return max(1, min(t, K // MIN_CHUNK))
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """The process-wide pool of at least ``workers`` threads (rebuilt after a fork: a child has none of
+    the parent's threads)."""
+    with _POOL_LOCK:
+        pool = _POOL.get("pool")
+        if pool is None or _POOL["pid"] != os.getpid() or _POOL["size"] < workers:
+            pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="cosim-batch")
+            _POOL.update(pool=pool, pid=os.getpid(), size=workers)
+        return pool
 
 
 def simd_flags(cpuinfo: Path = Path("/proc/cpuinfo")) -> tuple[str, ...]:
@@ -103,13 +152,18 @@ class CBatch:
             dll.mpc_batch_solve.argtypes = [ctypes.c_int, ptr, ptr, ptr, iptr, iptr, ptr, ctypes.c_double,
                                             ctypes.c_int]
             dll.mpc_batch_solve.restype = None
+            dll.mpc_batch_solve_shared.argtypes = dll.mpc_batch_solve.argtypes + [iptr]
+            dll.mpc_batch_solve_shared.restype = ctypes.c_int
             _LIBS[key] = (dll, {"library": str(lib), "compile_s": secs})
         self.dll, self.info = _LIBS[key]
+        self.last_split: tuple[int, ...] = ()     # vehicles each thread solved in the last call (caller's first)
 
-    def solve(self, P: np.ndarray, W0: np.ndarray,
-              limits: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    def solve(self, P: np.ndarray, W0: np.ndarray, limits: np.ndarray | None = None,
+              threads: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
         """Decision vectors (K, n_w), success flags, iterations, statuses; ``limits`` (K, 4): each
-        vehicle's v_min, v_max [m/s], max decel, max accel [m/s^2] (None: the constructor's for all)."""
+        vehicle's v_min, v_max [m/s], max decel, max accel [m/s^2] (None: the constructor's for all);
+        ``threads``: how many threads share the K solves (None: :func:`solver_threads`; same doubles
+        for any count)."""
         P = np.ascontiguousarray(np.atleast_2d(P), dtype=float)
         W0 = np.ascontiguousarray(np.atleast_2d(W0), dtype=float)
         K = P.shape[0]
@@ -119,7 +173,17 @@ class CBatch:
         it = np.zeros(K, dtype=np.intc)
         dp = ctypes.POINTER(ctypes.c_double)
         ip = ctypes.POINTER(ctypes.c_int)
-        self.dll.mpc_batch_solve(K, P.ctypes.data_as(dp), W0.ctypes.data_as(dp), W.ctypes.data_as(dp),
-                                 ok.ctypes.data_as(ip), it.ctypes.data_as(ip), lim.ctypes.data_as(dp), *self.args)
+        args = (K, P.ctypes.data_as(dp), W0.ctypes.data_as(dp), W.ctypes.data_as(dp), ok.ctypes.data_as(ip),
+                it.ctypes.data_as(ip), lim.ctypes.data_as(dp), *self.args)
+        T = solver_threads(K) if threads is None else max(1, min(int(threads), K))
+        if T == 1:
+            self.dll.mpc_batch_solve(*args)
+            self.last_split = (K,)
+        else:                                   # T - 1 pool threads and this one take vehicles from one counter
+            nxt = ctypes.c_int(0)
+            shared = (*args, ctypes.byref(nxt))
+            futures = [_pool(T - 1).submit(self.dll.mpc_batch_solve_shared, *shared) for _ in range(T - 1)]
+            mine = self.dll.mpc_batch_solve_shared(*shared)
+            self.last_split = (mine, *(f.result() for f in futures))
         okb = ok.astype(bool)
         return W, okb, it.astype(int), ["Solve_Succeeded" if o else "Maximum_Iterations_Exceeded" for o in okb]

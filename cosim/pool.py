@@ -27,6 +27,7 @@ Usage::
 
 from __future__ import annotations
 
+import os
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -53,10 +54,24 @@ class Task:
         return getattr(importlib.import_module(module), name)
 
 
-def worker_main(conn) -> None:
+SOLVER_THREADS_ENV = "COSIM_SOLVER_THREADS"   # cosim.planner.mpc_batch_c.THREADS_ENV
+
+
+def solver_threads_per_worker(workers: int) -> int:
+    """Threads each worker's batched MPC solve may use: the usable cores shared by the workers, at least
+    1 (a pool with a worker per core leaves none to spare: two solver threads per worker on a full
+    machine only wait for each other, docs/planner_cost.md)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, cores // max(1, workers))
+
+
+def worker_main(conn, solver_threads: int = 1) -> None:
     """A worker: run the tasks received over ``conn`` one at a time and send ``(ok, value)`` back; stop
-    on ``None``, at end of file, on SIGINT or when the parent is gone."""
+    on ``None``, at end of file, on SIGINT or when the parent is gone. Its solver threads are
+    ``solver_threads`` unless the user set ``$COSIM_SOLVER_THREADS``."""
     import multiprocessing as mp
+
+    os.environ.setdefault(SOLVER_THREADS_ENV, str(solver_threads))
 
     from cosim import interrupts
 
@@ -111,7 +126,8 @@ class WorkerPool:
 
     def _spawn(self) -> None:
         parent, child = self.ctx.Pipe()
-        proc = self.ctx.Process(target=worker_main, args=(child,), daemon=True, name="cosim-pool-worker")
+        proc = self.ctx.Process(target=worker_main, args=(child, solver_threads_per_worker(self.workers)),
+                                daemon=True, name="cosim-pool-worker")
         proc.start()
         child.close()
         self.live[parent] = [proc, None]

@@ -48,3 +48,27 @@ def test_a_task_named_by_module_and_function_runs_in_the_worker():
         pool.submit(Task("n", "math:factorial", (5,)))
         pool.start()
         assert [(t.key, ok, v) for t, ok, v in pool.results()] == [("n", True, 120)]
+
+
+def _solver_threads_env():
+    return os.environ.get("COSIM_SOLVER_THREADS")
+
+
+def test_workers_share_the_cores_among_their_solver_threads(monkeypatch):
+    from cosim.pool import solver_threads_per_worker
+
+    cores = len(os.sched_getaffinity(0))
+    assert solver_threads_per_worker(1) == cores
+    assert solver_threads_per_worker(cores) == 1 and solver_threads_per_worker(4 * cores) == 1
+    monkeypatch.delenv("COSIM_SOLVER_THREADS", raising=False)
+    for workers in (1, 2):
+        with WorkerPool(mp.get_context("fork"), workers) as pool:
+            pool.submit(Task(workers, _solver_threads_env))
+            pool.start()
+            got = [value for _task, ok, value in pool.results() if ok]
+        assert got == [str(max(1, cores // workers))]
+    monkeypatch.setenv("COSIM_SOLVER_THREADS", "3")          # the user's own setting wins
+    with WorkerPool(mp.get_context("fork"), 2) as pool:
+        pool.submit(Task(0, _solver_threads_env))
+        pool.start()
+        assert [value for _task, _ok, value in pool.results()] == ["3"]

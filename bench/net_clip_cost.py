@@ -3,7 +3,7 @@
 ``python -m bench.net_clip_cost SCENARIO.toml OUT_DIR [KEY=VALUE ...]`` runs ``mpc`` on the scenario
 (dotted overrides, e.g. ``traffic.connected_share=0.5``) recording the inputs of every net_clip call,
 then replays them through net_clip as issue 28 left it (the Python stage loop,
-:func:`cosim.planner.mpc_traffic.clip_stages`, on every call: :func:`reference_clip`) and through the
+:func:`cosim.planner.mpc_traffic.clip_stages`, on every call: :func:`cosim.planner.mpc_traffic.net_clip_reference`) and through the
 shipped net_clip (the early exit and mpc_clip.c), interleaved, best of 5 passes in CPU
 (``time.process_time``), and counts the calls whose results are not bit-identical. Prints one line
 per figure; ``--json`` prints them as JSON.
@@ -21,22 +21,9 @@ from types import SimpleNamespace
 import numpy as np
 
 
-def reference_clip(ctl, obs, s_rel_m, v_mps):
-    """net_clip as issue 28 left it: the Python stage loop on every call it reaches (no early exit)."""
-    from cosim.planner.mpc_traffic import SAFETY_NET_MODE, clip_stages
-
-    if ctl.mode != SAFETY_NET_MODE:
-        return s_rel_m, v_mps, ""
-    idm = obs.follow_model == "IDM" and math.isfinite(obs.tau_s)
-    turn = math.isfinite(obs.next_lane_speed_mps) and math.isfinite(obs.next_link_m)
-    if not (idm or turn):
-        return s_rel_m, v_mps, ""
-    return clip_stages(ctl, obs, s_rel_m, v_mps, idm, turn)
-
-
 def measure(scenario: str, out_dir: str, overrides: dict, passes: int = 5) -> dict:
     import cosim.planner.mpc as mpc
-    from cosim.planner.mpc_traffic import net_clip
+    from cosim.planner.mpc_traffic import net_clip, net_clip_reference
     from cosim.runner import run_once
     from cosim.settings.config import load_scenario
 
@@ -57,10 +44,10 @@ def measure(scenario: str, out_dir: str, overrides: dict, passes: int = 5) -> di
     def equal(a, b):
         return a[2] == b[2] and np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
 
-    differ = sum(not equal(net_clip(*c), reference_clip(*c)) for c in calls)
+    differ = sum(not equal(net_clip(*c), net_clip_reference(*c)) for c in calls)
     best = {"reference": math.inf, "shipped": math.inf}
     for _ in range(passes):
-        for name, f in (("reference", reference_clip), ("shipped", net_clip)):
+        for name, f in (("reference", net_clip_reference), ("shipped", net_clip)):
             t = time.process_time()
             for c in calls:
                 f(*c)

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from cosim.planner import mpc, mpc_reference_fast, mpc_traffic
-from cosim.planner.mpc_traffic import SAFETY_NET_MODE, clip_stages, net_clip
+from cosim.planner.mpc_traffic import SAFETY_NET_MODE, clip_stages, net_clip, net_clip_reference
 from cosim.settings.config import load_scenario
 from cosim.sim.observation import LeaderView, Observation
 
@@ -37,23 +37,12 @@ LIB = mpc_reference_fast.library()
 pytestmark = pytest.mark.skipif(LIB is None, reason="no C compiler")
 
 
-def python_clip(ctl, obs, s_rel_m, v_mps):
-    """net_clip as issue 28 left it: the Python stage loop on every call it reaches (no early exit)."""
-    if ctl.mode != SAFETY_NET_MODE:
-        return s_rel_m, v_mps, ""
-    idm = obs.follow_model == "IDM" and math.isfinite(obs.tau_s)
-    turn = math.isfinite(obs.next_lane_speed_mps) and math.isfinite(obs.next_link_m)
-    if not (idm or turn):
-        return s_rel_m, v_mps, ""
-    return clip_stages(ctl, obs, s_rel_m, v_mps, idm, turn)
-
-
 def same(a, b) -> bool:
     return a[2] == b[2] and np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
 
 
 def lockstep(sc, out: Path) -> dict:
-    """Run ``mpc`` on ``sc`` with every net_clip call checked against :func:`python_clip`."""
+    """Run ``mpc`` on ``sc`` with every net_clip call checked against :func:`net_clip_reference`."""
     from cosim.runner import run_once
 
     rec = {"calls": 0, "same": 0, "c": 0, "labels": {}, "worst": None}
@@ -71,7 +60,7 @@ def lockstep(sc, out: Path) -> dict:
             got = net_clip(ctl, obs, s, v)
         finally:
             mpc_traffic.clip_stages = real_stages
-        want = python_clip(ctl, obs, s, v)
+        want = net_clip_reference(ctl, obs, s, v)
         rec["calls"] += 1
         rec["c"] += ctl.mode == SAFETY_NET_MODE and not fell_back
         if same(got, want):
@@ -161,7 +150,7 @@ def hand_cases():
 def test_hand_cases_c_equals_python():
     labels = {}
     for ctl, obs, s, v in hand_cases():
-        got, want = net_clip(ctl, obs, s, v), python_clip(ctl, obs, s, v)
+        got, want = net_clip(ctl, obs, s, v), net_clip_reference(ctl, obs, s, v)
         assert same(got, want), (obs, got, want)
         labels[got[2]] = labels.get(got[2], 0) + 1
     # every branch's label was reached
@@ -202,7 +191,7 @@ def test_early_exit_only_where_python_cuts_nothing():
             ctl = _ctl(lib=lib)
             got = net_clip(ctl, obs, s, v)
             assert got[2] == "" and got[0] is s and got[1] is v
-            assert python_clip(ctl, obs, s, v)[2] == ""
+            assert net_clip_reference(ctl, obs, s, v)[2] == ""
         stood += 1
     assert stood == 300
 

@@ -75,6 +75,24 @@ def reaction_s(ctl) -> float:
     return ctl.veh.tau_s if ctl.mode == SAFETY_NET_MODE else ctl.react_s
 
 
+def clip_kinds(ctl, obs: Observation) -> tuple[bool, bool]:
+    """Which of :func:`net_clip`'s caps can act this step: (SUMO's IDM speed, the lane past the next
+    link); neither outside speed mode 31."""
+    if ctl.mode != SAFETY_NET_MODE:
+        return False, False
+    return (obs.follow_model == "IDM" and math.isfinite(obs.tau_s),
+            math.isfinite(obs.next_lane_speed_mps) and math.isfinite(obs.next_link_m))
+
+
+def net_clip_reference(ctl, obs: Observation, s_rel_m: np.ndarray, v_mps: np.ndarray):
+    """:func:`net_clip` as issue 28 left it: the Python stage loop on every call it reaches, no early
+    exit (the reference of tests/test_net_clip_fast.py and bench/net_clip_cost.py)."""
+    idm, turn = clip_kinds(ctl, obs)
+    if not (idm or turn):
+        return s_rel_m, v_mps, ""
+    return clip_stages(ctl, obs, s_rel_m, v_mps, idm, turn)
+
+
 def net_clip(ctl, obs: Observation, s_rel_m: np.ndarray, v_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
     """The plan (positions relative to now [m] and speeds at labels k = 1..N [m/s]) as SUMO's safe
     speed (speed mode 31, rule 1) will let the vehicle drive it, and what bound: '' (the plan as it
@@ -105,10 +123,7 @@ def net_clip(ctl, obs: Observation, s_rel_m: np.ndarray, v_mps: np.ndarray) -> t
     never below its lane's speed: exact); else the stage loop runs: in C (``mpc_clip.c``, the same
     doubles, the early exit too) with ``ctl.lib`` (``MPCController.fast_glue``), else
     :func:`clip_stages`, the reference."""
-    if ctl.mode != SAFETY_NET_MODE:
-        return s_rel_m, v_mps, ""
-    idm = obs.follow_model == "IDM" and math.isfinite(obs.tau_s)
-    turn = math.isfinite(obs.next_lane_speed_mps) and math.isfinite(obs.next_link_m)
+    idm, turn = clip_kinds(ctl, obs)
     if not (idm or turn):
         return s_rel_m, v_mps, ""
     lib = getattr(ctl, "lib", None)

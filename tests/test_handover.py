@@ -44,11 +44,10 @@ def _sumocfg(d: Path) -> Path:
     return d
 
 
-@pytest.fixture(scope="module")
-def junction(tmp_path_factory):
-    """A four-leg junction with SUMO's right-on-red lights; connected right-turners west -> south
-    merge into the north -> south stream, which has green while the west approach shows them 's'."""
-    d = tmp_path_factory.mktemp("ror")
+def ror_junction(d: Path, end_s: float) -> Path:
+    """A four-leg junction with SUMO's right-on-red lights in ``d``, 400 m legs: connected right-turners
+    west -> south every 3 s merge into the north -> south stream (every 6 s), which has green while the
+    west approach shows them 's'; both flows until ``end_s``. Returns ``d``."""
     (d / "n.nod.xml").write_text(
         '<nodes><node id="c" x="0" y="0" type="traffic_light_right_on_red"/><node id="w" x="-400" y="0"/>'
         '<node id="e" x="400" y="0"/><node id="n" x="0" y="400"/><node id="s" x="0" y="-400"/></nodes>')
@@ -60,9 +59,15 @@ def junction(tmp_path_factory):
                     "-o", str(d / "n.net.xml"), "--no-turnarounds"], check=True, capture_output=True)
     (d / "n.rou.xml").write_text(
         '<routes><vType id="cav"/><vType id="car"/>'
-        '<flow id="right" type="cav" from="wc" to="cs" begin="0" end="120" period="3"/>'
-        '<flow id="thru" type="car" from="nc" to="cs" begin="0" end="120" period="6"/></routes>')
+        f'<flow id="right" type="cav" from="wc" to="cs" begin="0" end="{end_s:g}" period="3"/>'
+        f'<flow id="thru" type="car" from="nc" to="cs" begin="0" end="{end_s:g}" period="6"/></routes>')
     return _sumocfg(d)
+
+
+@pytest.fixture(scope="module")
+def junction(tmp_path_factory):
+    """:func:`ror_junction` with flows for 120 s."""
+    return ror_junction(tmp_path_factory.mktemp("ror"), 120.0)
 
 
 def _run(junction, controller, out, end_s=END_S):

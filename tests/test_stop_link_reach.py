@@ -7,15 +7,13 @@ again at every green). Real netconvert junction of type ``traffic_light_right_on
 
 from __future__ import annotations
 
-import subprocess
-
 import pandas as pd
 import pytest
 
 from cosim.runner import run_once
 from cosim.settings.config import from_dict
 from cosim.sim.handover import FOE_VISIBILITY_M, reach_m, stop_link_ahead
-from sumo_net.build import sumo_binary
+from tests.test_handover import ror_junction
 
 
 def test_reach_is_one_step_the_euler_braking_distance_and_the_foe_visibility():
@@ -37,25 +35,9 @@ def test_a_link_showing_s_is_sumos_within_reach_when_held_or_when_the_vehicle_ar
 
 @pytest.fixture(scope="module")
 def junction(tmp_path_factory):
-    """A four-leg right-on-red junction, 400 m legs; connected right-turners west -> south every 3 s
-    (a third of them connected) and cars north -> south every 6 s."""
-    d = tmp_path_factory.mktemp("ror_reach")
-    (d / "n.nod.xml").write_text(
-        '<nodes><node id="c" x="0" y="0" type="traffic_light_right_on_red"/><node id="w" x="-400" y="0"/>'
-        '<node id="e" x="400" y="0"/><node id="n" x="0" y="400"/><node id="s" x="0" y="-400"/></nodes>')
-    (d / "n.edg.xml").write_text(
-        '<edges>' + "".join(f'<edge id="{a}{b}" from="{a}" to="{b}" numLanes="1" speed="13.89"/>'
-                            for a, b in (("w", "c"), ("c", "e"), ("n", "c"), ("c", "s"), ("e", "c"), ("c", "w"),
-                                         ("s", "c"), ("c", "n"))) + '</edges>')
-    subprocess.run([sumo_binary("netconvert"), "-n", str(d / "n.nod.xml"), "-e", str(d / "n.edg.xml"),
-                    "-o", str(d / "n.net.xml"), "--no-turnarounds"], check=True, capture_output=True)
-    (d / "n.rou.xml").write_text(
-        '<routes><vType id="cav"/><vType id="car"/>'
-        '<flow id="right" type="cav" from="wc" to="cs" begin="0" end="150" period="3"/>'
-        '<flow id="thru" type="car" from="nc" to="cs" begin="0" end="150" period="6"/></routes>')
-    (d / "run.sumocfg").write_text('<configuration><input><net-file value="n.net.xml"/>'
-                                   '<route-files value="n.rou.xml"/></input></configuration>')
-    return d
+    """test_handover's right-on-red junction (400 m legs, a third of the right-turners connected in
+    the runs below), flows for 150 s."""
+    return ror_junction(tmp_path_factory.mktemp("ror_reach"), 150.0)
 
 
 def _run(junction, controller, out):

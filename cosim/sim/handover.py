@@ -27,9 +27,9 @@ green, the planner gliding for the green after the red and IDM driving up to the
 humans behind them paid for it: 30 a0 at 1/3 approach CO2 -8.3 % against plain SUMO, 100 hand-overs
 and 2.04 overrides per connected vehicle; with the reach and the arrival -2.1 %, 32 and 0.47; numbers in
 docs/intersectionzoo.md). A version with the reach alone left the all-connected right-turn lane of
-tests/test_handover.py gliding towards the green behind its first vehicle (+8.1 s against plain SUMO). A first version handed over only once the vehicle
-halted first in line; the MPC then glided towards the next green instead of halting, and its
-followers lost the ``s`` phase all the same (on the test junction of tests/test_handover.py: 1
+tests/test_handover.py gliding towards the green behind its first vehicle (+8.1 s against plain SUMO).
+A first version handed over only once the vehicle halted first in line; the MPC then glided towards
+the next green instead of halting, and its followers lost the ``s`` phase all the same (on the test junction of tests/test_handover.py: 1
 hand-over, 2 connected crossings on ``s`` against plain SUMO's 8, +4.9 s of connected travel).
 
 **2. A lane that does not lead on along the route.** SUMO's route guidance (``getBestLanes``) gives

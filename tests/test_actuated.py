@@ -31,12 +31,17 @@ BASE = {
 }
 
 
-def _scenario(**over):
-    data = json.loads(json.dumps(BASE))
+def scenario_from(base: dict, **over):
+    """The scenario ``base`` with ``section__key=value`` overrides (a deep copy: ``base`` stays as it is)."""
+    data = json.loads(json.dumps(base))
     for key, value in over.items():
         sec, k = key.split("__")
         data.setdefault(sec, {})[k] = value
     return from_dict(data, "act.toml")
+
+
+def _scenario(**over):
+    return scenario_from(BASE, **over)
 
 
 def _provider_run(sc, folder, forecast: str, until_s: float, model: dict | None = None, save=None):

@@ -5,18 +5,15 @@ loop on it (no red crossed, no collision)."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
-from cosim.settings.config import from_dict
 from cosim.sim import spat_coming as coming
 from cosim.sim.plant import SumoPlant
 from cosim.sim.spat import SpatProvider
 from cosim.sim.sumo_inputs import build
 from cosim.sim.v2x import WINDOW_HORIZON_S
-from tests.test_actuated import BASE as ACTUATED_BASE
+from tests.test_actuated import BASE as ACTUATED_BASE, scenario_from
 
 # test_actuated's corridor at 300 veh/h on the main road
 BASE = {**ACTUATED_BASE, "demand": {**ACTUATED_BASE["demand"], "flow_vph": 300.0}}
@@ -24,11 +21,7 @@ CROSS_LINK = 0      # green in phase 0 (fixed, 27 s); its onset follows the corr
 
 
 def _scenario(**over):
-    data = json.loads(json.dumps(BASE))
-    for key, value in over.items():
-        sec, k = key.split("__")
-        data.setdefault(sec, {})[k] = value
-    return from_dict(data, "act.toml")
+    return scenario_from(BASE, **over)
 
 
 def test_chain_follows_next_and_skips_phases_the_light_never_runs():

@@ -176,12 +176,16 @@ static void matrix(const Data *d, const double *V, const double *tr, const doubl
             double m = dt * (qin[i] + (j < i ? qst[i] : 0.0)) + dt * dt * r[i];
             if (j == i) m += dt * qin[i] + diag[i];
             if (j == i - 1) m += off[i];
+#ifdef MPC_ROWWISE
             M[i][j] = m;
-            M[j][i] = m;
+#endif
+            M[j][i] = m;                  /* the upper triangle: all the Cholesky below reads */
         }
     }
 }
 
+#ifdef MPC_ROWWISE
+/* the row-wise loops before issue 29 item 2 (the reference of tests/test_batch_speedups.py) */
 static int cholesky(double M[N][N]) {
     int i, j, k;
     for (j = 0; j < N; j++) {
@@ -221,13 +225,85 @@ static double max_step(double x[R][N], double dx[R][N], double cap) {
     return a;
 }
 
+#else
+/* Cholesky of the symmetric M from its upper triangle, L^T written over it (row k of the upper triangle
+ * holds column k of L, contiguous), so the updates run along rows and vectorise. Each entry takes the same
+ * operations in the same order as the textbook left-looking form (t = M_ij - sum_{k<j} L_ik L_jk, k
+ * ascending; L_ij = t / L_jj), so the doubles are those of the row-wise loops it replaced. */
+static int cholesky(double M[N][N]) {
+    int i, j, k;
+    for (j = 0; j < N; j++) {
+        double *row = M[j];
+        for (k = 0; k < j; k++) {
+            const double *lk = M[k];
+            const double ljk = lk[j];
+            for (i = j; i < N; i++) row[i] -= lk[i] * ljk;
+        }
+        if (!(row[j] > 0.0)) return 0;
+        row[j] = sqrt(row[j]);
+        for (i = j + 1; i < N; i++) row[i] = row[i] / row[j];
+    }
+    return 1;
+}
+
+/* L L^T x = b in place, with L^T in the upper triangle of U (cholesky above). The forward sweep subtracts
+ * column by column (x_i's terms still in ascending k, then its division), the backward one row by row,
+ * as before. */
+static void chol_solve(double U[N][N], double *x) {
+    int i, k;
+    for (k = 0; k < N; k++) {
+        const double *lk = U[k];
+        const double xk = x[k] / lk[k];
+        x[k] = xk;
+        for (i = k + 1; i < N; i++) x[i] -= lk[i] * xk;
+    }
+    for (i = N - 1; i >= 0; i--) {
+        const double *li = U[i];
+        double t = x[i];
+        for (k = i + 1; k < N; k++) t -= li[k] * x[k];
+        x[i] = t / li[i];
+    }
+}
+
+typedef double v4d __attribute__((vector_size(32)));
+typedef long long v4i __attribute__((vector_size(32)));
+
+static inline v4d pick(v4i m, v4d a, v4d b) { return (v4d)(((v4i)a & m) | ((v4i)b & ~m)); }
+
+/* The longest step a <= cap with x + a dx >= 0: the smallest -x/dx over dx < 0 (a NaN ratio never
+ * wins), four lanes at a time without branches. A minimum is the same double in any order, so this
+ * is the value of the element-by-element loop. */
+static double max_step(double x[R][N], double dx[R][N], double cap) {
+    const double *xs = &x[0][0], *ds = &dx[0][0];
+    const v4d zero = {0.0, 0.0, 0.0, 0.0}, one = {-1.0, -1.0, -1.0, -1.0};
+    v4d acc = {cap, cap, cap, cap};
+    double a;
+    int i, l;
+    for (i = 0; i + 4 <= R * N; i += 4) {
+        v4d xv, dv, t;
+        v4i neg;
+        memcpy(&xv, xs + i, sizeof xv);
+        memcpy(&dv, ds + i, sizeof dv);
+        neg = dv < zero;
+        t = -xv / pick(neg, dv, one);
+        acc = pick(neg & (t < acc), t, acc);
+    }
+    a = acc[0];
+    for (l = 1; l < 4; l++)
+        if (acc[l] < a) a = acc[l];
+    for (; i < R * N; i++)
+        if (ds[i] < 0.0 && -xs[i] / ds[i] < a) a = -xs[i] / ds[i];
+    return a;
+}
+#endif
+
 static int solve_one(const double *p, const double *w0, double *w, const double *lim, double tol, int max_iter,
                      int *iters) {
     const double vmin = lim[0], vmax = lim[1], dmax = lim[2], amax = lim[3];
     Data d;
     double V[N], b[N], sg[N], ep[N], tr[N], brk[N], stp[N];
     double g[R][N], s[R][N], lam[R][N], sig[R][N], rp[R][N], rc[R][N], psi[R][N], y[R][N], jd[R][N];
-    double ds[R][N], dl[R][N], dsa[R][N], dla[R][N], M[N][N];
+    double ds[R][N], dl[R][N], dsa[R][N], dla[R][N], rcs[R][N], M[N][N];
     double rd[4][N], jp[4][N], rhs[4][N], hb[N], hs[N], he[N], dV[N], db[N], dsg[N], dep[N], tmp[3][N];
     double gscale = 1.0, flmax = 0.0, tmax = 0.0;
     const double m = (double)(R * N);
@@ -294,7 +370,10 @@ static int solve_one(const double *p, const double *w0, double *w, const double 
                     for (k = 0; k < N; k++) rc[r][k] = s[r][k] * lam[r][k] + dsa[r][k] * dla[r][k] - sigma * mu;
             }
             for (r = 0; r < R; r++)
-                for (k = 0; k < N; k++) psi[r][k] = sig[r][k] * rp[r][k] - rc[r][k] / s[r][k];
+                for (k = 0; k < N; k++) {
+                    rcs[r][k] = rc[r][k] / s[r][k];
+                    psi[r][k] = sig[r][k] * rp[r][k] - rcs[r][k];
+                }
             jt(&d, tr, brk, stp, psi, jp[0], jp[1], jp[2], jp[3]);
             for (r = 0; r < 4; r++)
                 for (k = 0; k < N; k++) rhs[r][k] = -(rd[r][k] + jp[r][k]);
@@ -319,7 +398,11 @@ static int solve_one(const double *p, const double *w0, double *w, const double 
             for (r = 0; r < R; r++)
                 for (k = 0; k < N; k++) {
                     ds[r][k] = -rp[r][k] - jd[r][k];
+                    #ifdef MPC_ROWWISE
                     dl[r][k] = sig[r][k] * (jd[r][k] + rp[r][k]) - rc[r][k] / s[r][k];
+#else
+                    dl[r][k] = sig[r][k] * (jd[r][k] + rp[r][k]) - rcs[r][k];     /* rc / s of psi above */
+#endif
                 }
             if (pass == 0) {
                 memcpy(dsa, ds, sizeof ds);

@@ -105,15 +105,19 @@ def c_source(layout: Layout) -> str:
     return "\n".join(lines) + "\n" + _C_SOURCE.read_text()
 
 
-def library_key(layout: Layout) -> str:
-    return hashlib.sha256((c_source(layout) + " ".join(CFLAGS)).encode()).hexdigest()[:16]
+ROWWISE_FLAGS = ("-DMPC_ROWWISE",)   # the reference build: the row-wise Cholesky and step loops before issue 29
 
 
-def compile_library(layout: Layout, cache_dir: str = "") -> tuple[Path, float]:
-    """Compile (or find in the cache) the C solver for this layout: (library, seconds spent)."""
+def library_key(layout: Layout, extra: tuple[str, ...] = ()) -> str:
+    return hashlib.sha256((c_source(layout) + " ".join(CFLAGS + extra)).encode()).hexdigest()[:16]
+
+
+def compile_library(layout: Layout, cache_dir: str = "", extra: tuple[str, ...] = ()) -> tuple[Path, float]:
+    """Compile (or find in the cache) the C solver for this layout (``extra``: flags added to
+    :data:`CFLAGS`, part of the name): (library, seconds spent)."""
     folder = mpc_cache.cache_root(cache_dir)
     folder.mkdir(parents=True, exist_ok=True)
-    lib = folder / f"mpc_batch_n{layout.n}_{library_key(layout)}.so"
+    lib = folder / f"mpc_batch_n{layout.n}_{library_key(layout, extra)}.so"
     if lib.is_file():
         return lib, 0.0
     t0 = time.perf_counter()
@@ -122,7 +126,7 @@ def compile_library(layout: Layout, cache_dir: str = "") -> tuple[Path, float]:
         src = tmp / "mpc_batch.c"
         src.write_text(c_source(layout))
         out = tmp / "lib.so"
-        cmd = [mpc_cache.compiler(), *CFLAGS, str(src), "-o", str(out), "-lm"]
+        cmd = [mpc_cache.compiler(), *CFLAGS, *extra, str(src), "-o", str(out), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"compiling the batch MPC failed: {' '.join(cmd)}\n{proc.stderr.strip()}")
@@ -135,17 +139,20 @@ def compile_library(layout: Layout, cache_dir: str = "") -> tuple[Path, float]:
 class CBatch:
     """:class:`cosim.planner.mpc_batch.BatchIPM`'s method in C: one ctypes call for all K vehicles of a
     step; same ``solve(P, W0, limits) -> (W, ok, iterations, status)``. The limits given here are the
-    default of a ``solve`` called without per-vehicle ``limits``."""
+    default of a ``solve`` called without per-vehicle ``limits``. ``rowwise``: the reference build
+    (:data:`ROWWISE_FLAGS`: the Cholesky, its solves and the step-length search as row-wise loops, as
+    before issue 29 item 2), the same doubles as the default build (tests/test_batch_speedups.py)."""
 
     def __init__(self, layout: Layout, vmin_mps: float = float("nan"), vmax_mps: float = float("nan"),
                  decel_mps2: float = float("nan"), accel_mps2: float = float("nan"), tol: float = 1e-7,
-                 max_iter: int = 60, cache_dir: str = ""):
+                 max_iter: int = 60, cache_dir: str = "", rowwise: bool = False):
         self.lay = layout
         self.limits = (vmin_mps, vmax_mps, decel_mps2, accel_mps2)
         self.args = (tol, max_iter)
-        key = (library_key(layout), cache_dir)
+        extra = ROWWISE_FLAGS if rowwise else ()
+        key = (library_key(layout, extra), cache_dir)
         if key not in _LIBS:
-            lib, secs = compile_library(layout, cache_dir)
+            lib, secs = compile_library(layout, cache_dir, extra)
             dll = ctypes.CDLL(str(lib))
             ptr = ctypes.POINTER(ctypes.c_double)
             iptr = ctypes.POINTER(ctypes.c_int)

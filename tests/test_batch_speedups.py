@@ -1,0 +1,72 @@
+"""The batched C solve's speed-ups (issue 29 item 2) give the doubles of the row-wise build, bit for bit.
+
+Specifications: every batch the solver was called with in a real run (the arterial at 50 % connected,
+first 60 s) gives the same decision vectors, flags and iterations from the default build (the Cholesky
+on the upper triangle with row-contiguous updates, the column-wise forward solve, the branch-free step
+length, the complementarity quotient computed once per pass) as from the reference build
+(``CBatch(rowwise=True)``: the loops as they were); so does one batch of 200 of those problems, and the
+reference build is a different library (a different name in the cache).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.planner import mpc_batch_c
+from cosim.planner.mpc_batch_c import CBatch
+from cosim.runner import run_once
+from cosim.settings.config import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+ARTERIAL = ROOT / "scenarios" / "arterial.toml"
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    """Decision vectors identical as bytes (NaN included), same flags and iterations."""
+    return a[0].tobytes() == b[0].tobytes() and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """Every batched call of the arterial at 50 %, first 60 s: [(P, W0, limits, result)], and the solver."""
+    sc = load_scenario(ARTERIAL, {"traffic.connected_share": 0.5, "sim.end_s": 60.0})
+    calls, solvers = [], []
+    solve = CBatch.solve
+
+    def recording(self, P, W0, limits=None, threads=None):
+        out = solve(self, P, W0, limits, threads)
+        calls.append((np.array(P, dtype=float), np.array(W0, dtype=float), np.array(limits, dtype=float), out))
+        solvers.append(self)
+        return out
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(mpc_batch_c, "THREADS", 1)
+        mp.setattr(CBatch, "solve", recording)
+        run_once(sc, "mpc", tmp_path_factory.mktemp("batch-speedups") / "run", reuse=False,
+                 keep_sumo_outputs=False)
+    return calls, solvers[0]
+
+
+def test_recorded_batches_equal_the_rowwise_build(recorded):
+    """Each recorded call re-solved by the reference build: the same doubles as the default build's."""
+    calls, fast = recorded
+    ref = CBatch(fast.lay, rowwise=True)
+    assert ref.info["library"] != fast.info["library"]
+    assert len(calls) > 50 and sum(len(c[0]) for c in calls) > 1000
+    iters = np.concatenate([c[3][2] for c in calls])
+    assert iters.max() > 15                          # some hard problems among them, not only easy warm starts
+    for P, W0, lim, out in calls:
+        assert _same(ref.solve(P, W0, lim, threads=1), out), len(P)
+
+
+def test_a_batch_of_200_equals_the_rowwise_build(recorded):
+    """200 of the run's problems in one call: bit for bit, and all of them solved."""
+    calls, fast = recorded
+    P, W0, lim = (np.concatenate([c[i] for c in calls])[-200:] for i in range(3))
+    ref = CBatch(fast.lay, rowwise=True).solve(P, W0, lim, threads=1)
+    out = fast.solve(P, W0, lim, threads=1)
+    assert len(P) == 200 and out[1].mean() > 0.9
+    assert _same(out, ref)

@@ -69,7 +69,7 @@ import time
 import numpy as np
 
 from cosim.sim.observation import Command, Observation, SolveInfo
-from cosim.planner import mpc_cache, mpc_glue
+from cosim.planner import batch_glue, mpc_cache, mpc_glue
 from cosim.planner.context import ControllerContext
 from cosim.planner import mpc_reference_fast
 from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
@@ -202,7 +202,9 @@ class MPCController:
         """Reference, parameters and warm start of this step: (ref, lead, w0), or an error status."""
         try:
             self.observe_road(obs)
-            obs = rolling_green(obs)
+            # rule 5 (mpc_traffic.rolling_green); with the kernels the same objects built without
+            # dataclasses.replace (batch_glue.rolling_green)
+            obs = rolling_green(obs) if self.lib is None else batch_glue.rolling_green(obs)
             ref = hold_line(self, obs, self.planner.reference(obs, self.n))
             lead = self._fill(obs, ref)
             return ref, lead, self._warm_start(obs)
@@ -326,12 +328,16 @@ class MPCController:
         return lead
 
     def _shifted_speeds(self, obs: Observation) -> np.ndarray | None:
-        """The stored plan's speeds at this step's stage labels, or None."""
+        """The stored plan's speeds at this step's stage labels, or None. With the kernels
+        (``fast_glue``) one gather (:func:`batch_glue.shift_index`: the same values, ~0.6 us instead
+        of ~3 us); the two slice copies below are the reference."""
         if self.plan_v is None or self.plan_t0 is None:
             return None
         shift = int(round((obs.time_s - self.plan_t0) / self.dt))
         if shift < 1 or shift >= self.n:
             return None
+        if self.lib is not None and len(self.plan_v) == self.n:
+            return self.plan_v[batch_glue.shift_index(self.n, shift)]
         out = np.empty(self.n)
         out[: self.n - shift] = self.plan_v[shift:]
         out[self.n - shift:] = self.plan_v[-1]

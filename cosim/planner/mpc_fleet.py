@@ -12,6 +12,12 @@ Per step, :meth:`BatchFleet.make_steps`:
    follower, fallback). A vehicle whose batched solve did not converge is re-solved by the
    per-vehicle fatrop path before any fallback, and its status says so.
 
+Steps 1-3 keep their per-vehicle Python where it decides and do the rest over the batch
+(``fast_glue``, :mod:`cosim.planner.batch_glue`: the finite check, the solution's views and the plan's
+absolute positions as (K, n) array operations, the batch stacked in one ``np.array`` call);
+:meth:`BatchFleet.make_steps_reference` is the code as it was, and tests/test_batch_glue.py checks
+that both give the same commands and controller state on real steps.
+
 Between 1 and 2 the stacked parameters get the start relief
 (:func:`cosim.planner.mpc_problem.relieve_start`, vectorised over the batch: ~2 us per vehicle): a
 vehicle standing where SUMO let it stop, inside the NLP's hard gap or braking condition or past its
@@ -45,6 +51,7 @@ import time
 import numpy as np
 
 from cosim.sim.observation import Command
+from cosim.planner import batch_glue
 from cosim.planner.context import ControllerContext
 from cosim.planner.mpc import MPCController
 from cosim.planner.mpc_batch import BatchIPM
@@ -57,6 +64,9 @@ class BatchFleet:
     with one batched solve per step and horizon."""
 
     split_by_bounds = False     # True: one batch per (v_min, v_max) as before issue 29 item 1 (tests only)
+    # the step's glue over the batch (issue 29 item 3: cosim.planner.batch_glue), or False: the
+    # reference make_steps_reference, as before (tests/test_batch_glue.py compares the two)
+    fast_glue = True
 
     def __init__(self, ctx: ControllerContext, rescue: bool = True):
         self.ctx, self.rescue = ctx, rescue
@@ -80,6 +90,66 @@ class BatchFleet:
 
     def make_steps(self, observations: dict) -> dict:
         """Commands for every vehicle of ``observations`` (vehicle id -> Observation), same keys."""
+        if not self.fast_glue:
+            return self.make_steps_reference(observations)
+        out: dict[str, Command] = {}
+        groups: dict = {}
+        ctls, split = self.controllers, self.split_by_bounds
+        for vid, obs in observations.items():
+            ctl = ctls.get(vid)
+            if ctl is None:
+                ctl = ctls[vid] = MPCController(self.ctx, obs.index)
+            prep = ctl.prepare(obs)
+            if isinstance(prep, str):
+                out[vid] = ctl.finish(obs, None, None, None, prep, 0, False, 0.0)
+                continue
+            key = (ctl.layout.n, ctl.vmin, ctl.vmax) if split else ctl.layout.n     # _key, the same batches
+            batch = groups.get(key)
+            if batch is None:
+                batch = groups[key] = []
+            batch.append((vid, obs, ctl, prep))
+        for batch in groups.values():
+            self._solve_batch(batch, out)
+        return {vid: out[vid] for vid in observations}
+
+    def _solve_batch(self, batch: list, out: dict) -> None:
+        """One batch of :meth:`make_steps` (vehicles of one key): stacked, relieved, solved in one
+        call and finished into ``out``, as :meth:`make_steps_reference` does, with the per-vehicle part
+        of ``finish`` that is not data-dependent computed over the batch (:func:`batch_glue.batch_views`)."""
+        ctl0 = batch[0][2]
+        lay = ctl0.layout
+        solver = self._solver(ctl0)
+        P = np.array([item[2].p for item in batch])
+        W0 = np.array([item[3][2] for item in batch])
+        limits = np.array([(c.vmin, c.vmax, c.decel, c.accel) for _, _, c, _ in batch])
+        # a start no trajectory keeps inside the hard rows gets the least relief (mpc_problem.relieve_start),
+        # in the vehicle's own parameters too: a fatrop rescue solves the same problem
+        for i in np.flatnonzero(relieve_start(P, lay, limits[:, 0])):
+            batch[i][2].p[:] = P[i]
+        t0 = time.perf_counter()
+        try:
+            W, ok, iters, status = solver.solve(P, W0, limits)
+        except Exception as exc:                 # never crash the loop: every vehicle re-solves alone
+            W, ok = np.full_like(W0, np.nan), np.zeros(len(batch), dtype=bool)
+            iters, status = np.zeros(len(batch), dtype=int), [f"error: {type(exc).__name__}"] * len(batch)
+        total_ms = (time.perf_counter() - t0) * 1e3
+        share = (iters + 1) / float(np.sum(iters + 1))
+        ms = total_ms * share
+        self.batch_sizes.append(len(batch))
+        finite, S, V, X = batch_glue.batch_views(W, lay.n, [item[1].position_m for item in batch])
+        oks, its = np.asarray(ok, dtype=bool).tolist(), np.asarray(iters).tolist()
+        for i, (vid, obs, ctl, prep) in enumerate(batch):
+            if oks[i] and finite[i]:
+                out[vid] = batch_glue.finish_solved(ctl, obs, prep[0], prep[1], W[i], S[i], V[i], X[i], status[i],
+                                                    its[i], ms[i])
+            elif oks[i] or not self.rescue:
+                out[vid] = ctl.finish(obs, prep[0], prep[1], W[i], status[i], its[i], oks[i], ms[i])
+            else:                                # rescue: the reference solver for this vehicle
+                out[vid] = ctl.solve_prepared(obs, prep, f"batch {status[i]} -> ", its[i], ms[i])
+
+    def make_steps_reference(self, observations: dict) -> dict:
+        """:meth:`make_steps` as it was before issue 29's batch glue (``fast_glue`` False): the batch
+        stacked from per-vehicle lists and every vehicle finished from its own solution."""
         out: dict[str, Command] = {}
         todo = []
         for vid, obs in observations.items():

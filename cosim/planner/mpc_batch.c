@@ -227,21 +227,22 @@ static double max_step(double x[R][N], double dx[R][N], double cap) {
 
 #else
 /* Cholesky of the symmetric M from its upper triangle, L^T written over it (row k of the upper triangle
- * holds column k of L, contiguous), so the updates run along rows and vectorise. Each entry takes the same
- * operations in the same order as the textbook left-looking form (t = M_ij - sum_{k<j} L_ik L_jk, k
- * ascending; L_ij = t / L_jj), so the doubles are those of the row-wise loops it replaced. */
+ * holds column k of L, contiguous), right-looking: column k is finished, then subtracted from every entry
+ * to its lower right at once (independent updates along rows, which vectorise). Each entry still takes
+ * the same operations in the same order as the textbook left-looking form (t = M_ij - sum_{k<j} L_ik L_jk,
+ * k ascending; L_ij = t / L_jj), so the doubles are those of the row-wise loops it replaced. */
 static int cholesky(double M[N][N]) {
     int i, j, k;
-    for (j = 0; j < N; j++) {
-        double *row = M[j];
-        for (k = 0; k < j; k++) {
-            const double *lk = M[k];
+    for (k = 0; k < N; k++) {
+        double *lk = M[k];
+        if (!(lk[k] > 0.0)) return 0;
+        lk[k] = sqrt(lk[k]);
+        for (i = k + 1; i < N; i++) lk[i] = lk[i] / lk[k];
+        for (j = k + 1; j < N; j++) {
+            double *row = M[j];
             const double ljk = lk[j];
             for (i = j; i < N; i++) row[i] -= lk[i] * ljk;
         }
-        if (!(row[j] > 0.0)) return 0;
-        row[j] = sqrt(row[j]);
-        for (i = j + 1; i < N; i++) row[i] = row[i] / row[j];
     }
     return 1;
 }
@@ -309,6 +310,7 @@ static int solve_one(const double *p, const double *w0, double *w, const double 
     const double m = (double)(R * N);
     int it, k, r, ok = 0;
     load(&d, p, vmin, vmax, dmax, amax);
+    memset(y, 0, sizeof y);           /* only its TR, WHI, WLO and CL rows are ever written (below) */
     for (k = 0; k < N; k++) {
         const double *u = w0 + k * 6;
         V[k] = fmin(fmax(u[5], vmin), vmax);
@@ -377,7 +379,6 @@ static int solve_one(const double *p, const double *w0, double *w, const double 
             jt(&d, tr, brk, stp, psi, jp[0], jp[1], jp[2], jp[3]);
             for (r = 0; r < 4; r++)
                 for (k = 0; k < N; k++) rhs[r][k] = -(rd[r][k] + jp[r][k]);
-            memset(y, 0, sizeof y);
             for (k = 0; k < N; k++) {
                 y[TR][k] = -sig[TR][k] * rhs[1][k] / hb[k];
                 y[WHI][k] = -sig[WHI][k] * rhs[2][k] / hs[k];
@@ -395,20 +396,21 @@ static int solve_one(const double *p, const double *w0, double *w, const double 
                 dep[k] = (rhs[3][k] + sig[CL][k] * jd[CL][k]) / he[k];
             }
             jv(&d, tr, brk, stp, dV, db, dsg, dep, jd);
-            for (r = 0; r < R; r++)
-                for (k = 0; k < N; k++) {
-                    ds[r][k] = -rp[r][k] - jd[r][k];
-                    #ifdef MPC_ROWWISE
-                    dl[r][k] = sig[r][k] * (jd[r][k] + rp[r][k]) - rc[r][k] / s[r][k];
+            {                             /* the predictor's step into dsa, dla; the corrector's into ds, dl */
+                double (*DS)[N] = pass == 0 ? dsa : ds, (*DL)[N] = pass == 0 ? dla : dl;
+                for (r = 0; r < R; r++)
+                    for (k = 0; k < N; k++) {
+                        DS[r][k] = -rp[r][k] - jd[r][k];
+#ifdef MPC_ROWWISE
+                        DL[r][k] = sig[r][k] * (jd[r][k] + rp[r][k]) - rc[r][k] / s[r][k];
 #else
-                    dl[r][k] = sig[r][k] * (jd[r][k] + rp[r][k]) - rcs[r][k];     /* rc / s of psi above */
+                        DL[r][k] = sig[r][k] * (jd[r][k] + rp[r][k]) - rcs[r][k];     /* rc / s of psi above */
 #endif
-                }
+                    }
+            }
             if (pass == 0) {
-                memcpy(dsa, ds, sizeof ds);
-                memcpy(dla, dl, sizeof dl);
-                a_p = max_step(s, ds, 1.0);
-                a_d = max_step(lam, dl, 1.0);
+                a_p = max_step(s, dsa, 1.0);
+                a_d = max_step(lam, dla, 1.0);
             }
         }
         /* fraction to the boundary: 0.995 of the longest step, never above 1 */

@@ -1,17 +1,28 @@
-"""The MPC's per-vehicle glue on the fast path (issue 29 item 3): the same doubles, fewer Python calls.
+"""The MPC's per-vehicle glue on the fast path (issue 29 items 3 and R4): the same doubles, less CPU.
 
 :class:`cosim.planner.mpc.MPCController` runs these when its C kernels are loaded
 (``MPCController.fast_glue``, the default); with ``fast_glue = False`` it runs its own methods, the
 reference implementation as issue 28 left them (``bench.bench_scaling.python_reference``). Each
-function here repeats its reference method operation for operation, on the same numpy arrays in the
-same order, so every parameter vector, warm start and command is bit-identical
-(tests/test_reference_fast.py compares both paths on recorded closed-loop steps):
+function here repeats its reference method operation for operation, so every parameter vector, warm
+start and command is bit-identical (tests/test_glue_c.py and tests/test_reference_fast.py compare the
+paths on recorded closed-loop steps):
 
-- :func:`fill`: ``MPCController._fill`` with the leader's V2V plan predicted in C and the settings
-  read once per call;
-- :func:`warm_start`: ``MPCController._warm_start``, the shifted decision vector written as one
-  block copy of the (N, NU + NX) rows plus the two corrected columns, no ``Layout.split``;
-- :func:`safe_speed`: ``MPCController._safe_speed`` inlined (no closure built per call);
+- :func:`fill`: ``MPCController._fill`` and ``_warm_start`` in one call of the ``_mpc_glue`` C
+  extension (``mpc_glue.c``): every write into the parameter vector, the plan-less leader's prediction
+  and braking envelope (:func:`cosim.planner.mpc_predict.predict_leader`'s model / queue branch,
+  :func:`~cosim.planner.mpc_predict.brake_gap_lower_m`), the queue cap
+  (:func:`cosim.planner.mpc_traffic.queue_cap_mps`), the shifted plan speeds
+  (``MPCController._shifted_speeds``), the weights and the warm start. What reads the observation's
+  objects stays Python and decides before the call: the leader's kind, rule 3's departure
+  (:func:`cosim.planner.mpc_predict.departure`), keep-up, the reaction time, the V2V plan's
+  prediction (mpc_leader.c). Measured on the arterial at 50 % (repeating each real step's call, hot
+  caches): 7.0 us a vehicle-step, of which the C call is 1.25 us; the rest is those attribute reads
+  and calls (the Python glue before took 43 us plus its warm start, the reference 68 + 8.6 us).
+  :func:`fill_py` / :func:`warm_start_py` (the Python glue) run where the C does not apply: no
+  compiler, a V2V plan the C buffers do not hold, a shape or a value on which the Python raises;
+- :func:`warm_start`: the warm start :func:`fill` wrote for the same observation, else
+  :func:`warm_start_py` (the shifted decision vector as one block copy of the (N, NU + NX) rows);
+- :func:`safe_speed`: ``MPCController._safe_speed`` in C (:func:`safe_speed_py` the Python twin);
 - :func:`command`: ``MPCController._command`` with the ``Command`` and ``SolveInfo`` built by
   :func:`cosim.sim.observation.frozen_new` and the plan's gates taken from the planner's cache
   (:meth:`cosim.planner.mpc_reference_fast.FastPlanner.plan_gates`).
@@ -21,12 +32,20 @@ Units as in :mod:`cosim.planner.mpc`: positions [m], speeds [m/s], times [s].
 
 from __future__ import annotations
 
+import hashlib
+import importlib.machinery
+import importlib.util
 import math
+import subprocess
+import sysconfig
+from pathlib import Path
 
 import numpy as np
 
+from cosim.atomic import build_file
 from cosim.sim.observation import Command, SolveInfo, frozen_new
-from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
+from cosim.planner import mpc_cache
+from cosim.planner.mpc_predict import brake_gap_lower_m, departure, leader_front_m, predict_leader
 from cosim.planner.mpc_problem import NU
 from cosim.planner.mpc_reference_fast import leader_plan
 from cosim.planner.mpc_traffic import (SAFETY_NET_MODE, keep_up, leader_brake_mps2, plan_less_leader, queue_cap_mps,
@@ -37,7 +56,7 @@ FAR_M = 1.0e4            # "no constraint" distance in the relative frame [m]
 CHECK_TOL_M = 0.05       # slack of the first-move safety check [m]
 
 
-def warm_start(ctl, obs) -> np.ndarray:
+def warm_start_py(ctl, obs) -> np.ndarray:
     """``MPCController._warm_start``: the previous decision vector shifted by one stage and re-based on
     the current position (rows of NU controls then s, v), else the constant-speed start."""
     n = ctl.n
@@ -69,7 +88,7 @@ def _largest(headway: float, room: float, b: float, c: float) -> float:
     return max(-(b * headway - c) + math.sqrt(q), 0.0)
 
 
-def safe_speed(ctl, obs, ref, lead, gap_tol_m: float = CHECK_TOL_M) -> float:
+def safe_speed_py(ctl, obs, ref, lead, gap_tol_m: float = CHECK_TOL_M) -> float:
     """``MPCController._safe_speed``: the largest next speed that passes the braking condition and
     SUMO's red-light check [m/s]."""
     b, dt = ctl.decel, ctl.dt
@@ -111,7 +130,7 @@ def solve_info(status: str, success: bool, iterations: int, solve_ms: float, fal
     return frozen_new(SolveInfo, status, success, iterations, solve_ms, fallback)
 
 
-def fill(ctl, obs, ref):
+def fill_py(ctl, obs, ref):
     """``MPCController._fill``: this step's parameters into ``ctl.p``; the leader's (gap, brake gap)
     now, or None. The same operations in the same order, with the leader's plan predicted in C
     (:func:`cosim.planner.mpc_reference_fast.leader_plan`) and the index map's slices read once."""
@@ -192,3 +211,147 @@ def fill(ctl, obs, ref):
     ctl.weights = {"window_mps": width, "phi1": phi1, "phi2": w_space, "phi3": w_track,
                    "phi4": cfg.effort_weight}
     return lead
+
+
+# ---- the C path (mpc_glue.c) ------------------------------------------------------------------
+_C_SOURCE = Path(__file__).with_name("mpc_glue.c")
+CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-builtin", "-ffp-contract=off")
+_LIB: dict[str, object] = {}
+# the parameters fill writes, in the order of mpc_glue.c's offsets (K[15..30])
+_OFFSETS = ("v0", "min_gap", "tau", "leader_brake", "leader_s", "gap_relief", "stop_ub", "stop_env", "v_lo",
+            "v_hi", "v_ref", "v_bar", "w_fuel", "w_track", "w_track_end", "w_space")
+
+
+def library(cache_dir: str = ""):
+    """The compiled ``_mpc_glue`` extension (process-wide, built once per machine and numpy into the MPC
+    cache folder; it reads arrays through numpy's C API), or None without a C compiler or the Python /
+    numpy headers (then the Python glue runs)."""
+    if cache_dir in _LIB:
+        return _LIB[cache_dir]
+    src = _C_SOURCE.read_text()
+    include, suffix = sysconfig.get_paths()["include"], sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    np_include = np.get_include()
+    digest = hashlib.sha256("\n".join((src, " ".join(CFLAGS), include, np_include, np.__version__,
+                                        suffix)).encode()).hexdigest()[:16]
+    try:
+        folder = mpc_cache.cache_root(cache_dir)
+        folder.mkdir(parents=True, exist_ok=True)
+        lib = folder / f"mpc_glue_{digest}{suffix}"
+        if not lib.is_file():
+            def build(tmp: Path) -> Path:
+                (tmp / "mpc_glue.c").write_text(src)
+                cmd = [mpc_cache.compiler(), *CFLAGS, f"-I{include}", f"-I{np_include}", str(tmp / "mpc_glue.c"), "-o",
+                       str(tmp / "lib.so"), "-lm"]
+                proc = subprocess.run(cmd, capture_output=True, text=True)
+                if proc.returncode != 0:
+                    raise RuntimeError(f"compiling the glue kernels failed: {' '.join(cmd)}\n{proc.stderr}")
+                return tmp / "lib.so"
+            build_file(lib, build)
+        loader = importlib.machinery.ExtensionFileLoader("_mpc_glue", str(lib))
+        spec = importlib.util.spec_from_file_location("_mpc_glue", str(lib), loader=loader)
+        mod = importlib.util.module_from_spec(spec)
+        loader.exec_module(mod)
+    except (RuntimeError, OSError, ImportError):
+        mod = None
+    _LIB[cache_dir] = mod
+    return mod
+
+
+class Buffers:
+    """A controller's constants for the C fill (mpc_glue.c's K: settings, offsets into ``p``, the gap
+    relief's shape), its scratch arrays for the leader's prediction, and the warm start the last fill
+    wrote (kept for :func:`warm_start` of the same observation)."""
+
+    __slots__ = ("lib", "cfg", "veh", "K", "xs", "vs", "brake", "tau_ix", "w0_for", "w0")
+
+    def __init__(self, ctl):
+        cfg, veh, n, ix = ctl.cfg, ctl.veh, ctl.n, ctl.ix
+        self.lib, self.cfg, self.veh = library(cfg.cache_dir), cfg, veh
+        head = [n, ctl.dt, cfg.time_headway_s, cfg.spacing_buffer_m, cfg.window_ref_mps, cfg.tracking_weight,
+                cfg.tracking_floor, cfg.terminal_weight_factor, cfg.spacing_weight, ctl.fuel_g_km, veh.tau_s,
+                close_gap_s(n, ctl.dt), float(bool(cfg.sumo_follow_check)), ctl.decel, NU]
+        offs = [ix[k] if isinstance(ix[k], int) else ix[k].start for k in _OFFSETS]
+        self.K = np.array(head + offs + [ctl.layout.n_p] + list(ctl.relief_shape), dtype=float)
+        self.xs, self.vs, self.brake = np.empty(n + 1), np.empty(n + 1), np.empty(n)
+        self.tau_ix = ix["tau"]
+        self.w0_for = self.w0 = None
+
+
+def buffers(ctl) -> Buffers:
+    """``ctl``'s :class:`Buffers` (made at its first step, again if its settings or vehicle change)."""
+    st = getattr(ctl, "glue_buffers", None)
+    if st is None or st.cfg is not ctl.cfg or st.veh is not ctl.veh:
+        st = ctl.glue_buffers = Buffers(ctl)
+    return st
+
+
+def fill(ctl, obs, ref):
+    """:func:`fill_py` in one C call (mpc_glue.c, the same doubles), the warm start of this step with it;
+    the decisions that read the observation's objects (the leader's kind, rule 3's departure, keep-up,
+    the reaction time) stay Python. :func:`fill_py` where the C path does not apply."""
+    st = buffers(ctl)
+    glib = st.lib
+    if glib is None:
+        return fill_py(ctl, obs, ref)
+    cfg = ctl.cfg
+    mg = obs.min_gap_m
+    s0 = ctl.s0_m = mg if math.isfinite(mg) else ctl.veh.min_gap_m
+    s0p = ctl.s0_plan_m = s0 + cfg.gap_margin_m
+    ld = obs.leader
+    traffic = ctl.planner.traffic
+    human = ld is not None and plan_less_leader(obs)
+    ctl.mode = SAFETY_NET_MODE if (human or traffic) else None
+    tau = reaction_s(ctl)
+    kind, gap, v_l, a_l, go, launch, decel_l, disc, source = 0, 0.0, 0.0, 0.0, None, 0.0, 0.0, False, ""
+    if ld is not None:
+        gap, v_l = ld.gap_m, ld.speed_mps
+        follow = cfg.sumo_follow_check
+        if cfg.use_leader_plan and ld.connected and len(ld.plan_position_m) >= 2:
+            # the V2V plan in C (mpc_leader.c, as mpc_reference_fast.leader_plan) into the scratch arrays
+            px, pv = ld.plan_position_m, ld.plan_speed_mps
+            if obs.step_s != ctl.dt or len(px) > 512 or len(pv) > 512 or not ctl.lib.leader(
+                    px, pv, ld.plan_t0_s, obs.time_s, obs.step_s, leader_front_m(obs), v_l, ctl.vmax,
+                    leader_brake_mps2(ctl, obs) if follow else None, st.xs, st.vs, st.brake):
+                return fill_py(ctl, obs, ref)
+            kind, source = 1, "plan"
+        else:
+            go, launch = departure(obs)
+            kind, a_l, source = 2, ld.accel_mps2, "model" if go is None else "queue"
+            if follow:
+                decel_l = leader_brake_mps2(ctl, obs)
+        disc = keep_up(ctl, obs, ref)
+    w0 = np.empty(ctl.layout.n_w)
+    lo_w, hi_w = ref.window_mps
+    r = glib.fill(ctl.p, st.K, st.xs, st.vs, st.brake, ref.stop_ub, ref.stop_env, ref.v_lo, ref.v_hi, ref.v_ref,
+                  ctl.plan_v, w0, ctl.w_prev, ctl.plan_x, kind, human | traffic << 1 | disc << 2,
+                  obs.position_m, obs.speed_mps, s0, s0p, tau, obs.time_s, obs.step_s, obs.length_m, gap, v_l,
+                  a_l, go, launch, decel_l, ctl.plan_t0, lo_w, hi_w, ctl.vmin, ctl.vmax)
+    if r is None:
+        return fill_py(ctl, obs, ref)
+    width, phi1, w_space, w_track, brake0, warm = r
+    ctl.leader_source, ctl.discharging = source, disc
+    ctl.weights = {"window_mps": width, "phi1": phi1, "phi2": w_space, "phi3": w_track,
+                   "phi4": cfg.effort_weight}
+    st.w0_for, st.w0 = (obs, w0) if warm else (None, None)
+    return None if ld is None else (gap, brake0)
+
+
+def warm_start(ctl, obs) -> np.ndarray:
+    """The warm start :func:`fill` wrote for this observation (C), else :func:`warm_start_py`."""
+    st = getattr(ctl, "glue_buffers", None)
+    if st is not None and st.w0_for is obs:
+        w0, st.w0_for, st.w0 = st.w0, None, None
+        return w0
+    return warm_start_py(ctl, obs)
+
+
+def safe_speed(ctl, obs, ref, lead, gap_tol_m: float = CHECK_TOL_M) -> float:
+    """:func:`safe_speed_py` in C (mpc_glue.c, the same double), or the Python where C does not apply."""
+    st = getattr(ctl, "glue_buffers", None)
+    if st is None or st.lib is None:
+        return safe_speed_py(ctl, obs, ref, lead, gap_tol_m)
+    gap, brake_l = (0.0, 0.0) if lead is None else lead
+    env, ub = (None, None) if ref is None else (ref.stop_env, ref.stop_ub)
+    cap = st.lib.safe_speed(ctl.decel, ctl.dt, ctl.vmax, lead is not None, gap, brake_l, ctl.cfg.sumo_follow_check,
+                            ctl.p[st.tau_ix], ctl.s0_m, gap_tol_m, env, ub, obs.position_m)
+    return safe_speed_py(ctl, obs, ref, lead, gap_tol_m) if cap is None else cap

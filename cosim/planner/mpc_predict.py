@@ -23,6 +23,10 @@ Two sources, in order of preference:
    up to the speed limit, instead of being held at its speed.
 
 Positions are absolute front-bumper x [m] at t + k dt, k = 0..N.
+
+These functions are the reference; the MPC's fast path runs the model / queue branch of
+:func:`predict_leader` and :func:`brake_gap_lower_m` in C inside its parameter fill (mpc_glue.c,
+the same doubles; its plan branch in mpc_leader.c), with :func:`departure` deciding rule 3 for both.
 """
 
 from __future__ import annotations
@@ -71,11 +75,7 @@ def predict_leader(obs: Observation, n: int, use_plan: bool, vmax_mps: float) ->
     a = min(ld.accel_mps2, 0.0)
     vs = np.maximum(v0 + a * dt * np.arange(n + 1), 0.0)
     vs = np.minimum(vs, vmax_mps)
-    go = queue_departure_s(obs)
-    launch = QUEUE_LAUNCH_SHARE * obs.max_accel_mps2
-    if go is None and ld.accel_mps2 > LAUNCH_MIN_MPS2 and _green_ahead_of_leader(obs):
-        # rule 3 continued: a human pulling away through an open green keeps doing so
-        go, launch = t, min(ld.accel_mps2, launch)
+    go, launch = departure(obs)
     if go is not None:                       # rule 3: the queue leaves at the announced green
         taus = t + dt * np.arange(n + 1)
         k_go = int(np.searchsorted(taus, go - 1e-9))
@@ -89,6 +89,21 @@ QUEUE_START_LAG_S = 1.0     # a queue's start-up wave: each place leaves this lo
 QUEUE_LAUNCH_SHARE = 0.6    # a departing human's acceleration, as a share of the vehicle's own [-]
 QUEUE_RANGE_M = 200.0       # leaders farther than this from the line are not predicted to queue there [m]
 LAUNCH_MIN_MPS2 = 0.3       # a leader accelerating harder than this through a green is pulling away [m/s^2]
+
+
+def departure(obs: Observation) -> tuple[float | None, float]:
+    """Rule 3 for a plan-less leader: (when it leaves [s] or None, its acceleration from then on
+    [m/s^2]): the queue's departure at the announced green (:func:`queue_departure_s`, at
+    ``QUEUE_LAUNCH_SHARE`` of the vehicle's acceleration), else, for a leader pulling away through an
+    open green, now at its measured rate (at most that share). :func:`predict_leader` and the C fill
+    (mpc_glue.c) both take it from here."""
+    ld = obs.leader
+    go = queue_departure_s(obs)
+    launch = QUEUE_LAUNCH_SHARE * obs.max_accel_mps2
+    if go is None and ld.accel_mps2 > LAUNCH_MIN_MPS2 and _green_ahead_of_leader(obs):
+        # rule 3 continued: a human pulling away through an open green keeps doing so
+        go, launch = obs.time_s, min(ld.accel_mps2, launch)
+    return go, launch
 
 
 def _green_ahead_of_leader(obs: Observation) -> bool:

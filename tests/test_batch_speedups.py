@@ -5,7 +5,9 @@ first 60 s) gives the same decision vectors, flags and iterations from the defau
 on the upper triangle with row-contiguous updates, the column-wise forward solve, the branch-free step
 length, the complementarity quotient computed once per pass) as from the reference build
 (``CBatch(rowwise=True)``: the loops as they were); so does one batch of 200 of those problems, and the
-reference build is a different library (a different name in the cache).
+reference build is a different library (a different name in the cache). The early stop (off by
+default) keeps every recorded command within 1e-6 m/s of the full solve's with fewer iterations, and its
+setting is checked like the thread count's.
 """
 
 from __future__ import annotations
@@ -70,3 +72,38 @@ def test_a_batch_of_200_equals_the_rowwise_build(recorded):
     out = fast.solve(P, W0, lim, threads=1)
     assert len(P) == 200 and out[1].mean() > 0.9
     assert _same(out, ref)
+
+
+def test_early_stop_keeps_the_commanded_speed(recorded, monkeypatch):
+    """The early stop (off by default) on every recorded call at 3e-8 m/s: the same flags, no solve takes
+    more iterations and the calls together fewer, and the first-stage speed (the command) within 1e-6 m/s
+    of the full solve's; the default solver has it off."""
+    calls, fast = recorded
+    monkeypatch.setattr(mpc_batch_c, "SETTLE_MPS", None)
+    monkeypatch.delenv(mpc_batch_c.SETTLE_ENV, raising=False)
+    assert CBatch(fast.lay).settle_mps == 0.0 and fast.settle_mps == 0.0
+    early = CBatch(fast.lay, settle_mps=3e-8)
+    full_it = early_it = 0
+    worst = 0.0
+    for P, W0, lim, out in calls:
+        W, ok, it, _ = early.solve(P, W0, lim, threads=1)
+        assert np.array_equal(ok, out[1]) and (it <= out[2]).all()
+        worst = max(worst, float(np.abs(W[ok, 5] - out[0][ok, 5]).max(initial=0.0)))
+        full_it += int(out[2].sum())
+        early_it += int(it.sum())
+    assert worst < 1e-6 and early_it < 0.97 * full_it, (worst, early_it, full_it)
+
+
+def test_early_stop_setting(monkeypatch):
+    """$COSIM_SOLVER_SETTLE_MPS sets the early stop, the module attribute wins, a bad value names the
+    variable and the range."""
+    monkeypatch.setattr(mpc_batch_c, "SETTLE_MPS", None)
+    monkeypatch.setenv(mpc_batch_c.SETTLE_ENV, "3e-8")
+    assert mpc_batch_c.early_stop_mps() == 3e-8
+    monkeypatch.setattr(mpc_batch_c, "SETTLE_MPS", 0.0)
+    assert mpc_batch_c.early_stop_mps() == 0.0
+    monkeypatch.setattr(mpc_batch_c, "SETTLE_MPS", None)
+    for bad in ("fast", "-1", "0.5"):
+        monkeypatch.setenv(mpc_batch_c.SETTLE_ENV, bad)
+        with pytest.raises(ValueError, match="COSIM_SOLVER_SETTLE_MPS.*1e-3"):
+            mpc_batch_c.early_stop_mps()

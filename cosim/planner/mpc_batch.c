@@ -298,8 +298,11 @@ static double max_step(double x[R][N], double dx[R][N], double cap) {
 }
 #endif
 
+/* settle > 0 (issue 29 item 2, an option, off at 0): stop as converged once the iterate is feasible to tol
+ * and its first-stage speed V_0 moved less than settle [m/s] in the last iteration (the commanded speed has
+ * settled; the rest of the plan and the multipliers may still move). */
 static int solve_one(const double *p, const double *w0, double *w, const double *lim, double tol, int max_iter,
-                     int *iters) {
+                     double settle, int *iters) {
     const double vmin = lim[0], vmax = lim[1], dmax = lim[2], amax = lim[3];
     Data d;
     double V[N], b[N], sg[N], ep[N], tr[N], brk[N], stp[N];
@@ -308,6 +311,7 @@ static int solve_one(const double *p, const double *w0, double *w, const double 
     double rd[4][N], jp[4][N], rhs[4][N], hb[N], hs[N], he[N], dV[N], db[N], dsg[N], dep[N], tmp[3][N];
     double gscale = 1.0, flmax = 0.0, tmax = 0.0;
     const double m = (double)(R * N);
+    double v0_last = 0.0;
     int it, k, r, ok = 0;
     load(&d, p, vmin, vmax, dmax, amax);
     memset(y, 0, sizeof y);           /* only its TR, WHI, WLO and CL rows are ever written (below) */
@@ -349,7 +353,12 @@ static int solve_one(const double *p, const double *w0, double *w, const double 
         mu /= m;
         if (!isfinite(err_d) || !isfinite(err_p)) break;
         if (err_d < tol && err_p < tol && mu < tol * 1e-2) { ok = 1; break; }
+        if (settle > 0.0 && it > 0 && err_p < tol && mu < settle && fabs(V[0] - v0_last) < settle) {
+            ok = 1;
+            break;
+        }
         if (it == max_iter) break;
+        v0_last = V[0];
         (*iters)++;
         for (r = 0; r < R; r++)
             for (k = 0; k < N; k++) sig[r][k] = lam[r][k] / s[r][k];
@@ -437,11 +446,11 @@ static int solve_one(const double *p, const double *w0, double *w, const double 
 }
 
 void mpc_batch_solve(int K, const double *P, const double *W0, double *W, int *ok, int *iters, const double *lim,
-                     double tol, int max_iter) {
+                     double tol, int max_iter, double settle) {
     int i;
     for (i = 0; i < K; i++)
         ok[i] = solve_one(P + (long)i * NP, W0 + (long)i * NW, W + (long)i * NW, lim + (long)i * LIM, tol, max_iter,
-                          iters + i);
+                          settle, iters + i);
 }
 
 /* The same solves, shared by the threads that call this at once on the same arrays: each takes the next
@@ -450,11 +459,11 @@ void mpc_batch_solve(int K, const double *P, const double *W0, double *W, int *o
  * calling thread's stack, so the doubles are those of mpc_batch_solve whatever the thread count. Returns how
  * many vehicles this thread solved. */
 int mpc_batch_solve_shared(int K, const double *P, const double *W0, double *W, int *ok, int *iters,
-                            const double *lim, double tol, int max_iter, int *next) {
+                            const double *lim, double tol, int max_iter, double settle, int *next) {
     int i, done = 0;
     while ((i = __atomic_fetch_add(next, 1, __ATOMIC_RELAXED)) < K) {
         ok[i] = solve_one(P + (long)i * NP, W0 + (long)i * NW, W + (long)i * NW, lim + (long)i * LIM, tol, max_iter,
-                          iters + i);
+                          settle, iters + i);
         done++;
     }
     return done;

@@ -19,6 +19,13 @@ at most K // :data:`MIN_CHUNK`, at least 1; ``$COSIM_SOLVER_THREADS`` (or the mo
 :data:`THREADS`, which wins) caps it, and 1 forces the one-thread call (the bench's reference, tests).
 Processes that already fill every core (a sweep with a worker per core) gain nothing from T > 1 and
 should set ``COSIM_SOLVER_THREADS=1``.
+
+Speed (issue 29 item 2): the Cholesky runs right-looking on the upper triangle, the forward solve column
+by column and the fraction-to-boundary search four lanes at a time without branches, each double from the
+same operations in the same order as the row-wise loops (``CBatch(rowwise=True)`` builds those, the
+reference of tests/test_batch_speedups.py). The early stop (:func:`early_stop_mps`, off by default) ends a
+solve once the commanded first-stage speed has settled; it changes the doubles, within 1e-6 m/s of the
+command on recorded runs (docs of the issue: fewer iterations, closed-loop results).
 """
 
 from __future__ import annotations
@@ -45,6 +52,8 @@ _LIBS: dict[tuple, object] = {}
 THREADS: int | None = None      # None: $COSIM_SOLVER_THREADS, else the usable cores; 1 forces one thread
 THREADS_ENV = "COSIM_SOLVER_THREADS"
 MIN_CHUNK = 4                   # vehicles per thread below which a second thread does not pay (measured)
+SETTLE_MPS: float | None = None  # None: $COSIM_SOLVER_SETTLE_MPS, else 0 (off); > 0: the early stop [m/s]
+SETTLE_ENV = "COSIM_SOLVER_SETTLE_MPS"
 _POOL: dict[str, object] = {}   # "pool", "pid", "size"
 _POOL_LOCK = threading.Lock()
 
@@ -66,6 +75,25 @@ def solver_threads(K: int) -> int:
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     t = cores if cap is None else min(cap, cores)
     return max(1, min(t, K // MIN_CHUNK))
+
+
+def early_stop_mps() -> float:
+    """The early stop of a solve (issue 29 item 2, off by default): stop as converged once the iterate is
+    feasible, its mean complementarity is below this and its first-stage speed moved less than this in
+    the last iteration [m/s]. :data:`SETTLE_MPS` wins, else ``$COSIM_SOLVER_SETTLE_MPS``, else 0 (off: every
+    solve runs to the full tolerance, the doubles of the default). A bad value is one clear error."""
+    if SETTLE_MPS is not None:
+        return float(SETTLE_MPS)
+    raw = os.environ.get(SETTLE_ENV, "").strip()
+    if not raw:
+        return 0.0
+    try:
+        val = float(raw)
+    except ValueError:
+        val = -1.0
+    if not 0.0 <= val <= 1e-3:
+        raise ValueError(f"${SETTLE_ENV} = {raw!r}: must be a number in [0, 1e-3] m/s (0: off)")
+    return val
 
 
 def _pool(workers: int) -> ThreadPoolExecutor:
@@ -145,9 +173,10 @@ class CBatch:
 
     def __init__(self, layout: Layout, vmin_mps: float = float("nan"), vmax_mps: float = float("nan"),
                  decel_mps2: float = float("nan"), accel_mps2: float = float("nan"), tol: float = 1e-7,
-                 max_iter: int = 60, cache_dir: str = "", rowwise: bool = False):
+                 max_iter: int = 60, cache_dir: str = "", rowwise: bool = False, settle_mps: float | None = None):
         self.lay = layout
         self.limits = (vmin_mps, vmax_mps, decel_mps2, accel_mps2)
+        self.settle_mps = early_stop_mps() if settle_mps is None else float(settle_mps)
         self.args = (tol, max_iter)
         extra = ROWWISE_FLAGS if rowwise else ()
         key = (library_key(layout, extra), cache_dir)
@@ -157,7 +186,7 @@ class CBatch:
             ptr = ctypes.POINTER(ctypes.c_double)
             iptr = ctypes.POINTER(ctypes.c_int)
             dll.mpc_batch_solve.argtypes = [ctypes.c_int, ptr, ptr, ptr, iptr, iptr, ptr, ctypes.c_double,
-                                            ctypes.c_int]
+                                            ctypes.c_int, ctypes.c_double]
             dll.mpc_batch_solve.restype = None
             dll.mpc_batch_solve_shared.argtypes = dll.mpc_batch_solve.argtypes + [iptr]
             dll.mpc_batch_solve_shared.restype = ctypes.c_int
@@ -181,7 +210,7 @@ class CBatch:
         dp = ctypes.POINTER(ctypes.c_double)
         ip = ctypes.POINTER(ctypes.c_int)
         args = (K, P.ctypes.data_as(dp), W0.ctypes.data_as(dp), W.ctypes.data_as(dp), ok.ctypes.data_as(ip),
-                it.ctypes.data_as(ip), lim.ctypes.data_as(dp), *self.args)
+                it.ctypes.data_as(ip), lim.ctypes.data_as(dp), *self.args, self.settle_mps)
         T = solver_threads(K) if threads is None else max(1, min(int(threads), K))
         if T == 1:
             self.dll.mpc_batch_solve(*args)

@@ -9,8 +9,10 @@ parameters, warm starts, limits and results to ``OUT.npz`` (the concatenated row
 recorded problems again with this tree's ``mpc_batch.c`` (and with ``FILE.c`` if given), checks the
 results against the recording bit for bit (decision vectors, flags, iterations), and prints the CPU per
 solve (p50 / p95 / p99 over the recorded calls, in the recorded batches) and the total, best of
-``--repeat``. ``--early-exit`` solves with :data:`cosim.planner.mpc_batch_c.EARLY_EXIT` on and reports
-the largest first-stage speed difference and the iterations saved instead of bit-identity.
+``--repeat``. ``--settle MPS`` also solves them with the early stop at ``MPS`` (off by default,
+:func:`cosim.planner.mpc_batch_c.early_stop_mps`) and reports the largest first-stage speed (command)
+difference from the recording and the iterations saved. (A ``FILE.c`` from before the early stop, e.g.
+4bcb652's, takes one argument fewer; the extra double is ignored under the x86-64 calling convention.)
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ def record(scenario: Path, out: Path, overrides: dict) -> int:
     return int(sum(sizes))
 
 
-def _solver(rec, source: Path | None) -> CBatch:
+def _solver(rec, source: Path | None, settle_mps: float = 0.0) -> CBatch:
     """A CBatch of the recording's layout compiled from ``source`` (None: this tree's mpc_batch.c)."""
     from cosim.planner.mpc_problem import Layout
 
@@ -70,7 +72,7 @@ def _solver(rec, source: Path | None) -> CBatch:
     if source is not None:
         mpc_batch_c._C_SOURCE = Path(source)
     try:
-        return CBatch(Layout(n))
+        return CBatch(Layout(n), settle_mps=settle_mps)
     finally:
         mpc_batch_c._C_SOURCE = keep
 
@@ -120,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("recording", type=Path)
     c.add_argument("--source", type=Path, default=None)
     c.add_argument("--repeat", type=int, default=3)
+    c.add_argument("--settle", type=float, default=0.0)
     a = ap.parse_args(argv)
     if a.cmd == "record":
         ov = {}
@@ -138,10 +141,16 @@ def main(argv: list[str] | None = None) -> int:
           f"{np.percentile(it, 95):.0f} / {np.percentile(it, 99):.0f} / {it.max()}, failed {int((~rec['ok'].astype(bool)).sum())}")
     names = [("this tree", None)] + ([(str(a.source), a.source)] if a.source else [])
     solvers = [(nm, _solver(rec, src)) for nm, src in names]
-    for _ in range(1):
-        for nm, sv in solvers:                       # interleaved: both builds under the same load
-            res, secs = timed(sv, rec, a.repeat)
-            print(report(nm, rec, res, secs))
+    for nm, sv in solvers:                           # one after the other in one process
+        res, secs = timed(sv, rec, a.repeat)
+        print(report(nm, rec, res, secs))
+    if a.settle > 0.0:
+        res, secs = timed(_solver(rec, None, a.settle), rec, a.repeat)
+        okr = rec["ok"].astype(bool)
+        d0 = np.abs(res[0][okr, 5] - rec["W"][okr, 5])
+        print(f"early stop at {a.settle:g} m/s: largest first-stage speed difference {d0.max(initial=0.0):.3g} m/s, "
+              f"flags changed {int((res[1] != okr).sum())}, iterations {int(it.sum())} -> {int(res[2].sum())} "
+              f"({1 - res[2].sum() / max(1, it.sum()):.1%} fewer), {secs.sum():.3f} s CPU")
     return 0
 
 

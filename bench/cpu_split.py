@@ -2,7 +2,8 @@
 
 ``python -m bench.cpu_split SCENARIO.toml OUT_DIR [KEY=VALUE ...]`` runs ``mpc`` on the scenario (with
 dotted overrides, e.g. ``traffic.connected_share=0.5 sim.end_s=200``) while timing every call of
-``BatchFleet.make_steps``, ``MPCController.prepare`` / ``finish`` / ``solve_prepared`` (the fatrop
+``BatchFleet.make_steps``, ``MPCController.prepare`` / ``finish`` (with
+``batch_glue.finish_solved``, the batch's finish of a converged vehicle) / ``solve_prepared`` (the fatrop
 re-solve), ``Planner.reference`` and ``CBatch.solve`` (with its batch size K) in CPU
 (``time.process_time``) and wall time, and prints per part: calls, CPU ms per connected vehicle-step,
 share of the controller's CPU, per-call CPU and wall p50 / p95 / p99. ``--json`` prints the figures;
@@ -23,6 +24,7 @@ PARTS = ("make_steps", "prepare", "reference", "csolve", "rescue", "finish")
 
 
 def measure(scenario: str, out_dir: str, overrides: dict) -> dict:
+    import cosim.planner.batch_glue as batch_glue
     import cosim.planner.mpc as mpc
     import cosim.planner.mpc_batch_c as mbc
     import cosim.planner.mpc_fleet as mf
@@ -47,6 +49,8 @@ def measure(scenario: str, out_dir: str, overrides: dict) -> dict:
     wrap(mf.BatchFleet, "make_steps", "make_steps", sized=True)
     wrap(mpc.MPCController, "prepare", "prepare")
     wrap(mpc.MPCController, "finish", "finish")
+    wrap(batch_glue, "finish_solved", "finish")     # the batch finish of a converged vehicle (one it hands
+    #                                                 to finish, an unsafe first move, counts twice: rare)
     wrap(mpc.MPCController, "solve_prepared", "rescue")
     wrap(mpc.MPCController.planner_class, "reference", "reference")
     wrap(mbc.CBatch, "solve", "csolve", sized=True)

@@ -16,6 +16,12 @@ reference operation for operation, so every command, plan and parameter vector i
 - :func:`shift_index`: the gather that shifts a stored plan's speeds to the step's labels
   (``MPCController._shifted_speeds``).
 
+Cost (arterial at 50 %, 1,986 real calls of 100-130 s, one process, best of 7): the rolling green
+7.7 -> 2.8 us a call (22 -> 7.7 us where it changes the windows, a third of the calls); finish of a
+converged vehicle 23.4 -> 14.6 us plus 0.3 us of :func:`batch_views`; the shifted speeds ~3.4 ->
+0.6 us. Whole controller (``bench.cpu_split``, first 200 s, best of 3 interleaved, shared machine at
+load 15-20): 0.346 -> 0.323 ms per connected vehicle-step, finish 0.036 -> 0.026 ms.
+
 Units as in :mod:`cosim.planner.mpc`: positions [m], speeds [m/s], times [s].
 """
 

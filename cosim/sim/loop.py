@@ -24,7 +24,7 @@ import numpy as np
 
 from cosim.settings.config import Scenario
 from cosim.interrupts import check as check_interrupt
-from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView, frozen_new
+from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView, frozen_maker
 from cosim.sim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
 from cosim.sim.handover import (LANE_CHANGE, YIELD, arrives_on_s, clear_to_line, lane_offset, reach_m,
                                 stop_link_ahead, yield_link)
@@ -42,6 +42,7 @@ CROSSING_COLUMNS = ("time_s", "vehicle_id", "tls_id", "link_index", "state", "co
 SIGNAL_COLUMNS = ("time_s", "tls_id", "state")
 
 _NO_CMD = (math.nan, math.nan, math.nan, math.nan, math.nan, "", 0, "")
+_new_observation, _new_signal = frozen_maker(Observation), frozen_maker(SignalView)   # observation.frozen_new
 
 
 @dataclass
@@ -214,13 +215,15 @@ class CoSimLoop:
         obs = {}
         if self.spec.commands_speed:
             chain: dict[str, int] = {}
-            self._coop = cooperating(plant, ids, planned, {v: seen[v].speed_mps for v in ids},
+            self._coop = cooperating(plant, ids, planned, dict(zip(ids, vs)),
                                      {v for v, why in self._sumo_drives.items() if why == COOPERATE})
+            sumos_turn, observation = self._sumos_turn, self._observation
             for vid in ids:
-                # a vehicle on no lane (parked at a stop, teleporting) is SUMO's until it is back
-                if vid in planned and seen[vid].speed_limit_mps == seen[vid].speed_limit_mps \
-                        and not self._sumos_turn(vid, seen[vid], t):
-                    obs[vid] = self._observation(vid, t, chain)
+                if vid in planned:
+                    s = seen[vid]
+                    # a vehicle on no lane (parked at a stop, teleporting) is SUMO's until it is back
+                    if s.speed_limit_mps == s.speed_limit_mps and not sumos_turn(vid, s, t):
+                        obs[vid] = observation(vid, t, chain)
         return obs
 
     def _sumos_turn(self, vid: str, s: _Seen, t: float) -> bool:
@@ -325,8 +328,8 @@ class CoSimLoop:
         if lights:
             tls_id, _link, dist, state = s.next_tls[0]
             switch = self.spat.phase_key(tls_id)[1] - t
-            signal = frozen_new(SignalView, tls_id, lights[0].stop_line_m, max(dist, 0.0), _simple(state), switch,
-                                lights[0].green_windows)
+            signal = _new_signal(tls_id, lights[0].stop_line_m, max(dist, 0.0), _simple(state), switch,
+                                 lights[0].green_windows)
         leader = None
         if s.leader is not None:
             lid, gap = s.leader
@@ -343,11 +346,11 @@ class CoSimLoop:
         index = self._chain_index(vid, chain)
         end = frame.last_light_m if math.isfinite(frame.last_light_m) else s.position_m + 1e9
         _len, min_gap, accel, decel, emergency = self.plant.vtype_params(s.vtype)
-        return frozen_new(Observation, t, self.dt, vid, index, s.position_m, s.speed_mps, s.accel_mps2, s.length_m,
-                          s.speed_limit_mps, sc.corridor.min_speed_mps, accel, decel,
-                          end, signal, leader, lights, min_gap, emergency,
-                          self.plant.follow_model(vid, s.vtype, s.speed_limit_mps), self.plant.vtype_follow(s.vtype)[0],
-                          link[1], link[3], link[2], link[5], link[6])
+        return _new_observation(t, self.dt, vid, index, s.position_m, s.speed_mps, s.accel_mps2, s.length_m,
+                                s.speed_limit_mps, sc.corridor.min_speed_mps, accel, decel,
+                                end, signal, leader, lights, min_gap, emergency,
+                                self.plant.follow_model(vid, s.vtype, s.speed_limit_mps),
+                                self.plant.vtype_follow(s.vtype)[0], link[1], link[3], link[2], link[5], link[6])
 
     def _chain_index(self, vid: str, chain: dict[str, int]) -> int:
         """Position in the chain of consecutive connected vehicles: 0 when the leader is human or none."""

@@ -174,24 +174,40 @@ class ControllerSpec:
     options: dict = field(default_factory=dict)
 
 
-_FIELDS: dict[type, tuple[str, ...]] = {}
-_new = object.__new__
+_MAKERS: dict[type, object] = {}
 
 
 def frozen_new(cls, *values):
     """``cls(*values)`` for a frozen dataclass without ``__post_init__`` (:class:`SignalView`,
     :class:`LightSpat`, :class:`LeaderView`, :class:`Observation`, the SPaT provider's forecast) given
     every field, in order (a default factory's field too), without the generated ``__init__``'s one
-    ``object.__setattr__`` per field. The loop builds these for every connected vehicle and step
-    (an Observation: 6.5 -> 3.8 us). The object is the same: equal, hashed, printed and
-    ``dataclasses.replace``-d alike, still frozen."""
-    names = _FIELDS.get(cls)
-    if names is None:
-        if not cls.__dataclass_params__.frozen or hasattr(cls, "__post_init__"):
-            raise TypeError(f"frozen_new({cls.__name__}): not a frozen dataclass without __post_init__")
-        names = _FIELDS[cls] = tuple(f.name for f in fields(cls))
-    if len(values) != len(names):
-        raise TypeError(f"frozen_new({cls.__name__}): {len(values)} values for {len(names)} fields")
-    obj = _new(cls)
-    obj.__dict__.update(zip(names, values))
-    return obj
+    ``object.__setattr__`` per field. The loop builds these for every connected vehicle and step. The
+    object is the same: equal, hashed, printed and ``dataclasses.replace``-d alike, still frozen."""
+    make = _MAKERS.get(cls) or frozen_maker(cls)
+    try:
+        return make(*values)
+    except TypeError:
+        n = make.__code__.co_argcount
+        if len(values) != n:
+            raise TypeError(f"frozen_new({cls.__name__}): {len(values)} values for {n} fields") from None
+        raise
+
+
+def frozen_maker(cls):
+    """The function ``(value, ...) -> object`` that :func:`frozen_new` calls for one frozen dataclass,
+    generated once per class (a caller that builds many of one class keeps it): a new object whose
+    ``__dict__`` gets one store per field, by name (an Observation in ~1.6 us on an idle core, against
+    ~2.6 us filling it from ``zip`` and ~4.6 us through the dataclass's ``__init__``)."""
+    make = _MAKERS.get(cls)
+    if make is not None:
+        return make
+    if not cls.__dataclass_params__.frozen or hasattr(cls, "__post_init__"):
+        raise TypeError(f"frozen_new({cls.__name__}): not a frozen dataclass without __post_init__")
+    names = tuple(f.name for f in fields(cls))
+    args = [f"v{i}" for i in range(len(names))]
+    body = "".join(f"    d[{n!r}] = {a}\n" for n, a in zip(names, args))
+    src = f"def make({', '.join(args)}):\n    o = new(cls)\n    d = o.__dict__\n{body}    return o\n"
+    scope = {"new": object.__new__, "cls": cls}
+    exec(src, scope)              # the source is built above from the class's own field names
+    make = _MAKERS[cls] = scope["make"]
+    return make

@@ -17,6 +17,7 @@ import os
 from pathlib import Path
 
 import libsumo as ls
+from libsumo import _libsumo as _ls
 
 from cosim.sim import sumo_cf
 from cosim.sim.signal_program import SignalProgram
@@ -36,6 +37,16 @@ GLOSA_USE_QUEUE = "--device.glosa.use-queue"
 # How far ahead a vehicle looks for its leader along its own lanes [m]; beyond it the road is free. Long
 # enough that a platoon split into groups one cycle apart keeps its V2V chain.
 LEADER_RANGE_M = 3000.0
+
+# The per-vehicle getters the loop calls for every vehicle and step, bound once: libsumo's own functions
+# (its ``vehicle.getSpeed`` etc. are Python wrappers that only forward to these, one Python call each;
+# ``getLeader``'s wrapper maps an empty leader id to None, done here by the caller)
+_getPosition, _getSpeed, _getFuel = _ls.vehicle_getPosition, _ls.vehicle_getSpeed, _ls.vehicle_getFuelConsumption
+_getTypeID, _getLeader, _getNextTLS = _ls.vehicle_getTypeID, _ls.vehicle_getLeader, _ls.vehicle_getNextTLS
+_getDistance, _getLaneID, _getAllowedSpeed = _ls.vehicle_getDistance, _ls.vehicle_getLaneID, _ls.vehicle_getAllowedSpeed
+_getLanePosition, _getNextLinks, _getBestLanes = (_ls.vehicle_getLanePosition, _ls.vehicle_getNextLinks,
+                                                  _ls.vehicle_getBestLanes)
+_getSpeedFactor, _getSignals = _ls.vehicle_getSpeedFactor, _ls.vehicle_getSignals
 
 
 def _along_x_link(tls_id: str) -> int:
@@ -97,6 +108,20 @@ class SumoPlant:
         self._vtype_vmax: dict[str, float] = {}       # vType -> its maxSpeed [m/s]
         self._lane_len: dict[str, float] = {}         # lane -> its length [m] (fixed by the net)
         self._vtype_tau: dict[str, tuple[float, float]] = {}   # vType -> (tau, sigma), read once as vtype_params
+        self._clear_vehicle_caches()
+
+    def _clear_vehicle_caches(self) -> None:
+        """What the reading functions keep of a vehicle while it is in the network (nothing in cosim sets
+        a vehicle's type, speedFactor or a lane's limit, so these hold for its whole stay): its vType and
+        that vType's (length, minGap) (:meth:`route_read`), its speedFactor, and its next link's static
+        part (the link's lanes, the internal lane's length and the speeds allowed on them,
+        :meth:`next_link`); dropped when it leaves (:meth:`arrived_ids`). ``_lane_now``: each vehicle's
+        lane as read at this label (cleared by :meth:`step`)."""
+        self._veh_type: dict[str, tuple[str, tuple]] = {}
+        self._veh_factor: dict[str, float] = {}
+        self._veh_link: dict[str, tuple] = {}
+        self._lane_vmax: dict[str, float] = {}
+        self._lane_now: dict[str, str] = {}
 
     # ---- session -----------------------------------------------------------------------------
     def __enter__(self) -> "SumoPlant":
@@ -116,6 +141,7 @@ class SumoPlant:
         self._cf_models = {}                          # a new load may bring the same vType ids with other models
         self._vtype_vmax, self._lane_len, self._vtype_tau = {}, {}, {}
         self._tls_step = {}
+        self._clear_vehicle_caches()
         ls.load(self._command()[1:])
         self.tls_ids = tuple(ls.trafficlight.getIDList())
 
@@ -164,6 +190,7 @@ class SumoPlant:
     def step(self) -> None:
         ls.simulationStep()
         self._tls_step = {}
+        self._lane_now = {}
         for c in ls.simulation.getCollisions():
             self.collisions.append((self.time_s, c.collider, c.victim))
 
@@ -253,8 +280,8 @@ class SumoPlant:
 
     def read(self, ids) -> tuple[list[float], list[float], list[float]]:
         """Front-bumper x [m], speed [m/s] and fuel rate [mg/s] of ``ids``."""
-        gp, gs, gf = ls.vehicle.getPosition, ls.vehicle.getSpeed, ls.vehicle.getFuelConsumption
-        return [gp(v)[0] for v in ids], [gs(v) for v in ids], [gf(v) for v in ids]
+        gp, gs, gf = _getPosition, _getSpeed, _getFuel
+        return [gp(v, False)[0] for v in ids], [gs(v) for v in ids], [gf(v) for v in ids]
 
     def route_read(self, vid: str, speed_limit: bool = True) -> tuple[float, tuple, tuple | None, float, float, str]:
         """What one vehicle's own route tells: odometer [m] (distance driven since insertion), the
@@ -265,14 +292,19 @@ class SumoPlant:
         vehicle's own speedFactor, at most its vType's maxSpeed, which is what SUMO lets it drive
         whatever it is commanded; NaN while the vehicle is on no lane: parked at a stop,
         teleporting; NaN too, unread, with ``speed_limit=False``), its length [m] and its vType id."""
-        v = ls.vehicle
-        vt = v.getTypeID(vid)
-        par = self._vtype_cache.get(vt) or self.vtype_params(vt)
-        lead = v.getLeader(vid, LEADER_RANGE_M)
-        if lead is not None:
-            lead = (lead[0], lead[1] + par[1]) if lead[0] else None
-        return (v.getDistance(vid), tuple(v.getNextTLS(vid)), lead,
-                v.getAllowedSpeed(vid) if speed_limit and v.getLaneID(vid) else math.nan, par[0], vt)
+        got = self._veh_type.get(vid)
+        if got is None:
+            vt = _getTypeID(vid)
+            got = self._veh_type[vid] = (vt, self._vtype_cache.get(vt) or self.vtype_params(vt))
+        vt, par = got
+        lead = _getLeader(vid, LEADER_RANGE_M)
+        lead = (lead[0], lead[1] + par[1]) if lead[0] else None
+        if speed_limit:
+            lane = self._lane_now[vid] = _getLaneID(vid)
+            vlim = _getAllowedSpeed(vid) if lane else math.nan
+        else:
+            vlim = math.nan
+        return _getDistance(vid), tuple(_getNextTLS(vid)), lead, vlim, par[0], vt
 
     def vtype_params(self, vtype: str) -> tuple[float, float, float, float, float]:
         """(length [m], minGap [m], accel, decel, emergencyDecel [m/s^2]) of a vType, read once."""
@@ -305,8 +337,14 @@ class SumoPlant:
         return ls.vehicle.getTypeID(vid)
 
     def arrived_ids(self) -> tuple[str, ...]:
-        """Vehicles that left the network in the last step (arrived or removed)."""
-        return tuple(ls.simulation.getArrivedIDList())
+        """Vehicles that left the network in the last step (arrived or removed); what the reading
+        functions kept of them is dropped."""
+        out = tuple(ls.simulation.getArrivedIDList())
+        for vid in out:
+            self._veh_type.pop(vid, None)
+            self._veh_factor.pop(vid, None)
+            self._veh_link.pop(vid, None)
+        return out
 
     def teleported_ids(self) -> tuple[str, ...]:
         """Vehicles that started a teleport in the last step (SUMO's jam resolution)."""
@@ -334,45 +372,68 @@ class SumoPlant:
         where the link leads straight onto the next lane) and the speed the vehicle may drive on the
         lane after it (the next edge's lane, the same rule) [m/s]. ('', nan, '', inf, True, inf, inf)
         while the vehicle is on no lane."""
-        v = ls.vehicle
-        lane = v.getLaneID(vid)
+        lane = self._lane_now.get(vid)
+        if lane is None:
+            lane = self._lane_now[vid] = _getLaneID(vid)
         if not lane:
             return "", math.nan, "", math.inf, True, math.inf, math.inf
         lane_m = self._lane_len.get(lane)
         if lane_m is None:
             lane_m = self._lane_len[lane] = ls.lane.getLength(lane)
-        left_m = lane_m - v.getLanePosition(vid)
-        links = v.getNextLinks(vid)
+        left_m = lane_m - _getLanePosition(vid)
+        links = _getNextLinks(vid)
         if not links and lane[:1] == ":":
             # inside a junction SUMO lists none: the internal lane's own links (a left turn's wait at the
             # internal junction is a minor link 'm'), the one onto the route when there are several
             links = ls.lane.getLinks(lane)
             if len(links) > 1:
-                route = set(v.getRoute(vid))
+                route = set(ls.vehicle.getRoute(vid))
                 links = [k for k in links if ls.lane.getEdgeID(k[0]) in route] or links
         if not links:
             return lane, left_m, "", math.inf, True, math.inf, math.inf
         to_lane, _prio, is_open, _foe, via, state = links[0][:6]
-        vt = v.getTypeID(vid)
+        # the link's static part (its lanes' lengths and limits, the vehicle's speedFactor and vType):
+        # read again only when the vehicle's next link leads elsewhere
+        got = self._veh_link.get(vid)
+        if got is None or got[0] != to_lane or got[1] != via:
+            got = self._veh_link[vid] = (to_lane, via, *self._link_speeds(vid, to_lane, via))
+        return lane, left_m, state, got[3], bool(is_open), got[2], got[4]
+
+    def _link_speeds(self, vid: str, to_lane: str, via: str) -> tuple[float, float, float]:
+        """(length of the link's internal lane [m] or inf, the speed ``vid`` may drive on it (on
+        ``to_lane`` without one), the speed it may drive on ``to_lane`` [m/s]): each lane's limit times the
+        vehicle's speedFactor, at most its vType's maxSpeed (:meth:`next_link`)."""
+        vt = self._veh_type[vid][0] if vid in self._veh_type else _getTypeID(vid)
         vmax = self._vtype_vmax.get(vt)
         if vmax is None:
             vmax = self._vtype_vmax[vt] = ls.vehicletype.getMaxSpeed(vt)
         via_m = self._lane_len.get(via) if via else math.inf
         if via_m is None:
             via_m = self._lane_len[via] = ls.lane.getLength(via)
-        factor = v.getSpeedFactor(vid)
-        to_mps = min(ls.lane.getMaxSpeed(to_lane) * factor, vmax)
-        return lane, left_m, state, min(ls.lane.getMaxSpeed(via) * factor, vmax) if via else to_mps, \
-            bool(is_open), via_m, to_mps
+        factor = self._veh_factor.get(vid)
+        if factor is None:
+            factor = self._veh_factor[vid] = _getSpeedFactor(vid)
+        to_mps = min(self._lane_limit(to_lane) * factor, vmax)
+        return via_m, min(self._lane_limit(via) * factor, vmax) if via else to_mps, to_mps
+
+    def _lane_limit(self, lane: str) -> float:
+        """A lane's speed limit [m/s], read once (fixed by the net)."""
+        got = self._lane_vmax.get(lane)
+        if got is None:
+            got = self._lane_vmax[lane] = ls.lane.getMaxSpeed(lane)
+        return got
 
     def best_lanes(self, vid: str) -> tuple[str, tuple]:
         """The vehicle's lane and SUMO's route guidance for its edge (``getBestLanes``: per lane, (lane,
         length, occupation, offset to the best lane, allows continuation, next lanes))."""
-        return ls.vehicle.getLaneID(vid), ls.vehicle.getBestLanes(vid)
+        lane = self._lane_now.get(vid)
+        if lane is None:
+            lane = self._lane_now[vid] = _getLaneID(vid)
+        return lane, _getBestLanes(vid)
 
     def signals(self, vid: str) -> int:
         """The vehicle's signal bits (SUMO's ``getSignals``: bit 0 right blinker, bit 1 left blinker)."""
-        return ls.vehicle.getSignals(vid)
+        return _getSignals(vid)
 
     def side_followers(self, vid: str, left: bool) -> tuple[tuple[str, float], ...]:
         """The vehicle's followers on the lane to its left (else right), ``((follower, gap_m), ...)`` (SUMO's

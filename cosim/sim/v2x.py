@@ -17,10 +17,11 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass
 
-from cosim.sim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView, frozen_new
+from cosim.sim.observation import GreenWindow, LeaderView, LightSpat, Observation, SignalView, frozen_maker
 from cosim.sim.signal_program import SignalProgram
 
 WINDOW_HORIZON_S = 400.0   # SPaT look-ahead carried in each observation [s]
+_new_leader = frozen_maker(LeaderView)      # observation.frozen_new, kept
 
 
 @dataclass(frozen=True)
@@ -67,11 +68,11 @@ def leader_view(vid: str, gap_m: float, speed_mps: float, accel_mps2: float, con
     """The leader with its V2V plan ``(t0, positions, speeds[, gates])`` as sent (no frame shift) and the
     age of its last message [s]."""
     if plan is None or not connected:
-        return frozen_new(LeaderView, vid, gap_m, speed_mps, accel_mps2, connected, 0.0, (), (), message_age_s,
-                          max_brake_mps2, ())
+        return _new_leader(vid, gap_m, speed_mps, accel_mps2, connected, 0.0, (), (), message_age_s,
+                           max_brake_mps2, ())
     t0, pos, spd = plan[:3]
-    return frozen_new(LeaderView, vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd, message_age_s,
-                      max_brake_mps2, plan[3] if len(plan) > 3 else ())
+    return _new_leader(vid, gap_m, speed_mps, accel_mps2, connected, t0, pos, spd, message_age_s,
+                       max_brake_mps2, plan[3] if len(plan) > 3 else ())
 
 
 def power_demand_w(speed_mps, accel_mps2, mass_kg: float, frontal_area_m2: float, drag_coefficient: float,

@@ -187,9 +187,11 @@ class InfoLayer:
         the same object (so the MPC's per-step program lists are shared, cosim.planner.spat_shared), and
         the same object as at the previous step while its link's SPaT has not changed."""
         out = []
-        stop_line, now, prev = frame.stop_line, self._spat_now, self._spat_prev
+        lines, now, prev = frame.stop_lines_m, self._spat_now, self._spat_prev
         for tls_id, link, dist, _state in next_tls:
-            line = stop_line(tls_id, link, position_m, dist)
+            line = lines.get((tls_id, link))          # RouteFrame.stop_line, inlined
+            if line is None:
+                line = frame.stop_line(tls_id, link, position_m, dist)
             key = (tls_id, link, line)
             hit = now.get(key)
             if hit is None:

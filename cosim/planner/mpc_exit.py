@@ -111,3 +111,29 @@ def exit_speeds(pl, t: float, x: float, v: float, dt: float, pts, gates, taus: n
     if sp is None:
         return v_ref, sprint
     return np.where(taus > ta, np.asarray(sp), v_ref), sprint
+
+
+def exit_speeds_into(lib, pl, t: float, x: float, v: float, dt: float, flat, gates, taus: np.ndarray,
+                     v_ref: np.ndarray) -> bool | None:
+    """:func:`exit_speeds` with ``arrays=True`` in C (``mpc_exit.c`` in the reference planner's extension
+    ``lib``, :func:`cosim.planner.mpc_reference_fast.library`): the profile is written into ``v_ref``
+    in place (the same doubles as the returned array of :func:`exit_speeds`), and the result is
+    ``sprinting``; None (``v_ref`` untouched) where the Python raises (a zero a_max or decel), which
+    then runs it. ``flat``: the taut string's points flat (t0, x0, t1, x1, ...; time [s], position [m],
+    at least two); ``taus`` and ``v_ref`` are contiguous float64 arrays of one length."""
+    cfg = pl.cfg
+    ta, xa, tb, xb = flat[-4:]
+    g = gates[-1]
+    v_exit = exit_speed_mps(pl)
+    accel = pl.sprint_accel
+    mode = 1 if pl.slot.rank == 0 and g.onset_s > t + dt + _EPS else 0
+    if accel == 0.0 or (mode == 1 and pl.decel == 0.0):
+        return None
+    cap, sprint = 0.0, False
+    if len(gates) == 1 and g.onset_s <= t + dt + _EPS:
+        sprint, mode = True, 2
+        T = max(g.hi_s - t, dt)
+        cap = v_exit if free_flow(g.stop_line_m - x, v, v_exit, pl.go_accel)[0] <= T else pl.vmax
+    lib.exit(taus, v_ref, ta, xa, tb, xb, mode, g.onset_s, min(cfg.exit_launch_mps, v_exit), accel, pl.decel, dt,
+             cfg.stop_margin_m, v_exit, cap, v, pl.go_accel, t)
+    return sprint

@@ -7,8 +7,8 @@
  * / NMAX, and x ** 2 is pow(x, 2.0) (compiled with -fno-builtin so that the C library's pow, the one
  * CPython calls, is used; no contraction into fused multiply-adds).
  *
- * mpc_overflow.c (the overflowing platoon's leg profile) and mpc_leader.c (the leader alignment) are
- * compiled after this file into the same module.
+ * mpc_overflow.c (the overflowing platoon's leg profile), mpc_leader.c (the leader alignment), mpc_clip.c and
+ * mpc_exit.c (the exit sprint) are compiled after this file into the same module.
  *
  * The functions are a CPython extension (``_mpc_reference``; METH_FASTCALL: a ctypes call cost ~0.7 us
  * per argument here, more than the work). Buffers come as objects with the buffer protocol (ctypes or
@@ -425,6 +425,7 @@ static PyObject *py_overflow_speeds(PyObject *self, PyObject *const *a, Py_ssize
 static PyObject *py_align(PyObject *self, PyObject *const *a, Py_ssize_t na);    /* mpc_leader.c */
 static PyObject *py_leader(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_leader.c */
 static PyObject *py_net_clip(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_clip.c */
+static PyObject *py_exit(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_exit.c */
 
 static PyMethodDef methods[] = {
     {"chain", (PyCFunction)(void (*)(void))py_chain, METH_FASTCALL, "the gate chain (mpc_schedule.chain_gates)"},
@@ -435,6 +436,7 @@ static PyMethodDef methods[] = {
     {"align", (PyCFunction)(void (*)(void))py_align, METH_FASTCALL, "Planner._aligned's loop"},
     {"leader", (PyCFunction)(void (*)(void))py_leader, METH_FASTCALL, "predict_leader's plan branch"},
     {"net_clip", (PyCFunction)(void (*)(void))py_net_clip, METH_FASTCALL, "mpc_traffic.net_clip's stage loop"},
+    {"exit", (PyCFunction)(void (*)(void))py_exit, METH_FASTCALL, "mpc_exit.exit_speeds's profiles"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_mpc_reference", NULL, -1, methods, NULL, NULL, NULL, NULL};

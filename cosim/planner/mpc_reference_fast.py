@@ -33,6 +33,7 @@ import importlib.machinery
 import importlib.util
 import math
 import subprocess
+from bisect import bisect_left
 import sysconfig
 from pathlib import Path
 
@@ -41,7 +42,7 @@ import numpy as np
 from cosim.atomic import build_file
 from cosim.sim.observation import frozen_new
 from cosim.planner import mpc_cache, spat_shared
-from cosim.planner.mpc_exit import exit_speeds
+from cosim.planner.mpc_exit import exit_speeds, exit_speeds_into
 from cosim.planner.mpc_overflow import leader_offset_s, overflow_reference
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_reference import Planner, Reference, plan_crossing
@@ -50,7 +51,7 @@ from cosim.planner.mpc_traffic import leader_brake_mps2
 
 # compiled as one translation unit, in this order (mpc_overflow.c uses mpc_reference.c's helpers)
 _C_SOURCES = tuple(Path(__file__).with_name(f) for f in ("mpc_reference.c", "mpc_overflow.c", "mpc_leader.c",
-                                                         "mpc_clip.c"))
+                                                         "mpc_clip.c", "mpc_exit.c"))
 CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-builtin", "-ffp-contract=off")
 MAX_LIGHTS = 64          # lights ahead the C buffers hold; a longer chain takes the Python path
 _EPS = 1e-6
@@ -129,15 +130,21 @@ def _gate(line, lo, hi, onset, end, number, _new=object.__new__):
 class FastPlanner(Planner):
     """:class:`~cosim.planner.mpc_reference.Planner` with :meth:`reference` on the C kernels."""
 
+    fast_exit: bool = True     # the exit sprint in C (mpc_exit.c); False: mpc_exit.exit_speeds's numpy path
+    shared_lights: bool = True  # the lights ahead from spat_shared.ahead; False: filtered per vehicle
+
     def __init__(self, ctx, index: int):
         super().__init__(ctx, index)
         self.lib = library(ctx.mpc.cache_dir)
         m = MAX_LIGHTS
         # work buffers: the lights ahead (5 doubles each), the gates (own, leader's; 6 each), kinematics
-        self._lights = (ctypes.c_double * (5 * m))()
+        self._own_lights = (ctypes.c_double * (5 * m))()
+        self._lights = self._own_lights   # the rows the kernels read: ours, or spat_shared.ahead's shared ones
         self._lights_key: tuple = ()
-        self._lights_src: list = []
+        self._lights_src: list | None = None
+        self._lines: tuple | None = None  # the stop lines of _lights_src where they ascend (shared)
         self._g = (ctypes.c_double * (6 * m))()
+        self._g_bytes = memoryview(self._g).cast("B")
         self._gl = (ctypes.c_double * (6 * m))()
         self._al = (ctypes.c_double * (4 * m))()      # the aligned rows (mpc_leader.c)
         self._kin = (ctypes.c_double * 12)()
@@ -149,7 +156,7 @@ class FastPlanner(Planner):
         objects: the previous step's objects wherever a row is the same bytes (frozen, so shared; ~70 %
         of the steps repeat every gate, ~90 % of the gates repeat), and their ``plan_gates`` tuple
         (:meth:`plan_gates`)."""
-        raw = ctypes.string_at(self._g, 48 * nl)
+        raw = self._g_bytes[:48 * nl].tobytes()
         if raw == self._gates_raw:
             return self._gates
         cache, fresh = self._gate_rows, {}
@@ -192,14 +199,26 @@ class FastPlanner(Planner):
             self._kin_src = k
         return self._kin
 
-    def _load_lights(self, lights: list) -> None:
-        """The lights ahead into the C buffer (rewritten only when the program objects change)."""
-        key = tuple(map(id, lights))
-        if key != self._lights_key:
-            self._lights[:5 * len(lights)] = [v for lp in lights for v in (lp.stop_line_m, lp.offset_s, lp.red_s,
-                                                                            lp.green_s, lp.cycle_s)]
-            # the list is kept, so its programs stay alive and no other object can take their ids
-            self._lights_key, self._lights_src = key, lights
+    def _load_lights(self, lights: list, shared=None, lines: tuple | None = None) -> None:
+        """The lights ahead for the C kernels and into :attr:`programs`: ``shared`` (their rows, from
+        :func:`cosim.planner.spat_shared.ahead`) as they are, else into our own buffer (rewritten only
+        when the program objects change). Nothing to do for the list of the last call (the same
+        programs, already recorded)."""
+        if lights is self._lights_src:
+            return
+        for lp in lights:
+            self.programs[lp.stop_line_m] = lp
+        if shared is not None:
+            self._lights, self._lines = shared, lines
+        else:
+            key = tuple(map(id, lights))
+            if key != self._lights_key or self._lights is not self._own_lights:
+                self._own_lights[:5 * len(lights)] = [v for lp in lights for v in (lp.stop_line_m, lp.offset_s,
+                                                                                    lp.red_s, lp.green_s, lp.cycle_s)]
+                self._lights_key = key
+            self._lights, self._lines = self._own_lights, None
+        # the list is kept, so its programs stay alive and no other object can take their ids
+        self._lights_src = lights
 
     def _aligned_fast(self, obs, lights: list) -> list | None:
         """:meth:`Planner._aligned` with the leader's chain in C (same logic, same order); ``lights``
@@ -210,7 +229,12 @@ class FastPlanner(Planner):
         if ld is None:
             return None
         x_l, v_l, t = leader_front_m(obs), ld.speed_mps, obs.time_s
-        sel = [i for i, lp in enumerate(lights) if lp.stop_line_m >= x_l - 1e-9]
+        cut = x_l - 1e-9
+        if self._lines is not None and cut == cut:
+            # ascending lines: the lights ahead of the leader are a suffix (the same as the filter)
+            sel = range(bisect_left(self._lines, cut), len(lights))
+        else:
+            sel = [i for i, lp in enumerate(lights) if lp.stop_line_m >= cut]
         lead_slot = self.slots[self.index - 1] if self.index > 0 else self.slot
         before = lead_slot.before_s
         if self.overflow:
@@ -280,15 +304,15 @@ class FastPlanner(Planner):
             return super().reference(obs, n)
         self.observe_road(obs)
         t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
-        lights = [lp for lp in spat_shared.programs(obs) if lp.stop_line_m >= x - 1e-9]
+        lights, shared, lines = spat_shared.ahead(obs, x) if self.shared_lights else (
+            [lp for lp in spat_shared.programs(obs) if lp.stop_line_m >= x - 1e-9], None, None)
         if not lights or len(lights) > MAX_LIGHTS:
             # no light ahead or a very long chain: the reference path as it is
+            self._lights_src = None
             return super().reference(obs, n)
-        for lp in lights:
-            self.programs[lp.stop_line_m] = lp
+        self._load_lights(lights, shared, lines)
         if self.kin is None:
             self.configure(lights, x)
-        self._load_lights(lights)
         lib, cfg, nl = self.lib, self.cfg, len(lights)
         kept = self.kept.get(lights[0].stop_line_m)
         aligned = self._aligned_fast(obs, lights)
@@ -303,12 +327,19 @@ class FastPlanner(Planner):
         # this step's arrays: stage labels, v_ref, v_lo, v_hi, stop_ub, stop_env (rows of one block)
         block = np.empty((6, n))
         flat = lib.string(self._g, nl, t, x, v, self.vmax, dt, block)
-        pts = [(flat[2 * k], flat[2 * k + 1]) for k in range(len(flat) // 2)]
+        # the string's points are flat (t0, x0, t1, x1, ...): pairs built only for the numpy exit path
+        legs = len(flat) > 2
         taus, v_ref = block[0], block[1]
         string_ref = v_ref
         sprint = over = False
-        if cfg.exit_sprint and len(pts) > 1 and gates[-1].stop_line_m >= obs.segment_end_m - 0.5:
-            v_ref, sprint = exit_speeds(self, t, x, v, dt, pts, gates, taus, v_ref, arrays=True)
+        if cfg.exit_sprint and legs and gates[-1].stop_line_m >= obs.segment_end_m - 0.5:
+            # in C (mpc_exit.c) into block[1] in place, or the numpy path (reference, or where it raises)
+            got = exit_speeds_into(lib, self, t, x, v, dt, flat, gates, taus, v_ref) if self.fast_exit else None
+            if got is None:
+                pts = [(flat[2 * k], flat[2 * k + 1]) for k in range(len(flat) // 2)]
+                v_ref, sprint = exit_speeds(self, t, x, v, dt, pts, gates, taus, v_ref, arrays=True)
+            else:
+                sprint = got
         if self.overflow:
             v_ov = overflow_reference(self, obs, gates, taus, v_ref,
                                       first is None or first[1] is None or gates[0].number > first[0], self._valley,
@@ -320,14 +351,14 @@ class FastPlanner(Planner):
         if self.overflow:
             down = max(down, cfg.reference_firm_decel_mps2)
         heads = first is None or first[1] is None or gates[0].number > first[0]
-        leg_t, leg_x = (pts[1][0] - t, pts[1][1] - x) if heads and len(pts) > 1 else (0.0, 0.0)
+        leg_t, leg_x = (flat[2] - t, flat[3] - x) if heads and legs else (0.0, 0.0)
         if (not self.overflow and leg_t > _EPS and v * leg_t > leg_x + _EPS
                 and settle_speed(v, leg_t, leg_x, down) is None):
             firm = max(down, cfg.reference_firm_decel_mps2)
             c = settle_speed(v, leg_t, leg_x, firm)
             if c is not None:
                 down = firm
-                v_ref = np.where(taus <= pts[1][0] + _EPS, np.minimum(v_ref, c), v_ref)
+                v_ref = np.where(taus <= flat[2] + _EPS, np.minimum(v_ref, c), v_ref)
         if v_ref is not string_ref:
             block[1] = v_ref
         # the band now (Planner._band_now) widened to contain v_ref[0], computed by the tail too

@@ -338,11 +338,41 @@ def queue_cap_mps(obs: Observation, leader_x_m: np.ndarray, leader_v_mps: np.nda
     from the line) ramped to 13 m/s: the hard gap left the MPC a fixed distance to cover within the
     horizon, which costs least tracking late (the target is highest there), so the plan's start slid
     one step every step and the vehicle stood 60-100 m behind its leader, then crept and stopped with
-    every metre the queue moved (29 stops for one vehicle; corridor_demand 900 veh/h, 10 %)."""
+    every metre the queue moved (29 stops for one vehicle; corridor_demand 900 veh/h, 10 %).
+
+    Cost (issue 29): where the cap at the farthest the target could reach (x + dt sum |v_ref|, plus a
+    margin far above the sum's rounding) is no lower than the largest target, no stage binds (the cap
+    only falls as x grows: every operation is monotone in floating point too) and the targets come back
+    as they are, without the stage loop (:func:`queue_cap_reference`, the reference): the same doubles."""
     n, dt, b = len(v_ref), obs.step_s, decel_mps2
     end = float(leader_x_m[n] - obs.length_m - s0_m)
     spare = float(leader_v_mps[n] ** 2 / (2.0 * b))
-    x, h2 = obs.position_m, t_hw_s ** 2
+    x = obs.position_m
+    if b > 0.0 and dt >= 0.0 and v_ref.dtype == np.float64 and v_ref.ndim == 1 and n:
+        vals = v_ref.tolist()
+        reach = sum(map(abs, vals))          # nan or inf: no shortcut (the comparison below fails)
+        far = x + dt * reach + 1e-6 + 1e-9 * abs(x)
+        low = b * (-t_hw_s + math.sqrt(t_hw_s ** 2 + 2.0 * (max(end - far, 0.0) + spare) / b))
+        if math.isfinite(reach) and low >= max(vals):
+            return np.array(vals)
+    return _queue_cap_stages(v_ref, dt, b, end, spare, x, t_hw_s)
+
+
+def queue_cap_reference(obs: Observation, leader_x_m: np.ndarray, leader_v_mps: np.ndarray, v_ref: np.ndarray,
+                        s0_m: float, t_hw_s: float, decel_mps2: float) -> np.ndarray:
+    """:func:`queue_cap_mps` as issue 28 left it (the stage loop at every call), the reference its
+    shortcut is tested against [m/s]."""
+    n, b = len(v_ref), decel_mps2
+    end = float(leader_x_m[n] - obs.length_m - s0_m)
+    spare = float(leader_v_mps[n] ** 2 / (2.0 * b))
+    return _queue_cap_stages(v_ref, obs.step_s, b, end, spare, obs.position_m, t_hw_s)
+
+
+def _queue_cap_stages(v_ref: np.ndarray, dt: float, b: float, end: float, spare: float, x: float,
+                      t_hw_s: float) -> np.ndarray:
+    """The stage loop of :func:`queue_cap_mps`: ``end`` the leader's stand-still line less S0 [m],
+    ``spare`` its stopping room [m], ``x`` the target's position [m]."""
+    h2 = t_hw_s ** 2
     out = []
     for v in v_ref.tolist():                 # plain floats: the loop runs per vehicle and step
         rhs = max(end - x, 0.0) + spare

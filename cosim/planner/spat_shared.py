@@ -6,9 +6,17 @@ receives the broadcast. So it is built once per process and key, and the list of
 SPaT tuple (the loop hands the same :class:`~cosim.sim.observation.LightSpat` objects to every vehicle
 heading to the same lights) is built once per step; each vehicle only drops the lines it has passed.
 Exact: the per-vehicle code built the same programs from the same keys.
+
+:func:`ahead` (the C planner's lights ahead of a vehicle) goes one step further: the lights at or past a
+position are a suffix of the list when the stop lines ascend, so each suffix (its list, the C kernels'
+flat buffer of 5 doubles per light and its lines) is built once per process and set of programs, and a
+vehicle finds its own by bisection on the lines.
 """
 
 from __future__ import annotations
+
+import ctypes
+from bisect import bisect_left
 
 from cosim.sim.observation import Observation
 from cosim.planner.mpc_schedule import LightProgram
@@ -16,6 +24,8 @@ from cosim.planner.mpc_schedule import LightProgram
 _MAX_PROGRAMS = 4096
 _PROGRAMS: dict[tuple, LightProgram] = {}
 _STEP: dict = {"time": None, "lists": {}, "lights": {}}
+_MAX_AHEAD = 4096
+_AHEAD: dict[tuple, tuple] = {}      # ids of the programs of a suffix -> (programs, buffer, lines)
 
 
 def program(stop_line_m: float, windows) -> LightProgram:
@@ -36,8 +46,13 @@ def programs(obs: Observation) -> list[LightProgram]:
     if not spat:
         sig = obs.signal
         return [program(sig.stop_line_m, sig.green_windows)] if sig is not None and sig.green_windows else []
-    if _STEP["time"] != obs.time_s:
-        _STEP["time"], _STEP["lists"], _STEP["lights"] = obs.time_s, {}, {}
+    return _entry(spat, obs.time_s)[1]
+
+
+def _entry(spat: tuple, time_s: float) -> tuple:
+    """This step's (SPaT tuple, programs) of a non-empty SPaT tuple."""
+    if _STEP["time"] != time_s:
+        _STEP["time"], _STEP["lists"], _STEP["lights"] = time_s, {}, {}
     lists = _STEP["lists"]
     key = tuple(map(id, spat))
     hit = lists.get(key)
@@ -54,4 +69,43 @@ def programs(obs: Observation) -> list[LightProgram]:
             if e[1] is not None:
                 out.append(e[1])
         hit = lists[key] = (spat, out)
-    return hit[1]
+    return hit
+
+
+def _suffix(progs: list) -> tuple:
+    """The shared (programs, flat buffer, stop lines) of a list of programs, one per process and set of
+    program objects (the entry keeps them alive, so their ids stay theirs); buffer and lines None where
+    the lines do not ascend."""
+    key = tuple(map(id, progs))
+    e = _AHEAD.get(key)
+    if e is None:
+        if len(_AHEAD) >= _MAX_AHEAD:
+            _AHEAD.clear()
+        lines = tuple(lp.stop_line_m for lp in progs)
+        if all(a <= b for a, b in zip(lines, lines[1:])):
+            flat = [v for lp in progs for v in (lp.stop_line_m, lp.offset_s, lp.red_s, lp.green_s, lp.cycle_s)]
+            e = (list(progs), (ctypes.c_double * max(len(flat), 1))(*flat), lines)
+        else:
+            e = (list(progs), None, None)
+        _AHEAD[key] = e
+    return e
+
+
+def ahead(obs: Observation, x_m: float) -> tuple:
+    """(programs, buffer, lines): the programs of :func:`programs` whose stop line is at or past
+    ``x_m - 1e-9`` [m], in their order (the same objects as filtering :func:`programs` by that test),
+    with their rows for the C kernels (stop line [m], offset, red, usable green, cycle [s] per light, a
+    ctypes array) and their stop lines, all shared: the same three objects for every vehicle and step
+    with the same programs ahead. Buffer and lines are None where the lines do not ascend (then the
+    list is the vehicle's own)."""
+    cut = x_m - 1e-9
+    if not obs.lights_ahead:
+        return [lp for lp in programs(obs) if lp.stop_line_m >= cut], None, None
+    progs = _entry(obs.lights_ahead, obs.time_s)[1]
+    e = _suffix(progs)
+    lines = e[2]
+    if lines is None or cut != cut:
+        return [lp for lp in progs if lp.stop_line_m >= cut], None, None
+    if not lines or lines[0] >= cut:
+        return e
+    return _suffix(e[0][bisect_left(lines, cut):])

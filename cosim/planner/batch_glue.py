@@ -34,7 +34,7 @@ import numpy as np
 from cosim.sim.observation import GreenWindow, LightSpat, Observation, SignalView, frozen_new
 from cosim.planner import mpc_glue
 from cosim.planner.mpc_problem import NU, NX
-from cosim.planner.mpc_traffic import ROLLING_GREEN_S, is_actuated, net_clip
+from cosim.planner.mpc_traffic import ROLLING_GREEN_S, is_actuated
 
 _EPS = 1e-9             # mpc_traffic's tolerance on times [s] (tests/test_batch_glue.py checks they agree)
 _new = object.__new__
@@ -122,7 +122,7 @@ def finish_solved(ctl, obs: Observation, ref, lead, w: np.ndarray, s: np.ndarray
     if not safe:                                          # the fallback, as finish decides it
         return ctl.finish(obs, ref, lead, w, status, iters, True, solve_ms)
     ctl.solves += 1
-    s_net, v_net, clipped = net_clip(ctl, obs, s, v)      # SUMO's net: IDM, the lane past the link
+    s_net, v_net, clipped = ctl.clip_to_net(obs, s, v)   # SUMO's net (mpc_traffic.net_clip): IDM, the turn
     if clipped:
         v, status = v_net, f"{status}|{clipped}"
         x = obs.position_m + s_net

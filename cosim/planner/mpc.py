@@ -235,6 +235,11 @@ class MPCController:
         self.failures += 1
         return self._fallback(obs, ref, SolveInfo(status, False, iters, solve_ms))
 
+    def clip_to_net(self, obs: Observation, s_rel_m: np.ndarray, v_mps: np.ndarray):
+        """:func:`cosim.planner.mpc_traffic.net_clip` of this vehicle's plan, looked up here as
+        :meth:`finish` calls it (the batch's finish, batch_glue.finish_solved, goes through this)."""
+        return net_clip(self, obs, s_rel_m, v_mps)
+
     # ---- parameters --------------------------------------------------------------------------
     def _fill(self, obs: Observation, ref: Reference) -> tuple[float, float] | None:
         """Write this step's parameters; return the leader's (gap, brake gap) now, or None."""

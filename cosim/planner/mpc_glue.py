@@ -17,7 +17,9 @@ paths on recorded closed-loop steps):
   (:func:`cosim.planner.mpc_predict.departure`), keep-up, the reaction time, the V2V plan's
   prediction (mpc_leader.c). Measured on the arterial at 50 % (repeating each real step's call, hot
   caches): 7.0 us a vehicle-step, of which the C call is 1.25 us; the rest is those attribute reads
-  and calls (the Python glue before took 43 us plus its warm start, the reference 68 + 8.6 us).
+  and calls (the Python glue before took 43 us plus its warm start, the reference 68 + 8.6 us);
+  ``bench.cpu_split`` (arterial 50 %, first 200 s): ``prepare`` 0.188 -> 0.119 ms CPU per connected
+  vehicle-step, the whole controller 0.356 -> 0.286 ms.
   :func:`fill_py` / :func:`warm_start_py` (the Python glue) run where the C does not apply: no
   compiler, a V2V plan the C buffers do not hold, a shape or a value on which the Python raises;
 - :func:`warm_start`: the warm start :func:`fill` wrote for the same observation, else

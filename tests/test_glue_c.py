@@ -14,7 +14,8 @@ Specifications:
 - the C leader model and braking envelope equal ``predict_leader`` / ``brake_gap_lower_m`` on random
   leaders (braking, accelerating, queued at a green to come, pulling away) and numpy's pairwise sum
   equals ``np.add.reduce`` at every length;
-- where the Python raises, the C path raises the same error (a zero window reference).
+- where the Python raises, the C path raises the same error (a closed window with a zero window
+  reference, a stop bound one stage too long), on recorded corridor8 steps.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.planner import mpc, mpc_glue
+from cosim.planner import mpc_glue
 from cosim.planner.mpc_predict import brake_gap_lower_m, predict_leader
 from cosim.runner import run_once
 from cosim.settings.config import load_scenario

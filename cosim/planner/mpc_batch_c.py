@@ -25,7 +25,8 @@ by column and the fraction-to-boundary search four lanes at a time without branc
 same operations in the same order as the row-wise loops (``CBatch(rowwise=True)`` builds those, the
 reference of tests/test_batch_speedups.py). The early stop (:func:`early_stop_mps`, off by default) ends a
 solve once the commanded first-stage speed has settled; it changes the doubles, within 1e-6 m/s of the
-command on recorded runs (docs of the issue: fewer iterations, closed-loop results).
+command on recorded runs, 10-12 % fewer iterations, but the arterial at 50 % drifts +1.6 % in travel time
+closed-loop (bench/solve_record.py; the helper's notes for docs/planner_cost.md).
 """
 
 from __future__ import annotations

@@ -90,6 +90,8 @@ def arterial_checks(tmp_path_factory):
     # the Python glue (the C glue may fold the queue cap into its own fill); the planner stays FastPlanner
     mp.setattr(cosim.planner.mpc.MPCController, "fast_glue", False)
     mp.setattr(mpc_reference_fast, "exit_speeds_into", checked_into)
+    # the separate calls, whose exit is exit_speeds_into (tests/test_reference_merged.py: the merged = them)
+    mp.setattr(mpc_reference_fast.FastPlanner, "merged", False)
     mp.setattr(spat_shared, "ahead", checked_ahead)
     for mod in list(sys.modules.values()):     # every planner module that imported it by name
         if getattr(mod, "__name__", "").startswith("cosim.planner") and getattr(mod, "queue_cap_mps", None) is cap:

@@ -113,16 +113,12 @@ def exit_speeds(pl, t: float, x: float, v: float, dt: float, pts, gates, taus: n
     return np.where(taus > ta, np.asarray(sp), v_ref), sprint
 
 
-def exit_speeds_into(lib, pl, t: float, x: float, v: float, dt: float, flat, gates, taus: np.ndarray,
-                     v_ref: np.ndarray) -> bool | None:
-    """:func:`exit_speeds` with ``arrays=True`` in C (``mpc_exit.c`` in the reference planner's extension
-    ``lib``, :func:`cosim.planner.mpc_reference_fast.library`): the profile is written into ``v_ref``
-    in place (the same doubles as the returned array of :func:`exit_speeds`), and the result is
-    ``sprinting``; None (``v_ref`` untouched) where the Python raises (a zero a_max or decel), which
-    then runs it. ``flat``: the taut string's points flat (t0, x0, t1, x1, ...; time [s], position [m],
-    at least two); ``taus`` and ``v_ref`` are contiguous float64 arrays of one length."""
-    cfg = pl.cfg
-    ta, xa, tb, xb = flat[-4:]
+def exit_args(pl, t: float, x: float, v: float, dt: float, gates) -> tuple | None:
+    """The exit sprint's parameters for the C kernels (``mpc_exit.c``): (mode, onset [s], v_launch [m/s],
+    a_max [m/s^2], decel [m/s^2], v_exit [m/s], the open green's cap [m/s], go_accel [m/s^2],
+    sprinting), as :func:`exit_speeds` decides them from planner ``pl`` at (t, x, v) and the ``gates``
+    (mode 1: the group front's launch, 0: the sprint, 2: the open green's ramp); None where the Python
+    raises (a zero a_max or decel)."""
     g = gates[-1]
     v_exit = exit_speed_mps(pl)
     accel = pl.sprint_accel
@@ -134,6 +130,22 @@ def exit_speeds_into(lib, pl, t: float, x: float, v: float, dt: float, flat, gat
         sprint, mode = True, 2
         T = max(g.hi_s - t, dt)
         cap = v_exit if free_flow(g.stop_line_m - x, v, v_exit, pl.go_accel)[0] <= T else pl.vmax
-    lib.exit(taus, v_ref, ta, xa, tb, xb, mode, g.onset_s, min(cfg.exit_launch_mps, v_exit), accel, pl.decel, dt,
-             cfg.stop_margin_m, v_exit, cap, v, pl.go_accel, t)
+    return mode, g.onset_s, min(pl.cfg.exit_launch_mps, v_exit), accel, pl.decel, v_exit, cap, pl.go_accel, sprint
+
+
+def exit_speeds_into(lib, pl, t: float, x: float, v: float, dt: float, flat, gates, taus: np.ndarray,
+                     v_ref: np.ndarray) -> bool | None:
+    """:func:`exit_speeds` with ``arrays=True`` in C (``mpc_exit.c`` in the reference planner's extension
+    ``lib``, :func:`cosim.planner.mpc_reference_fast.library`): the profile is written into ``v_ref``
+    in place (the same doubles as the returned array of :func:`exit_speeds`), and the result is
+    ``sprinting``; None (``v_ref`` untouched) where the Python raises (a zero a_max or decel), which
+    then runs it. ``flat``: the taut string's points flat (t0, x0, t1, x1, ...; time [s], position [m],
+    at least two); ``taus`` and ``v_ref`` are contiguous float64 arrays of one length."""
+    ex = exit_args(pl, t, x, v, dt, gates)
+    if ex is None:
+        return None
+    mode, onset, v_launch, accel, decel, v_exit, cap, go_accel, sprint = ex
+    ta, xa, tb, xb = flat[-4:]
+    lib.exit(taus, v_ref, ta, xa, tb, xb, mode, onset, v_launch, accel, decel, dt, pl.cfg.stop_margin_m, v_exit, cap,
+             v, go_accel, t)
     return sprint

@@ -302,17 +302,18 @@ static PyObject *floats(const double *x, int k) {
 }
 
 /* chain(lights, first, nl, kin, aligned, t, x, v, behind, committed, before_s, keep, keep_margin_s,
- *       front_delay_s, gates) -> [6 * nl floats]; lights[first:first + nl] rows are used, aligned is
+ *       front_delay_s, gates[, rows]) -> [6 * nl floats]; lights[first:first + nl] rows are used, aligned is
  * None, a sequence of None / (number, lo or None) or a buffer of nl rows (align's), keep and front_delay_s may be None; the gates
- * are written to the buffer ``gates`` too. */
+ * are written to the buffer ``gates`` too. With ``rows`` false: None (the gates only in the buffer). */
 static PyObject *py_chain(PyObject *self, PyObject *const *a, Py_ssize_t na) {
     Py_buffer L, K, G;
     double AL[4 * 64], t, x, v, before, keep = 0.0, keep_margin, front = 0.0;
     long first, nl, behind;
-    int committed, n_al = 0, has_keep, has_front, i;
+    int committed, n_al = 0, has_keep, has_front, i, rows = 1;
     PyObject *res;
     (void)self;
-    if (na != 15) { PyErr_SetString(PyExc_TypeError, "chain takes 15 arguments"); return NULL; }
+    if (na != 15 && na != 16) { PyErr_SetString(PyExc_TypeError, "chain takes 15 or 16 arguments"); return NULL; }
+    if (na == 16 && (rows = PyObject_IsTrue(a[15])) < 0) return NULL;
     first = PyLong_AsLong(a[1]); nl = PyLong_AsLong(a[2]); behind = PyLong_AsLong(a[8]);
     committed = PyObject_IsTrue(a[9]);
     if (PyErr_Occurred() || !dbl(a[5], &t) || !dbl(a[6], &x) || !dbl(a[7], &v) || !dbl(a[10], &before)
@@ -359,8 +360,11 @@ static PyObject *py_chain(PyObject *self, PyObject *const *a, Py_ssize_t na) {
                   (double *)G.buf) < 0) {
         PyErr_SetString(PyExc_ZeroDivisionError, "float division by zero");
         res = NULL;
-    } else {
+    } else if (rows) {
         res = floats((const double *)G.buf, 6 * (int)nl);
+    } else {
+        res = Py_None;
+        Py_INCREF(res);
     }
     PyBuffer_Release(&L); PyBuffer_Release(&K); PyBuffer_Release(&G);
     return res;
@@ -426,6 +430,7 @@ static PyObject *py_align(PyObject *self, PyObject *const *a, Py_ssize_t na);   
 static PyObject *py_leader(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_leader.c */
 static PyObject *py_net_clip(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_clip.c */
 static PyObject *py_exit(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_exit.c */
+static PyObject *py_plan(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_exit.c */
 
 static PyMethodDef methods[] = {
     {"chain", (PyCFunction)(void (*)(void))py_chain, METH_FASTCALL, "the gate chain (mpc_schedule.chain_gates)"},
@@ -437,6 +442,7 @@ static PyMethodDef methods[] = {
     {"leader", (PyCFunction)(void (*)(void))py_leader, METH_FASTCALL, "predict_leader's plan branch"},
     {"net_clip", (PyCFunction)(void (*)(void))py_net_clip, METH_FASTCALL, "mpc_traffic.net_clip's stage loop"},
     {"exit", (PyCFunction)(void (*)(void))py_exit, METH_FASTCALL, "mpc_exit.exit_speeds's profiles"},
+    {"plan", (PyCFunction)(void (*)(void))py_plan, METH_FASTCALL, "string, exit sprint, firm slow-down, tail"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_mpc_reference", NULL, -1, methods, NULL, NULL, NULL, NULL};

@@ -42,7 +42,7 @@ import numpy as np
 from cosim.atomic import build_file
 from cosim.sim.observation import frozen_new
 from cosim.planner import mpc_cache, spat_shared
-from cosim.planner.mpc_exit import exit_speeds, exit_speeds_into
+from cosim.planner.mpc_exit import exit_args, exit_speeds, exit_speeds_into
 from cosim.planner.mpc_overflow import leader_offset_s, overflow_reference
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_reference import Planner, Reference, plan_crossing
@@ -55,6 +55,7 @@ _C_SOURCES = tuple(Path(__file__).with_name(f) for f in ("mpc_reference.c", "mpc
 CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-builtin", "-ffp-contract=off")
 MAX_LIGHTS = 64          # lights ahead the C buffers hold; a longer chain takes the Python path
 _EPS = 1e-6
+_NO_EXIT = (-1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)    # mpc_exit.exit_args's shape: no exit sprint
 _LIB: dict[str, object] = {}
 _ROUND3: dict[float, float] = {}
 
@@ -132,6 +133,8 @@ class FastPlanner(Planner):
 
     fast_exit: bool = True     # the exit sprint in C (mpc_exit.c); False: mpc_exit.exit_speeds's numpy path
     shared_lights: bool = True  # the lights ahead from spat_shared.ahead; False: filtered per vehicle
+    merged: bool = True        # string, exit sprint, firm slow-down and tail in one C call (``plan``, no
+    #                            overflow); False: one call each with the decisions in Python between
 
     def __init__(self, ctx, index: int):
         super().__init__(ctx, index)
@@ -151,8 +154,8 @@ class FastPlanner(Planner):
         self._kin_src = None
         self._gates_raw, self._gates, self._gate_rows, self._plan_gates = b"", (), {}, ()
 
-    def _gates_of(self, rows: list, nl: int) -> tuple:
-        """The chain's ``nl`` gates (rows of 6 in ``rows``, also in the buffer ``_g``) as :class:`Gate`
+    def _gates_of(self, nl: int) -> tuple:
+        """The chain's ``nl`` gates (rows of 6 in the buffer ``_g``) as :class:`Gate`
         objects: the previous step's objects wherever a row is the same bytes (frozen, so shared; ~70 %
         of the steps repeat every gate, ~90 % of the gates repeat), and their ``plan_gates`` tuple
         (:meth:`plan_gates`)."""
@@ -165,7 +168,7 @@ class FastPlanner(Planner):
             key = raw[48 * k:48 * k + 48]
             g = cache.get(key)
             if g is None:
-                g = _gate(*rows[6 * k:6 * k + 6])
+                g = _gate(*self._g[6 * k:6 * k + 6])
             fresh[key] = g
             out.append(g)
         self._gate_rows, self._gates_raw, self._gates = fresh, raw, tuple(out)
@@ -239,6 +242,11 @@ class FastPlanner(Planner):
         before = lead_slot.before_s
         if self.overflow:
             before = min(before, leader_offset_s(self, t, x_l, v_l))
+        heads_group = self.slot.rank == 0 and self.slot.group > 0
+        plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
+        # the leader's rows go to align (mpc_leader.c) through the buffer _gl; the Python loop below
+        # (a group front, a plan longer than the C buffers) reads them as a list
+        in_c = not heads_group and len(plan_x) <= 512 and len(ld.plan_speed_mps) <= 512
         own = {}
         if sel:
             # the lights ahead of the leader are a suffix of ours when the lines ascend (the chain's
@@ -250,15 +258,14 @@ class FastPlanner(Planner):
                                                  lights[i].green_s, lights[i].cycle_s)]
                 buf, first = (ctypes.c_double * len(flat))(*flat), 0
             rows = self.lib.chain(buf, first, len(sel), self._kin_buf(), None, t, x_l, v_l, lead_slot.behind, False,
-                                  before, None, 0.0, self.front_delay_s if self.overflow else None, self._gl)
-            own = rows
-        heads_group = self.slot.rank == 0 and self.slot.group > 0
-        plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
+                                  before, None, 0.0, self.front_delay_s if self.overflow else None, self._gl,
+                                  not in_c)
+            own = rows if rows is not None else {}
         announcing = self.cfg.use_leader_plan and ld.connected and not self.traffic and not self.overflow
         veh, cfg = self.veh, self.cfg
         # crossing_headway_s inlined: t_hw + (L + S0 + buffer) / max(v, 1), the same sums in the same order
         thw, spacing = cfg.time_headway_s, veh.length_m + veh.min_gap_m + cfg.spacing_buffer_m
-        if not heads_group and len(plan_x) <= 512 and len(ld.plan_speed_mps) <= 512:
+        if in_c:
             # the loop below in C (mpc_leader.c), its rows straight into the chain's aligned buffer; the
             # lines the leader announced a gate at are looked up here
             al = self._al
@@ -299,6 +306,31 @@ class FastPlanner(Planner):
                 out.append(follow)
         return out
 
+    def _planned(self, obs, n: int, nl: int, gates: tuple, first) -> Reference | None:
+        """The rest of :meth:`reference` from the gates (in ``_g``) on, for a planner that does not
+        overflow, in one C call (``plan``: the taut string, the exit sprint with :func:`exit_args`'s
+        parameters, the firm slow-down and the tail, operation by operation as the separate calls and
+        the Python between them): the same Reference, or None where the exit's Python raises (the
+        separate calls then run)."""
+        cfg = self.cfg
+        t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
+        ex = _NO_EXIT
+        if cfg.exit_sprint and gates[-1].stop_line_m >= obs.segment_end_m - 0.5:
+            ex = exit_args(self, t, x, v, dt, gates)
+            if ex is None:
+                return None
+        block = np.empty((6, n))
+        down = cfg.reference_decel_mps2
+        lo0, hi0, legs = self.lib.plan(
+            self._g, nl, t, x, v, self.vmax, dt, block, ex[0], ex[1], ex[2], ex[3], ex[4], cfg.stop_margin_m,
+            ex[5], ex[6], ex[7], first is None or first[1] is None or gates[0].number > first[0], down,
+            max(down, cfg.reference_firm_decel_mps2),
+            max(cfg.reference_accel_mps2, self.sprint_accel if cfg.exit_sprint else 0.0), self.vmin, self.traffic,
+            self.traffic_window_s)
+        _, v_ref, v_lo, v_hi, stop_ub, stop_env = block
+        return frozen_new(Reference, v_ref, v_lo, v_hi, stop_ub, stop_env, float(v_ref[0]), (lo0, hi0), gates,
+                          ex[8] and legs > 0)
+
     def reference(self, obs, n: int) -> Reference:
         if self.lib is None or not self.cfg.lookahead:
             return super().reference(obs, n)
@@ -320,10 +352,14 @@ class FastPlanner(Planner):
             first = aligned[0] if aligned else None
         else:
             first = (int(aligned[1]), aligned[3])
-        rows = lib.chain(self._lights, 0, nl, self._kin_buf(), aligned, t, x, v, self.slot.behind,
-                         self._committed(obs, lights), 0.0, kept, dt + 0.1, None, self._g)
-        gates = self._gates_of(rows, nl)
+        lib.chain(self._lights, 0, nl, self._kin_buf(), aligned, t, x, v, self.slot.behind,
+                  self._committed(obs, lights), 0.0, kept, dt + 0.1, None, self._g, False)
+        gates = self._gates_of(nl)
         self.kept = {lights[0].stop_line_m: gates[0].number}
+        if self.merged and self.fast_exit and not self.overflow:
+            ref = self._planned(obs, n, nl, gates, first)
+            if ref is not None:
+                return ref
         # this step's arrays: stage labels, v_ref, v_lo, v_hi, stop_ub, stop_env (rows of one block)
         block = np.empty((6, n))
         flat = lib.string(self._g, nl, t, x, v, self.vmax, dt, block)

@@ -23,7 +23,7 @@ from cosim.planner.mpc_schedule import LightProgram
 
 _MAX_PROGRAMS = 4096
 _PROGRAMS: dict[tuple, LightProgram] = {}
-_STEP: dict = {"time": None, "lists": {}, "lights": {}}
+_STEP: dict = {"time": None, "lists": {}, "lights": {}, "ahead": {}}
 _MAX_AHEAD = 4096
 _AHEAD: dict[tuple, tuple] = {}      # ids of the programs of a suffix -> (programs, buffer, lines)
 
@@ -52,7 +52,7 @@ def programs(obs: Observation) -> list[LightProgram]:
 def _entry(spat: tuple, time_s: float) -> tuple:
     """This step's (SPaT tuple, programs) of a non-empty SPaT tuple."""
     if _STEP["time"] != time_s:
-        _STEP["time"], _STEP["lists"], _STEP["lights"] = time_s, {}, {}
+        _STEP["time"], _STEP["lists"], _STEP["lights"], _STEP["ahead"] = time_s, {}, {}, {}
     lists = _STEP["lists"]
     key = tuple(map(id, spat))
     hit = lists.get(key)
@@ -102,10 +102,20 @@ def ahead(obs: Observation, x_m: float) -> tuple:
     if not obs.lights_ahead:
         return [lp for lp in programs(obs) if lp.stop_line_m >= cut], None, None
     progs = _entry(obs.lights_ahead, obs.time_s)[1]
-    e = _suffix(progs)
+    # this step's suffixes of this list (the list lives in _STEP for the step, so its id is its own):
+    # the same entries _suffix gives, without its key of ids per vehicle
+    memo = _STEP["ahead"]
+    e = memo.get(id(progs))
+    if e is None:
+        e = memo[id(progs)] = _suffix(progs)
     lines = e[2]
     if lines is None or cut != cut:
         return [lp for lp in progs if lp.stop_line_m >= cut], None, None
     if not lines or lines[0] >= cut:
         return e
-    return _suffix(e[0][bisect_left(lines, cut):])
+    i = bisect_left(lines, cut)
+    key = (id(progs), i)
+    hit = memo.get(key)
+    if hit is None:
+        hit = memo[key] = _suffix(e[0][i:])
+    return hit

@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.results.bound import free_flow
-from cosim.sim.observation import GreenWindow, frozen_new
+from cosim.sim.observation import GreenWindow, frozen_maker
 from cosim.sim.signal_program import SignalProgram
 from cosim.sim import spat_coming as coming
 from cosim.sim.spat_learn import MODEL_VERSION, Learner
@@ -86,6 +86,8 @@ class TlsForecast:
     logic: tuple = ()                             # (state, duration, minDur, maxDur) per phase
     chain: tuple[int, ...] = ()                   # 'learned': the phase index of each entry of ``later``
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
+    # link -> link_ends, shared with the light's previous forecast while what link_ends reads is the same
+    _ends: dict = field(default_factory=dict, compare=False, repr=False)
 
     def link_state(self, link: int) -> str:
         return _simple(self.states[self.phase][link])
@@ -93,10 +95,12 @@ class TlsForecast:
     def link_ends(self, link: int) -> tuple[str, float, float, float]:
         """J2735 MovementEvent of one signal group: its state now and when that state ends (earliest,
         latest, likely) [s]: the running phase's end plus the following phases of the same state.
-        Computed once per message and link (every receiver of the message asks the same)."""
-        got = self._cache.get(("ends", link))
+        Computed once per message and link (every receiver of the message asks the same), and kept
+        across a light's messages while its phase, program, min/max/likely end and coming phases are
+        the same (:meth:`SpatProvider._ends_of`)."""
+        got = self._ends.get(link)
         if got is None:
-            got = self._cache[("ends", link)] = self._link_ends(link)
+            got = self._ends[link] = self._link_ends(link)
         return got
 
     def _link_ends(self, link: int) -> tuple[str, float, float, float]:
@@ -163,6 +167,9 @@ class TlsForecast:
         return tuple(out)
 
 
+_new_forecast = frozen_maker(TlsForecast)     # observation.frozen_new, kept
+
+
 class SpatProvider:
     """The roadside units of every light of a run: a :class:`TlsForecast` per light and step, every
     forecast of an actuated phase logged with the switch that really happened (``rows``)."""
@@ -183,6 +190,8 @@ class SpatProvider:
         self._rows_cache: dict[int, tuple] = {}        # id of a program's rows -> (rows, states, durations, reds)
         self._plans: dict[tuple, tuple] = {}          # learned: (light, phase, durations known) -> (chain, later)
         self._known: dict[str, int] = {}                 # learned: completed durations per light
+        self._prev_ends: dict[str, tuple] = {}           # per light: what its last link_ends cache was made of
+        self._fixed_cache: dict[int, tuple] = {}         # id of a program's rows -> (rows, is_fixed)
         self._raw: dict[str, tuple[float, int, float, float]] = {}   # statistical: (raw end, radar n,
         #                                                             radar far, confidence) per light
         self._setup(model)
@@ -244,7 +253,7 @@ class SpatProvider:
         raw = (math.nan, 0, 0.0, 1.0 if not actuated else 0.0)
         chain: tuple[int, ...] = ()
         later = None
-        if self.forecast == "learned" and not coming.is_fixed(logic):
+        if self.forecast == "learned" and not self._fixed(logic):
             likely = min_end
             ends = (min_end, likely, likely, likely, max_end)
             chain, later = self._learned_plan(tid, logic, phase, lr)
@@ -261,8 +270,9 @@ class SpatProvider:
         if later is None:
             later = self._later(logic, phase, lr)
         conf = raw[3]
-        f = frozen_new(TlsForecast, tid, t, phase, states, start, ends, later, min_end, max_end, float(likely), conf,
-                       program, logic, chain, {})
+        likely = float(likely)
+        f = _new_forecast(tid, t, phase, states, start, ends, later, min_end, max_end, likely, conf, program, logic,
+                          chain, {}, self._ends_of(tid, phase, min_end, max_end, likely, logic, chain, later))
         if actuated:
             raw_end = float(likely) if math.isnan(raw[0]) else raw[0]
             row = len(self.rows) if self.log else -1
@@ -271,6 +281,29 @@ class SpatProvider:
                 self.rows.append([t, tid, phase, actuated, spent, min_end, max_end, float(likely), nxt, conf,
                                   self.forecast, math.nan, raw_end, raw[1], raw[2]])
         return f
+
+    def _ends_of(self, tid: str, phase: int, min_end: float, max_end: float, likely: float, logic, chain,
+                 later) -> dict:
+        """The ``link_ends`` cache of a light's new forecast: its previous forecast's while everything
+        :meth:`TlsForecast._link_ends` reads (phase, min/max/likely end, the program's rows, the chain
+        and the later phases, the last three as the same objects) is the same, else a new one; a zero
+        or a NaN end never shares (issue 29 item 3: a light's ends are mostly the same from step to
+        step)."""
+        key = (phase, min_end, max_end, likely)
+        prev = self._prev_ends.get(tid)
+        if prev is not None and prev[0] == key and prev[1] is logic and prev[2] is chain and prev[3] is later \
+                and min_end and max_end and likely:
+            return prev[4]
+        ends: dict = {}
+        self._prev_ends[tid] = (key, logic, chain, later, ends)
+        return ends
+
+    def _fixed(self, logic) -> bool:
+        """:func:`cosim.sim.spat_coming.is_fixed` of a program, once per program object."""
+        got = self._fixed_cache.get(id(logic))
+        if got is None or got[0] is not logic:
+            got = self._fixed_cache[id(logic)] = (logic, coming.is_fixed(logic))
+        return got[1]
 
     def _program_rows(self, logic) -> tuple[tuple[str, ...], tuple[float, ...], tuple[str, ...]]:
         """A program's state strings and durations per phase, and an all-'r' state per phase (the

@@ -130,5 +130,7 @@ def leader_view_route(vid: str, gap_m: float, speed_mps: float, accel_mps2: floa
     if plan is not None and connected and shift != 0.0:
         t0, pos, spd = plan[:3]
         gates = plan[3] if len(plan) > 3 else ()
-        plan = (t0, tuple(p + shift for p in pos), spd, tuple((line + shift, n, tc) for line, n, tc in gates))
+        # list comprehensions, then tuples: the same additions as the generators they replace, cheaper
+        return _new_leader(vid, gap_m, speed_mps, accel_mps2, connected, t0, tuple([p + shift for p in pos]), spd,
+                           message_age_s, max_brake_mps2, tuple([(line + shift, n, tc) for line, n, tc in gates]))
     return leader_view(vid, gap_m, speed_mps, accel_mps2, connected, plan, max_brake_mps2, message_age_s)

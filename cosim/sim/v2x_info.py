@@ -31,6 +31,7 @@ from cosim.sim.channel import Channel, History
 from cosim.sim.observation import GreenWindow, LightSpat, frozen_new
 from cosim.sim.queue_discharge import LaneQueue, discharged_windows, link_lanes, read_queues, vehicles_ahead
 from cosim.sim.spat import SpatProvider, TlsForecast, load_model
+from cosim.sim.spat_coming import coming_duration_s, green_windows
 from cosim.sim.v2x import WINDOW_HORIZON_S
 
 UNKNOWN_ONSET_S = 20.0     # an unknown light shows a green this far ahead, re-issued every step [s]
@@ -72,6 +73,8 @@ class InfoLayer:
         self._spat_now: dict[tuple, tuple] = {}
         self._spat_prev: dict[tuple, tuple] = {}
         self._cycles: dict[int, tuple] = {}      # id of a program -> (program, cycle [s])
+        self._consts: dict[tuple, tuple] = {}    # (id of a program, phase) -> (program, _plan_consts)
+        self.fast_links = True    # False: every link's windows through TlsForecast.windows (the reference)
         self.t_s = math.nan
         self.unknown = 0          # light-observations without a valid SPaT (for the run summary)
         self.dropped_plans = 0
@@ -165,14 +168,33 @@ class InfoLayer:
             f = self.now[tls_id]
             # a light the forecast plans on its program (spat.forecast 'program'; 'learned' at a fixed-time
             # light) gets the loop's own windows
-            wins = board_windows(tls_id, link) if self.direct or f.program is not None \
-                else _forecast_windows(f, link, self.t_s, self._cycle_s(f.logic))
+            if self.direct or f.program is not None:
+                wins = board_windows(tls_id, link)
+            elif f.chain and self.fast_links:
+                # TlsForecast.windows' 'learned' branch, called straight (this cache is its only caller
+                # on this channel: once per link and step) with the horizon and the running phase's
+                # duration kept per program and phase
+                horizon, own = self._plan_consts(f.logic, f.phase)
+                wins = green_windows(f.states, link, f.phase, f.phase_start_s, f.min_end_s, f.likely_end_s,
+                                     f.chain, f.later, self.t_s, horizon, own)
+            else:
+                wins = _forecast_windows(f, link, self.t_s, self._cycle_s(f.logic))
             got = (wins, *f.link_ends(link), f.confidence)
             old = self._links_prev.get(key)
             if old is not None and old == got:
                 got = old
             self._links[key] = got
         return got
+
+    def _plan_consts(self, logic, phase: int) -> tuple[float, float]:
+        """(SPaT look-ahead [s]: :func:`_forecast_windows`' horizon, the running phase's planned duration
+        [s]: :meth:`cosim.sim.spat.TlsForecast.windows`' ``own_s``) of a program and phase, once each."""
+        key = (id(logic), phase)
+        got = self._consts.get(key)
+        if got is None or got[0] is not logic:
+            got = self._consts[key] = (logic, (WINDOW_HORIZON_S + 2.0 * self._cycle_s(logic),
+                                               coming_duration_s(None, *logic[phase][1:])))
+        return got[1]
 
     def _cycle_s(self, logic) -> float:
         """The sum of a program's phase durations [s], once per program (``plant.tls_logic`` keeps its

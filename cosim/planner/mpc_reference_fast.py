@@ -12,6 +12,13 @@ arithmetic of :meth:`~cosim.planner.mpc_reference.Planner.reference` moved into 
 - the overflowing platoon's leg profile (:func:`cosim.planner.mpc_overflow.valley_speeds`, in
   ``mpc_overflow.c``, compiled into the same module): ``overflow_reference`` takes it as ``valley``.
 
+Where the planner does not overflow, everything from the gates on (the taut string, the exit sprint,
+the firm slow-down of a heading vehicle and the tail) is one C call, ``plan`` (``mpc_exit.c``), with the
+exit's decisions made before it (:func:`cosim.planner.mpc_exit.exit_args`); ``FastPlanner.merged =
+False`` keeps one call each with the Python between them (tests/test_reference_merged.py: the same
+Reference bit for bit on real steps). The own chain writes its gates only into the buffer they are
+read from (no list of floats), and so does the leader's where ``align`` reads them.
+
 The C functions repeat the Python arithmetic operation by operation (see the C file's header), so
 every :class:`~cosim.planner.mpc_reference.Reference` field is the same double as the Python path's
 (tests/test_reference_fast.py checks 1e-9 on recorded steps and byte-identical closed-loop outputs).

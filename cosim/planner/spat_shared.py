@@ -10,7 +10,9 @@ Exact: the per-vehicle code built the same programs from the same keys.
 :func:`ahead` (the C planner's lights ahead of a vehicle) goes one step further: the lights at or past a
 position are a suffix of the list when the stop lines ascend, so each suffix (its list, the C kernels'
 flat buffer of 5 doubles per light and its lines) is built once per process and set of programs, and a
-vehicle finds its own by bisection on the lines.
+vehicle finds its own by bisection on the lines (a suffix's entry is remembered by its list's id and
+first index: on the arterial at 50 % only ~6 % of the vehicles of a step share a SPaT tuple, but nearly
+all share the programs).
 """
 
 from __future__ import annotations
@@ -23,9 +25,11 @@ from cosim.planner.mpc_schedule import LightProgram
 
 _MAX_PROGRAMS = 4096
 _PROGRAMS: dict[tuple, LightProgram] = {}
-_STEP: dict = {"time": None, "lists": {}, "lights": {}, "ahead": {}}
+_STEP: dict = {"time": None, "lists": {}, "lights": {}}
 _MAX_AHEAD = 4096
 _AHEAD: dict[tuple, tuple] = {}      # ids of the programs of a suffix -> (programs, buffer, lines)
+_SUBS: dict[tuple, tuple] = {}       # (id of an _AHEAD entry's list, first index) -> the entry of its suffix
+_CLEARED = [0]                       # how often _AHEAD (and with it _SUBS) was cleared
 
 
 def program(stop_line_m: float, windows) -> LightProgram:
@@ -52,7 +56,7 @@ def programs(obs: Observation) -> list[LightProgram]:
 def _entry(spat: tuple, time_s: float) -> tuple:
     """This step's (SPaT tuple, programs) of a non-empty SPaT tuple."""
     if _STEP["time"] != time_s:
-        _STEP["time"], _STEP["lists"], _STEP["lights"], _STEP["ahead"] = time_s, {}, {}, {}
+        _STEP["time"], _STEP["lists"], _STEP["lights"] = time_s, {}, {}
     lists = _STEP["lists"]
     key = tuple(map(id, spat))
     hit = lists.get(key)
@@ -81,6 +85,8 @@ def _suffix(progs: list) -> tuple:
     if e is None:
         if len(_AHEAD) >= _MAX_AHEAD:
             _AHEAD.clear()
+            _SUBS.clear()       # its keys are ids of the lists _AHEAD kept alive
+            _CLEARED[0] += 1
         lines = tuple(lp.stop_line_m for lp in progs)
         if all(a <= b for a, b in zip(lines, lines[1:])):
             flat = [v for lp in progs for v in (lp.stop_line_m, lp.offset_s, lp.red_s, lp.green_s, lp.cycle_s)]
@@ -102,20 +108,19 @@ def ahead(obs: Observation, x_m: float) -> tuple:
     if not obs.lights_ahead:
         return [lp for lp in programs(obs) if lp.stop_line_m >= cut], None, None
     progs = _entry(obs.lights_ahead, obs.time_s)[1]
-    # this step's suffixes of this list (the list lives in _STEP for the step, so its id is its own):
-    # the same entries _suffix gives, without its key of ids per vehicle
-    memo = _STEP["ahead"]
-    e = memo.get(id(progs))
-    if e is None:
-        e = memo[id(progs)] = _suffix(progs)
+    e = _suffix(progs)
     lines = e[2]
     if lines is None or cut != cut:
         return [lp for lp in progs if lp.stop_line_m >= cut], None, None
     if not lines or lines[0] >= cut:
         return e
-    i = bisect_left(lines, cut)
-    key = (id(progs), i)
-    hit = memo.get(key)
-    if hit is None:
-        hit = memo[key] = _suffix(e[0][i:])
-    return hit
+    # the suffix from index i of an entry's list: the entry _suffix gives for it, looked up by the list's
+    # id (kept alive by _AHEAD) and i instead of the ids of its programs
+    key = (id(e[0]), bisect_left(lines, cut))
+    sub = _SUBS.get(key)
+    if sub is None:
+        cleared = _CLEARED[0]
+        sub = _suffix(e[0][key[1]:])
+        if _CLEARED[0] == cleared:          # e is still _AHEAD's (else its list's id may go to another)
+            _SUBS[key] = sub
+    return sub

@@ -160,7 +160,8 @@ def green_windows(states: tuple[str, ...], link: int, phase: int, phase_start_s:
     shown start, how many chain entries the walk takes and which closed windows have ended; from one
     step to the next the other arguments are mostly the same (84 % of the calls on the arterial at
     50 %), so per such set of arguments the boundaries are summed once and each outcome of the four is
-    walked once (:func:`_walk`) and then returned as the same tuple."""
+    walked once on them (:func:`_walk_bounds`; :func:`_walk` with ``FROM_BOUNDS`` False) and then
+    returned as the same tuple."""
     if not (type(min_end_s) is float and type(likely_end_s) is float and type(own_s) is float
             and min_end_s and likely_end_s and own_s and math.isfinite(min_end_s + likely_end_s + own_s)):
         return _walk(states, link, phase, phase_start_s, min_end_s, likely_end_s, chain, later, t_s, horizon_s,
@@ -172,7 +173,7 @@ def green_windows(states: tuple[str, ...], link: int, phase: int, phase_start_s:
             _STATIC.clear()
         e = _STATIC[key] = (states, chain, later, *_static(states, link, phase, likely_end_s, min_end_s, chain,
                                                             later), {})
-    _st, _ch, _la, usable, running, k, end, bounds, closes, outcomes = e
+    _st, _ch, _la, usable, running, k, end, bounds, closes, runs, outcomes = e
     limit = t_s + horizon_s
     if not usable or not math.isfinite(limit):
         return _walk(states, link, phase, phase_start_s, min_end_s, likely_end_s, chain, later, t_s, horizon_s,
@@ -187,20 +188,53 @@ def green_windows(states: tuple[str, ...], link: int, phase: int, phase_start_s:
     if got is None:
         if len(outcomes) >= _MAX_OUTCOMES:
             outcomes.clear()
-        got = outcomes[outcome] = _walk(states, link, phase, phase_start_s, min_end_s, likely_end_s, chain, later,
-                                        t_s, horizon_s, own_s)
+        if FROM_BOUNDS:
+            got = outcomes[outcome] = _walk_bounds(k, end, bounds, runs, outcome, t_s)
+        else:
+            got = outcomes[outcome] = _walk(states, link, phase, phase_start_s, min_end_s, likely_end_s, chain,
+                                            later, t_s, horizon_s, own_s)
     return got
+
+
+FROM_BOUNDS = True     # False: an outcome not yet seen is walked by _walk (the boundaries summed again)
+
+
+def _walk_bounds(k: int, end: float, bounds, runs, outcome: tuple, t_s: float) -> tuple[GreenWindow, ...]:
+    """:func:`_walk` from a :func:`_static` entry of the same arguments: its boundaries over the whole
+    chain are the walk's (the same additions in the same order; the walk sums them only up to where
+    it stops, and ascending, the bisection up to the chain's end stops at the same entry), its green
+    runs the walk's, and ``outcome`` the running green's state, shown start and the entries walked."""
+    out: list[GreenWindow] = []
+    if outcome[0]:                     # the running green is open: [shown start, its end)
+        out.append(_window(outcome[1], end))
+    if bounds is None:
+        return tuple(out)
+    walked = outcome[2]
+    stop = k + walked
+    for i, j in runs:
+        if i >= stop:
+            break
+        a = bounds[i - k]
+        if j < stop:
+            e = bounds[j - k]
+            if e > t_s:
+                out.append(_window(a, e))
+        else:                          # green through the horizon (or the chain's end)
+            out.append(_window(a, max(bounds[walked], a + 1.0)))
+            break
+    return tuple(out)
 
 
 def _static(states, link: int, phase: int, likely_end_s: float, min_end_s: float, chain, later) -> tuple:
     """(usable, running green, first chain entry after it, its end [s], the walk's boundaries over the
-    whole chain or None, the closing boundary of each closed green run [s]) of one link and plan, the
-    same additions as :func:`_walk`'s; ``usable`` False where :func:`_walk` would fall back."""
+    whole chain or None, the closing boundary of each closed green run [s], the green runs from that
+    entry) of one link and plan, the same additions as :func:`_walk`'s; ``usable`` False where
+    :func:`_walk` would fall back."""
     green, later_s, ok, runs_at = _prepared(states, link, chain, later)
     k, n, end = 0, len(chain), math.nan
     running = _simple(states[phase][link]) == "g"
     if not ok:
-        return False, running, k, end, None, ()
+        return False, running, k, end, None, (), ()
     if running:
         end = min_end_s
         while k < n and green[k]:
@@ -208,16 +242,16 @@ def _static(states, link: int, phase: int, likely_end_s: float, min_end_s: float
             k += 1
         b = likely_end_s + sum(later_s[:k])
         if k >= n:
-            return True, running, k, end, None, ()
+            return True, running, k, end, None, (), ()
     else:
         b = likely_end_s
     if not math.isfinite(b):
-        return False, running, k, end, None, ()
+        return False, running, k, end, None, (), ()
     bounds = tuple(accumulate(later_s[k:], initial=b))
     runs = runs_at.get(k)
     if runs is None:
         runs = runs_at[k] = _runs(green, k)
-    return True, running, k, end, bounds, tuple(bounds[j - k] for _i, j in runs if j < n)
+    return True, running, k, end, bounds, tuple(bounds[j - k] for _i, j in runs if j < n), runs
 
 
 def _walk(states: tuple[str, ...], link: int, phase: int, phase_start_s: float, min_end_s: float,

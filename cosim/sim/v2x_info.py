@@ -209,15 +209,16 @@ class InfoLayer:
         the same object (so the MPC's per-step program lists are shared, cosim.planner.spat_shared), and
         the same object as at the previous step while its link's SPaT has not changed."""
         out = []
-        lines, now, prev = frame.stop_lines_m, self._spat_now, self._spat_prev
+        lines, now, prev, links = frame.stop_lines_m, self._spat_now, self._spat_prev, self._links
         for tls_id, link, dist, _state in next_tls:
-            line = lines.get((tls_id, link))          # RouteFrame.stop_line, inlined
+            tl = (tls_id, link)
+            line = lines.get(tl)          # RouteFrame.stop_line, inlined
             if line is None:
                 line = frame.stop_line(tls_id, link, position_m, dist)
             key = (tls_id, link, line)
             hit = now.get(key)
             if hit is None:
-                content = self._link(tls_id, link, board_windows)
+                content = links.get(tl) or self._link(tls_id, link, board_windows)   # _link's step cache, inlined
                 hit = prev.get(key)
                 if hit is None or hit[0] is not content:
                     wins, st, lo, hi, likely, conf = content

@@ -17,7 +17,10 @@ the firm slow-down of a heading vehicle and the tail) is one C call, ``plan`` (`
 exit's decisions made before it (:func:`cosim.planner.mpc_exit.exit_args`); ``FastPlanner.merged =
 False`` keeps one call each with the Python between them (tests/test_reference_merged.py: the same
 Reference bit for bit on real steps). The own chain writes its gates only into the buffer they are
-read from (no list of floats), and so does the leader's where ``align`` reads them.
+read from (no list of floats), and so does the leader's where ``align`` reads them. Measured
+(bench.cpu_split, arterial 50 %, first 200 s, 6 interleaved rounds): 0.0470 -> 0.0433 ms CPU per
+connected vehicle-step best (0.0504 -> 0.0489 median); what is left is Python spread thin (attribute
+reads, small allocations, the gate objects, the per-vehicle program list of spat_shared).
 
 The C functions repeat the Python arithmetic operation by operation (see the C file's header), so
 every :class:`~cosim.planner.mpc_reference.Reference` field is the same double as the Python path's

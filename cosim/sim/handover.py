@@ -80,6 +80,7 @@ PRIORITY_STATES = frozenset("GMO")   # green with priority, a priority road, a l
 # SUMO's default connection 'visibility' (sumo.dlr.de/docs/Networks/PlainXML, connections): within it
 # a driver on a minor link sees the foes on the junction's other approaches [m]
 FOE_VISIBILITY_M = 4.5
+HALTING_MPS = 0.1   # SUMO's SUMO_const_haltingSpeed: below it a vehicle counts as standing [m/s]
 
 
 def lane_offset(lane_id: str, best_lanes: tuple) -> int:
@@ -162,6 +163,57 @@ def yield_link(lane_id: str, left_m: float, state: str, speed_mps: float, decel_
     if not left_m == left_m or not (state[:1] in YIELD_STATES or (state[:1] in PRIORITY_STATES and not is_open)):
         return False
     return left_m <= reach_m(speed_mps, decel_mps2, step_s)
+
+
+def held_at_priority_link(state: str, left_m: float, via_m: float, reach: float, length_m: float,
+                          min_gap_m: float, leader: tuple | None, leader_mps: float, foes: tuple,
+                          holding: bool, past: tuple | None = None) -> bool:
+    """Rule 3's priority-link cases that ``isOpen`` misses (module docstring): True if the vehicle is
+    ``left_m`` [m] before a priority link (:data:`PRIORITY_STATES`) within ``reach`` [m] (:func:`reach_m`)
+    and SUMO holds it at the line: its ``leader`` ``(id, gap_m)`` (bumper to bumper, as
+    :meth:`cosim.sim.plant.SumoPlant.route_read` gives it) stands (``leader_mps`` under
+    :data:`HALTING_MPS`; any speed once rule 3 holds the vehicle, ``holding``) past the line with less than ``length_m + min_gap_m`` [m] between the junction's
+    exit (``via_m`` [m] of internal lane past the line, 0 when there is none) and its back; or ``foes``
+    holds a vehicle standing inside the junction that does not yield to it (:func:`standing_foe`, at any
+    speed while ``holding``); or, from ``past`` (:meth:`cosim.sim.plant.SumoPlant.past_link`), the room
+    past the junction up to a standing vehicle is less than ``length_m + min_gap_m``
+    (:func:`room_past_link_m`)."""
+    if not left_m == left_m or state[:1] not in PRIORITY_STATES or left_m > reach:
+        return False
+    if leader is not None and (holding or leader_mps < HALTING_MPS):
+        back_m = leader[1] - left_m
+        if back_m > 0 and back_m - (via_m if via_m < math.inf else 0.0) < length_m + min_gap_m:
+            return True
+    if past is not None:
+        room_m, stands = room_past_link_m(*past)
+        if stands and room_m < length_m + min_gap_m:
+            return True
+    return any(standing_foe(f, holding) for f in foes)
+
+
+def room_past_link_m(inside: tuple, exit_lane: tuple) -> tuple[float, bool]:
+    """SUMO's room for a vehicle past its next junction (MSVehicle::checkRewindLinkLanes with
+    MSLane::getSpaceTillLastStanding) and whether a standing vehicle bounds it: from the exit lane's
+    start to the back of its first standing vehicle (under :data:`HALTING_MPS`), less the length + minGap
+    of each moving vehicle before that one and of each vehicle inside the junction [m]; ``inside`` and
+    ``exit_lane`` as :meth:`cosim.sim.plant.SumoPlant.past_link` gives them. Without a standing vehicle
+    the room is unbounded (inf, False): SUMO then lets the vehicle on."""
+    used_m = sum(c[2] for c in inside)
+    for back_m, speed_mps, brutto_m in exit_lane:
+        if speed_mps < HALTING_MPS:
+            return back_m - used_m, True
+        used_m += brutto_m
+    return math.inf, False
+
+
+def standing_foe(foe: tuple, holding: bool = False) -> bool:
+    """True for an entry of :meth:`cosim.sim.plant.SumoPlant.junction_foes`, ``(foe_lane, foe_on_lane,
+    foe_mps, ego_response, foe_response)``, that stands (under :data:`HALTING_MPS`) on its internal lane
+    inside the junction (``foe_on_lane`` is that lane) and does not have to yield to the vehicle (not:
+    the foe must respond to it and it need not to the foe); at any speed while rule 3 holds the vehicle
+    (``holding``), until the foe has left that lane."""
+    foe_lane, on_lane, foe_mps, ego_response, foe_response = foe
+    return on_lane == foe_lane and (holding or foe_mps < HALTING_MPS) and not (foe_response and not ego_response)
 
 
 def reach_m(speed_mps: float, decel_mps2: float, step_s: float) -> float:

@@ -26,8 +26,8 @@ from cosim.settings.config import Scenario
 from cosim.interrupts import check as check_interrupt
 from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView, frozen_maker
 from cosim.sim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
-from cosim.sim.handover import (LANE_CHANGE, YIELD, arrives_on_s, clear_to_line, lane_offset, reach_m,
-                                stop_link_ahead, yield_link)
+from cosim.sim.handover import (LANE_CHANGE, PRIORITY_STATES, YIELD, arrives_on_s, clear_to_line,
+                                held_at_priority_link, lane_offset, reach_m, stop_link_ahead, yield_link)
 from cosim.sim.handover_coop import COOPERATE, cooperating
 from cosim.sim.v2x import WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w
 from cosim.sim.v2x_info import InfoLayer
@@ -245,6 +245,8 @@ class CoSimLoop:
         if why is None and yield_link(link[0], link[1], link[2], s.speed_mps, decel,
                                       self.dt, self._sumo_drives.get(vid) == YIELD, link[4]):
             why = YIELD
+        if why is None and self._held_at_link(vid, s, link, reach):   # rule 3, a priority link
+            why = YIELD
         if why is None and vid in self._coop:
             why = COOPERATE
         if why is None:
@@ -261,6 +263,20 @@ class CoSimLoop:
                 why, self.res.stop_link_handovers)
             log.append((t, vid, why))
         return True
+
+    def _held_at_link(self, vid: str, s: _Seen, link: tuple, reach: float) -> bool:
+        """Rule 3 where SUMO holds the vehicle at a priority link it reports open
+        (:func:`cosim.sim.handover.held_at_priority_link`)."""
+        if link[2][:1] not in PRIORITY_STATES or not link[1] <= reach:
+            return False
+        if self._sumo_drives.get(vid) != YIELD and s.speed_mps > self.plant.vtype_params(s.vtype)[3] * self.dt:
+            return False        # only a vehicle that stands, or stops within this step at its decel
+        length_m, min_gap_m = self.plant.vtype_params(s.vtype)[:2]
+        lead = self._seen.get(s.leader[0]) if s.leader is not None else None
+        foes = self.plant.junction_foes(vid, reach + (link[5] if link[5] < math.inf else 0.0))
+        return held_at_priority_link(link[2], link[1], link[5], reach, length_m, min_gap_m, s.leader,
+                                     lead.speed_mps if lead is not None else math.inf, foes,
+                                     self._sumo_drives.get(vid) == YIELD, self.plant.past_link(vid))
 
     def _arrives_on_s(self, s: _Seen, t: float, reach: float) -> bool:
         """Rule 1 upstream: the vehicle's next link shows ``s``, it reaches the line at free flow before the

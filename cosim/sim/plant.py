@@ -423,6 +423,40 @@ class SumoPlant:
             got = self._lane_vmax[lane] = ls.lane.getMaxSpeed(lane)
         return got
 
+    def junction_foes(self, vid: str, dist_m: float) -> tuple[tuple[str, str, float, bool, bool], ...]:
+        """The vehicles on a conflicting way through the junctions within ``dist_m`` [m] ahead (SUMO's
+        ``getJunctionFoes``): ``(foe lane, the lane the foe is on, its speed [m/s], whether the vehicle
+        must yield to it, whether it must yield to the vehicle)`` (cosim.sim.handover, rule 3)."""
+        v = ls.vehicle
+        # entries: (foeId, egoDist, foeDist, egoExitDist, foeExitDist, egoLane, foeLane, egoResponse, foeResponse)
+        return tuple((f[6], v.getLaneID(f[0]), v.getSpeed(f[0]), bool(f[7]), bool(f[8]))
+                     for f in v.getJunctionFoes(vid, dist_m))
+
+    def past_link(self, vid: str) -> tuple[tuple[tuple[float, float, float], ...], tuple[tuple[float, float, float], ...]]:
+        """What stands on the vehicle's way through its next junction (cosim.sim.handover, rule 3): the
+        vehicles on the junction's internal lanes along the first link of ``getNextLinks`` and on the lane
+        that link leads onto, each ``(back position on its lane [m], speed [m/s], length + minGap [m])``,
+        the exit lane's from its start on; ``((), ())`` without a link."""
+        v, lane = ls.vehicle, ls.lane
+        links = v.getNextLinks(vid)
+        if not links:
+            return (), ()
+
+        def cars(lane_id: str) -> tuple[tuple[float, float, float], ...]:
+            out = []
+            for o in lane.getLastStepVehicleIDs(lane_id):
+                par = self.vtype_params(v.getTypeID(o))
+                out.append((v.getLanePosition(o) - par[0], v.getSpeed(o), par[0] + par[1]))
+            out.sort()
+            return tuple(out)
+
+        inside, via, guard = [], links[0][4], 0
+        while via and via[:1] == ":" and guard < 4:
+            inside.extend(cars(via))
+            nxt = lane.getLinks(via)
+            via, guard = (nxt[0][0] if nxt else ""), guard + 1
+        return tuple(inside), cars(links[0][0])
+
     def best_lanes(self, vid: str) -> tuple[str, tuple]:
         """The vehicle's lane and SUMO's route guidance for its edge (``getBestLanes``: per lane, (lane,
         length, occupation, offset to the best lane, allows continuation, next lanes))."""

@@ -25,7 +25,8 @@ from cosim.settings.config import load_scenario
 from cosim.sim.loop import LOG_COLUMNS, CoSimLoop, _Seen, _simple
 from cosim.sim.observation import (GreenWindow, LeaderView, LightSpat, Observation, SignalView,
                                    frozen_new)
-from cosim.sim.plant import OVERRIDE_TOL_MPS, SumoPlant, _simple_state
+from cosim.sim.plant import OVERRIDE_TOL_MPS, SumoPlant
+from cosim.sim.plant_tls import simple_state
 from cosim.sim.signal_program import SignalProgram
 from cosim.sim.queue_discharge import discharged_windows, vehicles_ahead
 from cosim.sim.spat import SpatProvider
@@ -49,7 +50,7 @@ class RefPlant(SumoPlant):
     def link_program(self, tls_id, link_index):
         logic = self._logic(tls_id)
         durs = tuple(float(p.duration) for p in logic.phases)
-        states = tuple(_simple_state(p.state[link_index]) for p in logic.phases)
+        states = tuple(simple_state(p.state[link_index]) for p in logic.phases)
         phase, end = self.phase_key(tls_id)
         return SignalProgram(tls_id, math.nan, durs, states, float(end - sum(durs[: phase + 1])))
 

@@ -15,10 +15,13 @@ same results) and says so in :attr:`Engine.compile_info`.
 from __future__ import annotations
 
 import hashlib
+import importlib.machinery
+import importlib.util
 import inspect
 import os
 import shutil
 import subprocess
+import sysconfig
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -106,6 +109,40 @@ def compiler() -> str:
         if name and shutil.which(name):
             return name
     raise RuntimeError("no C compiler found (set CC, or mpc.jit = false)")
+
+
+def extension(name: str, src: str, cflags: tuple[str, ...], includes: tuple[str, ...] = (), key: tuple[str, ...] = (),
+              cache_dir: str = "", what: str = "kernels"):
+    """A small CPython extension module ``name`` compiled from the C source ``src`` once per machine into
+    the MPC cache folder (:func:`cache_root`; the file name carries a hash of the source, the flags, the
+    include folders, ``key`` and the interpreter's extension suffix, so a change recompiles), built
+    atomically (:func:`cosim.atomic.build_file`) and loaded; None without a C compiler or the Python
+    headers, or if compiling fails (the caller's Python path then runs). The Python headers' folder is
+    always on the include path; ``includes`` adds more (numpy's, for example)."""
+    include, suffix = sysconfig.get_paths()["include"], sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    incs = (include, *includes)
+    digest = hashlib.sha256("\n".join((src, " ".join(cflags), *incs, *key, suffix)).encode()).hexdigest()[:16]
+    try:
+        folder = cache_root(cache_dir)
+        folder.mkdir(parents=True, exist_ok=True)
+        lib = folder / f"{name.lstrip('_')}_{digest}{suffix}"
+        if not lib.is_file():
+            def build(tmp: Path) -> Path:
+                (tmp / f"{name}.c").write_text(src)
+                cmd = [compiler(), *cflags, *(f"-I{i}" for i in incs), str(tmp / f"{name}.c"), "-o",
+                       str(tmp / "lib.so"), "-lm"]
+                proc = subprocess.run(cmd, capture_output=True, text=True)
+                if proc.returncode != 0:
+                    raise RuntimeError(f"compiling the {what} failed: {' '.join(cmd)}\n{proc.stderr}")
+                return tmp / "lib.so"
+            build_file(lib, build)
+        loader = importlib.machinery.ExtensionFileLoader(name, str(lib))
+        spec = importlib.util.spec_from_file_location(name, str(lib), loader=loader)
+        mod = importlib.util.module_from_spec(spec)
+        loader.exec_module(mod)
+    except (RuntimeError, OSError, ImportError):
+        return None
+    return mod
 
 
 def solver_for(n: int, solver_name: str, jit: bool, tol: float, max_iter: int,

@@ -34,17 +34,11 @@ Units as in :mod:`cosim.planner.mpc`: positions [m], speeds [m/s], times [s].
 
 from __future__ import annotations
 
-import hashlib
-import importlib.machinery
-import importlib.util
 import math
-import subprocess
-import sysconfig
 from pathlib import Path
 
 import numpy as np
 
-from cosim.atomic import build_file
 from cosim.sim.observation import Command, SolveInfo, frozen_new
 from cosim.planner import mpc_cache
 from cosim.planner.mpc_predict import brake_gap_lower_m, departure, leader_front_m, predict_leader
@@ -230,31 +224,8 @@ def library(cache_dir: str = ""):
     numpy headers (then the Python glue runs)."""
     if cache_dir in _LIB:
         return _LIB[cache_dir]
-    src = _C_SOURCE.read_text()
-    include, suffix = sysconfig.get_paths()["include"], sysconfig.get_config_var("EXT_SUFFIX") or ".so"
-    np_include = np.get_include()
-    digest = hashlib.sha256("\n".join((src, " ".join(CFLAGS), include, np_include, np.__version__,
-                                        suffix)).encode()).hexdigest()[:16]
-    try:
-        folder = mpc_cache.cache_root(cache_dir)
-        folder.mkdir(parents=True, exist_ok=True)
-        lib = folder / f"mpc_glue_{digest}{suffix}"
-        if not lib.is_file():
-            def build(tmp: Path) -> Path:
-                (tmp / "mpc_glue.c").write_text(src)
-                cmd = [mpc_cache.compiler(), *CFLAGS, f"-I{include}", f"-I{np_include}", str(tmp / "mpc_glue.c"), "-o",
-                       str(tmp / "lib.so"), "-lm"]
-                proc = subprocess.run(cmd, capture_output=True, text=True)
-                if proc.returncode != 0:
-                    raise RuntimeError(f"compiling the glue kernels failed: {' '.join(cmd)}\n{proc.stderr}")
-                return tmp / "lib.so"
-            build_file(lib, build)
-        loader = importlib.machinery.ExtensionFileLoader("_mpc_glue", str(lib))
-        spec = importlib.util.spec_from_file_location("_mpc_glue", str(lib), loader=loader)
-        mod = importlib.util.module_from_spec(spec)
-        loader.exec_module(mod)
-    except (RuntimeError, OSError, ImportError):
-        mod = None
+    mod = mpc_cache.extension("_mpc_glue", _C_SOURCE.read_text(), CFLAGS, (np.get_include(),), (np.__version__,),
+                              cache_dir, "glue kernels")
     _LIB[cache_dir] = mod
     return mod
 

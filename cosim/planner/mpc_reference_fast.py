@@ -38,18 +38,12 @@ Units: times absolute [s], positions front-bumper x [m], speeds [m/s].
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import importlib.machinery
-import importlib.util
 import math
-import subprocess
 from bisect import bisect_left
-import sysconfig
 from pathlib import Path
 
 import numpy as np
 
-from cosim.atomic import build_file
 from cosim.sim.observation import frozen_new
 from cosim.planner import mpc_cache, spat_shared
 from cosim.planner.mpc_exit import exit_args, exit_speeds, exit_speeds_into
@@ -75,29 +69,8 @@ def library(cache_dir: str = ""):
     compiler or no Python headers are found or compiling fails (then the Python path plans)."""
     if cache_dir in _LIB:
         return _LIB[cache_dir]
-    src = "\n".join(p.read_text() for p in _C_SOURCES)
-    include, suffix = sysconfig.get_paths()["include"], sysconfig.get_config_var("EXT_SUFFIX") or ".so"
-    digest = hashlib.sha256("\n".join((src, " ".join(CFLAGS), include, suffix)).encode()).hexdigest()[:16]
-    try:
-        folder = mpc_cache.cache_root(cache_dir)
-        folder.mkdir(parents=True, exist_ok=True)
-        lib = folder / f"mpc_reference_{digest}{suffix}"
-        if not lib.is_file():
-            def build(tmp: Path) -> Path:
-                (tmp / "mpc_reference.c").write_text(src)
-                cmd = [mpc_cache.compiler(), *CFLAGS, f"-I{include}", str(tmp / "mpc_reference.c"),
-                       "-o", str(tmp / "lib.so"), "-lm"]
-                proc = subprocess.run(cmd, capture_output=True, text=True)
-                if proc.returncode != 0:
-                    raise RuntimeError(f"compiling the reference kernels failed: {' '.join(cmd)}\n{proc.stderr}")
-                return tmp / "lib.so"
-            build_file(lib, build)
-        loader = importlib.machinery.ExtensionFileLoader("_mpc_reference", str(lib))
-        spec = importlib.util.spec_from_file_location("_mpc_reference", str(lib), loader=loader)
-        mod = importlib.util.module_from_spec(spec)
-        loader.exec_module(mod)
-    except (RuntimeError, OSError, ImportError):
-        mod = None
+    mod = mpc_cache.extension("_mpc_reference", "\n".join(p.read_text() for p in _C_SOURCES), CFLAGS,
+                              cache_dir=cache_dir, what="reference kernels")
     _LIB[cache_dir] = mod
     return mod
 

@@ -12,44 +12,19 @@ setting is checked like the thread count's.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from cosim.planner import mpc_batch_c
 from cosim.planner.mpc_batch_c import CBatch
-from cosim.runner import run_once
-from cosim.settings.config import load_scenario
-
-ROOT = Path(__file__).resolve().parents[1]
-ARTERIAL = ROOT / "scenarios" / "arterial.toml"
-
-
-def _same(a: tuple, b: tuple) -> bool:
-    """Decision vectors identical as bytes (NaN included), same flags and iterations."""
-    return a[0].tobytes() == b[0].tobytes() and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
+from tests.test_batch_threads import record_arterial_calls, same_solution
 
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     """Every batched call of the arterial at 50 %, first 60 s: [(P, W0, limits, result)], and the solver."""
-    sc = load_scenario(ARTERIAL, {"traffic.connected_share": 0.5, "sim.end_s": 60.0})
-    calls, solvers = [], []
-    solve = CBatch.solve
-
-    def recording(self, P, W0, limits=None, threads=None):
-        out = solve(self, P, W0, limits, threads)
-        calls.append((np.array(P, dtype=float), np.array(W0, dtype=float), np.array(limits, dtype=float), out))
-        solvers.append(self)
-        return out
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(mpc_batch_c, "THREADS", 1)
-        mp.setattr(CBatch, "solve", recording)
-        run_once(sc, "mpc", tmp_path_factory.mktemp("batch-speedups") / "run", reuse=False,
-                 keep_sumo_outputs=False)
-    return calls, solvers[0]
+    calls, solver, _ = record_arterial_calls(tmp_path_factory.mktemp("batch-speedups") / "run")
+    return calls, solver
 
 
 def test_recorded_batches_equal_the_rowwise_build(recorded):
@@ -61,7 +36,7 @@ def test_recorded_batches_equal_the_rowwise_build(recorded):
     iters = np.concatenate([c[3][2] for c in calls])
     assert iters.max() > 15                          # some hard problems among them, not only easy warm starts
     for P, W0, lim, out in calls:
-        assert _same(ref.solve(P, W0, lim, threads=1), out), len(P)
+        assert same_solution(ref.solve(P, W0, lim, threads=1), out), len(P)
 
 
 def test_a_batch_of_200_equals_the_rowwise_build(recorded):
@@ -71,7 +46,7 @@ def test_a_batch_of_200_equals_the_rowwise_build(recorded):
     ref = CBatch(fast.lay, rowwise=True).solve(P, W0, lim, threads=1)
     out = fast.solve(P, W0, lim, threads=1)
     assert len(P) == 200 and out[1].mean() > 0.9
-    assert _same(out, ref)
+    assert same_solution(out, ref)
 
 
 def test_early_stop_keeps_the_commanded_speed(recorded, monkeypatch):

@@ -25,17 +25,15 @@ ARTERIAL = ROOT / "scenarios" / "arterial.toml"
 CORES = len(os.sched_getaffinity(0))
 
 
-def _same(a: tuple, b: tuple) -> bool:
+def same_solution(a: tuple, b: tuple) -> bool:
     """Decision vectors identical as bytes (NaN included), same flags and iterations."""
     return a[0].tobytes() == b[0].tobytes() and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
 
 
-@pytest.fixture(scope="module")
-def arterial_runs(tmp_path_factory):
-    """The arterial at 50 %, first 60 s, solved on one thread (every call's inputs and outputs
-    recorded) and on the usable cores: (recorded calls, one-thread run, threaded run, solver)."""
+def record_arterial_calls(out_dir):
+    """Run the arterial at 50 %, first 60 s, with the batched solve on one thread, recording every call:
+    ([(P, W0, limits, result)], the solver, the run's result). Shared with tests/test_batch_speedups.py."""
     sc = load_scenario(ARTERIAL, {"traffic.connected_share": 0.5, "sim.end_s": 60.0})
-    base = tmp_path_factory.mktemp("batch-threads")
     calls, solvers = [], []
     solve = CBatch.solve
 
@@ -48,12 +46,22 @@ def arterial_runs(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(mpc_batch_c, "THREADS", 1)
         mp.setattr(CBatch, "solve", recording)
-        one = run_once(sc, "mpc", base / "one", reuse=False, keep_sumo_outputs=False)
+        result = run_once(sc, "mpc", out_dir, reuse=False, keep_sumo_outputs=False)
+    return calls, solvers[0], result
+
+
+@pytest.fixture(scope="module")
+def arterial_runs(tmp_path_factory):
+    """The arterial at 50 %, first 60 s, solved on one thread (every call's inputs and outputs
+    recorded) and on the usable cores: (recorded calls, one-thread run, threaded run, solver)."""
+    sc = load_scenario(ARTERIAL, {"traffic.connected_share": 0.5, "sim.end_s": 60.0})
+    base = tmp_path_factory.mktemp("batch-threads")
+    calls, solver, one = record_arterial_calls(base / "one")
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(mpc_batch_c, "THREADS", None)
         mp.delenv(mpc_batch_c.THREADS_ENV, raising=False)
         many = run_once(sc, "mpc", base / "many", reuse=False, keep_sumo_outputs=False)
-    return calls, one, many, solvers[0]
+    return calls, one, many, solver
 
 
 def test_recorded_batches_equal_on_two_and_three_threads(arterial_runs):
@@ -62,9 +70,9 @@ def test_recorded_batches_equal_on_two_and_three_threads(arterial_runs):
     sizes = np.array([len(c[0]) for c in calls])
     assert len(calls) > 50 and sizes.max() >= 2 * mpc_batch_c.MIN_CHUNK and sizes.sum() > 1000
     for P, W0, lim, ref in calls:
-        assert _same(solver.solve(P, W0, lim, threads=1), ref)
+        assert same_solution(solver.solve(P, W0, lim, threads=1), ref)
         for t in (2, 3):
-            assert _same(solver.solve(P, W0, lim, threads=t), ref), (len(P), t)
+            assert same_solution(solver.solve(P, W0, lim, threads=t), ref), (len(P), t)
 
 
 def test_a_batch_of_200_equals_one_thread_repeatedly(arterial_runs):
@@ -81,7 +89,7 @@ def test_a_batch_of_200_equals_one_thread_repeatedly(arterial_runs):
     helped = 0
     for _ in range(10):
         for t in (2, 4):
-            assert _same(solver.solve(P, W0, lim, threads=t), ref), t
+            assert same_solution(solver.solve(P, W0, lim, threads=t), ref), t
             assert len(solver.last_split) == t and sum(solver.last_split) == 200
             helped += solver.last_split[0] < 200
     assert helped > 0                                # a pool thread solved some vehicles

@@ -292,7 +292,7 @@ class SpatProvider:
         key = (phase, min_end, max_end, likely)
         prev = self._prev_ends.get(tid)
         if prev is not None and prev[0] == key and prev[1] is logic and prev[2] is chain and prev[3] is later \
-                and min_end and max_end and likely:
+                and all(x == x and x != 0.0 for x in key[1:]):       # no zero, no NaN end
             return prev[4]
         ends: dict = {}
         self._prev_ends[tid] = (key, logic, chain, later, ends)

@@ -9,13 +9,13 @@ Specifications:
   plan, solve and failure counts), bit for bit; once with the solver as it is, and once with its
   output spoilt for some vehicles (a first move too fast for the safety check, a NaN row reported
   converged, a reported failure) so that the fallback, the non-finite and the rescue paths run too;
-- on every step of that run the fast rolling green (:func:`batch_glue.rolling_green`) returns the
-  reference's (:func:`cosim.planner.mpc_traffic.rolling_green`) observation: equal, the same class and
-  fields at every level, the input itself where the reference returns it, on steps where it changes
-  the windows and on steps where it does not;
+- on every step of that run the rolling green (:func:`cosim.planner.mpc_traffic.rolling_green`, its
+  objects built by :func:`cosim.sim.observation.replaced`) returns the observation it returns with
+  ``dataclasses.replace``: equal, the same class and fields at every level, the input itself where
+  that one returns it, on steps where it changes the windows and on steps where it does not;
 - the stored plan's speeds shifted to the step's labels (``MPCController._shifted_speeds``) are the
   reference's two slice copies on every vehicle-step of that run;
-- :func:`batch_glue.replaced` equals ``dataclasses.replace`` and hands any other class to it.
+- :func:`cosim.sim.observation.replaced` equals ``dataclasses.replace`` and hands any other class to it.
 """
 
 from __future__ import annotations
@@ -27,9 +27,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.planner import batch_glue, mpc_fleet, mpc_reference_fast, mpc_traffic
+from cosim.planner import batch_glue, mpc, mpc_fleet, mpc_reference_fast, mpc_traffic
 from cosim.planner.mpc_problem import NU
 from cosim.settings.config import load_scenario
+from cosim.sim import observation
 from cosim.sim.observation import GreenWindow, LightSpat, Observation, SignalView, SolveInfo
 from tests.conftest import ROOT
 
@@ -81,7 +82,7 @@ def _shadowed(sc, out: Path, spoil: bool) -> dict:
     import cosim.planner.mpc_batch_c as mbc
     rec = {"steps": 0, "cmd_same": 0, "state_same": 0, "fallbacks": 0, "rescued": 0, "green": 0, "green_new": 0,
            "green_same": 0, "finished_fast": 0, "compared": 0, "shifted": 0, "shifted_same": 0}
-    make, solve, fast_green = runner.make_fleet, mbc.CBatch.solve, batch_glue.rolling_green
+    make, solve, fast_green = runner.make_fleet, mbc.CBatch.solve, mpc.rolling_green
     finish_solved = batch_glue.finish_solved
 
     def counted(ctl, *a):
@@ -89,7 +90,7 @@ def _shadowed(sc, out: Path, spoil: bool) -> dict:
         return finish_solved(ctl, *a)
 
     def green(obs):
-        got, ref = fast_green(obs), mpc_traffic.rolling_green(obs)
+        got, ref = fast_green(obs), mpc_traffic.rolling_green(obs, replace=dataclasses.replace)
         rec["green"] += 1
         rec["green_new"] += ref is not obs
         rec["green_same"] += (got is obs) if ref is obs else (got == ref and _same_fields(got, ref))
@@ -136,13 +137,13 @@ def _shadowed(sc, out: Path, spoil: bool) -> dict:
         return fleet
 
     runner.make_fleet = fleet_pair
-    batch_glue.rolling_green, batch_glue.finish_solved = green, counted
+    mpc.rolling_green, batch_glue.finish_solved = green, counted
     if spoil:
         mbc.CBatch.solve = _spoilt(solve)
     try:
         runner.run_once(sc, "mpc", out, reuse=False, keep_sumo_outputs=False)
     finally:
-        runner.make_fleet, mbc.CBatch.solve, batch_glue.rolling_green = make, solve, fast_green
+        runner.make_fleet, mbc.CBatch.solve, mpc.rolling_green = make, solve, fast_green
         batch_glue.finish_solved = finish_solved
     return rec
 
@@ -164,21 +165,20 @@ def test_fast_glue_commands_and_state_equal_the_reference(tmp_path, spoil):
 
 
 def test_replaced_equals_dataclasses_replace():
-    assert batch_glue._EPS == mpc_traffic._EPS
     w = (GreenWindow(10.0, 25.0), GreenWindow(70.0, 85.0))
     light = LightSpat("J1", 120.0, w, "g", 20.0, 40.0, 30.0, 0.5, 0.0, True, 2, 14.0)
     sig = SignalView("J1", 120.0, 35.0, "g", 4.0, w)
     obs = Observation(3.0, 0.5, "v", 0, 85.0, 9.0, 0.1, 5.0, 13.9, 0.0, 2.6, 4.5, 900.0, sig, None, (light,),
                       2.5, 9.0, "Krauss", 1.0, 35.0, 8.0, "G", 12.0, 13.9)
     new = (GreenWindow(10.0, 28.0),)
-    for a, b in [(batch_glue.replaced(light, green_windows=new), dataclasses.replace(light, green_windows=new)),
-                 (batch_glue.replaced(sig, green_windows=new), dataclasses.replace(sig, green_windows=new)),
-                 (batch_glue.replaced(obs, lights_ahead=(), signal=None),
+    for a, b in [(observation.replaced(light, green_windows=new), dataclasses.replace(light, green_windows=new)),
+                 (observation.replaced(sig, green_windows=new), dataclasses.replace(sig, green_windows=new)),
+                 (observation.replaced(obs, lights_ahead=(), signal=None),
                   dataclasses.replace(obs, lights_ahead=(), signal=None))]:
         assert a == b and _same_fields(a, b) and hash(a) == hash(b) and repr(a) == repr(b)
         with pytest.raises(dataclasses.FrozenInstanceError):
             setattr(a, dataclasses.fields(a)[0].name, None)
     assert light.green_windows == w                        # the original is untouched
     info = SolveInfo("ok", True, 3, 0.2)
-    assert SolveInfo not in batch_glue._COPYABLE           # any other class: dataclasses.replace itself
-    assert batch_glue.replaced(info, iterations=4) == dataclasses.replace(info, iterations=4)
+    assert SolveInfo not in observation._COPYABLE           # any other class: dataclasses.replace itself
+    assert observation.replaced(info, iterations=4) == dataclasses.replace(info, iterations=4)

@@ -202,9 +202,7 @@ class MPCController:
         """Reference, parameters and warm start of this step: (ref, lead, w0), or an error status."""
         try:
             self.observe_road(obs)
-            # rule 5 (mpc_traffic.rolling_green); with the kernels the same objects built without
-            # dataclasses.replace (batch_glue.rolling_green)
-            obs = rolling_green(obs) if self.lib is None else batch_glue.rolling_green(obs)
+            obs = rolling_green(obs)                     # rule 5 (mpc_traffic.rolling_green)
             ref = hold_line(self, obs, self.planner.reference(obs, self.n))
             lead = self._fill(obs, ref)
             return ref, lead, self._warm_start(obs)

@@ -47,7 +47,7 @@ import math
 
 import numpy as np
 
-from cosim.sim.observation import GreenWindow, Observation
+from cosim.sim.observation import GreenWindow, Observation, frozen_new, replaced
 from cosim.sim.sumo_cf import free_speed_mps, idm_free_mps, idm_free_speed_mps, idm_speed_mps
 from cosim.planner.mpc_predict import leader_to_line_m
 
@@ -422,7 +422,7 @@ def keep_up(ctl, obs: Observation, ref) -> bool:
 ROLLING_GREEN_S = 3.0     # an open green the SPaT no longer lists lasts this long [s] (SUMO's max-gap)
 
 
-def rolling_green(obs: Observation) -> Observation:
+def rolling_green(obs: Observation, replace=replaced) -> Observation:
     """Rule 5: the vehicle's own link shows green but no SPaT window of its next light contains now
     (an actuated green extended past its forecast end, getNextSwitch = minEndTime), or the light is
     actuated and its open green is forecast to end within ``ROLLING_GREEN_S``: the open green is
@@ -430,14 +430,21 @@ def rolling_green(obs: Observation) -> Observation:
     green drives on), re-extended every step while it stays green. Where it ends earlier, the yellow
     decides (:func:`_yellow`): stop if still possible, else through on yellow. Without it the
     planner aimed at the next listed window, a cycle away, and crawled at 0.1 m/s towards a green
-    line (arterial, 50 %). The dilemma-zone hold (rule 3) decides whether that short window is used."""
+    line (arterial, 50 %). The dilemma-zone hold (rule 3) decides whether that short window is used.
+    The new objects are made by ``replace`` (default :func:`cosim.sim.observation.replaced`, a field
+    copy; ``dataclasses.replace`` gives equal objects, tests/test_batch_glue.py checks it on real steps)."""
     sig, lights = obs.signal, obs.lights_ahead
     if sig is None or sig.state != "g" or not lights:
         return obs
     t = obs.time_s
     first = lights[0]
     wins = first.green_windows
-    now = next((w for w in wins if w.start_s <= t + _EPS < w.end_s), None)
+    te = t + _EPS
+    now = None
+    for w in wins:
+        if w.start_s <= te < w.end_s:
+            now = w
+            break
     # an actuated green (its latest end beyond its earliest) is forecast to end at its earliest end,
     # which moves on while vehicles keep arriving: a vehicle near the line waited for it step after step
     actuated = is_actuated(first)
@@ -445,9 +452,9 @@ def rolling_green(obs: Observation) -> Observation:
     if now is not None and (not actuated or now.end_s >= end - _EPS):
         return obs
     start = now.start_s if now is not None else t - obs.step_s
-    later = tuple(w for w in wins if w.start_s > t + _EPS)
+    later = tuple([w for w in wins if w.start_s > te])
     if later and later[0].start_s <= end + _EPS:          # the next listed green follows on: merge
         end, later = max(end, later[0].end_s), later[1:]
-    new = (GreenWindow(start, end),) + later
-    lights = (dataclasses.replace(first, green_windows=new),) + tuple(lights[1:])
-    return dataclasses.replace(obs, lights_ahead=lights, signal=dataclasses.replace(sig, green_windows=new))
+    new = (frozen_new(GreenWindow, start, end),) + later
+    lights = (replace(first, green_windows=new),) + tuple(lights[1:])
+    return replace(obs, lights_ahead=lights, signal=replace(sig, green_windows=new))

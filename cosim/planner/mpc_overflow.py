@@ -271,3 +271,63 @@ def overflow_reference(pl, obs, gates, taus: np.ndarray, v_ref: np.ndarray, head
         out = np.where(taus > end, np.maximum(v_ref, v_top - cfg.reference_firm_decel_mps2 * (taus - end)),
                        out)
     return out
+
+
+def overflow_args(pl, obs, gates, heads: bool) -> tuple | None:
+    """The C twin's view of :func:`overflow_reference` for planner ``pl`` (mpc_overflow.c's ``over_core``):
+    None where it keeps the taut string (the last green is open), else (the lights past whose hold has
+    ended, to drop from ``pl._holds`` once the profile is made, and over_core's 29 arguments: the
+    observation, the hold past the light just crossed, the gate and the next one, the planner's
+    speeds, rates and sizing). Reads only; the hold bookkeeping is :func:`store_hold`'s."""
+    t, x, dt = obs.time_s, obs.position_m, obs.step_s
+    cfg, g = pl.cfg, gates[0]
+    last = len(gates) == 1 and cfg.exit_sprint and g.stop_line_m >= obs.segment_end_m - 0.5
+    if last and g.onset_s <= t + dt + _EPS:
+        return None
+    hold, done = None, ()
+    for p, h in pl._holds.items():                # overflow_reference's loop, its pops left for later
+        if p < x:
+            if t >= h[0]:
+                done += (p,)
+            elif t < h[0]:
+                hold = h
+    slot = pl.slot
+    if len(gates) >= 2:
+        nxt = gates[1]
+        has_next, n_line, n_onset = True, nxt.stop_line_m, nxt.onset_s
+        n_last = cfg.exit_sprint and n_line >= obs.segment_end_m - 0.5
+    else:
+        has_next, n_line, n_onset, n_last = False, 0.0, 0.0, False
+    return done, (t, x, obs.speed_mps, dt, None if hold is None else hold[0], 0.0 if hold is None else hold[1],
+                  heads, last, slot.behind, slot.rank, g.stop_line_m, g.onset_s, g.lo_s, g.end_s, has_next, n_line,
+                  n_onset, n_last, pl.vmax, cfg.exit_speed_share, pl.v_fast, cfg.exit_launch_mps, pl.launch_mps,
+                  pl.decel, cfg.stop_margin_m, pl.front_delay_s, pl.hard_headway_s, cfg.reference_firm_decel_mps2,
+                  pl.overflow_ramp)
+
+
+def store_hold(pl, done: tuple, line_m: float, hold: tuple[float, float]) -> None:
+    """:func:`overflow_reference`'s hold bookkeeping after its C twin made the profile: the ended holds
+    (``done``, from :func:`overflow_args`) dropped, the hold past ``line_m`` ((until [s], speed [m/s]))
+    stored."""
+    holds = pl._holds
+    for p in done:
+        del holds[p]
+    holds[line_m] = hold
+
+
+def overflow_reference_c(lib, pl, obs, gates, block: np.ndarray, heads: bool) -> bool | None:
+    """:func:`overflow_reference` with its arithmetic in one C call (``overflow_ref``, mpc_overflow.c in
+    the reference planner's extension ``lib``, operation by operation: the same doubles), its profile
+    written into ``block[1]`` in place (which holds the v_ref it starts from; ``block[0]``: the stage
+    times). True: ``block[1]`` is the overflow profile; False: keep the taut string (its None);
+    None: the C call declined (where the Python raises or may raise), nothing changed, so the caller
+    runs :func:`overflow_reference`. The hold bookkeeping (``pl._holds``) stays Python
+    (:func:`overflow_args`, :func:`store_hold`)."""
+    args = overflow_args(pl, obs, gates, heads)
+    if args is None:
+        return False
+    got = lib.overflow_ref(block, *args[1])
+    if got is None:
+        return None
+    store_hold(pl, args[0], gates[0].stop_line_m, got)
+    return True

@@ -426,6 +426,8 @@ static PyObject *py_tail(PyObject *self, PyObject *const *a, Py_ssize_t na) {
 
 static PyObject *py_valley(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_overflow.c */
 static PyObject *py_overflow_speeds(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_overflow.c */
+static PyObject *py_overflow_ref(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_overflow.c */
+static PyObject *py_plan_over(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_plan_over.c */
 static PyObject *py_align(PyObject *self, PyObject *const *a, Py_ssize_t na);    /* mpc_leader.c */
 static PyObject *py_leader(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_leader.c */
 static PyObject *py_net_clip(PyObject *self, PyObject *const *a, Py_ssize_t na);   /* mpc_clip.c */
@@ -438,6 +440,8 @@ static PyMethodDef methods[] = {
     {"tail", (PyCFunction)(void (*)(void))py_tail, METH_FASTCALL, "rate limit, eq. 4 bands, stop bounds"},
     {"valley", (PyCFunction)(void (*)(void))py_valley, METH_FASTCALL, "mpc_overflow.valley_speeds"},
     {"overflow_speeds", (PyCFunction)(void (*)(void))py_overflow_speeds, METH_FASTCALL, "mpc_overflow.overflow_speeds"},
+    {"overflow_ref", (PyCFunction)(void (*)(void))py_overflow_ref, METH_FASTCALL, "mpc_overflow.overflow_reference"},
+    {"plan_over", (PyCFunction)(void (*)(void))py_plan_over, METH_FASTCALL, "string, exit, overflow, tail, band"},
     {"align", (PyCFunction)(void (*)(void))py_align, METH_FASTCALL, "Planner._aligned's loop"},
     {"leader", (PyCFunction)(void (*)(void))py_leader, METH_FASTCALL, "predict_leader's plan branch"},
     {"net_clip", (PyCFunction)(void (*)(void))py_net_clip, METH_FASTCALL, "mpc_traffic.net_clip's stage loop"},

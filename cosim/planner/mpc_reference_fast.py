@@ -48,14 +48,15 @@ import numpy as np
 from cosim.sim.observation import frozen_maker, frozen_new
 from cosim.planner import mpc_cache, mpc_glue, spat_shared
 from cosim.planner.mpc_exit import exit_args, exit_speeds, exit_speeds_into
-from cosim.planner.mpc_overflow import leader_offset_s, overflow_reference
+from cosim.planner.mpc_overflow import (leader_offset_s, overflow_args, overflow_reference, overflow_reference_c,
+                                        store_hold)
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_reference import Planner, Reference, plan_crossing
 from cosim.planner.mpc_schedule import Gate, settle_speed
 
 # compiled as one translation unit, in this order (mpc_overflow.c uses mpc_reference.c's helpers)
 _C_SOURCES = tuple(Path(__file__).with_name(f) for f in ("mpc_reference.c", "mpc_overflow.c", "mpc_leader.c",
-                                                         "mpc_clip.c", "mpc_exit.c"))
+                                                         "mpc_clip.c", "mpc_exit.c", "mpc_plan_over.c"))
 CFLAGS = ("-O2", "-fPIC", "-shared", "-fno-builtin", "-ffp-contract=off")
 MAX_LIGHTS = 64          # lights ahead the C buffers hold; a longer chain takes the Python path
 _EPS = 1e-6
@@ -99,6 +100,8 @@ class FastPlanner(Planner):
     c_band: bool = True        # an overflowing vehicle's band in C (mpc_glue.c's over_band); False: numpy
     fast_free: bool = True     # no light ahead: :meth:`_free` (Planner.reference's branch for it, the same
     #                            operations); False: Planner.reference itself (it filters the programs again)
+    c_overflow: bool = True    # the overflow profile in C (mpc_overflow.c's overflow_ref; with ``merged``, the
+    #                            string to the band in one call, plan_over); False: mpc_overflow.overflow_reference
 
     def __init__(self, ctx, index: int):
         super().__init__(ctx, index)
@@ -300,6 +303,35 @@ class FastPlanner(Planner):
         return frozen_new(Reference, v_ref, v_lo, v_hi, stop_ub, stop_env, float(v_ref[0]), (lo0, hi0), gates,
                           ex[8] and legs > 0)
 
+    def _planned_over(self, obs, n: int, nl: int, gates: tuple, first) -> Reference | None:
+        """The rest of :meth:`reference` from the gates (in ``_g``) on, for an overflowing planner, in one
+        C call (``plan_over``, mpc_plan_over.c: the taut string, the exit sprint with :func:`exit_args`'s
+        parameters, the overflow profile with :func:`~cosim.planner.mpc_overflow.overflow_args`'s, the
+        tail and the overflow band, as the separate calls in turn): the same Reference, or None where
+        the exit's Python raises or the overflow's C declines (the separate calls then run)."""
+        cfg = self.cfg
+        t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
+        ex = _NO_EXIT
+        if cfg.exit_sprint and gates[-1].stop_line_m >= obs.segment_end_m - 0.5:
+            ex = exit_args(self, t, x, v, dt, gates)
+            if ex is None:
+                return None
+        over = overflow_args(self, obs, gates, first is None or first[1] is None or gates[0].number > first[0])
+        block = np.empty((6, n))
+        got = self.lib.plan_over(
+            self._g, nl, t, x, v, self.vmax, dt, block, ex[0], ex[1], ex[2], ex[3], ex[4], cfg.stop_margin_m,
+            ex[5], ex[6], ex[7], max(cfg.reference_decel_mps2, cfg.reference_firm_decel_mps2),
+            max(cfg.reference_accel_mps2, self.sprint_accel if cfg.exit_sprint else 0.0), self.vmin, self.traffic,
+            self.traffic_window_s, self.overflow_band_mps, None if over is None else over[1])
+        if got is None:
+            return None
+        lo0, hi0, legs, until, v_top = got
+        if until is not None:
+            store_hold(self, over[0], gates[0].stop_line_m, (until, v_top))
+        _, v_ref, v_lo, v_hi, stop_ub, stop_env = block
+        return frozen_new(Reference, v_ref, v_lo, v_hi, stop_ub, stop_env, float(v_ref[0]), (lo0, hi0), gates,
+                          ex[8] and legs > 0)
+
     def _free(self, t: float, v: float, dt: float, n: int) -> Reference:
         """:meth:`Planner.reference` of a vehicle with no light ahead (past the last one, ~14 % of the
         arterial's vehicle-steps at 50 %): hold its speed, or, with the exit sprint, leave at a_max up to
@@ -346,6 +378,10 @@ class FastPlanner(Planner):
             ref = self._planned(obs, n, nl, gates, first)
             if ref is not None:
                 return ref
+        elif self.merged and self.fast_exit and self.overflow and self.c_overflow and self.c_band:
+            ref = self._planned_over(obs, n, nl, gates, first)
+            if ref is not None:
+                return ref
         # this step's arrays: stage labels, v_ref, v_lo, v_hi, stop_ub, stop_env (rows of one block)
         block = np.empty((6, n))
         flat = lib.string(self._g, nl, t, x, v, self.vmax, dt, block)
@@ -363,11 +399,19 @@ class FastPlanner(Planner):
             else:
                 sprint = got
         if self.overflow:
-            v_ov = overflow_reference(self, obs, gates, taus, v_ref,
-                                      first is None or first[1] is None or gates[0].number > first[0], self._valley,
-                                      self._overflow_speeds)
-            if v_ov is not None:
-                v_ref, over = v_ov, True
+            heads = first is None or first[1] is None or gates[0].number > first[0]
+            got = None
+            if self.c_overflow:
+                # in C on the block's row 1 (the v_ref so far copied there first), or the Python below
+                if v_ref is not string_ref:
+                    block[1] = v_ref
+                v_ref = string_ref
+                got = overflow_reference_c(lib, self, obs, gates, block, heads)
+                over = bool(got)
+            if got is None:
+                v_ov = overflow_reference(self, obs, gates, taus, v_ref, heads, self._valley, self._overflow_speeds)
+                if v_ov is not None:
+                    v_ref, over = v_ov, True
         up = max(cfg.reference_accel_mps2, self.sprint_accel if cfg.exit_sprint else 0.0)
         down = cfg.reference_decel_mps2
         if self.overflow:

@@ -1,0 +1,155 @@
+"""Issue 29 items 1 and 3 (helper Y1): the controller's per-vehicle Python moved off the platoon's path
+decides as the Python it replaces.
+
+Specifications, on real closed-loop steps replayed through two fleets (every observation handed to
+the fleet, recorded once): one with the new paths on (``FastPlanner.c_overflow``: the overflow profile
+in C, mpc_overflow.c's ``overflow_ref``; with ``FastPlanner.merged``, the string, exit sprint, overflow
+profile, tail and band in one call, mpc_plan_over.c's ``plan_over``), one with them off (the Python of
+:func:`cosim.planner.mpc_overflow.overflow_reference` between the separate calls). On an overflowing corridor platoon (12
+vehicles, 3 lights 400 m apart, 60 s) and on the 200-vehicle platoon of the bench
+(bench.bench_scaling._platoon, first 30 s):
+
+- every Reference is the same (the bytes of every array, every other field) and every command the
+  same (every field, the solve time aside), and the planners' hold bookkeeping (``_holds``) too;
+- the C path ran on most vehicle-steps (it is not a silent fallback to the Python).
+
+And by hand: where the Python may divide by zero (a zero hard-gap headway) the C call declines,
+leaving the block and the holds untouched (the Python then runs, and raises where it raises).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cosim.planner import mpc_overflow, mpc_reference_fast
+from cosim.planner.context import ControllerContext
+from cosim.planner.mpc_reference_fast import FastPlanner
+from cosim.planner.registry import make_fleet
+from cosim.settings.config import load_scenario
+from tests.conftest import ROOT
+
+CORRIDOR8 = ROOT / "scenarios" / "corridor8.toml"
+PLATOON12 = {"platoon.vehicles": 12, "corridor.signal_spacing_m": 400.0, "corridor.signal_count": 3,
+             "sim.duration_s": 60.0}
+REF_ARRAYS = ("v_ref", "v_lo", "v_hi", "stop_ub", "stop_env")
+
+pytestmark = pytest.mark.skipif(mpc_reference_fast.library() is None, reason="no C compiler")
+
+
+def _text(cmd) -> str:
+    """A command's fields as text, its solve time zeroed: equal text is the same doubles."""
+    solve = dataclasses.replace(cmd.solve, solve_ms=0.0) if cmd.solve is not None else None
+    return repr(dataclasses.replace(cmd, solve=solve))
+
+
+def _same_ref(a, b) -> bool:
+    """Two References with the same class, the same bytes in every array and the same other fields."""
+    if type(a) is not type(b):
+        return False
+    for k in REF_ARRAYS:
+        x, y = getattr(a, k), getattr(b, k)
+        if x.dtype != y.dtype or x.shape != y.shape or x.tobytes() != y.tobytes():
+            return False
+    return all(type(getattr(a, k)) is type(getattr(b, k)) and repr(getattr(a, k)) == repr(getattr(b, k))
+               for k in ("target_mps", "window_mps", "gates", "sprint"))
+
+
+def _record(sc, tmp):
+    from bench.bench_mpc_scaling import record_steps
+    recorded, _ = record_steps(sc, tmp / "run")
+    return sc, [s for s in recorded if s]
+
+
+@pytest.fixture(scope="module")
+def platoon12(tmp_path_factory):
+    return _record(load_scenario(CORRIDOR8, PLATOON12), tmp_path_factory.mktemp("y1p12"))
+
+
+@pytest.fixture(scope="module")
+def platoon200(tmp_path_factory):
+    from bench.bench_scaling import _platoon
+    return _record(_platoon(load_scenario(CORRIDOR8), 200, 30.0), tmp_path_factory.mktemp("y1p200"))
+
+
+def _flags(monkeypatch, on: bool, merged: bool) -> None:
+    monkeypatch.setattr(FastPlanner, "c_overflow", on)
+    monkeypatch.setattr(FastPlanner, "merged", merged if on else True)
+
+
+def _replay_both(monkeypatch, sc, recorded, merged: bool):
+    """Both fleets on the same steps: (vehicle-steps, equal commands, equal References, References
+    made, C overflow calls that gave a profile, the fleets)."""
+    ctx = ControllerContext.from_scenario(sc)
+    reference, c_over, over_plan = FastPlanner.reference, mpc_overflow.overflow_reference_c, FastPlanner._planned_over
+    refs: dict[bool, list] = {True: [], False: []}
+    state = {"on": False, "c": 0}
+
+    def recorded_reference(self, obs, n):
+        out = reference(self, obs, n)
+        refs[state["on"]].append(out)
+        return out
+
+    def counted(*a, **k):
+        got = c_over(*a, **k)
+        state["c"] += got is True
+        return got
+
+    def counted_plan(*a, **k):
+        got = over_plan(*a, **k)
+        state["c"] += got is not None
+        return got
+
+    monkeypatch.setattr(FastPlanner, "reference", recorded_reference)
+    monkeypatch.setattr(mpc_reference_fast, "overflow_reference_c", counted)
+    monkeypatch.setattr(FastPlanner, "_planned_over", counted_plan)
+    fleets = {True: make_fleet("mpc", ctx), False: make_fleet("mpc", ctx)}
+    same = total = 0
+    for obs_of in recorded:
+        out = {}
+        for on in (False, True):
+            _flags(monkeypatch, on, merged)
+            state["on"] = on
+            out[on] = fleets[on].make_steps(obs_of)
+        for vid, cmd in out[True].items():
+            total += 1
+            same += _text(cmd) == _text(out[False][vid])
+    equal_refs = sum(_same_ref(a, b) for a, b in zip(refs[True], refs[False]))
+    return total, same, equal_refs, (len(refs[True]), len(refs[False])), state["c"], fleets
+
+
+def _holds(fleet) -> list:
+    return [repr(sorted(c.planner._holds.items())) for c in fleet.controllers.values()]
+
+
+@pytest.mark.parametrize("which,merged", [("platoon12", True), ("platoon12", False), ("platoon200", True)])
+def test_overflow_in_c_as_the_python(platoon12, platoon200, monkeypatch, which, merged):
+    """``merged``: the string to the band in one call (plan_over), else the separate calls with the
+    overflow profile alone in C (overflow_ref)."""
+    sc, recorded = platoon12 if which == "platoon12" else platoon200
+    total, same, equal_refs, made, c_calls, fleets = _replay_both(monkeypatch, sc, recorded, merged)
+    assert same == total and total > 500, (same, total)
+    assert made[0] == made[1] == equal_refs, (made, equal_refs)
+    assert c_calls > total // 2, (c_calls, total)            # the C profile ran, not the fallback
+    assert _holds(fleets[True]) == _holds(fleets[False])
+
+
+def test_overflow_c_declines_where_the_python_divides(platoon12):
+    """A zero hard-gap headway (the Python divides by it where a front is late): the C call returns
+    None with nothing written, so the caller's Python decides (and raises where it raises)."""
+    sc, recorded = platoon12
+    fleet = make_fleet("mpc", ControllerContext.from_scenario(sc))
+    for obs_of in recorded[:4]:
+        fleet.make_steps(obs_of)
+    vid, obs = next(iter(recorded[4].items()))
+    ctl = fleet.controllers[vid]
+    pl = ctl.planner
+    ref = pl.reference(obs, ctl.n)
+    assert pl.overflow and ref.gates
+    pl.hard_headway_s = 0.0
+    block = np.vstack([obs.time_s + obs.step_s * np.arange(1, ctl.n + 1), ref.v_ref, np.zeros((4, ctl.n))])
+    before, holds = block.tobytes(), dict(pl._holds)
+    got = mpc_overflow.overflow_reference_c(pl.lib, pl, obs, ref.gates, block, True)
+    assert got is None and block.tobytes() == before and pl._holds == holds

@@ -18,6 +18,13 @@ class ReferenceLoop(CoSimLoop):
     """Every fast path of the loop's files off."""
 
     fast_observe = False
+    fast_glue = False
+
+
+class ReferencePlant(SumoPlant):
+    """``getBestLanes`` at every call."""
+
+    best_lanes_once = False
 
 
 @pytest.mark.parametrize("sets", [
@@ -29,7 +36,7 @@ class ReferenceLoop(CoSimLoop):
 def test_fast_loop_gives_the_observations_and_log_of_the_reference(tmp_path, sets):
     sc = load_scenario(ARTERIAL, sets)
     new_obs, new = _run(sc, tmp_path / "new", CoSimLoop, SumoPlant)
-    ref_obs, ref = _run(sc, tmp_path / "ref", ReferenceLoop, SumoPlant)
+    ref_obs, ref = _run(sc, tmp_path / "ref", ReferenceLoop, ReferencePlant)
     assert sum(len(o) for o in new_obs) > 500            # the comparison is not vacuous
     assert any(ob.leader is not None and ob.leader.plan_position_m for o in new_obs for ob in o.values())
     assert any(ob.leader is not None and not ob.leader.connected for o in new_obs for ob in o.values())
@@ -70,3 +77,41 @@ def test_plant_reads_are_read_and_route_read(tmp_path):
             reads += len(ids)
             limited += sum(r[6] == r[6] for r in got)
     assert reads > 10_000 and 0 < limited < reads      # both branches of the lane's limit
+
+
+def test_cooperation_over_the_blinking_vehicles_is_the_rule_over_all(tmp_path):
+    """handover_coop.cooperating_blinking given SumoPlant.blinking (the fast loop's cooperation rule) gives
+    at every label what handover_coop.cooperating gives over every vehicle, on 300 s of the arterial at
+    50 % connected under SUMO's own driving (vehicles signal before their turns and lane changes); the
+    holding set is the previous label's result. ``best_lanes`` is read once per vehicle and label: the
+    second call returns the first call's object and equals a fresh ``getBestLanes``."""
+    from cosim.sim.handover_coop import cooperating, cooperating_blinking
+    from cosim.sim.sumo_inputs import build_any
+
+    sc = load_scenario(ARTERIAL, {"traffic.connected_share": 0.5})
+    files, init = build_any(sc, tmp_path / "sumo")
+    connected = set(init.connected)
+    blinks = rule_hits = best = 0
+    holding: set = set()
+    with SumoPlant(files, sc.sim.step_s, tmp_path, (), write_outputs=False) as plant:
+        for _step in range(600):
+            plant.step()
+            plant.arrived_ids()
+            ids = plant.vehicle_ids()
+            speeds = dict(zip(ids, plant.read(ids)[1]))
+            blinking = plant.blinking(ids)
+            assert blinking == [(v, plant.signals(v)) for v in ids if plant.signals(v) & 3]
+            got = cooperating_blinking(plant, blinking, connected, speeds, holding)
+            want = cooperating(plant, ids, connected, speeds, holding)
+            assert list(got.items()) == list(want.items())
+            assert cooperating_blinking(plant, blinking, set(), speeds, holding) == {}
+            for vid, _bits in blinking[:3]:
+                first = plant.best_lanes(vid)
+                assert plant.best_lanes(vid) is first
+                del plant._best_now[vid]
+                assert plant.best_lanes(vid) == first        # a fresh read at the same label
+                best += 1
+            blinks += len(blinking)
+            rule_hits += len(got)
+            holding = set(got)
+    assert blinks > 1000 and rule_hits > 0 and best > 100   # not vacuous (seen: 3,266 / 24 / 1,627)

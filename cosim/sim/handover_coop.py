@@ -67,3 +67,25 @@ def cooperating(plant, ids, connected, speed_mps: dict, holding) -> dict[str, st
             if fol in holding or gap_m < plant.secure_gap_m(fol, vid, speed_mps[fol], speed_mps[vid]):
                 out[fol] = vid
     return out
+
+
+def cooperating_blinking(plant, blinking, connected, speed_mps: dict, holding) -> dict[str, str]:
+    """:func:`cooperating` given ``blinking``, the ``(vehicle, signal bits)`` of the vehicles on the road
+    that show a blinker, in the order of ``ids`` (:meth:`cosim.sim.plant.SumoPlant.blinking`; read only
+    when ``connected`` is not empty, as :func:`cooperating` reads them): the same result, without a
+    call per vehicle for those that do not signal."""
+    out: dict[str, str] = {}
+    if not connected:
+        return out
+    for vid, signals in blinking:
+        if vid not in speed_mps:
+            continue
+        side = wanted_side(signals, lane_offset(*plant.best_lanes(vid)))
+        if side == 0:
+            continue
+        for fol, gap_m in plant.side_followers(vid, side > 0):
+            if fol not in connected or fol not in speed_mps:
+                continue
+            if fol in holding or gap_m < plant.secure_gap_m(fol, vid, speed_mps[fol], speed_mps[vid]):
+                out[fol] = vid
+    return out

@@ -28,8 +28,8 @@ from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observat
 from cosim.sim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
 from cosim.sim.handover import (LANE_CHANGE, PRIORITY_STATES, YIELD, arrives_on_s, clear_to_line,
                                 held_at_priority_link, lane_offset, reach_m, stop_link_ahead, yield_link)
-from cosim.sim.handover_coop import COOPERATE, cooperating
-from cosim.sim.loop_fast import Seen, observe_commanded, read_all
+from cosim.sim.handover_coop import COOPERATE, cooperating, cooperating_blinking
+from cosim.sim.loop_fast import NO_CMD as _NO_CMD, Seen, apply_commands, log_rows, observe_commanded, read_all
 from cosim.sim.v2x import WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w
 from cosim.sim.v2x_info import InfoLayer
 
@@ -42,7 +42,6 @@ CROSSING_COLUMNS = ("time_s", "vehicle_id", "tls_id", "link_index", "state", "co
 # Every change of a light's state string (one character per link), from the label it first shows
 SIGNAL_COLUMNS = ("time_s", "tls_id", "state")
 
-_NO_CMD = (math.nan, math.nan, math.nan, math.nan, math.nan, "", 0, "")
 _new_observation, _new_signal = frozen_maker(Observation), frozen_maker(SignalView)   # observation.frozen_new
 
 
@@ -116,9 +115,12 @@ class CoSimLoop:
     are shared over V2V; ``order`` numbers vehicles for the log (route-file order), others get -1.
 
     ``fast_observe`` False: each commanded vehicle through :meth:`_sumos_turn` and :meth:`_observation`
-    (the reference of :func:`cosim.sim.loop_fast.observe_commanded`, which fuses them)."""
+    (the reference of :func:`cosim.sim.loop_fast.observe_commanded`, which fuses them); ``fast_glue``
+    False: :meth:`apply` and :meth:`_log` run their own bodies (the reference of
+    :func:`cosim.sim.loop_fast.apply_commands` and :func:`~cosim.sim.loop_fast.log_rows`)."""
 
     fast_observe = True
+    fast_glue = True
 
     def __init__(self, plant: SumoPlant, sc: Scenario, spec: ControllerSpec, fleet, connected: set[str],
                  order: dict[str, int] | None = None, end_s: float | None = None):
@@ -144,6 +146,7 @@ class CoSimLoop:
         self._raw_ids: tuple[str, ...] | None = None   # SUMO's id list at the last label, and its sorted copy
         self._sorted_ids: list[str] = []
         self._fields: dict[str, tuple] = {}
+        self._log_keys: tuple | None = None         # (id list, its cosim.sim.loop_fast.log_keys)
         self._vtype_rows: dict[str, tuple] = {}     # vType -> cosim.sim.loop_fast.vtype_row
         self._follow_models: dict[str, str] = {}   # vType -> plant.follow_model, once known
         self.t_s = math.nan
@@ -190,8 +193,9 @@ class CoSimLoop:
         obs = {}
         if self.spec.commands_speed:
             chain: dict[str, int] = {}
-            self._coop = cooperating(plant, ids, planned, speeds,
-                                     {v for v, why in self._sumo_drives.items() if why == COOPERATE})
+            holding = {v for v, why in self._sumo_drives.items() if why == COOPERATE}
+            self._coop = cooperating_blinking(plant, plant.blinking(ids) if planned else (), planned, speeds, holding) \
+                if self.fast_glue else cooperating(plant, ids, planned, speeds, holding)
             if self.fast_observe:
                 return observe_commanded(self, ids, planned, t)
             sumos_turn, observation, seen = self._sumos_turn, self._observation, self._seen
@@ -301,6 +305,8 @@ class CoSimLoop:
 
     def apply(self, commands: dict[str, Command]) -> None:
         """Send each command to SUMO (None hands the vehicle back to SUMO for this step)."""
+        if self.fast_glue:
+            return apply_commands(self, commands)
         plant = self.plant
         self._fields = {}
         for vid, cmd in commands.items():
@@ -410,6 +416,8 @@ class CoSimLoop:
                 self.res.crossings.append((t, vid, tls_id, link, state, vid in self.connected))
 
     def _log(self) -> None:
+        if self.fast_glue:
+            return log_rows(self)
         rows, t, nan, dt = self.res.rows, self.t_s, math.nan, self.dt
         seen, fields, order, connected, append = self._seen, self._fields, self.order, self.connected, rows.append
         for vid in self._ids:

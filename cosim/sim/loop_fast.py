@@ -10,6 +10,12 @@ plant for a vType's fixed parameters (one row per vType here: :func:`vtype_row`)
 a link that does not show ``s`` made twice, the rule-3 priority-link check's call when the link is not
 a priority one within reach, and the information layer's dispatch on its channel (once per step).
 ``CoSimLoop.fast_observe = False`` runs the two methods instead (the reference).
+
+:func:`apply_commands` and :func:`log_rows` are :meth:`~cosim.sim.loop.CoSimLoop.apply` and
+:meth:`~cosim.sim.loop.CoSimLoop._log` with their per-command and per-row calls inlined (the command's
+log fields, the ideal channel's no-op ``put_plan``, the signal state's simplification) and each
+vehicle's log index and connected flag kept per id list (``CoSimLoop.fast_glue = False``: the methods'
+own bodies, the reference).
 """
 
 from __future__ import annotations
@@ -26,6 +32,11 @@ from cosim.sim.v2x import RouteFrame, leader_view_route
 
 _new_observation, _new_signal = frozen_maker(Observation), frozen_maker(SignalView)
 _NOT_HOLDING = (LANE_CHANGE, YIELD, COOPERATE)
+# a vehicle without a command this step: command_mps, target, window lo / hi, solve_ms, status, iterations,
+# fallback (cosim.sim.loop._command_fields)
+NO_CMD = (math.nan, math.nan, math.nan, math.nan, math.nan, "", 0, "")
+# cosim.sim.loop._simple as a table: SUMO's state character -> the log's 'g' / 'y' (else 'r')
+_SIMPLE = {"G": "g", "g": "g", "y": "y", "Y": "y"}
 
 
 @dataclass(slots=True)
@@ -118,14 +129,17 @@ def observe_commanded(loop, ids, planned, t: float) -> dict[str, Observation]:
             why = None
         if why is None and lane_offset(*best_lanes(vid)) != 0:
             why = LANE_CHANGE
-        link = links[vid] = next_link(vid)
-        if why is None and yield_link(link[0], link[1], link[2], v, decel, dt, held == YIELD, link[4]):
-            why = YIELD
-        # _held_at_link's own first test, made here
-        if why is None and link[2][:1] in PRIORITY_STATES and link[1] <= reach and held_at_link(vid, s, link, reach):
-            why = YIELD
-        if why is None and vid in coop:
-            why = COOPERATE
+        if why is None:
+            # the next link only for a vehicle rules 1 and 2 leave to the controller: of one they hand over,
+            # nothing reads it (no rule after them runs, no observation is built, it is not logged)
+            link = links[vid] = next_link(vid)
+            if yield_link(link[0], link[1], link[2], v, decel, dt, held == YIELD, link[4]):
+                why = YIELD
+            # _held_at_link's own first test, made here
+            elif link[2][:1] in PRIORITY_STATES and link[1] <= reach and held_at_link(vid, s, link, reach):
+                why = YIELD
+            elif vid in coop:
+                why = COOPERATE
         if why is not None:
             if held != why:
                 hand_over(vid, why, t)
@@ -172,3 +186,71 @@ def observe_commanded(loop, ids, planned, t: float) -> dict[str, Observation]:
                                     row[2], decel, last if isfinite(last) else pos + 1e9, signal, leader, lights,
                                     row[1], row[4], model, row[5], link[1], link[3], link[2], link[5], link[6])
     return obs
+
+
+def apply_commands(loop, commands: dict) -> None:
+    """:meth:`cosim.sim.loop.CoSimLoop.apply`: each command to SUMO (None hands the vehicle back for this
+    step), the plan kept for V2V, the log's command fields (``_command_fields``) per vehicle."""
+    plant, t, nan = loop.plant, loop.t_s, math.nan
+    fields = loop._fields = {}
+    modes, last_cmd, new_plans, default_mode = loop._mode, loop._last_cmd, loop._new_plans, loop.spec.speed_mode
+    set_speed = plant.set_speed
+    info = loop.info
+    put_plan = info.put_plan if info.channel is not None else None   # put_plan keeps nothing on the ideal channel
+    for vid, cmd in commands.items():
+        mode = default_mode if cmd.speed_mode is None else cmd.speed_mode
+        if modes.get(vid) != mode:
+            plant.take_control(vid, mode)
+            modes[vid] = mode
+        speed = cmd.speed_mps
+        if speed is None:
+            plant.release(vid)
+            last_cmd.pop(vid, None)
+        else:
+            set_speed(vid, speed)
+        if cmd.plan_position_m:
+            plan = new_plans[vid] = (t, cmd.plan_position_m, cmd.plan_speed_mps, cmd.plan_gates)
+            if put_plan is not None:
+                put_plan(vid, t, plan)
+        w, s, target = cmd.window_mps, cmd.solve, cmd.target_speed_mps
+        lo, hi = w if w else (nan, nan)
+        if s:
+            fields[vid] = (nan if speed is None else speed, nan if target is None else target, lo, hi,
+                           s.solve_ms, s.status, s.iterations, s.fallback)
+        else:
+            fields[vid] = (nan if speed is None else speed, nan if target is None else target, lo, hi, nan, "", 0,
+                           "")
+
+
+def log_keys(loop) -> list[tuple[str, int, bool]]:
+    """(vehicle, log index, connected) of each vehicle of the label's id list, in its order: computed when
+    the id list is a new one (``order`` and ``connected`` are fixed for the run)."""
+    ids = loop._ids
+    got = loop._log_keys
+    if got is None or got[0] is not ids:
+        order, connected = loop.order, loop.connected
+        got = loop._log_keys = (ids, [(vid, order.get(vid, -1), vid in connected) for vid in ids])
+    return got[1]
+
+
+def log_rows(loop) -> None:
+    """:meth:`cosim.sim.loop.CoSimLoop._log`: the label's row of every vehicle (LOG_COLUMNS order)."""
+    t, nan, dt = loop.t_s, math.nan, loop.dt
+    seen, fields, append, simple = loop._seen, loop._fields, loop.res.rows.append, _SIMPLE.get
+    get_fields = fields.get
+    for vid, index, conn in log_keys(loop):
+        s = seen[vid]
+        f = get_fields(vid, NO_CMD)
+        lead = s.leader
+        if lead is None:
+            lid, gap = "", nan
+        else:
+            lid, gap = lead
+        nt = s.next_tls
+        if nt:
+            tls, _link, dist, state = nt[0]
+            state = simple(state[:1], "r")
+        else:
+            tls, state, dist = "", "", nan
+        append((t, vid, index, s.x_m, s.speed_mps, s.accel_mps2, f[0], gap, lid, tls, state, dist, s.fuel_mgps * dt,
+                *f[1:], s.overridden, s.position_m, conn))

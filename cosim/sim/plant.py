@@ -76,7 +76,12 @@ def glosa_explicit_fits(vehicle_ids, equipped) -> bool:
 
 
 class SumoPlant(TlsReads):
-    """One SUMO run through libsumo. Use as ``with SumoPlant(files, dt, ...) as plant:``."""
+    """One SUMO run through libsumo. Use as ``with SumoPlant(files, dt, ...) as plant:``.
+
+    ``best_lanes_once`` False: :meth:`best_lanes` calls ``getBestLanes`` at every call (the reference of
+    its one read per vehicle and label)."""
+
+    best_lanes_once = True
 
     def __init__(self, files: SumoFiles, step_s: float, out_dir: Path, extra_options: tuple[str, ...] = (),
                  write_outputs: bool = True, gui: bool = False):
@@ -104,12 +109,13 @@ class SumoPlant(TlsReads):
         that vType's (length, minGap) (:meth:`route_read`), its speedFactor, and its next link's static
         part (the link's lanes, the internal lane's length and the speeds allowed on them,
         :meth:`next_link`); dropped when it leaves (:meth:`arrived_ids`). ``_lane_now``: each vehicle's
-        lane as read at this label (cleared by :meth:`step`)."""
+        lane as read at this label, ``_best_now`` its :meth:`best_lanes` (both cleared by :meth:`step`)."""
         self._veh_type: dict[str, tuple[str, tuple]] = {}
         self._veh_factor: dict[str, float] = {}
         self._veh_link: dict[str, tuple] = {}
         self._lane_vmax: dict[str, float] = {}
         self._lane_now: dict[str, str] = {}
+        self._best_now: dict[str, tuple] = {}
 
     # ---- session -----------------------------------------------------------------------------
     def __enter__(self) -> "SumoPlant":
@@ -172,6 +178,7 @@ class SumoPlant(TlsReads):
         ls.simulationStep()
         self._tls_step = {}
         self._lane_now = {}
+        self._best_now = {}
         for c in ls.simulation.getCollisions():
             self.collisions.append((self.time_s, c.collider, c.victim))
 
@@ -393,15 +400,29 @@ class SumoPlant(TlsReads):
 
     def best_lanes(self, vid: str) -> tuple[str, tuple]:
         """The vehicle's lane and SUMO's route guidance for its edge (``getBestLanes``: per lane, (lane,
-        length, occupation, offset to the best lane, allows continuation, next lanes))."""
+        length, occupation, offset to the best lane, allows continuation, next lanes)), read once per
+        vehicle and label (the rule-2 check and the cooperation rule both ask for a vehicle that signals;
+        nothing between two calls of one label moves a vehicle)."""
+        got = self._best_now.get(vid)
+        if got is not None:
+            return got
         lane = self._lane_now.get(vid)
         if lane is None:
             lane = self._lane_now[vid] = _getLaneID(vid)
-        return lane, _getBestLanes(vid)
+        got = (lane, _getBestLanes(vid))
+        if self.best_lanes_once:
+            self._best_now[vid] = got
+        return got
 
     def signals(self, vid: str) -> int:
         """The vehicle's signal bits (SUMO's ``getSignals``: bit 0 right blinker, bit 1 left blinker)."""
         return _getSignals(vid)
+
+    def blinking(self, ids) -> list[tuple[str, int]]:
+        """``(vehicle, signal bits)`` of each vehicle of ``ids`` (in order) whose :meth:`signals` show a
+        blinker (bit 0 or 1), in one pass."""
+        gs = _getSignals
+        return [(vid, bits) for vid in ids if (bits := gs(vid)) & 3]
 
     def side_followers(self, vid: str, left: bool) -> tuple[tuple[str, float], ...]:
         """The vehicle's followers on the lane to its left (else right), ``((follower, gap_m), ...)`` (SUMO's

@@ -40,6 +40,7 @@ def test_fast_loop_gives_the_observations_and_log_of_the_reference(tmp_path, set
     assert sum(len(o) for o in new_obs) > 500            # the comparison is not vacuous
     assert any(ob.leader is not None and ob.leader.plan_position_m for o in new_obs for ob in o.values())
     assert any(ob.leader is not None and not ob.leader.connected for o in new_obs for ob in o.values())
+    assert any(ob.index >= 2 for o in new_obs for ob in o.values())      # chains of connected vehicles
     assert sum(ob.signal is not None for o in new_obs for ob in o.values()) > 500
     assert len(new_obs) == len(ref_obs)
     for k, (a, b) in enumerate(zip(new_obs, ref_obs)):

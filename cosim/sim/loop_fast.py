@@ -8,7 +8,8 @@ the same calls into the plant, the hand-over rules (:mod:`cosim.sim.handover`) a
 per vehicle and step: two method calls and their lookups of the loop's dictionaries, six calls into the
 plant for a vType's fixed parameters (one row per vType here: :func:`vtype_row`), the rule-1 check of
 a link that does not show ``s`` made twice, the rule-3 priority-link check's call when the link is not
-a priority one within reach, and the information layer's dispatch on its channel (once per step).
+a priority one within reach, the information layer's dispatch on its channel (once per step), and the
+chain walk for a vehicle without a connected leader (index 0).
 ``CoSimLoop.fast_observe = False`` runs the two methods instead (the reference).
 
 :func:`apply_commands` and :func:`log_rows` are :meth:`~cosim.sim.loop.CoSimLoop.apply` and
@@ -159,6 +160,7 @@ def observe_commanded(loop, ids, planned, t: float) -> dict[str, Observation]:
                                  "g" if c in ("G", "g") else ("y" if c in ("y", "Y") else "r"),
                                  phase_key(tls_id)[1] - t, first.green_windows)
         leader = None
+        index = -1
         lead = s.leader
         if lead is not None:
             lid, gap = lead
@@ -172,10 +174,14 @@ def observe_commanded(loop, ids, planned, t: float) -> dict[str, Observation]:
                     heard = plan is not None or not plan_lost(lid)
                     leader = leader_view_route(lid, gap, ls_.speed_mps, ls_.accel_mps2, heard, plan, ls_.position_m,
                                                pos, s.length_m, lrow[3], age if age else 0.0)
+                    index = chain_index(vid, chain)
                 else:
                     leader = leader_view_route(lid, gap, ls_.speed_mps, ls_.accel_mps2, False, None, ls_.position_m,
                                                pos, s.length_m, lrow[4], 0.0)
-        index = chain_index(vid, chain)
+        if index < 0:
+            # no connected leader on the road: the head of a chain, what _chain_index's first test finds (and
+            # keeps); a vehicle is in ``chain`` with a non-zero index only behind a connected leader it saw
+            index = chain[vid] = 0
         last = frame.last_light_m
         model = models.get(vt)
         if model is None:

@@ -13,8 +13,15 @@ from __future__ import annotations
 import math
 
 import libsumo as ls
+from libsumo import _libsumo as _ls
 
 from cosim.sim.signal_program import SignalProgram
+
+# The per-light getters read for every light and step (the SPaT provider's snapshot, the signal log), bound
+# once: libsumo's own functions, which its ``trafficlight.getPhase`` etc. only forward to (as cosim.sim.plant)
+_getPhase, _getNextSwitch, _getSpentDuration = (_ls.trafficlight_getPhase, _ls.trafficlight_getNextSwitch,
+                                                _ls.trafficlight_getSpentDuration)
+_getProgram, _getState = _ls.trafficlight_getProgram, _ls.trafficlight_getRedYellowGreenState
 
 
 def along_x_link(tls_id: str) -> int:
@@ -86,7 +93,7 @@ class TlsReads:
     def _logic(self, tls_id: str):
         key = self._tls_step.get(("program", tls_id))
         if key is None:
-            key = self._tls_step[("program", tls_id)] = (tls_id, ls.trafficlight.getProgram(tls_id))
+            key = self._tls_step[("program", tls_id)] = (tls_id, _getProgram(tls_id))
         program = key[1]
         logic = self._logics.get(key)
         if logic is None:
@@ -100,12 +107,12 @@ class TlsReads:
         re-anchored (read once per step)."""
         got = self._tls_step.get(tls_id)
         if got is None:
-            got = self._tls_step[tls_id] = (ls.trafficlight.getPhase(tls_id), ls.trafficlight.getNextSwitch(tls_id))
+            got = self._tls_step[tls_id] = (_getPhase(tls_id), _getNextSwitch(tls_id))
         return got
 
     def signal_strings(self) -> dict[str, str]:
         """Every light's full state string now (one character per link)."""
-        g = ls.trafficlight.getRedYellowGreenState
+        g = _getState
         return {tid: g(tid) for tid in self.tls_ids}
 
     def link_state(self, tls_id: str, link_index: int) -> str:
@@ -145,7 +152,7 @@ class TlsReads:
 
     def tls_now(self, tls_id: str) -> tuple[int, float, float]:
         """(running phase, getNextSwitch [s, label clock], time spent in the phase [s])."""
-        return (*self.phase_key(tls_id), ls.trafficlight.getSpentDuration(tls_id))
+        return (*self.phase_key(tls_id), _getSpentDuration(tls_id))
 
     def tls_max_gap_s(self, tls_id: str) -> float:
         """The actuated logic's ``max-gap`` (SUMO default 3 s) [s]."""

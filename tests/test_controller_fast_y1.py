@@ -2,16 +2,22 @@
 decides as the Python it replaces.
 
 Specifications, on real closed-loop steps replayed through two fleets (every observation handed to
-the fleet, recorded once): one with the new paths on (``FastPlanner.c_overflow``: the overflow profile
-in C, mpc_overflow.c's ``overflow_ref``; with ``FastPlanner.merged``, the string, exit sprint, overflow
-profile, tail and band in one call, mpc_plan_over.c's ``plan_over``), one with them off (the Python of
-:func:`cosim.planner.mpc_overflow.overflow_reference` between the separate calls). On an overflowing corridor platoon (12
-vehicles, 3 lights 400 m apart, 60 s) and on the 200-vehicle platoon of the bench
-(bench.bench_scaling._platoon, first 30 s):
+the fleet, recorded once): one with the new paths on (``FastPlanner.c_overflow``: the overflow
+profile in C, mpc_overflow.c's ``overflow_ref``, and with ``FastPlanner.merged`` the string, exit
+sprint, overflow profile, tail and band in one call, mpc_plan_over.c's ``plan_over``;
+``FastPlanner.bisect_offset``), one with them off (the Python of
+:func:`cosim.planner.mpc_overflow.overflow_reference` between the separate calls). On an overflowing
+corridor platoon (12 vehicles, 3 lights 400 m apart, 60 s) and on the 200-vehicle platoon of the
+bench (bench.bench_scaling._platoon, first 30 s):
 
 - every Reference is the same (the bytes of every array, every other field) and every command the
-  same (every field, the solve time aside), and the planners' hold bookkeeping (``_holds``) too;
-- the C path ran on most vehicle-steps (it is not a silent fallback to the Python).
+  same (every field, the solve time aside), and the planners' hold bookkeeping (``_holds``) and
+  recorded leader crossings too;
+- the C path ran on most vehicle-steps (it is not a silent fallback to the Python);
+- the leader's measured offset by bisection (``FastPlanner.bisect_offset``,
+  :func:`cosim.planner.mpc_overflow.leader_offset_bisect_s`) is, on every call, the value of the loop
+  over all lights (:func:`~cosim.planner.mpc_overflow.leader_offset_s`) with the same crossings
+  recorded.
 
 And by hand: where the Python may divide by zero (a zero hard-gap headway) the C call declines,
 leaving the block and the holds untouched (the Python then runs, and raises where it raises).
@@ -76,6 +82,7 @@ def platoon200(tmp_path_factory):
 
 def _flags(monkeypatch, on: bool, merged: bool) -> None:
     monkeypatch.setattr(FastPlanner, "c_overflow", on)
+    monkeypatch.setattr(FastPlanner, "bisect_offset", on)
     monkeypatch.setattr(FastPlanner, "merged", merged if on else True)
 
 
@@ -121,7 +128,8 @@ def _replay_both(monkeypatch, sc, recorded, merged: bool):
 
 
 def _holds(fleet) -> list:
-    return [repr(sorted(c.planner._holds.items())) for c in fleet.controllers.values()]
+    return [repr((sorted(c.planner._holds.items()), sorted(c.planner._leader_cross.items())))
+            for c in fleet.controllers.values()]
 
 
 @pytest.mark.parametrize("which,merged", [("platoon12", True), ("platoon12", False), ("platoon200", True)])
@@ -153,3 +161,31 @@ def test_overflow_c_declines_where_the_python_divides(platoon12):
     before, holds = block.tobytes(), dict(pl._holds)
     got = mpc_overflow.overflow_reference_c(pl.lib, pl, obs, ref.gates, block, True)
     assert got is None and block.tobytes() == before and pl._holds == holds
+
+
+def test_leader_offset_by_bisection_as_the_loop(platoon12, monkeypatch):
+    """Every call of leader_offset_bisect_s on the 12-vehicle platoon (its leaders pass the lights; the
+    200-vehicle platoon's first 30 s do not reach one): the value of leader_offset_s on the same state
+    (its repr: the same double, inf included) and the same recorded crossings after."""
+    sc, recorded = platoon12
+    bisect, loop = mpc_overflow.leader_offset_bisect_s, mpc_overflow.leader_offset_s
+    rec = {"calls": 0, "same": 0, "finite": 0}
+
+    def checked(pl, t, x_l, v_l):
+        saved = dict(pl._leader_cross)
+        want = loop(pl, t, x_l, v_l)
+        crossed = sorted(pl._leader_cross.items())
+        pl._leader_cross.clear()
+        pl._leader_cross.update(saved)
+        got = bisect(pl, t, x_l, v_l)
+        rec["calls"] += 1
+        rec["same"] += repr(got) == repr(want) and sorted(pl._leader_cross.items()) == crossed
+        rec["finite"] += got < float("inf")
+        return got
+
+    monkeypatch.setattr(mpc_reference_fast, "leader_offset_bisect_s", checked)
+    fleet = make_fleet("mpc", ControllerContext.from_scenario(sc))
+    for obs_of in recorded:
+        fleet.make_steps(obs_of)
+    assert rec["calls"] > 1_000 and rec["same"] == rec["calls"], rec
+    assert rec["finite"] > 300, rec              # leaders past a light: the offset measured

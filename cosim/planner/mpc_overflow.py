@@ -35,6 +35,7 @@ Units: times absolute [s], positions front-bumper x [m], speeds [m/s], rates [m/
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 
 import numpy as np
 
@@ -205,6 +206,28 @@ def leader_offset_s(pl, t: float, x_l: float, v_l: float) -> float:
         return math.inf
     p = max(passed)
     lp, tc = pl.programs[p], pl._leader_cross[p]
+    n = math.floor((tc - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
+    return max(0.0, tc - lp.window(n)[0] - pl.front_delay_s)
+
+
+def leader_offset_bisect_s(pl, t: float, x_l: float, v_l: float) -> float:
+    """:func:`leader_offset_s` with the lights the leader has passed found by bisection on the planner's
+    stop lines (sorted once per new light: ``pl.programs`` only gains lines) instead of a pass over all
+    of them and of the recorded crossings: every line before ``x_l - 1e-6`` gets its crossing recorded
+    (the same double; the order of the records does not matter), and the last of them is the one
+    :func:`leader_offset_s` takes (the recorded lines are program lines). The same value [s]."""
+    progs, cross = pl.programs, pl._leader_cross
+    lines = getattr(pl, "_sorted_lines", None)
+    if lines is None or len(lines) != len(progs):
+        lines = pl._sorted_lines = tuple(sorted(progs))
+    k = bisect_left(lines, x_l - _EPS)
+    if k == 0:
+        return math.inf
+    for p in lines[:k]:
+        if p not in cross:
+            cross[p] = t - (x_l - p) / max(v_l, 1.0)
+    p = lines[k - 1]
+    lp, tc = progs[p], cross[p]
     n = math.floor((tc - lp.offset_s - lp.red_s) / lp.cycle_s + 1e-9)
     return max(0.0, tc - lp.window(n)[0] - pl.front_delay_s)
 

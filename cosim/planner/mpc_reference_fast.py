@@ -48,8 +48,8 @@ import numpy as np
 from cosim.sim.observation import frozen_maker, frozen_new
 from cosim.planner import mpc_cache, mpc_glue, spat_shared
 from cosim.planner.mpc_exit import exit_args, exit_speeds, exit_speeds_into
-from cosim.planner.mpc_overflow import (leader_offset_s, overflow_args, overflow_reference, overflow_reference_c,
-                                        store_hold)
+from cosim.planner.mpc_overflow import (leader_offset_bisect_s, leader_offset_s, overflow_args, overflow_reference,
+                                        overflow_reference_c, store_hold)
 from cosim.planner.mpc_predict import leader_front_m
 from cosim.planner.mpc_reference import Planner, Reference, plan_crossing
 from cosim.planner.mpc_schedule import Gate, settle_speed
@@ -100,6 +100,8 @@ class FastPlanner(Planner):
     c_band: bool = True        # an overflowing vehicle's band in C (mpc_glue.c's over_band); False: numpy
     fast_free: bool = True     # no light ahead: :meth:`_free` (Planner.reference's branch for it, the same
     #                            operations); False: Planner.reference itself (it filters the programs again)
+    bisect_offset: bool = True  # the leader's offset by bisection on the stop lines (mpc_overflow.
+    #                            leader_offset_bisect_s); False: mpc_overflow.leader_offset_s
     c_overflow: bool = True    # the overflow profile in C (mpc_overflow.c's overflow_ref; with ``merged``, the
     #                            string to the band in one call, plan_over); False: mpc_overflow.overflow_reference
 
@@ -213,7 +215,8 @@ class FastPlanner(Planner):
         lead_slot = self.slots[self.index - 1] if self.index > 0 else self.slot
         before = lead_slot.before_s
         if self.overflow:
-            before = min(before, leader_offset_s(self, t, x_l, v_l))
+            offset = leader_offset_bisect_s if self.bisect_offset else leader_offset_s
+            before = min(before, offset(self, t, x_l, v_l))
         heads_group = self.slot.rank == 0 and self.slot.group > 0
         plan_x = ld.plan_position_m if (self.cfg.use_leader_plan and ld.connected) else ()
         # the leader's rows go to align (mpc_leader.c) through the buffer _gl; the Python loop below

@@ -302,7 +302,8 @@ def _run_once(sc: Scenario, controller: str, out_dir: Path, glosa_range_m: float
                  "stop_link_handovers": len(res.stop_link_handovers),
                  "lane_change_handovers": len(res.lane_change_handovers),
                  "yield_handovers": len(res.yield_handovers),
-                 "cooperation_handovers": len(res.cooperation_handovers)}
+                 "cooperation_handovers": len(res.cooperation_handovers),
+                 "stop_windows": (res.channel or {}).get("stop_windows", 0)}     # cosim.sim.stop_window
         if sc.network.external:
             summ = network_summary(veh, sc, controller, extra)
         else:

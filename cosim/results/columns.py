@@ -154,6 +154,9 @@ RUN_TAIL = (C("controller_options", "-", "e.g. `range_m` [m] of GLOSA, `speed_mo
             C("cooperation_handovers", "-", "times SUMO drove a connected vehicle that blocked a vehicle signalling into its "
                                             "lane because its own lane did not lead on, until that one was in "
                                             "(cosim.sim.handover_coop)"),
+            C("stop_windows", "-", "observations of connected vehicles in which the first light ahead whose link shows "
+                                   "`s` had its windows opened on the `s` runs (a right turn on red as a green of low "
+                                   "capacity; 0 where no static program shows `s`; cosim.sim.stop_window)"),
             C("classes", "-", "per vehicle class: the class figures below"),
             C("network", "-", "over every vehicle: the class figures below (on a user's network it replaces the "
                               "`\"external\"` marker)"),

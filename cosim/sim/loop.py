@@ -161,6 +161,7 @@ class CoSimLoop:
         self.plant.step()
         self.res.corridor = Corridor.from_programs(self.plant.signal_programs(), self.sc.segment_end_m)
         self.info = InfoLayer(self.plant, self.sc)
+        self.info.loop = self        # the right turn on red reads the column (cosim.sim.stop_window)
 
     @property
     def finished(self) -> bool:

@@ -99,7 +99,7 @@ def observe_commanded(loop, ids, planned, t: float) -> dict[str, Observation]:
     seen, frames, drives, links, coop = loop._seen, loop._frames, loop._sumo_drives, loop._links, loop._coop
     plans, connected, rows, models = loop._plans, loop.connected, loop._vtype_rows, loop._follow_models
     best_lanes, next_link, windows, phase_key = plant.best_lanes, plant.next_link, spat.windows, spat.phase_key
-    ideal = info.channel is None and not info.queue_on          # InfoLayer.lights' own dispatch
+    ideal = info.channel is None and not info.queue_on and not info.stop_on   # InfoLayer.lights' own dispatch
     lights_ideal, lights_any, leader_plan, plan_lost = info._lights_ideal, info.lights, info.leader_plan, \
         info.plan_lost
     min_speed = loop.sc.corridor.min_speed_mps

@@ -21,17 +21,21 @@ one of the newest message from the leader. Rules:
   lane, the standing queue and sends it in the same message as the SPaT (same loss, latency and age);
   with ``window``, the next light's first open green starts, for each vehicle, when the queued vehicles
   ahead of it will have discharged. Connected vehicles ahead add nothing here: a standing one is already
-  in the measured queue, and a moving one's crossing reaches its follower as its V2V plan's gates.
+  in the measured queue, and a moving one's crossing reaches its follower as its V2V plan's gates;
+- a **right turn on red** (a link whose static program shows ``s``, :mod:`cosim.sim.stop_window`): the
+  vehicle's next light's windows open on the ``s`` run before each green, once the vehicles ahead will
+  have turned on it, when the coming green will not clear its column (:meth:`InfoLayer._stop_first`).
 """
 
 from __future__ import annotations
 
 import math
 from cosim.sim.channel import Channel, History
-from cosim.sim.observation import GreenWindow, LightSpat, frozen_new
+from cosim.sim.observation import GreenWindow, LightSpat, frozen_new, replaced
 from cosim.sim.queue_discharge import LaneQueue, discharged_windows, link_lanes, read_queues, vehicles_ahead
 from cosim.sim.spat import SpatProvider, TlsForecast, load_model
 from cosim.sim.spat_coming import coming_duration_s, green_windows
+from cosim.sim.stop_window import StopLinks
 from cosim.sim.v2x import WINDOW_HORIZON_S
 
 UNKNOWN_ONSET_S = 20.0     # an unknown light shows a green this far ahead, re-issued every step [s]
@@ -77,7 +81,13 @@ class InfoLayer:
         self.fast_links = True    # False: every link's windows through TlsForecast.windows (the reference)
         self.t_s = math.nan
         self.unknown = 0          # light-observations without a valid SPaT (for the run summary)
+        self.stop_windows = 0     # light-observations whose windows opened on 's' (cosim.sim.stop_window)
         self.dropped_plans = 0
+        # the right turn on red (cosim.sim.stop_window): on when a static program shows 's'; the loop
+        # sets ``loop`` (its vehicles' reads: the column behind a vehicle, the connected ones ahead)
+        self.stops = StopLinks(plant, sc.sim.step_s)
+        self.stop_on = self.stops.any
+        self.loop = None
 
     def new_step(self, t_s: float) -> None:
         self.t_s = t_s
@@ -85,6 +95,8 @@ class InfoLayer:
         self._shared: dict[tuple, LightSpat] = {}
         self._links_prev, self._links = self._links, {}
         self._spat_prev, self._spat_now = self._spat_now, {}
+        if self.stop_on:
+            self.stops.new_step(t_s)
         if self.queue_on:
             self.queues = {tid: self._queue_message(tid, lanes) for tid, lanes in self._lanes.items()}
         if self.channel is not None:
@@ -107,7 +119,8 @@ class InfoLayer:
         """SPaT of every light ahead on the route, nearest first, in the vehicle's frame (stop lines
         fixed per vehicle by :class:`cosim.sim.v2x.RouteFrame`), with the J2735 fields and the channel."""
         if self.channel is None and not self.queue_on:
-            return self._lights_ideal(frame, position_m, next_tls, board_windows)
+            out = self._lights_ideal(frame, position_m, next_tls, board_windows)
+            return self._stop_first(vid, out, next_tls) if self.stop_on else out
         t, out = self.t_s, []
         for i, (tls_id, link, dist, state) in enumerate(next_tls):
             line = frame.stop_line(tls_id, link, position_m, dist)
@@ -157,7 +170,22 @@ class InfoLayer:
             out.append(spat)
         if out:
             frame.last_light_m = out[-1].stop_line_m
-        return tuple(out)
+        return self._stop_first(vid, tuple(out), next_tls) if self.stop_on else tuple(out)
+
+    def _stop_first(self, vid: str, out: tuple, next_tls: tuple) -> tuple:
+        """``out`` with the windows of the first light ahead whose link shows ``s`` (the zoo's scored light
+        stands behind a ghost light) opening on ``s`` for this vehicle where
+        :meth:`cosim.sim.stop_window.StopLinks.windows` says so (counted in ``stop_windows``)."""
+        if not out or self.loop is None or len(out) != len(next_tls):
+            return out
+        i = self.stops.first(next_tls)
+        if i is None or out[i].tls_id != next_tls[i][0]:
+            return out
+        new = self.stops.windows(vid, next_tls[i], out[i].green_windows, self.loop)
+        if new is None:
+            return out
+        self.stop_windows += 1
+        return tuple(out[:i]) + (replaced(out[i], green_windows=new),) + tuple(out[i + 1:])
 
     def _link(self, tls_id: str, link: int, board_windows) -> tuple:
         """(windows, state, min end, max end, likely end, confidence) of one link of a light now, as the
@@ -275,6 +303,8 @@ class InfoLayer:
                "unknown_light_observations": self.unknown, "dropped_plans": self.dropped_plans}
         if self.queue_window:
             out["queue_shifted_windows"] = self.queue_shifts
+        if self.stop_on:
+            out["stop_windows"] = self.stop_windows
         return out
 
 

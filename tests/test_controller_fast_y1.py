@@ -189,3 +189,59 @@ def test_leader_offset_by_bisection_as_the_loop(platoon12, monkeypatch):
         fleet.make_steps(obs_of)
     assert rec["calls"] > 1_000 and rec["same"] == rec["calls"], rec
     assert rec["finite"] > 300, rec              # leaders past a light: the offset measured
+
+
+@pytest.fixture(scope="module")
+def arterial50(tmp_path_factory):
+    sc = load_scenario(ROOT / "scenarios" / "arterial.toml", {"traffic.connected_share": 0.5, "sim.end_s": 100.0})
+    return _record(sc, tmp_path_factory.mktemp("y1art"))
+
+
+@pytest.mark.parametrize("which", ["platoon12", "arterial50"])
+def test_gate_rows_in_c_as_the_loop(platoon12, arterial50, monkeypatch, which):
+    """Every _gates_of call that meets a new chain (the overflowing platoon; the arterial at 50 %, 100 s):
+    with ``c_gates`` (mpc_glue_arrays.c's gate_rows) the gates, plan gates and kept rows of the Python
+    loop on the same state (equal fields, int numbers, float times), the cached Gate objects reused as
+    the loop reuses them; the fleet's commands as the Python loop's fleet's."""
+    sc, recorded = platoon12 if which == "platoon12" else arterial50
+    gates_of = FastPlanner._gates_of
+    rec = {"calls": 0, "same": 0, "new_rows": 0}
+
+    def checked(self, nl):
+        raw = self._g_bytes[:48 * nl].tobytes()
+        if raw == self._gates_raw:
+            return gates_of(self, nl)
+        saved = (self._gate_rows, self._gates_raw, self._gates, self._plan_gates)
+        self.c_gates = False
+        want = gates_of(self, nl)
+        want_rows, want_pgs = self._gate_rows, self._plan_gates
+        self._gate_rows, self._gates_raw, self._gates, self._plan_gates = saved
+        self.c_gates = True
+        got = gates_of(self, nl)
+        del self.c_gates
+        cached = [raw[48 * k:48 * k + 48] in saved[0] for k in range(nl)]
+        rec["calls"] += 1
+        rec["new_rows"] += cached.count(False)
+        rec["same"] += (repr(got) == repr(want) and type(got) is tuple and self._plan_gates == want_pgs
+                        and all(type(g.number) is int and type(g.lo_s) is float for g in got)
+                        and list(self._gate_rows) == list(want_rows)
+                        and repr(list(self._gate_rows.values())) == repr(list(want_rows.values()))
+                        and all((a is b) == c for a, b, c in zip(got, want, cached))
+                        and self.plan_gates(got) is self._plan_gates)
+        return got
+
+    ctx = ControllerContext.from_scenario(sc)
+    fleets = {True: make_fleet("mpc", ctx), False: make_fleet("mpc", ctx)}
+    same = total = 0
+    for obs_of in recorded:
+        monkeypatch.setattr(FastPlanner, "_gates_of", gates_of)
+        monkeypatch.setattr(FastPlanner, "c_gates", False)
+        ref = fleets[False].make_steps(obs_of)
+        monkeypatch.setattr(FastPlanner, "_gates_of", checked)
+        monkeypatch.setattr(FastPlanner, "c_gates", True)
+        got = fleets[True].make_steps(obs_of)
+        for vid, cmd in got.items():
+            total += 1
+            same += _text(cmd) == _text(ref[vid])
+    assert same == total and total > 1_000, (same, total)
+    assert rec["calls"] > 200 and rec["new_rows"] > 200 and rec["same"] == rec["calls"], rec

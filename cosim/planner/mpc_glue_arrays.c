@@ -5,7 +5,8 @@
  *   pairwise     np.add.reduce of a 1-D double array (tests);
  *   plan_tuples  the command's plan as two tuples of floats (mpc_glue.command: tuple(x.tolist()));
  *   over_band    FastPlanner.reference's band around an overflowing vehicle's target (np.maximum /
- *                np.minimum on the reference block's rows, in place).
+ *                np.minimum on the reference block's rows, in place);
+ *   gate_rows    FastPlanner._gates_of's loop over the chain's rows (the Gate objects and plan gates).
  * Units: speeds [m/s]. */
 
 /* numpy's pairwise sum of a 1-D double array (tests) */
@@ -75,6 +76,69 @@ static PyObject *py_over_band(PyObject *self, PyObject *const *a, Py_ssize_t na)
     return Py_BuildValue("(dd)", PMAX(lo0, v0 - band), PMIN(hi0, v0 + band));
 }
 
+/* gate_rows(raw, nl, cache, make) -> (gates, plan gates, fresh): FastPlanner._gates_of's loop over the
+ * chain's ``nl`` rows of 6 doubles (48 bytes each of ``raw``): each row's entry (Gate, (stop line, number,
+ * earliest crossing)) from ``cache`` (a dict by the row's bytes), else made (``make``: the Gate maker,
+ * called with the row's six doubles as floats, the window number as int(number)); the tuple of Gates, the
+ * tuple of plan gates and the dict of this call's entries by their rows' bytes. NULL with Python's error
+ * where int(number) raises (NaN, inf) or ``make`` raises. */
+static PyObject *py_gate_rows(PyObject *self, PyObject *const *a, Py_ssize_t na) {
+    PyObject *fresh = NULL, *out = NULL, *pgs = NULL, *res = NULL;
+    const char *raw;
+    Py_ssize_t nl, k;
+    (void)self;
+    if (na != 4 || !PyBytes_Check(a[0]) || !PyDict_Check(a[2])) {
+        PyErr_SetString(PyExc_TypeError, "gate_rows(raw bytes, nl, cache dict, make)");
+        return NULL;
+    }
+    nl = PyLong_AsSsize_t(a[1]);
+    if (nl == -1 && PyErr_Occurred()) return NULL;
+    if (nl < 0 || PyBytes_GET_SIZE(a[0]) < 48 * nl) {
+        PyErr_SetString(PyExc_ValueError, "gate_rows: raw holds fewer than nl rows");
+        return NULL;
+    }
+    raw = PyBytes_AS_STRING(a[0]);
+    if (!(fresh = PyDict_New()) || !(out = PyTuple_New(nl)) || !(pgs = PyTuple_New(nl))) goto done;
+    for (k = 0; k < nl; k++) {
+        PyObject *key = PyBytes_FromStringAndSize(raw + 48 * k, 48), *e;
+        if (key == NULL) goto done;
+        e = PyDict_GetItemWithError(a[2], key);
+        if (e != NULL) {
+            Py_INCREF(e);
+        } else if (PyErr_Occurred()) {
+            Py_DECREF(key);
+            goto done;
+        } else {
+            double d[6];
+            PyObject *f[6], *num, *g = NULL, *pg = NULL;
+            int i, ok = 1;
+            memcpy(d, raw + 48 * k, sizeof d);
+            for (i = 0; i < 5; i++) if (!(f[i] = PyFloat_FromDouble(d[i]))) ok = 0;
+            num = ok ? PyLong_FromDouble(d[5]) : NULL;
+            if (num != NULL) {
+                PyObject *args[6] = {f[0], f[1], f[2], f[3], f[4], num};
+                g = PyObject_Vectorcall(a[3], args, 6, NULL);
+                if (g != NULL) pg = PyTuple_Pack(3, f[0], num, f[1]);
+            }
+            e = (g != NULL && pg != NULL) ? PyTuple_Pack(2, g, pg) : NULL;
+            for (i = 0; i < 5; i++) Py_XDECREF(f[i]);
+            Py_XDECREF(num); Py_XDECREF(g); Py_XDECREF(pg);
+            if (e == NULL) { Py_DECREF(key); goto done; }
+        }
+        if (PyDict_SetItem(fresh, key, e) < 0) { Py_DECREF(key); Py_DECREF(e); goto done; }
+        Py_DECREF(key);
+        Py_INCREF(PyTuple_GET_ITEM(e, 0));
+        PyTuple_SET_ITEM(out, k, PyTuple_GET_ITEM(e, 0));
+        Py_INCREF(PyTuple_GET_ITEM(e, 1));
+        PyTuple_SET_ITEM(pgs, k, PyTuple_GET_ITEM(e, 1));
+        Py_DECREF(e);
+    }
+    res = PyTuple_Pack(3, out, pgs, fresh);
+done:
+    Py_XDECREF(fresh); Py_XDECREF(out); Py_XDECREF(pgs);
+    return res;
+}
+
 static PyMethodDef methods[] = {
     {"fill", (PyCFunction)(void (*)(void))py_fill, METH_FASTCALL, "mpc_glue.fill_py and warm_start_py"},
     {"predict", (PyCFunction)(void (*)(void))py_predict, METH_FASTCALL, "predict_leader's model branch"},
@@ -82,6 +146,7 @@ static PyMethodDef methods[] = {
     {"pairwise", (PyCFunction)(void (*)(void))py_pairwise, METH_FASTCALL, "np.add.reduce of a 1-D array"},
     {"plan_tuples", (PyCFunction)(void (*)(void))py_plan_tuples, METH_FASTCALL, "the command's plan tuples"},
     {"over_band", (PyCFunction)(void (*)(void))py_over_band, METH_FASTCALL, "FastPlanner.reference's overflow band"},
+    {"gate_rows", (PyCFunction)(void (*)(void))py_gate_rows, METH_FASTCALL, "FastPlanner._gates_of's loop"},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_mpc_glue", NULL, -1, methods, NULL, NULL, NULL, NULL};

@@ -100,6 +100,7 @@ class FastPlanner(Planner):
     c_band: bool = True        # an overflowing vehicle's band in C (mpc_glue.c's over_band); False: numpy
     fast_free: bool = True     # no light ahead: :meth:`_free` (Planner.reference's branch for it, the same
     #                            operations); False: Planner.reference itself (it filters the programs again)
+    c_gates: bool = True       # _gates_of's loop over new rows in C (mpc_glue_arrays.c's gate_rows); False: Python
     bisect_offset: bool = True  # the leader's offset by bisection on the stop lines (mpc_overflow.
     #                            leader_offset_bisect_s); False: mpc_overflow.leader_offset_s
     c_overflow: bool = True    # the overflow profile in C (mpc_overflow.c's overflow_ref; with ``merged``, the
@@ -133,6 +134,11 @@ class FastPlanner(Planner):
         raw = self._g_bytes[:48 * nl].tobytes()
         if raw == self._gates_raw:
             return self._gates
+        if self.c_gates and self._glue is not None:
+            # the loop below in C (mpc_glue_arrays.c's gate_rows): the same entries, Gates made by _MAKE_GATE
+            out, pgs, fresh = self._glue.gate_rows(raw, nl, self._gate_rows, _MAKE_GATE)
+            self._gate_rows, self._gates_raw, self._gates, self._plan_gates = fresh, raw, out, pgs
+            return out
         cache, fresh = self._gate_rows, {}
         out, pgs = [], []
         for k in range(nl):

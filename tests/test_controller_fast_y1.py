@@ -25,8 +25,6 @@ leaving the block and the holds untouched (the Python then runs, and raises wher
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -36,31 +34,12 @@ from cosim.planner.mpc_reference_fast import FastPlanner
 from cosim.planner.registry import make_fleet
 from cosim.settings.config import load_scenario
 from tests.conftest import ROOT
+from tests.test_planner_glue_x4 import _same_ref, _text
 
 CORRIDOR8 = ROOT / "scenarios" / "corridor8.toml"
 PLATOON12 = {"platoon.vehicles": 12, "corridor.signal_spacing_m": 400.0, "corridor.signal_count": 3,
              "sim.duration_s": 60.0}
-REF_ARRAYS = ("v_ref", "v_lo", "v_hi", "stop_ub", "stop_env")
-
 pytestmark = pytest.mark.skipif(mpc_reference_fast.library() is None, reason="no C compiler")
-
-
-def _text(cmd) -> str:
-    """A command's fields as text, its solve time zeroed: equal text is the same doubles."""
-    solve = dataclasses.replace(cmd.solve, solve_ms=0.0) if cmd.solve is not None else None
-    return repr(dataclasses.replace(cmd, solve=solve))
-
-
-def _same_ref(a, b) -> bool:
-    """Two References with the same class, the same bytes in every array and the same other fields."""
-    if type(a) is not type(b):
-        return False
-    for k in REF_ARRAYS:
-        x, y = getattr(a, k), getattr(b, k)
-        if x.dtype != y.dtype or x.shape != y.shape or x.tobytes() != y.tobytes():
-            return False
-    return all(type(getattr(a, k)) is type(getattr(b, k)) and repr(getattr(a, k)) == repr(getattr(b, k))
-               for k in ("target_mps", "window_mps", "gates", "sprint"))
 
 
 def _record(sc, tmp):

@@ -22,17 +22,23 @@ RED_S, GREEN_S, STEP_S, N = 60.0, 80.0, 0.5, 10
 TOL_S = 1.0          # predicted vs measured crossing of every vehicle of the queue [s]
 
 
-def _net(folder, sigma: float, tau: float):
+def light_net(folder, speed_mps: float, red_s: float = RED_S, green_s: float = GREEN_S) -> None:
+    """``folder/q.net.xml``: one lane A -> J -> B (400 m, then 300 m) at ``speed_mps``, a static light at
+    J showing red ``red_s``, then green ``green_s`` [s] (real netconvert)."""
     (folder / "n.nod.xml").write_text('<nodes><node id="A" x="0" y="0"/><node id="J" x="400" y="0" '
                                       'type="traffic_light"/><node id="B" x="700" y="0"/></nodes>')
-    (folder / "e.edg.xml").write_text('<edges><edge id="a" from="A" to="J" numLanes="1" speed="13.89"/>'
-                                      '<edge id="b" from="J" to="B" numLanes="1" speed="13.89"/></edges>')
+    (folder / "e.edg.xml").write_text(f'<edges><edge id="a" from="A" to="J" numLanes="1" speed="{speed_mps:g}"/>'
+                                      f'<edge id="b" from="J" to="B" numLanes="1" speed="{speed_mps:g}"/></edges>')
     (folder / "t.tll.xml").write_text(f'<tlLogics><tlLogic id="J" type="static" programID="p" offset="0">'
-                                      f'<phase duration="{RED_S:g}" state="r"/><phase duration="{GREEN_S:g}" '
+                                      f'<phase duration="{red_s:g}" state="r"/><phase duration="{green_s:g}" '
                                       f'state="G"/></tlLogic></tlLogics>')
     subprocess.run([sumo_binary("netconvert"), "--node-files", "n.nod.xml", "--edge-files", "e.edg.xml",
                     "--tllogic-files", "t.tll.xml", "--no-turnarounds", "true", "-o", "q.net.xml"],
                    cwd=folder, check=True, capture_output=True)
+
+
+def _net(folder, sigma: float, tau: float):
+    light_net(folder, 13.89)
     (folder / "v.add.xml").write_text(f'<additional><vType id="h" sigma="{sigma:g}" tau="{tau:g}" '
                                       f'speedDev="0"/></additional>')
     (folder / "r.rou.xml").write_text('<routes><route id="r" edges="a b"/>' + "".join(

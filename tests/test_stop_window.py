@@ -9,7 +9,6 @@ the stand-to-stand turn time, the shifted windows and the column test.
 from __future__ import annotations
 
 import math
-import subprocess
 
 import pytest
 
@@ -18,7 +17,8 @@ from cosim.sim.plant import SumoPlant
 from cosim.sim.queue_discharge import DischargeModel
 from cosim.sim.stop_window import (IdmQueue, column_exceeds, has_stop, low_capacity_windows, stand_gap_m, stop_before,
                                    turn_s, window_stop_s)
-from sumo_net.build import SumoFiles, sumo_binary
+from sumo_net.build import SumoFiles
+from tests.test_queue_spat import light_net
 
 RED_S, GREEN_S, STEP_S, N = 60.0, 80.0, 0.5, 10
 TOL_S = 1.0          # predicted vs measured crossing of every vehicle of the queue [s]
@@ -28,16 +28,7 @@ HUMAN = dict(accel=0.7440256459350946, decel=1.7567660417494046, tau=0.320616270
 
 
 def _net(folder):
-    (folder / "n.nod.xml").write_text('<nodes><node id="A" x="0" y="0"/><node id="J" x="400" y="0" '
-                                      'type="traffic_light"/><node id="B" x="700" y="0"/></nodes>')
-    (folder / "e.edg.xml").write_text('<edges><edge id="a" from="A" to="J" numLanes="1" speed="13.41"/>'
-                                      '<edge id="b" from="J" to="B" numLanes="1" speed="13.41"/></edges>')
-    (folder / "t.tll.xml").write_text(f'<tlLogics><tlLogic id="J" type="static" programID="p" offset="0">'
-                                      f'<phase duration="{RED_S:g}" state="r"/><phase duration="{GREEN_S:g}" '
-                                      f'state="G"/></tlLogic></tlLogics>')
-    subprocess.run([sumo_binary("netconvert"), "--node-files", "n.nod.xml", "--edge-files", "e.edg.xml",
-                    "--tllogic-files", "t.tll.xml", "--no-turnarounds", "true", "-o", "q.net.xml"],
-                   cwd=folder, check=True, capture_output=True)
+    light_net(folder, 13.41, RED_S, GREEN_S)
     attrs = " ".join(f'{k}="{v}"' for k, v in HUMAN.items())
     (folder / "v.add.xml").write_text(f'<additional><vType id="h" carFollowModel="IDM" {attrs} speedDev="0"/>'
                                       '</additional>')

@@ -287,6 +287,14 @@ class FastPlanner(Planner):
                 out.append(follow)
         return out
 
+    def _exit(self, obs, gates: tuple):
+        """:func:`exit_args`'s parameters of this step's exit sprint, :data:`_NO_EXIT` where the sprint
+        does not apply (off, or the last gate short of the segment's end), or None where its Python
+        raises (the separate calls then run)."""
+        if self.cfg.exit_sprint and gates[-1].stop_line_m >= obs.segment_end_m - 0.5:
+            return exit_args(self, obs.time_s, obs.position_m, obs.speed_mps, obs.step_s, gates)
+        return _NO_EXIT
+
     def _planned(self, obs, n: int, nl: int, gates: tuple, first) -> Reference | None:
         """The rest of :meth:`reference` from the gates (in ``_g``) on, for a planner that does not
         overflow, in one C call (``plan``: the taut string, the exit sprint with :func:`exit_args`'s
@@ -295,11 +303,9 @@ class FastPlanner(Planner):
         separate calls then run)."""
         cfg = self.cfg
         t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
-        ex = _NO_EXIT
-        if cfg.exit_sprint and gates[-1].stop_line_m >= obs.segment_end_m - 0.5:
-            ex = exit_args(self, t, x, v, dt, gates)
-            if ex is None:
-                return None
+        ex = self._exit(obs, gates)
+        if ex is None:
+            return None
         block = np.empty((6, n))
         down = cfg.reference_decel_mps2
         lo0, hi0, legs = self.lib.plan(
@@ -320,11 +326,9 @@ class FastPlanner(Planner):
         the exit's Python raises or the overflow's C declines (the separate calls then run)."""
         cfg = self.cfg
         t, x, v, dt = obs.time_s, obs.position_m, obs.speed_mps, obs.step_s
-        ex = _NO_EXIT
-        if cfg.exit_sprint and gates[-1].stop_line_m >= obs.segment_end_m - 0.5:
-            ex = exit_args(self, t, x, v, dt, gates)
-            if ex is None:
-                return None
+        ex = self._exit(obs, gates)
+        if ex is None:
+            return None
         over = overflow_args(self, obs, gates, first is None or first[1] is None or gates[0].number > first[0])
         block = np.empty((6, n))
         got = self.lib.plan_over(

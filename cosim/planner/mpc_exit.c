@@ -111,6 +111,40 @@ static int settle(double v0, double T, double D, double d, double *c) {
  * parameters where the string has legs; mode -1: none), the firm slow-down of a heading vehicle
  * (settle_speed at ``down`` fails, at ``firm`` gives c: v_ref <= c up to the first leg's end and the
  * tail at ``firm``), then tail (rows 1..5, the band now). ``legs``: the string has two points or more. */
+/* exit_core's s from a call's arguments 9-16, as plan and plan_over (mpc_plan_over.c) both take them:
+ * 5 onset, 6 v_launch, 7 accel, 8 decel, 9 step, 10 stop margin, 11 v_exit, 12 cap, 13 v, 14 go_accel,
+ * 15 t (0..3 from the string); *sm the stop margin [m]. 0 with the Python error set where one is not a
+ * number. */
+static int exit_s(PyObject *const *a, double t, double v, double dt, double *s, double *sm) {
+    int k;
+    for (k = 0; k < 16; k++) s[k] = 0.0;
+    if (!dbl(a[9], &s[5]) || !dbl(a[10], &s[6]) || !dbl(a[11], &s[7]) || !dbl(a[12], &s[8])
+        || !dbl(a[13], sm) || !dbl(a[14], &s[11]) || !dbl(a[15], &s[12]) || !dbl(a[16], &s[14])) return 0;
+    s[9] = dt; s[10] = *sm; s[13] = v; s[15] = t;
+    return 1;
+}
+
+/* plan's and plan_over's first part: the block's labels taus = t + dt k, the taut string into V, and past
+ * the last gate the exit sprint (exit_core with s, mode >= 0) from the string's last leg. The string's
+ * point count, or -1 with ZeroDivisionError set and both buffers released where the string divides by
+ * zero. */
+static int string_exit(Py_buffer *G, Py_buffer *B, long ng, double t, double x, double v, double vmax, double dt,
+                       int n, double *taus, double *V, double *P, int mode, double *s) {
+    int k, np_;
+    for (k = 0; k < n; k++) taus[k] = t + dt * (double)(k + 1);
+    np_ = ref_string((int)ng, (const double *)G->buf, t, x, v, vmax, n, taus, P, V);
+    if (np_ < 0) {
+        PyBuffer_Release(G); PyBuffer_Release(B);
+        PyErr_SetString(PyExc_ZeroDivisionError, "float division by zero");
+        return -1;
+    }
+    if (mode >= 0 && np_ > 1) {
+        s[0] = P[2 * np_ - 4]; s[1] = P[2 * np_ - 3]; s[2] = P[2 * np_ - 2]; s[3] = P[2 * np_ - 1];
+        exit_core(n, taus, V, mode, s);
+    }
+    return np_;
+}
+
 static PyObject *py_plan(PyObject *self, PyObject *const *a, Py_ssize_t na) {
     Py_buffer G, B;
     double s[16], P[2 * 65], now[2], t, x, v, vmax, dt, down, firm, up, vmin, tw, sm, *b, *taus, *V;
@@ -124,12 +158,7 @@ static PyObject *py_plan(PyObject *self, PyObject *const *a, Py_ssize_t na) {
     traffic = PyObject_IsTrue(a[22]);
     if (PyErr_Occurred()) return NULL;
     if (!dbl(a[2], &t) || !dbl(a[3], &x) || !dbl(a[4], &v) || !dbl(a[5], &vmax) || !dbl(a[6], &dt)) return NULL;
-    for (k = 0; k < 16; k++) s[k] = 0.0;
-    /* exit_core's s: 5 onset, 6 v_launch, 7 accel, 8 decel, 9 step, 10 stop margin, 11 v_exit, 12 cap,
-     * 13 v, 14 go_accel, 15 t (0..3 from the string) */
-    if (!dbl(a[9], &s[5]) || !dbl(a[10], &s[6]) || !dbl(a[11], &s[7]) || !dbl(a[12], &s[8])
-        || !dbl(a[13], &sm) || !dbl(a[14], &s[11]) || !dbl(a[15], &s[12]) || !dbl(a[16], &s[14])) return NULL;
-    s[9] = dt; s[10] = sm; s[13] = v; s[15] = t;
+    if (!exit_s(a, t, v, dt, s, &sm)) return NULL;
     if (!dbl(a[18], &down) || !dbl(a[19], &firm) || !dbl(a[20], &up) || !dbl(a[21], &vmin) || !dbl(a[23], &tw))
         return NULL;
     if (ng < 0 || ng > 64) { PyErr_SetString(PyExc_ValueError, "0 to 64 gates"); return NULL; }
@@ -139,18 +168,9 @@ static PyObject *py_plan(PyObject *self, PyObject *const *a, Py_ssize_t na) {
     b = (double *)B.buf;
     taus = b;
     V = b + n;
-    for (k = 0; k < n; k++) taus[k] = t + dt * (double)(k + 1);
-    np_ = ref_string((int)ng, (const double *)G.buf, t, x, v, vmax, n, taus, P, V);
-    if (np_ < 0) {
-        PyBuffer_Release(&G); PyBuffer_Release(&B);
-        PyErr_SetString(PyExc_ZeroDivisionError, "float division by zero");
-        return NULL;
-    }
+    np_ = string_exit(&G, &B, ng, t, x, v, vmax, dt, n, taus, V, P, mode, s);
+    if (np_ < 0) return NULL;
     legs = np_ > 1;
-    if (mode >= 0 && legs) {
-        s[0] = P[2 * np_ - 4]; s[1] = P[2 * np_ - 3]; s[2] = P[2 * np_ - 2]; s[3] = P[2 * np_ - 1];
-        exit_core(n, taus, V, mode, s);
-    }
     {
         const double leg_t = heads && legs ? P[2] - t : 0.0, leg_x = heads && legs ? P[3] - x : 0.0;
         double c;

@@ -31,11 +31,7 @@ static PyObject *py_plan_over(PyObject *self, PyObject *const *a, Py_ssize_t na)
         return NULL;
     }
     if (!dbl(a[2], &t) || !dbl(a[3], &x) || !dbl(a[4], &v) || !dbl(a[5], &vmax) || !dbl(a[6], &dt)) return NULL;
-    for (k = 0; k < 16; k++) s[k] = 0.0;
-    /* exit_core's s as py_plan fills it */
-    if (!dbl(a[9], &s[5]) || !dbl(a[10], &s[6]) || !dbl(a[11], &s[7]) || !dbl(a[12], &s[8])
-        || !dbl(a[13], &sm) || !dbl(a[14], &s[11]) || !dbl(a[15], &s[12]) || !dbl(a[16], &s[14])) return NULL;
-    s[9] = dt; s[10] = sm; s[13] = v; s[15] = t;
+    if (!exit_s(a, t, v, dt, s, &sm)) return NULL;       /* exit_core's s as py_plan fills it */
     if (!dbl(a[17], &down) || !dbl(a[18], &up) || !dbl(a[19], &vmin) || !dbl(a[21], &tw) || !dbl(a[22], &band))
         return NULL;
     if (ng < 0 || ng > 64) { PyErr_SetString(PyExc_ValueError, "0 to 64 gates"); return NULL; }
@@ -47,18 +43,9 @@ static PyObject *py_plan_over(PyObject *self, PyObject *const *a, Py_ssize_t na)
     V = b + n;
     VL = b + 2 * n;
     VH = b + 3 * n;
-    for (k = 0; k < n; k++) taus[k] = t + dt * (double)(k + 1);
-    np_ = ref_string((int)ng, (const double *)G.buf, t, x, v, vmax, n, taus, P, V);
-    if (np_ < 0) {
-        PyBuffer_Release(&G); PyBuffer_Release(&B);
-        PyErr_SetString(PyExc_ZeroDivisionError, "float division by zero");
-        return NULL;
-    }
+    np_ = string_exit(&G, &B, ng, t, x, v, vmax, dt, n, taus, V, P, mode, s);
+    if (np_ < 0) return NULL;
     legs = np_ > 1;
-    if (mode >= 0 && legs) {
-        s[0] = P[2 * np_ - 4]; s[1] = P[2 * np_ - 3]; s[2] = P[2 * np_ - 2]; s[3] = P[2 * np_ - 1];
-        exit_core(n, taus, V, mode, s);
-    }
     if (a[23] != Py_None) {
         r = over_core(&PyTuple_GET_ITEM(a[23], 0), n, taus, V, &store, &v_top);
         if (r <= 0) {

@@ -98,6 +98,30 @@ def _safe_stop_mps(gap: float, b: float, tau: float, dt: float) -> float:
     return n * bs + (g - h) / (n * dt + tau)
 
 
+def replay_queue(n: int, spacing_m: float, dt: float, speeds) -> list[float]:
+    """Crossing times [s] after the onset of the ``n`` vehicles of a queue standing ``spacing_m`` [m]
+    apart front to front, the head :data:`HEAD_STAND_M` before the line, stepped with the Euler update
+    every ``dt`` [s]: ``speeds(v, x)`` gives every vehicle's next speed [m/s] from all speeds and
+    positions [m] (0 at the line), head first. NaN for a vehicle that has not crossed in
+    :data:`_MAX_STEPS` steps. The car-following rule is the caller's (Krauss here,
+    cosim.sim.stop_window's IDM)."""
+    x = [-HEAD_STAND_M - i * spacing_m for i in range(n)]
+    v = [0.0] * n
+    out = [math.nan] * n
+    t, left = 0.0, n
+    for _ in range(_MAX_STEPS):
+        new = speeds(v, x)
+        t += dt
+        for i in range(n):
+            v[i] = new[i]
+            x[i] += v[i] * dt
+            if math.isnan(out[i]) and x[i] > 0.0:
+                out[i], left = t, left - 1
+        if not left:
+            break
+    return out
+
+
 def _offsets(m: DischargeModel, k: int) -> list[float]:
     """Crossing times after the onset of vehicles 0..k of a standing queue [s]: SUMO's Krauss rule
     (safe speed of MSCFModel::maximumSafeFollowSpeed, accel limit, lane speed, mean dawdling
@@ -106,11 +130,8 @@ def _offsets(m: DischargeModel, k: int) -> list[float]:
     if have is not None and len(have) > k:
         return have
     n, dt = max(k + 1, 2 * len(have or ()), 8), m.step_s
-    x = [-HEAD_STAND_M - i * m.jam_spacing_m for i in range(n)]
-    v = [0.0] * n
-    out = [math.nan] * n
-    t, left = 0.0, n
-    for _ in range(_MAX_STEPS):
+
+    def krauss(v, x):
         new = []
         for i in range(n):
             vmax = min(v[i] + m.accel_mps2 * dt, m.speed_mps)
@@ -120,14 +141,9 @@ def _offsets(m: DischargeModel, k: int) -> list[float]:
                                                 m.tau_s, dt))
             vmax -= 0.5 * m.sigma * dt * min(vmax, m.accel_mps2)
             new.append(max(vmax, 0.0, v[i] - m.decel_mps2 * dt))
-        t += dt
-        for i in range(n):
-            v[i] = new[i]
-            x[i] += v[i] * dt
-            if math.isnan(out[i]) and x[i] > 0.0:
-                out[i], left = t, left - 1
-        if not left:
-            break
+        return new
+
+    out = replay_queue(n, m.jam_spacing_m, dt, krauss)
     _OFFSETS[m] = out
     return out
 

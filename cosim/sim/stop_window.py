@@ -31,7 +31,7 @@ import math
 from dataclasses import dataclass
 
 from cosim.results.bound import free_flow
-from cosim.sim.queue_discharge import HEAD_STAND_M, DischargeModel, LaneQueue, vehicles_ahead
+from cosim.sim.queue_discharge import HEAD_STAND_M, DischargeModel, LaneQueue, replay_queue, vehicles_ahead
 from cosim.sim.sumo_cf import idm_free_mps, idm_speed_mps
 
 STOP_CHAR = "s"
@@ -102,24 +102,16 @@ def _idm_offsets(m: IdmQueue, k: int) -> list[float]:
     if have is not None and len(have) > k:
         return have
     gap = m.stand_gap_m if m.stand_gap_m == m.stand_gap_m else m.min_gap_m
-    n, dt, s_j = max(k + 1, 2 * len(have or ()), 8), m.step_s, m.length_m + gap
-    x = [-HEAD_STAND_M - i * s_j for i in range(n)]
-    v = [0.0] * n
-    out = [math.nan] * n
-    t, left = 0.0, n
-    for _ in range(100_000):
+    n, dt = max(k + 1, 2 * len(have or ()), 8), m.step_s
+
+    def idm(v, x):
         new = [idm_free_mps(v[0], m.speed_mps, m.accel_mps2, m.decel_mps2, m.tau_s, dt)]
         for i in range(1, n):
             new.append(max(idm_speed_mps(v[i], x[i - 1] - m.length_m - x[i], v[i - 1], m.speed_mps, m.accel_mps2,
                                          m.decel_mps2, m.tau_s, m.min_gap_m, dt), 0.0))
-        t += dt
-        for i in range(n):
-            v[i] = new[i]
-            x[i] += v[i] * dt
-            if math.isnan(out[i]) and x[i] > 0.0:
-                out[i], left = t, left - 1
-        if not left:
-            break
+        return new
+
+    out = replay_queue(n, m.length_m + gap, dt, idm)
     _IDM[m] = out
     return out
 
@@ -292,11 +284,12 @@ class StopLinks:
         # ahead: the queue standing at the line (its head's vType; its model, the vehicle's own where the
         # loop has not probed it), and the connected vehicles ahead beyond its back
         q, head = self._queue(lane)
-        gap = stand_gap_m(q.vehicles, q.back_m, self.plant.vtype_params(head)[0]) if q.vehicles else math.nan
+        head_len_m, head_gap_m = self.plant.vtype_params(head)[:2] if q.vehicles else (math.nan, math.nan)
+        gap = stand_gap_m(q.vehicles, q.back_m, head_len_m) if q.vehicles else math.nan
         own, own_turn = self._model(me.vtype, speed, own_idm, gap)
         qmodel, q_turn = self._model(head, speed, self._is_idm(loop, "", head, speed) or own_idm, gap) \
             if q.vehicles else (own, own_turn)
-        s_j = self.plant.vtype_params(head)[0] + self.plant.vtype_params(head)[1] if q.vehicles else 1.0
+        s_j = head_len_m + head_gap_m if q.vehicles else 1.0
         in_queue = vehicles_ahead(q, dist, s_j) if q.vehicles else 0
         follower, conn = self._index(loop)
         back = q.back_m if in_queue else 0.0

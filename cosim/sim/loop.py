@@ -24,13 +24,13 @@ import numpy as np
 
 from cosim.settings.config import Scenario
 from cosim.interrupts import check as check_interrupt
-from cosim.sim.observation import Command, ControllerSpec, GreenWindow, Observation, SignalView, frozen_maker
-from cosim.sim.plant import OVERRIDE_TOL_MPS, SPEED_MODE_SAFETY_NET, SumoPlant
-from cosim.sim.handover import (LANE_CHANGE, PRIORITY_STATES, YIELD, arrives_on_s, clear_to_line,
-                                held_at_priority_link, lane_offset, reach_m, stop_link_ahead, yield_link)
+from cosim.sim.observation import Command, ControllerSpec, Observation, SignalView, frozen_maker
+from cosim.sim.plant import OVERRIDE_TOL_MPS, SumoPlant
 from cosim.sim.handover_coop import COOPERATE, cooperating, cooperating_blinking
+from cosim.sim.loop_handover import SumosTurn
 from cosim.sim.loop_fast import NO_CMD as _NO_CMD, Seen, apply_commands, log_rows, observe_commanded, read_all
-from cosim.sim.v2x import WINDOW_HORIZON_S, Corridor, RouteFrame, leader_view_route, power_demand_w
+from cosim.sim.spat_board import SpatBoard
+from cosim.sim.v2x import Corridor, RouteFrame, leader_view_route, power_demand_w
 from cosim.sim.v2x_info import InfoLayer
 
 LOG_COLUMNS = ("time_s", "vehicle_id", "index", "x_m", "speed_mps", "accel_mps2", "command_mps", "gap_m",
@@ -74,45 +74,14 @@ def _command_fields(cmd: Command) -> tuple:
             s.solve_ms if s else nan, s.status if s else "", s.iterations if s else 0, s.fallback if s else "")
 
 
-class SpatBoard:
-    """Green windows of every signal link, from SUMO's programs, shared by all vehicles of a step.
-
-    A link's windows are re-read when its light changes phase (or its switch time moves, as in an
-    actuated green) or when the first window has ended."""
-
-    def __init__(self, plant: SumoPlant):
-        self.plant = plant
-        self._cache: dict[tuple[str, int], tuple] = {}
-        self._keys: dict[str, tuple] = {}
-        self._t = math.nan
-
-    def new_step(self, t_s: float) -> None:
-        self._t, self._keys = t_s, {}
-
-    def phase_key(self, tls_id: str) -> tuple[int, float]:
-        """:meth:`SumoPlant.phase_key` of a light, read once per step."""
-        key = self._keys.get(tls_id)
-        if key is None:
-            key = self._keys[tls_id] = self.plant.phase_key(tls_id)
-        return key
-
-    def windows(self, tls_id: str, link: int) -> tuple[GreenWindow, ...]:
-        key = self.phase_key(tls_id)
-        cur = self._cache.get((tls_id, link))
-        t = self._t
-        if cur is None or cur[0] != key or not cur[1] or cur[1][0].end_s <= t:
-            prog = self.plant.link_program(tls_id, link)
-            horizon = WINDOW_HORIZON_S + 2.0 * prog.cycle_s
-            wins = tuple(GreenWindow(a, b) for a, b in prog.green_windows(t, horizon) if b > t)
-            cur = self._cache[(tls_id, link)] = (key, wins)
-        return cur[1]
-
-
-class CoSimLoop:
+class CoSimLoop(SumosTurn):
     """One run's loop state. ``observe`` -> fleet ``make_steps`` -> ``apply`` -> ``advance``.
 
     ``connected`` are the vehicles cosim commands (when the family commands speeds) and whose plans
     are shared over V2V; ``order`` numbers vehicles for the log (route-file order), others get -1.
+    When SUMO drives a connected vehicle instead is decided by the inherited
+    :class:`~cosim.sim.loop_handover.SumosTurn`; the links' green windows come from a
+    :class:`~cosim.sim.spat_board.SpatBoard`.
 
     ``fast_observe`` False: each commanded vehicle through :meth:`_sumos_turn` and :meth:`_observation`
     (the reference of :func:`cosim.sim.loop_fast.observe_commanded`, which fuses them); ``fast_glue``
@@ -233,76 +202,6 @@ class CoSimLoop:
             if before is not None and len(tls) < len(before[1]):
                 self._check_crossings(vid, before, tls, odo, t)
         return dict(zip(ids, vs))
-
-    def _sumos_turn(self, vid: str, s: Seen, t: float) -> bool:
-        """True while SUMO drives ``vid`` (:mod:`cosim.sim.handover`, :mod:`cosim.sim.handover_coop`): its
-        next link shows ``s`` and it is within SUMO's reach of the line or on its way to reach it on ``s``
-        (:meth:`_arrives_on_s`), its lane does not lead on along its route, it is at or on a minor link
-        SUMO's junction model decides, or it blocks a neighbour signalling into its lane. At the
-        hand-over the command is released and SUMO's safety checks are all on (speed mode 31); each
-        hand-over is logged (``res.stop_link_handovers``, ``res.lane_change_handovers``,
-        ``res.yield_handovers``, ``res.cooperation_handovers``)."""
-        decel = self.plant.vtype_params(s.vtype)[3]
-        reach = reach_m(s.speed_mps, decel, self.dt)
-        held = self._sumo_drives.get(vid)
-        why = stop_link_ahead(s.next_tls, reach, held is not None and held not in (LANE_CHANGE, YIELD, COOPERATE),
-                              self._arrives_on_s(s, t, reach))
-        if why is None and lane_offset(*self.plant.best_lanes(vid)) != 0:
-            why = LANE_CHANGE
-        link = self._links[vid] = self.plant.next_link(vid)
-        if why is None and yield_link(link[0], link[1], link[2], s.speed_mps, decel,
-                                      self.dt, self._sumo_drives.get(vid) == YIELD, link[4]):
-            why = YIELD
-        if why is None and self._held_at_link(vid, s, link, reach):   # rule 3, a priority link
-            why = YIELD
-        if why is None and vid in self._coop:
-            why = COOPERATE
-        if why is None:
-            self._sumo_drives.pop(vid, None)            # the controller has it again
-            return False
-        if self._sumo_drives.get(vid) != why:
-            self._hand_over(vid, why, t)
-        return True
-
-    def _hand_over(self, vid: str, why: str, t: float) -> None:
-        """SUMO drives ``vid`` from now on for reason ``why``: the command released, speed mode 31, logged."""
-        self.plant.release(vid)
-        self.plant.take_control(vid, SPEED_MODE_SAFETY_NET)
-        self._mode[vid] = SPEED_MODE_SAFETY_NET
-        self._last_cmd.pop(vid, None)
-        self._sumo_drives[vid] = why
-        log = {LANE_CHANGE: self.res.lane_change_handovers, YIELD: self.res.yield_handovers,
-               COOPERATE: self.res.cooperation_handovers}.get(why, self.res.stop_link_handovers)
-        log.append((t, vid, why))
-
-    def _held_at_link(self, vid: str, s: Seen, link: tuple, reach: float) -> bool:
-        """Rule 3 where SUMO holds the vehicle at a priority link it reports open
-        (:func:`cosim.sim.handover.held_at_priority_link`)."""
-        if link[2][:1] not in PRIORITY_STATES or not link[1] <= reach:
-            return False
-        if self._sumo_drives.get(vid) != YIELD and s.speed_mps > self.plant.vtype_params(s.vtype)[3] * self.dt:
-            return False        # only a vehicle that stands, or stops within this step at its decel
-        length_m, min_gap_m = self.plant.vtype_params(s.vtype)[:2]
-        lead = self._seen.get(s.leader[0]) if s.leader is not None else None
-        foes = self.plant.junction_foes(vid, reach + (link[5] if link[5] < math.inf else 0.0))
-        return held_at_priority_link(link[2], link[1], link[5], reach, length_m, min_gap_m, s.leader,
-                                     lead.speed_mps if lead is not None else math.inf, foes,
-                                     self._sumo_drives.get(vid) == YIELD, self.plant.past_link(vid))
-
-    def _arrives_on_s(self, s: Seen, t: float, reach: float) -> bool:
-        """Rule 1 upstream: the vehicle's next link shows ``s``, it reaches the line at free flow before the
-        link's next green (:func:`cosim.sim.handover.arrives_on_s`) and nothing but vehicles SUMO lets
-        through on ``s`` stands before it (:func:`cosim.sim.handover.clear_to_line`)."""
-        if stop_link_ahead(s.next_tls) is None:
-            return False
-        tls_id, link, dist, _state = s.next_tls[0]
-        wins = self.spat.windows(tls_id, link)
-        params = self.plant.vtype_params
-        if not arrives_on_s(t, dist, s.speed_mps, s.speed_limit_mps, params(s.vtype)[2],
-                            wins[0].start_s if wins else math.inf):
-            return False
-        return clear_to_line(s, reach, self._seen, self._sumo_drives, self.connected,
-                             lambda o: reach_m(o.speed_mps, params(o.vtype)[3], self.dt))
 
     def apply(self, commands: dict[str, Command]) -> None:
         """Send each command to SUMO (None hands the vehicle back to SUMO for this step)."""

@@ -13,7 +13,7 @@ duration, or for an actuated phase [minDur, maxDur] with a likely value.
 Forecasts (``spat.forecast``):
 
 - ``program``: the running phase ends at getNextSwitch, later phases last their program duration
-  (exact for fixed time; the windows are the loop's :class:`~cosim.sim.loop.SpatBoard` ones);
+  (exact for fixed time; the windows are the loop's :class:`~cosim.sim.spat_board.SpatBoard` ones);
 - ``min_end``: every phase ends at its earliest end (getNextSwitch, then minDur);
 - ``statistical``: SUMO's actuated rule run on measured data (the phase ends at the first check at
   least minDur in where no loop of its green lanes saw a vehicle for ``max-gap`` s, at maxDur at the

@@ -27,6 +27,14 @@ reference of tests/test_batch_speedups.py). The early stop (:func:`early_stop_mp
 solve once the commanded first-stage speed has settled; it changes the doubles, within 1e-6 m/s of the
 command on recorded runs, 10-12 % fewer iterations, but the arterial at 50 % drifts +1.6 % in travel time
 closed-loop (bench/solve_record.py; the helper's notes for docs/planner_cost.md).
+
+Lanes (issue 29 item 1): ``mpc_batch_lanes.c``, compiled after mpc_batch.c into the same library, runs
+four vehicles' solves at once, each double of ``solve_one`` a vector of four (one vehicle per lane, the
+same operation lane by lane), so one vehicle's latency chains (Cholesky, triangular solves, reverse and
+complementarity sums) overlap three others'. A lane whose vehicle stops takes the next one. The doubles,
+flags and iterations are those of the one-vehicle solve (tests/test_batch_lanes.py); ~1.9x less CPU per
+solve on the 200-vehicle platoon's recorded calls. :data:`CBatch.lanes` = False (or a call of fewer than
+:data:`LANES_MIN` vehicles, where empty lanes would cost more than they save) keeps the one-vehicle loop.
 """
 
 from __future__ import annotations
@@ -48,6 +56,7 @@ from cosim.planner.mpc_batch import limits_array
 from cosim.planner.mpc_problem import Layout
 
 _C_SOURCE = Path(__file__).with_name("mpc_batch.c")
+_C_LANES = Path(__file__).with_name("mpc_batch_lanes.c")
 _LIBS: dict[tuple, object] = {}
 
 THREADS: int | None = None      # None: $COSIM_SOLVER_THREADS, else the usable cores; 1 forces one thread
@@ -55,6 +64,7 @@ THREADS_ENV = "COSIM_SOLVER_THREADS"
 MIN_CHUNK = 4                   # vehicles per thread below which a second thread does not pay (measured)
 SETTLE_MPS: float | None = None  # None: $COSIM_SOLVER_SETTLE_MPS, else 0 (off); > 0: the early stop [m/s]
 SETTLE_ENV = "COSIM_SOLVER_SETTLE_MPS"
+LANES_MIN = 4                   # vehicles per call (per thread) from which the four-lane solve pays (measured)
 _POOL: dict[str, object] = {}   # "pool", "pid", "size"
 _POOL_LOCK = threading.Lock()
 
@@ -126,12 +136,13 @@ CFLAGS = ("-O3", "-fPIC", "-shared") + simd_flags()
 
 
 def c_source(layout: Layout) -> str:
-    """mpc_batch.c with the layout's horizon and parameter offsets prepended as #defines."""
+    """mpc_batch.c and mpc_batch_lanes.c (one unit) with the layout's horizon and parameter offsets prepended
+    as #defines."""
     lines = [f"#define N {layout.n}", f"#define NP {layout.n_p}", f"#define NW {layout.n_w}"]
     for name, idx in layout.index.items():
         start = idx.start if isinstance(idx, slice) else idx
         lines.append(f"#define I_{name.upper()} {start}")
-    return "\n".join(lines) + "\n" + _C_SOURCE.read_text()
+    return "\n".join(lines) + "\n" + _C_SOURCE.read_text() + "\n" + _C_LANES.read_text()
 
 
 ROWWISE_FLAGS = ("-DMPC_ROWWISE",)   # the reference build: the row-wise Cholesky and step loops before issue 29
@@ -170,7 +181,11 @@ class CBatch:
     step; same ``solve(P, W0, limits) -> (W, ok, iterations, status)``. The limits given here are the
     default of a ``solve`` called without per-vehicle ``limits``. ``rowwise``: the reference build
     (:data:`ROWWISE_FLAGS`: the Cholesky, its solves and the step-length search as row-wise loops, as
-    before issue 29 item 2), the same doubles as the default build (tests/test_batch_speedups.py)."""
+    before issue 29 item 2), the same doubles as the default build (tests/test_batch_speedups.py).
+    :attr:`lanes`: the four-lane solve (``mpc_batch_lanes.c``) for calls of at least :data:`LANES_MIN`
+    vehicles per thread; False: the one-vehicle loop (the same doubles, tests/test_batch_lanes.py)."""
+
+    lanes = True
 
     def __init__(self, layout: Layout, vmin_mps: float = float("nan"), vmax_mps: float = float("nan"),
                  decel_mps2: float = float("nan"), accel_mps2: float = float("nan"), tol: float = 1e-7,
@@ -191,6 +206,10 @@ class CBatch:
             dll.mpc_batch_solve.restype = None
             dll.mpc_batch_solve_shared.argtypes = dll.mpc_batch_solve.argtypes + [iptr]
             dll.mpc_batch_solve_shared.restype = ctypes.c_int
+            dll.mpc_batch_solve_lanes.argtypes = dll.mpc_batch_solve.argtypes
+            dll.mpc_batch_solve_lanes.restype = None
+            dll.mpc_batch_solve_lanes_shared.argtypes = dll.mpc_batch_solve_shared.argtypes
+            dll.mpc_batch_solve_lanes_shared.restype = ctypes.c_int
             _LIBS[key] = (dll, {"library": str(lib), "compile_s": secs})
         self.dll, self.info = _LIBS[key]
         self.last_split: tuple[int, ...] = ()     # vehicles each thread solved in the last call (caller's first)
@@ -213,14 +232,16 @@ class CBatch:
         args = (K, P.ctypes.data_as(dp), W0.ctypes.data_as(dp), W.ctypes.data_as(dp), ok.ctypes.data_as(ip),
                 it.ctypes.data_as(ip), lim.ctypes.data_as(dp), *self.args, self.settle_mps)
         T = solver_threads(K) if threads is None else max(1, min(int(threads), K))
+        lanes = self.lanes and K >= LANES_MIN * T
         if T == 1:
-            self.dll.mpc_batch_solve(*args)
+            (self.dll.mpc_batch_solve_lanes if lanes else self.dll.mpc_batch_solve)(*args)
             self.last_split = (K,)
         else:                                   # T - 1 pool threads and this one take vehicles from one counter
             nxt = ctypes.c_int(0)
             shared = (*args, ctypes.byref(nxt))
-            futures = [_pool(T - 1).submit(self.dll.mpc_batch_solve_shared, *shared) for _ in range(T - 1)]
-            mine = self.dll.mpc_batch_solve_shared(*shared)
+            fn = self.dll.mpc_batch_solve_lanes_shared if lanes else self.dll.mpc_batch_solve_shared
+            futures = [_pool(T - 1).submit(fn, *shared) for _ in range(T - 1)]
+            mine = fn(*shared)
             self.last_split = (mine, *(f.result() for f in futures))
         okb = ok.astype(bool)
         return W, okb, it.astype(int), ["Solve_Succeeded" if o else "Maximum_Iterations_Exceeded" for o in okb]

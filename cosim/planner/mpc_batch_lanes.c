@@ -10,6 +10,8 @@
  * unsolved vehicle, initialised by solve_one's own scalar code (load, rows). A lane with no vehicle left
  * restarts its last one, and its results are thrown away. Compiled after mpc_batch.c in one unit. */
 
+#include <stdlib.h>
+
 #define LANES 4
 typedef double vd __attribute__((vector_size(8 * LANES)));
 typedef long long vm __attribute__((vector_size(8 * LANES)));
@@ -30,6 +32,14 @@ typedef struct {                  /* the lanes' iterates, as solve_one's locals 
     vd V[N], b[N], sg[N], ep[N], g[R][N], s[R][N], lam[R][N], gscale, v0_last;
     int veh[LANES], it[LANES], iters[LANES], live[LANES];
 } Lanes;
+
+typedef struct {                  /* solve_lanes' state and scratch, on the heap */
+    Lanes st;
+    vd tr[N], brk[N], stp[N], hb[N], hs[N], he[N], dV[N], db[N], dsg[N], dep[N];
+    vd sig[R][N], rp[R][N], rc[R][N], psi[R][N], y[R][N], jd[R][N];
+    vd ds[R][N], dl[R][N], dsa[R][N], dla[R][N], rcs[R][N], M[N][N];
+    vd rd[4][N], jp[4][N], rhs[4][N], tmp[3][N];
+} Work;
 
 /* lane j <- vehicle i: solve_one's set-up, scalar, word for word */
 static void lane_init(Lanes *st, int j, int i, const double *P, const double *W0, const double *lim) {
@@ -286,19 +296,35 @@ static int lane_next(Lanes *st, int j, int K, int *next, int *mine, int *done, c
 /* solve_one's iteration for all lanes, lane by lane the same doubles; returns the vehicles this call solved */
 static int solve_lanes(int K, const double *P, const double *W0, double *W, int *ok, int *iters, const double *lim,
                        double tol, int max_iter, double settle, int *next) {
-    Lanes st;
-    vd tr[N], brk[N], stp[N];
-    vd sig[R][N], rp[R][N], rc[R][N], psi[R][N], y[R][N], jd[R][N];
-    vd ds[R][N], dl[R][N], dsa[R][N], dla[R][N], rcs[R][N], M[N][N];
-    vd rd[4][N], jp[4][N], rhs[4][N], hb[N], hs[N], he[N], dV[N], db[N], dsg[N], dep[N], tmp[3][N];
+    Work *w = 0;
     const double m = (double)(R * N);
     int mine = 0, done = 0, first = -1, j, k, r, pass;
+    if (posix_memalign((void **)&w, 64, sizeof *w)) {   /* ~160 kB, off the (thread's) stack; else one by one */
+        int i;
+        while ((i = next ? __atomic_fetch_add(next, 1, __ATOMIC_RELAXED) : mine++) < K) {
+            ok[i] = solve_one(P + (long)i * NP, W0 + (long)i * NW, W + (long)i * NW, lim + (long)i * LIM, tol,
+                              max_iter, settle, iters + i);
+            done++;
+        }
+        return done;
+    }
+    Lanes *const stp_ = &w->st;
+#define st (*stp_)
+    vd *const tr = w->tr, *const brk = w->brk, *const stp = w->stp, *const hb = w->hb, *const hs = w->hs;
+    vd *const he = w->he, *const dV = w->dV, *const db = w->db, *const dsg = w->dsg, *const dep = w->dep;
+    vd (*const sig)[N] = w->sig, (*const rp)[N] = w->rp, (*const rc)[N] = w->rc, (*const psi)[N] = w->psi;
+    vd (*const y)[N] = w->y, (*const jd)[N] = w->jd, (*const ds)[N] = w->ds, (*const dl)[N] = w->dl;
+    vd (*const dsa)[N] = w->dsa, (*const dla)[N] = w->dla, (*const rcs)[N] = w->rcs, (*const M)[N] = w->M;
+    vd (*const rd)[N] = w->rd, (*const jp)[N] = w->jp, (*const rhs)[N] = w->rhs, (*const tmp)[N] = w->tmp;
     for (j = 0; j < LANES; j++)
         if (lane_next(&st, j, K, next, &mine, &done, P, W0, lim) && first < 0) first = st.veh[j];
-    if (first < 0) return 0;                          /* nothing left to solve */
+    if (first < 0) {                                  /* nothing left to solve */
+        free(w);
+        return 0;
+    }
     for (j = 0; j < LANES; j++)
         if (!st.live[j]) lane_init(&st, j, first, P, W0, lim);     /* a dead lane from the start */
-    memset(y, 0, sizeof y);
+    memset(w->y, 0, sizeof w->y);
     for (;;) {
         vd err_d = bc(0.0), err_p = bc(0.0), mu = bc(0.0), a_p, a_d, mu_aff, sigma;
         vm bad;
@@ -379,7 +405,7 @@ static int solve_lanes(int K, const double *P, const double *W0, double *W, int 
             jt_v(&st.d, tr, brk, stp, y, dV, tmp[0], tmp[1], tmp[2]);
             for (k = 0; k < N; k++) dV[k] = rhs[0][k] - dV[k];
             chol_solve_v(M, dV);
-            memset(db, 0, sizeof db); memset(dsg, 0, sizeof dsg); memset(dep, 0, sizeof dep);
+            memset(db, 0, sizeof w->db); memset(dsg, 0, sizeof w->dsg); memset(dep, 0, sizeof w->dep);
             jv_v(&st.d, tr, brk, stp, dV, db, dsg, dep, jd);
             for (k = 0; k < N; k++) {
                 db[k] = (rhs[1][k] + sig[TR][k] * jd[TR][k]) / hb[k];
@@ -421,6 +447,8 @@ static int solve_lanes(int K, const double *P, const double *W0, double *W, int 
                 lane_init(&st, j, st.veh[j], P, W0, lim);
         }
     }
+#undef st
+    free(w);
     return done;
 }
 

@@ -28,17 +28,37 @@ static double valley_bisect(int kind, double sign, double lo, double hi, double 
     return 0.5 * (lo + hi);
 }
 
+/* the two bisections of ramps(sign * c) - T of valley (sign +1 from lo_p, sign -1 from lo_n, both up to hi),
+ * each valley_bisect's kind 0 operation by operation, in one loop: the two chains are independent, so the
+ * one's divisions run while the other's wait */
+static void valley_bisect2(double lo_p, double lo_n, double hi, double v0, double v1, double d, double a, double T,
+                           double *out_p, double *out_n) {
+    double lp = lo_p, hp = hi, ln = lo_n, hn = hi;
+    int i;
+    for (i = 0; i < 48; i++) {
+        const double mp = 0.5 * (lp + hp), mn = 0.5 * (ln + hn);
+        const double fp = valley_ramps(1.0 * mp, v0, v1, d, a) - T, fn = valley_ramps(-1.0 * mn, v0, v1, d, a) - T;
+        if (fp < 0.0) lp = mp;
+        else hp = mp;
+        if (fn < 0.0) ln = mn;
+        else hn = mn;
+    }
+    *out_p = 0.5 * (lp + hp);
+    *out_n = 0.5 * (ln + hn);
+}
+
 /* valley_speeds: 1 and the cruise profile at times[0..nt) in out, or 0 where the Python returns None */
 static int valley(double t0, double x0, double v0, double t1, double x1, double v1, double d, double a,
                   int nt, const double *times, double vmax, double *out) {
-    double T = t1 - t0, D = x1 - x0, c_m, top, c_hi, c_lo, c, r1, r2, t_c, t_r, s1, s2;
+    double T = t1 - t0, D = x1 - x0, c_m, top, c_hi, c_lo, c, r1, r2, t_c, t_r, s1, s2, b_p, b_n;
     int k;
     if (T <= EPS || D <= 0.0) return 0;
     c_m = valley_ramps(v1, v0, v1, d, a) < valley_ramps(v0, v0, v1, d, a) ? v1 : v0;   /* min(key=ramps) */
     if (valley_ramps(c_m, v0, v1, d, a) > T + EPS) return 0;
     top = PMAX(v0, v1) + (a + d) * T;
-    c_hi = PMIN(vmax, valley_bisect(0, 1.0, c_m, top, v0, v1, d, a, T, D));
-    c_lo = PMAX(0.0, -valley_bisect(0, -1.0, -c_m, top, v0, v1, d, a, T, D));
+    valley_bisect2(c_m, -c_m, top, v0, v1, d, a, T, &b_p, &b_n);
+    c_hi = PMIN(vmax, b_p);
+    c_lo = PMAX(0.0, -b_n);
     if (c_hi < c_lo || valley_dist(c_lo, v0, v1, d, a, T, D) > EPS || valley_dist(c_hi, v0, v1, d, a, T, D) < -EPS)
         return 0;
     c = valley_bisect(1, 1.0, c_lo, c_hi, v0, v1, d, a, T, D);

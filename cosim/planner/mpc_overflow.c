@@ -4,15 +4,19 @@
  * 48 halvings each, the same sums in the same order), so the cruise speed and every stage's speed are
  * the same doubles. Units: times absolute [s], positions [m], speeds [m/s], rates [m/s^2]. */
 
+/* |x| inlined (the unit is compiled with -fno-builtin, for pow: a fabs there is a call through the PLT, which
+ * spills every register of the bisection loops); the same double as fabs, the sign bit cleared */
+#define VABS(x) __builtin_fabs(x)
+
 /* ramps(c): the time of the two ramps of a leg cruising at c [s] */
 static double valley_ramps(double c, double v0, double v1, double d, double a) {
-    return (fabs(v0 - c) / (c < v0 ? d : a)) + (fabs(v1 - c) / (v1 > c ? a : d));
+    return (VABS(v0 - c) / (c < v0 ? d : a)) + (VABS(v1 - c) / (v1 > c ? a : d));
 }
 
 /* dist(c): the leg's distance at cruise c less the distance to cover [m] */
 static double valley_dist(double c, double v0, double v1, double d, double a, double T, double D) {
     double r1 = c < v0 ? d : a, r2 = v1 > c ? a : d;
-    return c * T + (v0 - c) * fabs(v0 - c) / (2 * r1) + (v1 - c) * fabs(v1 - c) / (2 * r2) - D;
+    return c * T + (v0 - c) * VABS(v0 - c) / (2 * r1) + (v1 - c) * VABS(v1 - c) / (2 * r2) - D;
 }
 
 /* _bisect of ramps(sign * c) - T (kind 0) or of dist(c) (kind 1) over [lo, hi], 48 halvings */
@@ -64,8 +68,8 @@ static int valley(double t0, double x0, double v0, double t1, double x1, double 
     c = valley_bisect(1, 1.0, c_lo, c_hi, v0, v1, d, a, T, D);
     r1 = c < v0 ? d : a;
     r2 = v1 > c ? a : d;
-    t_c = t0 + fabs(v0 - c) / r1;
-    t_r = t1 - fabs(v1 - c) / r2;
+    t_c = t0 + VABS(v0 - c) / r1;
+    t_r = t1 - VABS(v1 - c) / r2;
     s1 = (c > v0 ? 1.0 : -1.0) * r1;
     s2 = (v1 > c ? 1.0 : -1.0) * r2;
     for (k = 0; k < nt; k++) {

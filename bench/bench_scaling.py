@@ -53,6 +53,7 @@ from bench.bench_mpc_scaling import record_steps
 from cosim.settings.config import load_scenario
 from cosim.planner.context import ControllerContext
 from cosim.planner.registry import make_fleet
+from cosim.sim.loop import rare_collections
 
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = (8, 50, 200, 1000)
@@ -276,23 +277,26 @@ def _cut(k: int):
 def replay_variants(steps: list[dict], variants: dict) -> dict:
     """Every variant (label -> (scenario, observation transform or None[, True: the Python reference
     path, :func:`python_reference`])) on the same recorded steps, interleaved step by step; CPU and wall
-    ms of ``make_steps`` per connected vehicle-step."""
+    ms of ``make_steps`` per connected vehicle-step. The replay runs under the step loop's own garbage
+    collector setting (:func:`cosim.sim.loop.rare_collections`), so every variant is measured as a run
+    calls it."""
     fleets = {k: (make_fleet("mpc", ControllerContext.from_scenario(v[0])), v[1]) for k, v in variants.items()}
     on_reference = {k: len(v) > 2 and v[2] for k, v in variants.items()}
     cpu = dict.fromkeys(variants, 0.0)
     wall = dict.fromkeys(variants, 0.0)
     n = 0
-    for obs in steps:
-        if not obs:
-            continue
-        n += len(obs)
-        for k, (fleet, f) in fleets.items():
-            o = obs if f is None else {vid: f(v) for vid, v in obs.items()}
-            with python_reference() if on_reference[k] else contextlib.nullcontext():
-                t0, c0 = time.perf_counter(), time.process_time()
-                fleet.make_steps(o)
-                wall[k] += time.perf_counter() - t0
-                cpu[k] += time.process_time() - c0
+    with rare_collections():
+        for obs in steps:
+            if not obs:
+                continue
+            n += len(obs)
+            for k, (fleet, f) in fleets.items():
+                o = obs if f is None else {vid: f(v) for vid, v in obs.items()}
+                with python_reference() if on_reference[k] else contextlib.nullcontext():
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    fleet.make_steps(o)
+                    wall[k] += time.perf_counter() - t0
+                    cpu[k] += time.process_time() - c0
     return {"vehicle_steps": n, **{k: {"cpu_ms_per_vehicle_step": cpu[k] / n * 1e3,
                                         "wall_ms_per_vehicle_step": wall[k] / n * 1e3} for k in variants}}
 

@@ -30,6 +30,7 @@ from cosim.sim.handover_coop import COOPERATE, cooperating, cooperating_blinking
 from cosim.sim.loop_handover import SumosTurn
 from cosim.sim.loop_fast import NO_CMD as _NO_CMD, Seen, apply_commands, log_rows, observe_commanded, read_all
 from cosim.sim.spat_board import SpatBoard
+from cosim.sim.stop_window import Traffic
 from cosim.sim.v2x import Corridor, RouteFrame, leader_view_route, power_demand_w
 from cosim.sim.v2x_info import InfoLayer
 
@@ -130,7 +131,6 @@ class CoSimLoop(SumosTurn):
         self.plant.step()
         self.res.corridor = Corridor.from_programs(self.plant.signal_programs(), self.sc.segment_end_m)
         self.info = InfoLayer(self.plant, self.sc)
-        self.info.loop = self        # the right turn on red reads the column (cosim.sim.stop_window)
 
     @property
     def finished(self) -> bool:
@@ -160,6 +160,8 @@ class CoSimLoop(SumosTurn):
             speeds = read_all(self, ids, planned, t)
         else:
             speeds = self._read_all(ids, planned, t)
+        if self.info.stop_on:       # the right turn on red reads the column (cosim.sim.stop_window)
+            self.info.traffic = Traffic(self._seen, self.connected, self._follow_models)
         obs = {}
         if self.spec.commands_speed:
             chain: dict[str, int] = {}

@@ -159,10 +159,22 @@ def column_exceeds(column, green_s: float) -> bool:
     return any(m.crossing_s(k, 0.0) >= green_s for k, m in enumerate(column))
 
 
+@dataclass(frozen=True)
+class Traffic:
+    """The vehicles at this label as the loop read them, handed to the V2X layer each step while a
+    static program shows ``s`` (:attr:`cosim.sim.v2x_info.InfoLayer.traffic`): ``seen`` (vehicle id ->
+    :class:`cosim.sim.loop_fast.Seen`), ``connected`` (ids) and ``follow_models`` (vType -> SUMO's
+    car-following model, e.g. ``"IDM"``; shared with the loop and filled as vTypes are probed)."""
+
+    seen: dict
+    connected: set
+    follow_models: dict
+
+
 class StopLinks:
     """The ``s`` links of a run's static programs and, per step, the column of each vehicle before one
     (module docstring). ``plant`` is the :class:`cosim.sim.plant.SumoPlant`; the loop's reads of this
-    label (:class:`cosim.sim.loop_fast.Seen` per vehicle, the connected set) come in with each call."""
+    label come in with each call as a :class:`Traffic`."""
 
     def __init__(self, plant, step_s: float):
         self.plant, self.dt = plant, step_s
@@ -218,11 +230,11 @@ class StopLinks:
             got = self._step[("q", lane)] = (LaneQueue(n, back), vt)
         return got
 
-    def _index(self, loop) -> tuple[dict, dict]:
+    def _index(self, traffic: Traffic) -> tuple[dict, dict]:
         """This label's (follower of each vehicle, connected vehicles' distances per (light, link))."""
         got = self._step.get("index")
         if got is None:
-            seen, connected = loop._seen, loop.connected
+            seen, connected = traffic.seen, traffic.connected
             follower, ahead = {}, {}
             for vid, s in seen.items():
                 if s.leader is not None:
@@ -248,15 +260,15 @@ class StopLinks:
             got = self._links[key] = (model, turn_s(length, min_gap, accel, decel, self.dt))
         return got
 
-    def _is_idm(self, loop, vid: str, vtype: str, v0_mps: float) -> bool:
+    def _is_idm(self, traffic: Traffic, vid: str, vtype: str, v0_mps: float) -> bool:
         """Whether SUMO drives a vType with its IDM (the loop's probe per vType, else the plant's)."""
-        kind = loop._follow_models.get(vtype)
+        kind = traffic.follow_models.get(vtype)
         if kind is None and vid:
-            kind = loop._follow_models[vtype] = self.plant.follow_model(vid, vtype, v0_mps) \
+            kind = traffic.follow_models[vtype] = self.plant.follow_model(vid, vtype, v0_mps) \
                 if math.isfinite(v0_mps) and v0_mps > 0 else None
         return kind == "IDM"
 
-    def windows(self, vid: str, next_tl: tuple, wins: tuple, loop) -> tuple | None:
+    def windows(self, vid: str, next_tl: tuple, wins: tuple, traffic: Traffic) -> tuple | None:
         """The windows of the light of ``next_tl`` (``vid``'s ``getNextTLS`` entry of it, ``wins`` the
         windows it received) opening on the ``s`` runs for it, or None where they stay as they are: not
         an ``s`` link, its link open now, no ``s`` run before the coming green, or a coming green that
@@ -273,12 +285,12 @@ class StopLinks:
         stops = tuple(window_stop_s(w.start_s, phase0, cycle, starts, before) for w in wins)
         if not stops[0] > 0:
             return None
-        seen = loop._seen
+        seen = traffic.seen
         me = seen.get(vid)
         if me is None:
             return None
         speed = self.plant.lane_speed_mps(lane)
-        own_idm = self._is_idm(loop, vid, me.vtype, me.speed_limit_mps)
+        own_idm = self._is_idm(traffic, vid, me.vtype, me.speed_limit_mps)
         w0, t = wins[0], self._t
         dist = max(dist, 0.0)
         # ahead: the queue standing at the line (its head's vType; its model, the vehicle's own where the
@@ -287,14 +299,14 @@ class StopLinks:
         head_len_m, head_gap_m = self.plant.vtype_params(head)[:2] if q.vehicles else (math.nan, math.nan)
         gap = stand_gap_m(q.vehicles, q.back_m, head_len_m) if q.vehicles else math.nan
         own, own_turn = self._model(me.vtype, speed, own_idm, gap)
-        qmodel, q_turn = self._model(head, speed, self._is_idm(loop, "", head, speed) or own_idm, gap) \
+        qmodel, q_turn = self._model(head, speed, self._is_idm(traffic, "", head, speed) or own_idm, gap) \
             if q.vehicles else (own, own_turn)
         s_j = head_len_m + head_gap_m if q.vehicles else 1.0
         in_queue = vehicles_ahead(q, dist, s_j) if q.vehicles else 0
-        follower, conn = self._index(loop)
+        follower, conn = self._index(traffic)
         back = q.back_m if in_queue else 0.0
         moving = sorted((d, vt, c) for d, vt, c in conn.get((tls_id, link), ()) if back < d < dist - 1e-6)
-        models = [self._model(vt, speed, self._is_idm(loop, c, vt, speed), gap) for _d, vt, c in moving]
+        models = [self._model(vt, speed, self._is_idm(traffic, c, vt, speed), gap) for _d, vt, c in moving]
         # the column in its order at the line: the queue, the connected vehicles ahead, the vehicle itself
         # and the followers bound for the same link that reach the line inside the coming green; each
         # discharges as vehicle k of a standing queue of its own vType would
@@ -310,7 +322,7 @@ class StopLinks:
             if at[1] == link:
                 accel = self.plant.vtype_params(s.vtype)[2]
                 if t + free_flow(max(at[2], 0.0), s.speed_mps, s.speed_limit_mps, accel)[0] < w0.end_s:
-                    column.append(self._model(s.vtype, speed, self._is_idm(loop, cur, s.vtype, s.speed_limit_mps),
+                    column.append(self._model(s.vtype, speed, self._is_idm(traffic, cur, s.vtype, s.speed_limit_mps),
                                               gap)[0])
             cur = follower.get(cur)
         if not column_exceeds(column, w0.end_s - max(w0.start_s, t)):

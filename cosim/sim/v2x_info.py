@@ -2,7 +2,7 @@
 
 The loop (:mod:`cosim.sim.loop`) asks this layer for the lights ahead of a vehicle and for its leader's V2V
 plan. With the ideal channel (``v2x`` defaults) and the ``program`` forecast, the windows are the
-loop's own :class:`~cosim.sim.loop.SpatBoard` windows and the plan is the leader's previous-step plan, so
+loop's own :class:`~cosim.sim.spat_board.SpatBoard` windows and the plan is the leader's previous-step plan, so
 every ideal run keeps its numbers; the J2735 fields (state, min/max/likely end, confidence) are added.
 
 Otherwise each vehicle holds the newest SPaT message of each light that reached it (:mod:`cosim.sim.channel`)
@@ -35,7 +35,7 @@ from cosim.sim.observation import GreenWindow, LightSpat, frozen_new, replaced
 from cosim.sim.queue_discharge import LaneQueue, discharged_windows, link_lanes, read_queues, vehicles_ahead
 from cosim.sim.spat import SpatProvider, TlsForecast, load_model
 from cosim.sim.spat_coming import coming_duration_s, green_windows
-from cosim.sim.stop_window import StopLinks
+from cosim.sim.stop_window import StopLinks, Traffic
 from cosim.sim.v2x import WINDOW_HORIZON_S
 
 UNKNOWN_ONSET_S = 20.0     # an unknown light shows a green this far ahead, re-issued every step [s]
@@ -84,10 +84,10 @@ class InfoLayer:
         self.stop_windows = 0     # light-observations whose windows opened on 's' (cosim.sim.stop_window)
         self.dropped_plans = 0
         # the right turn on red (cosim.sim.stop_window): on when a static program shows 's'; the loop
-        # sets ``loop`` (its vehicles' reads: the column behind a vehicle, the connected ones ahead)
+        # sets ``traffic`` each step (its vehicles' reads: the column behind a vehicle, the connected ones ahead)
         self.stops = StopLinks(plant, sc.sim.step_s)
         self.stop_on = self.stops.any
-        self.loop = None
+        self.traffic: Traffic | None = None
 
     def new_step(self, t_s: float) -> None:
         self.t_s = t_s
@@ -176,12 +176,12 @@ class InfoLayer:
         """``out`` with the windows of the first light ahead whose link shows ``s`` (the zoo's scored light
         stands behind a ghost light) opening on ``s`` for this vehicle where
         :meth:`cosim.sim.stop_window.StopLinks.windows` says so (counted in ``stop_windows``)."""
-        if not out or self.loop is None or len(out) != len(next_tls):
+        if not out or self.traffic is None or len(out) != len(next_tls):
             return out
         i = self.stops.first(next_tls)
         if i is None or out[i].tls_id != next_tls[i][0]:
             return out
-        new = self.stops.windows(vid, next_tls[i], out[i].green_windows, self.loop)
+        new = self.stops.windows(vid, next_tls[i], out[i].green_windows, self.traffic)
         if new is None:
             return out
         self.stop_windows += 1

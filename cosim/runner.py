@@ -25,7 +25,7 @@ from cosim.settings.config import Scenario, ScenarioError
 from cosim.results.classes import add_classes, class_summary
 from cosim.sim.equipment import glosa_device_options
 from cosim.results.network_metrics import network_summary, network_vehicle_metrics, read_tripinfo, red_crossings
-from cosim.sim.spat import write_spat
+from cosim.sim.spat_files import write_spat
 from cosim.sim.loop import CROSSING_COLUMNS, LOG_COLUMNS, SIGNAL_COLUMNS, add_power_demand, run_loop
 from cosim.results.metrics import json_safe, solve_percentiles, solver_timing, summary, vehicle_metrics
 from cosim.atomic import replace_folder, tmp_name

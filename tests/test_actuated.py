@@ -15,7 +15,8 @@ from cosim.settings.config import ScenarioError, from_dict, load_scenario
 from cosim.sim.loop import CoSimLoop, run_loop
 from cosim.planner.context import ControllerContext
 from cosim.sim.plant import SumoPlant
-from cosim.sim.spat import SPAT_COLUMNS, SpatProvider, forecast_errors
+from cosim.sim.spat import SPAT_COLUMNS, SpatProvider
+from cosim.sim.spat_files import forecast_errors
 from cosim.sim.v2x import WINDOW_HORIZON_S
 from cosim.sim.sumo_inputs import build
 from sumo_net.build import CORRIDOR_LINK
@@ -111,7 +112,7 @@ def _far_mae(df) -> tuple[float, float]:
 
 
 def test_a_model_saved_by_another_seed_sharpens_the_forecast_and_its_confidence(tmp_path):
-    from cosim.sim.spat import load_model
+    from cosim.sim.spat_files import load_model
 
     # 30 minutes of seed 1 learned and saved; seed 3 forecast from scratch, then starting from that file
     model = tmp_path / "spat_model.json"

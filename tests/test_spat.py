@@ -11,7 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.sim.spat import TlsForecast, forecast_errors
+from cosim.sim.spat import TlsForecast
+from cosim.sim.spat_files import forecast_errors
 from cosim.sim.spat_learn import MODEL_VERSION, Learner, merge_models
 
 STATES = ("GGrr", "yyrr", "rrGG", "rryy")           # cross green, cross yellow, corridor green, yellow
@@ -80,7 +81,7 @@ def test_learner_gives_the_conditional_median_of_the_finest_situation_with_enoug
 
 def test_a_model_of_an_older_version_is_refused(tmp_path):
     from cosim.settings.config import ScenarioError
-    from cosim.sim.spat import load_model
+    from cosim.sim.spat_files import load_model
 
     p = tmp_path / "spat_model.json"
     p.write_text(json.dumps({"forecast": "statistical", "lights": {"J1": {"errors": {"23": [1.0]}}}}))

@@ -33,7 +33,8 @@ import math
 from cosim.sim.channel import Channel, History
 from cosim.sim.observation import GreenWindow, LightSpat, frozen_new, replaced
 from cosim.sim.queue_discharge import LaneQueue, discharged_windows, link_lanes, read_queues, vehicles_ahead
-from cosim.sim.spat import SpatProvider, TlsForecast, load_model
+from cosim.sim.spat import SpatProvider, TlsForecast
+from cosim.sim.spat_files import load_model
 from cosim.sim.spat_coming import coming_duration_s, green_windows
 from cosim.sim.stop_window import StopLinks, Traffic
 from cosim.sim.v2x import WINDOW_HORIZON_S

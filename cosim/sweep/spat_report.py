@@ -32,9 +32,9 @@ COLUMNS = ("bin", "rows", "seeds", "mae_likely_s", "mae_likely_ci95_s", "mae_nex
 
 def _seed_errors(spat) -> dict[str, tuple[int, float, float]]:
     """Per bin: (rows, MAE of likely_end_s, MAE of next_switch_s) of one run's ``spat.parquet`` [-, s, s]:
-    the bins of :func:`cosim.sim.spat.forecast_errors`, and ``>=10`` pooled from its bins that start at
+    the bins of :func:`cosim.sim.spat_files.forecast_errors`, and ``>=10`` pooled from its bins that start at
     ``FAR_S`` or later (each bin's MAE weighted by its rows)."""
-    from cosim.sim.spat import HORIZON_BINS_S, forecast_errors
+    from cosim.sim.spat_files import HORIZON_BINS_S, forecast_errors
 
     by_bin = forecast_errors(spat).assign(lo_s=list(HORIZON_BINS_S[:-1]))     # its rows follow the edges
     by_bin = by_bin[by_bin["rows"] > 0].set_index("bin")

@@ -37,17 +37,23 @@ def light_net(folder, speed_mps: float, red_s: float = RED_S, green_s: float = G
                    cwd=folder, check=True, capture_output=True)
 
 
-def _net(folder, sigma: float, tau: float):
-    light_net(folder, 13.89)
-    (folder / "v.add.xml").write_text(f'<additional><vType id="h" sigma="{sigma:g}" tau="{tau:g}" '
-                                      f'speedDev="0"/></additional>')
+def queue_files(folder, vtype_attrs: str, depart_every_s: float, n: int = N, step_s: float = STEP_S) -> SumoFiles:
+    """Beside :func:`light_net`'s ``q.net.xml``: vType ``h`` (``vtype_attrs``, XML attributes), ``n`` vehicles
+    of it departing every ``depart_every_s`` [s] at full speed on route a -> b, and the sumocfg (step
+    ``step_s`` [s])."""
+    (folder / "v.add.xml").write_text(f'<additional><vType id="h" {vtype_attrs}/></additional>')
     (folder / "r.rou.xml").write_text('<routes><route id="r" edges="a b"/>' + "".join(
-        f'<vehicle id="v{k}" type="h" route="r" depart="{2 * k}" departSpeed="max"/>' for k in range(N))
-        + "</routes>")
+        f'<vehicle id="v{k}" type="h" route="r" depart="{depart_every_s * k:g}" departSpeed="max"/>'
+        for k in range(n)) + "</routes>")
     (folder / "q.sumocfg").write_text('<configuration><input><net-file value="q.net.xml"/><route-files '
                                       'value="r.rou.xml"/><additional-files value="v.add.xml"/></input>'
-                                      f'<time><step-length value="{STEP_S}"/></time></configuration>')
+                                      f'<time><step-length value="{step_s}"/></time></configuration>')
     return SumoFiles(folder, folder / "q.net.xml", folder / "r.rou.xml", folder / "v.add.xml", folder / "q.sumocfg")
+
+
+def _net(folder, sigma: float, tau: float):
+    light_net(folder, 13.89)
+    return queue_files(folder, f'sigma="{sigma:g}" tau="{tau:g}" speedDev="0"', 2)
 
 
 def _discharge(tmp_path, sigma: float, tau: float):

@@ -17,8 +17,7 @@ from cosim.sim.plant import SumoPlant
 from cosim.sim.queue_discharge import DischargeModel
 from cosim.sim.stop_window import (IdmQueue, column_exceeds, has_stop, low_capacity_windows, stand_gap_m, stop_before,
                                    turn_s, window_stop_s)
-from sumo_net.build import SumoFiles
-from tests.test_queue_spat import light_net
+from tests.test_queue_spat import light_net, queue_files
 
 RED_S, GREEN_S, STEP_S, N = 60.0, 80.0, 0.5, 10
 TOL_S = 1.0          # predicted vs measured crossing of every vehicle of the queue [s]
@@ -30,15 +29,7 @@ HUMAN = dict(accel=0.7440256459350946, decel=1.7567660417494046, tau=0.320616270
 def _net(folder):
     light_net(folder, 13.41, RED_S, GREEN_S)
     attrs = " ".join(f'{k}="{v}"' for k, v in HUMAN.items())
-    (folder / "v.add.xml").write_text(f'<additional><vType id="h" carFollowModel="IDM" {attrs} speedDev="0"/>'
-                                      '</additional>')
-    (folder / "r.rou.xml").write_text('<routes><route id="r" edges="a b"/>' + "".join(
-        f'<vehicle id="v{k}" type="h" route="r" depart="{3 * k}" departSpeed="max"/>' for k in range(N))
-        + "</routes>")
-    (folder / "q.sumocfg").write_text('<configuration><input><net-file value="q.net.xml"/><route-files '
-                                      'value="r.rou.xml"/><additional-files value="v.add.xml"/></input>'
-                                      f'<time><step-length value="{STEP_S}"/></time></configuration>')
-    return SumoFiles(folder, folder / "q.net.xml", folder / "r.rou.xml", folder / "v.add.xml", folder / "q.sumocfg")
+    return queue_files(folder, f'carFollowModel="IDM" {attrs} speedDev="0"', 3, N, STEP_S)
 
 
 def test_a_real_idm_queue_discharges_as_replayed(tmp_path):
